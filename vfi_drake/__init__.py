@@ -1,0 +1,1 @@
+"""vfi-drake: vector-field-inequality whole-body QP control on Drake."""
