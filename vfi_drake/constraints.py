@@ -1,0 +1,482 @@
+"""VFI constraints: each a small typed config that yields named linear rows ``A u ≤ b``.
+
+A constraint declares the primitive pairs it needs (evaluated for all constraints at once by the
+controller's :class:`~vfi_drake.DistanceBatch`) and turns their values, Jacobians and drifts into
+rows with :func:`~vfi_drake.vfi.vfi_rows`. Rows are in terms of the plant's full velocity vector;
+the controller keeps the columns of the joints it controls.
+
+Constraint kinds (``kind`` key in scenario files):
+
+- ``plane`` — point vs plane, signed distance (eq. 14; the four lateral planes of Fig. 2).
+- ``sphere`` — point vs sphere centre, squared distance, radius folded into ``d_safe``.
+- ``cylinder`` — point vs infinite cylinder axis, squared distance.
+- ``cone`` — line-to-line angle between a robot line and a reference line (eqs. 9–12).
+- ``joint_limits`` — one line-angle row per joint, reference fixed in the parent frame (Sec. V).
+- ``joint_bounds`` — plain joint-space bounds, two rows per joint (the usual alternative).
+- ``torso_arm`` — torso line vs forearm line with the point–line fallback (eq. 13).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import RevoluteJoint
+
+from vfi_drake.config import ConfigError, require, require_nonnegative, require_positive
+from vfi_drake.geometry import PARALLEL_EPS, line_to_line_closest_parameters
+from vfi_drake.primitive_configs import LineConfig, PlaneConfig, PointConfig
+from vfi_drake.primitives import Line, Point
+from vfi_drake.vfi import Side, VfiGains, vfi_rows
+
+Pair = tuple[str, object, object]
+
+
+@dataclass
+class RowBlock:
+    """Rows ``A u ≤ b`` of one constraint, with a name and a human-readable measure per row.
+
+    ``measure`` is the row's distance in metres or angle in radians; ``limit`` the safe value in
+    the same unit; ``A`` is (r, nv) over the plant's full velocity vector.
+    """
+
+    A: np.ndarray
+    b: np.ndarray
+    names: list[str]
+    measure: np.ndarray
+    limit: np.ndarray
+    keep_in: np.ndarray
+    rate: np.ndarray
+    D: np.ndarray
+    D_safe: np.ndarray
+
+
+@dataclass
+class PairData:
+    """The slice of a batch evaluation belonging to one constraint (k pairs)."""
+
+    values: np.ndarray
+    jacobians: np.ndarray
+    biases: np.ndarray
+    xa: np.ndarray
+    xb: np.ndarray
+
+
+class Constraint(ABC):
+    """Base class: build once against a plant, then produce rows every step."""
+
+    name: str
+
+    @abstractmethod
+    def pairs(self) -> list[Pair]:
+        """Primitive pairs to evaluate each step (kind, a, b)."""
+
+    @abstractmethod
+    def rows(self, data: PairData, v: np.ndarray, q: np.ndarray, order: int, gains: VfiGains) -> RowBlock:
+        """Rows for the current step."""
+
+
+def _block(name: str, row_names, D, D_safe, J, bias, v, order, gains, keep_in, measure, limit) -> RowBlock:
+    D = np.asarray(D, dtype=float)
+    rate = J @ v
+    A, b = vfi_rows(order, keep_in, D, D_safe, J, gains, rate=rate, bias=bias)
+    return RowBlock(A, b, list(row_names), np.asarray(measure, float), np.asarray(limit, float),
+                    np.asarray(keep_in, bool), rate, D, np.asarray(D_safe, float))
+
+
+def _side_is_in(side: Side) -> bool:
+    return side == "keep_in"
+
+
+def _angle_from_f(f: np.ndarray) -> np.ndarray:
+    # Only for reporting: the constraint itself never takes arccos (eq. 9's point).
+    return np.arccos(np.clip(1.0 - np.asarray(f) / 2.0, -1.0, 1.0))
+
+
+# --------------------------------------------------------------------------- configs
+
+
+@dataclass
+class PlaneConstraintConfig:
+    """Point vs plane (eq. 14). ``keep_out`` keeps the point's signed distance ``nᵀ(p − o) ≥ d_safe``
+    (on the normal's side); ``keep_in`` keeps it ``≤ d_safe``."""
+
+    kind: Literal["plane"] = "plane"
+    name: str = "plane"
+    point: PointConfig = field(default_factory=lambda: PointConfig("l_hand"))
+    plane: PlaneConfig = field(default_factory=PlaneConfig)
+    d_safe: float = 0.01
+    side: Side = "keep_out"
+
+    def __post_init__(self) -> None:
+        require_nonnegative("d_safe", self.d_safe)
+
+    def build(self, plant: MultibodyPlant, **_) -> "PlaneConstraint":
+        return PlaneConstraint(self, self.point.resolve(plant, f"{self.name}.point"), self.plane.resolve(plant, f"{self.name}.plane"))
+
+
+@dataclass
+class SphereConstraintConfig:
+    """Point (with radius ``point_radius``) vs a sphere of ``radius`` around ``center``."""
+
+    kind: Literal["sphere"] = "sphere"
+    name: str = "sphere"
+    point: PointConfig = field(default_factory=lambda: PointConfig("l_hand"))
+    center: PointConfig = field(default_factory=PointConfig)
+    radius: float = 0.05
+    point_radius: float = 0.0
+    d_safe: float = 0.01
+    side: Side = "keep_out"
+
+    def __post_init__(self) -> None:
+        require_nonnegative("radius", self.radius)
+        require_nonnegative("point_radius", self.point_radius)
+        require_nonnegative("d_safe", self.d_safe)
+        if self.side == "keep_in":
+            require(self.radius - self.point_radius - self.d_safe > 0, "radius", self.radius,
+                    "keep_in needs radius > point_radius + d_safe")
+
+    def build(self, plant: MultibodyPlant, **_) -> "PointDistanceConstraint":
+        if self.side == "keep_out":
+            safe = self.radius + self.point_radius + self.d_safe
+        else:
+            safe = self.radius - self.point_radius - self.d_safe
+        return PointDistanceConstraint(self.name, "point_to_point", self.point.resolve(plant, f"{self.name}.point"),
+                                       self.center.resolve(plant, f"{self.name}.center"), safe, self.side)
+
+
+@dataclass
+class CylinderConstraintConfig:
+    """Point (with radius ``point_radius``) vs an infinite cylinder of ``radius`` about ``axis``."""
+
+    kind: Literal["cylinder"] = "cylinder"
+    name: str = "cylinder"
+    point: PointConfig = field(default_factory=lambda: PointConfig("l_hand"))
+    axis: LineConfig = field(default_factory=LineConfig)
+    radius: float = 0.05
+    point_radius: float = 0.0
+    d_safe: float = 0.01
+    side: Side = "keep_out"
+
+    def __post_init__(self) -> None:
+        require_nonnegative("radius", self.radius)
+        require_nonnegative("point_radius", self.point_radius)
+        require_nonnegative("d_safe", self.d_safe)
+        if self.side == "keep_in":
+            require(self.radius - self.point_radius - self.d_safe > 0, "radius", self.radius,
+                    "keep_in needs radius > point_radius + d_safe")
+
+    def build(self, plant: MultibodyPlant, **_) -> "PointDistanceConstraint":
+        if self.side == "keep_out":
+            safe = self.radius + self.point_radius + self.d_safe
+        else:
+            safe = self.radius - self.point_radius - self.d_safe
+        return PointDistanceConstraint(self.name, "point_to_line", self.point.resolve(plant, f"{self.name}.point"),
+                                       self.axis.resolve(plant, f"{self.name}.axis"), safe, self.side)
+
+
+@dataclass
+class ConeConstraintConfig:
+    """Keep the angle between ``line`` (e.g. the cup axis) and ``reference`` below ``phi_safe``
+    (eqs. 11–12), through ``f = ‖l − l_ref‖² ≤ 2 − 2 cos φ_safe``."""
+
+    kind: Literal["cone"] = "cone"
+    name: str = "cup_cone"
+    line: LineConfig = field(default_factory=lambda: LineConfig("l_cup"))
+    reference: LineConfig = field(default_factory=LineConfig)
+    phi_safe: float = 0.1
+
+    def __post_init__(self) -> None:
+        require_finite_angle("phi_safe", self.phi_safe)
+
+    def build(self, plant: MultibodyPlant, **_) -> "ConeConstraint":
+        return ConeConstraint(self.name, self.line.resolve(plant, f"{self.name}.line"),
+                              self.reference.resolve(plant, f"{self.name}.reference"), self.phi_safe)
+
+
+def require_finite_angle(name: str, value: float) -> None:
+    require_positive(name, value)
+    require(value <= np.pi, name, value, "must be in (0, π]")
+
+
+@dataclass
+class JointLimitsConstraintConfig:
+    """One line-angle row per revolute joint (Sec. V); ``joints`` defaults to the controlled ones.
+
+    ``margin`` (rad) shrinks each range symmetrically.
+    """
+
+    kind: Literal["joint_limits"] = "joint_limits"
+    name: str = "joint_limits"
+    joints: list[str] | None = None
+    margin: float = 0.0
+
+    def __post_init__(self) -> None:
+        require_nonnegative("margin", self.margin)
+
+    def build(self, plant: MultibodyPlant, *, controlled_joints: list[str], **_) -> "JointLimitsConstraint":
+        names = list(self.joints) if self.joints is not None else list(controlled_joints)
+        return JointLimitsConstraint(self.name, [_revolute(plant, n, f"{self.name}.joints") for n in names], self.margin)
+
+
+@dataclass
+class JointBoundsConstraintConfig:
+    """Plain joint-space bounds ``q_min + margin ≤ q ≤ q_max − margin`` as VFIs (two rows a joint)."""
+
+    kind: Literal["joint_bounds"] = "joint_bounds"
+    name: str = "joint_bounds"
+    joints: list[str] | None = None
+    margin: float = 0.0
+
+    def __post_init__(self) -> None:
+        require_nonnegative("margin", self.margin)
+
+    def build(self, plant: MultibodyPlant, *, controlled_joints: list[str], **_) -> "JointBoundsConstraint":
+        names = list(self.joints) if self.joints is not None else list(controlled_joints)
+        return JointBoundsConstraint(self.name, [_revolute(plant, n, f"{self.name}.joints") for n in names], self.margin, plant.num_velocities())
+
+
+@dataclass
+class TorsoArmConstraintConfig:
+    """Torso line vs forearm line with ``d_safe`` (eq. 13), falling back to point–line with the
+    hand or elbow (whichever is closer) when the lines' closest point lies off the forearm."""
+
+    kind: Literal["torso_arm"] = "torso_arm"
+    name: str = "torso_arm"
+    torso_line: LineConfig = field(default_factory=lambda: LineConfig("torso_line"))
+    forearm_line: LineConfig = field(default_factory=lambda: LineConfig("l_forearm_line"))
+    elbow: PointConfig = field(default_factory=lambda: PointConfig("l_elbow"))
+    hand: PointConfig = field(default_factory=lambda: PointConfig("l_hand"))
+    d_safe: float = 0.07
+
+    def __post_init__(self) -> None:
+        require_positive("d_safe", self.d_safe)
+
+    def build(self, plant: MultibodyPlant, **_) -> "TorsoArmConstraint":
+        n = self.name
+        return TorsoArmConstraint(n, self.torso_line.resolve(plant, f"{n}.torso_line"),
+                                  self.forearm_line.resolve(plant, f"{n}.forearm_line"),
+                                  self.elbow.resolve(plant, f"{n}.elbow"), self.hand.resolve(plant, f"{n}.hand"), self.d_safe)
+
+
+ConstraintConfig = (
+    PlaneConstraintConfig
+    | SphereConstraintConfig
+    | CylinderConstraintConfig
+    | ConeConstraintConfig
+    | JointLimitsConstraintConfig
+    | JointBoundsConstraintConfig
+    | TorsoArmConstraintConfig
+)
+
+
+def _revolute(plant: MultibodyPlant, name: str, field_name: str) -> RevoluteJoint:
+    if not plant.HasJointNamed(name):
+        known = [plant.get_joint(j).name() for j in plant.GetJointIndices()]
+        raise ConfigError(f"{field_name}: joint {name!r} does not exist (known: {known})")
+    joint = plant.GetJointByName(name)
+    if not isinstance(joint, RevoluteJoint):
+        raise ConfigError(f"{field_name}: joint {name!r} is a {type(joint).__name__}, not revolute")
+    return joint
+
+
+# --------------------------------------------------------------------------- constraints
+
+
+class PlaneConstraint(Constraint):
+    """Point–plane VFI (eq. 14): ``D = nᵀ(p − o)``, ``D_safe = d_safe``."""
+
+    def __init__(self, config: PlaneConstraintConfig, point: Point, plane) -> None:
+        self.name = config.name
+        self.config = config
+        self._pairs = [("point_to_plane", point, plane)]
+
+    def pairs(self) -> list[Pair]:
+        return self._pairs
+
+    def rows(self, data, v, q, order, gains):
+        keep_in = np.array([_side_is_in(self.config.side)])
+        safe = np.array([self.config.d_safe])
+        return _block(self.name, [self.name], data.values, safe, data.jacobians, data.biases, v, order, gains,
+                      keep_in, data.values, safe)
+
+
+class PointDistanceConstraint(Constraint):
+    """Squared point–point (sphere) or point–line (cylinder) distance VFI with ``D_safe = r²``."""
+
+    def __init__(self, name: str, pair_kind: str, a, b, safe_distance: float, side: Side) -> None:
+        self.name = name
+        self._pairs = [(pair_kind, a, b)]
+        self._safe = safe_distance
+        self._keep_in = _side_is_in(side)
+
+    def pairs(self) -> list[Pair]:
+        return self._pairs
+
+    def rows(self, data, v, q, order, gains):
+        safe_m = np.array([self._safe])
+        return _block(self.name, [self.name], data.values, safe_m**2, data.jacobians, data.biases, v, order, gains,
+                      np.array([self._keep_in]), np.sqrt(np.maximum(data.values, 0.0)), safe_m)
+
+
+class ConeConstraint(Constraint):
+    """Line-to-line-angle cone (eqs. 9–12): ``f = ‖l − l_ref‖² ≤ 2 − 2cos φ_safe``, keep in."""
+
+    def __init__(self, name: str, line: Line, reference: Line, phi_safe: float) -> None:
+        self.name = name
+        self.phi_safe = phi_safe
+        self._pairs = [("line_to_line_angle", line, reference)]
+        self._f_safe = np.array([2.0 - 2.0 * np.cos(phi_safe)])
+
+    def pairs(self) -> list[Pair]:
+        return self._pairs
+
+    def rows(self, data, v, q, order, gains):
+        return _block(self.name, [self.name], data.values, self._f_safe, data.jacobians, data.biases, v, order, gains,
+                      np.array([True]), _angle_from_f(data.values), np.array([self.phi_safe]))
+
+
+def _perpendicular(k: np.ndarray) -> np.ndarray:
+    e = np.zeros(3)
+    e[int(np.argmin(np.abs(k)))] = 1.0
+    u = np.cross(k, e)
+    return u / np.linalg.norm(u)
+
+
+class JointLimitsConstraint(Constraint):
+    """Joint limits as line-angle keep-in rows, one per joint (Sec. V, Fig. 1 right).
+
+    For a revolute joint with axis ``k`` and range ``[q_min, q_max]``, a unit ``u ⊥ k`` fixed in
+    the child frame (the moving line) and the same ``u`` rotated by ``q_mid = (q_min+q_max)/2``
+    about ``k`` fixed in the *parent* frame (the reference) are at angle ``|q − q_mid|``; keeping
+    it below ``φ_safe = (q_max − q_min)/2 − margin`` keeps q in range. Fixing the reference in the
+    parent frame, not the world, keeps the row right when earlier joints move. Ranges up to 2π
+    are representable; near ``|q − q_mid| = π`` the row's Jacobian ``2 sin(q − q_mid)`` vanishes.
+    """
+
+    def __init__(self, name: str, joints: list[RevoluteJoint], margin: float) -> None:
+        self.name = name
+        self._pairs: list[Pair] = []
+        self.row_names: list[str] = []
+        phis = []
+        for joint in joints:
+            lo, hi = float(joint.position_lower_limits()[0]), float(joint.position_upper_limits()[0])
+            if not (np.isfinite(lo) and np.isfinite(hi)):
+                raise ConfigError(f"{name}.joints: joint {joint.name()!r} has no finite limits ({lo}, {hi})")
+            phi = (hi - lo) / 2.0 - margin
+            if not 0 < phi <= np.pi:
+                raise ConfigError(f"{name}.margin = {margin!r}: leaves joint {joint.name()!r} a half-range of {phi:.4g} rad, not in (0, π]")
+            k = np.asarray(joint.revolute_axis(), dtype=float)
+            u = _perpendicular(k)
+            u_ref = AngleAxis((lo + hi) / 2.0, k).rotation() @ u
+            self._pairs.append(("line_to_line_angle", Line(joint.frame_on_child(), u), Line(joint.frame_on_parent(), u_ref)))
+            self.row_names.append(f"{name}[{joint.name()}]")
+            phis.append(phi)
+        self.phi_safe = np.array(phis)
+        self._f_safe = 2.0 - 2.0 * np.cos(self.phi_safe)
+
+    def pairs(self) -> list[Pair]:
+        return self._pairs
+
+    def rows(self, data, v, q, order, gains):
+        k = len(self._pairs)
+        return _block(self.name, self.row_names, data.values, self._f_safe, data.jacobians, data.biases, v, order,
+                      gains, np.ones(k, bool), _angle_from_f(data.values), self.phi_safe)
+
+
+class JointBoundsConstraint(Constraint):
+    """Plain bounds as VFIs on ``q_max − q ≥ margin`` and ``q − q_min ≥ margin`` (no pairs needed)."""
+
+    def __init__(self, name: str, joints: list[RevoluteJoint], margin: float, nv: int) -> None:
+        self.name = name
+        self._qi = np.array([j.position_start() for j in joints])
+        vi = np.array([j.velocity_start() for j in joints])
+        self._lo = np.array([j.position_lower_limits()[0] for j in joints]) + margin
+        self._hi = np.array([j.position_upper_limits()[0] for j in joints]) - margin
+        n = len(joints)
+        self._J = np.zeros((2 * n, nv))
+        self._J[np.arange(n), vi] = -1.0
+        self._J[n + np.arange(n), vi] = 1.0
+        self.row_names = [f"{name}[{j.name()}].upper" for j in joints] + [f"{name}[{j.name()}].lower" for j in joints]
+
+    def pairs(self) -> list[Pair]:
+        return []
+
+    def rows(self, data, v, q, order, gains):
+        qj = q[self._qi]
+        D = np.concatenate([self._hi - qj, qj - self._lo])
+        zeros = np.zeros_like(D)
+        return _block(self.name, self.row_names, D, zeros, self._J, zeros, v, order, gains,
+                      np.zeros(len(D), bool), D, zeros)
+
+
+class TorsoArmConstraint(Constraint):
+    """Torso–forearm self-collision VFI (eq. 13) with both lines moving.
+
+    The primary row is the squared line–line distance ``≥ d_safe²``. The lines are infinite, so
+    when their common perpendicular meets the forearm line outside the segment [elbow, hand]
+    (or the lines are parallel), the row switches to the squared point–line distance of whichever
+    of hand or elbow is closer to the torso line. At the segment ends the two distances and their
+    gradients coincide (the point–line distance bounds the line–line one from above and touches
+    it there), so the switch itself does not make the command jump.
+    """
+
+    def __init__(self, name: str, torso: Line, forearm: Line, elbow: Point, hand: Point, d_safe: float) -> None:
+        self.name = name
+        self.d_safe = d_safe
+        self._pairs = [
+            ("line_to_line", forearm, torso),
+            ("point_to_line", hand, torso),
+            ("point_to_line", elbow, torso),
+        ]
+        self.mode = "line_to_line"
+
+    def pairs(self) -> list[Pair]:
+        return self._pairs
+
+    def select(self, data: PairData) -> int:
+        """Index of the pair that defines the row now (0 line–line, 1 hand, 2 elbow)."""
+        s_forearm, _ = line_to_line_closest_parameters(data.xa[:1], data.xb[:1])
+        hand, elbow = data.xa[1, :3], data.xa[2, :3]
+        forearm_origin = data.xa[0, :3]
+        forearm_dir = data.xa[0, 3:6]
+        parallel = np.linalg.norm(np.cross(forearm_dir, data.xb[0, 3:6])) < PARALLEL_EPS
+        s_hand = float(forearm_dir @ (hand - forearm_origin))
+        s_elbow = float(forearm_dir @ (elbow - forearm_origin))
+        lo, hi = min(s_hand, s_elbow), max(s_hand, s_elbow)
+        if not parallel and lo <= float(s_forearm[0]) <= hi:
+            return 0
+        return 1 if data.values[1] <= data.values[2] else 2
+
+    def rows(self, data, v, q, order, gains):
+        i = self.select(data)
+        self.mode = ("line_to_line", "point_to_line[hand]", "point_to_line[elbow]")[i]
+        sl = slice(i, i + 1)
+        safe = np.array([self.d_safe])
+        return _block(self.name, [f"{self.name}:{self.mode}"], data.values[sl], safe**2, data.jacobians[sl],
+                      data.biases[sl], v, order, gains, np.array([False]), np.sqrt(np.maximum(data.values[sl], 0)), safe)
+
+
+__all__ = [
+    "Constraint",
+    "RowBlock",
+    "PairData",
+    "ConstraintConfig",
+    "PlaneConstraintConfig",
+    "SphereConstraintConfig",
+    "CylinderConstraintConfig",
+    "ConeConstraintConfig",
+    "JointLimitsConstraintConfig",
+    "JointBoundsConstraintConfig",
+    "TorsoArmConstraintConfig",
+    "PlaneConstraint",
+    "PointDistanceConstraint",
+    "ConeConstraint",
+    "JointLimitsConstraint",
+    "JointBoundsConstraint",
+    "TorsoArmConstraint",
+]

@@ -1,0 +1,445 @@
+"""The paper's QP controllers as Drake LeafSystems (Sec. II–V).
+
+- :class:`VfiVelocityController` — eq. (1): ``min ‖J q̇ + η x̃‖² + λ²‖q̇‖²`` s.t. first-order VFIs
+  (eqs. 5, 7, 11, 13, 14); outputs joint velocities.
+- :class:`VfiTorqueController` — eq. (2): ``min ‖J q̈ + β‖² + λ²‖q̈‖²`` with
+  ``β = (k_d J + J̇) q̇ + k_p x̃``, the damping bounds of eq. (3) and second-order VFIs (eqs. 6, 7,
+  12); outputs torques by computed torque, eq. (4): ``τ = n + M u_a``.
+
+Both own a *controller plant* (a MultibodyPlant of the same model, Drake's convention) and take
+the robot state ``[q, v]`` on the ``state`` input port. They decide the velocities/accelerations
+of the ``controlled_joints`` only; the others are held (zero velocity, or a PD hold in torque
+mode) and their known motion enters the rows' right-hand sides. Outputs: ``command``,
+``diagnostics`` (a :class:`VfiDiagnostics` per step: task error, every row's measure and slack,
+active rows, solver status and timing, the fallback and the rows that could not be met) and
+``status`` (0 ok, 1 fallback, 2 non-finite state).
+
+A solve that fails or is inaccurate never passes through: the velocity controller then commands
+zero velocity; the torque controller commands the damping-only acceleration ``q̈ = −k q̇``
+through eq. (4). A non-finite state yields the same fallback (gravity compensation at the last
+finite state for torques) and status 2, never an exception inside the simulator.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+from vfi_drake.config import ConfigError, require, require_nonnegative, require_positive
+from vfi_drake.constraints import Constraint, ConstraintConfig, PairData, RowBlock
+from vfi_drake.distances import DistanceBatch
+from vfi_drake.qp import QpConfig, VfiQp, unsatisfiable_rows
+from vfi_drake.tasks import PointToPlaneTaskConfig, TaskConfig
+from vfi_drake.vfi import VfiGains, lemma1_condition
+
+STATUS_OK, STATUS_FALLBACK, STATUS_NONFINITE = 0, 1, 2
+
+
+@dataclass
+class ControllerConfig:
+    """Everything a user tunes in a VFI controller (scenario key ``controller``).
+
+    ``eta``/``damping`` are eq. (1)'s η and λ; ``kd``/``kp`` eq. (2)'s gains (``kd² − 4kp > 0``);
+    ``k`` scales eq. (3)'s acceleration bounds. The paper's ``g(x̃̇) = ‖x̃̇‖`` is zero when the
+    robot starts at rest, which would pin it there (``γ_l = γ_u = 0``); ``g_error_gain`` adds
+    ``g_error_gain·‖x̃‖``, which also vanishes at convergence so eq. (3)'s stopping effect stays
+    (0 reproduces the paper's g exactly). ``constrained: false`` is the paper's "QP" baseline: no
+    VFI rows and no eq. (3) bounds. ``hold_kp``/``hold_kd`` hold the uncontrolled joints in
+    torque mode.
+    """
+
+    constrained: bool = True
+    eta: float = 0.36
+    damping: float = 0.01
+    kd: float = 1.5
+    kp: float = 0.3
+    k: float = 10.0
+    g_error_gain: float = 0.3
+    vfi: VfiGains = field(default_factory=VfiGains)
+    hold_kp: float = 400.0
+    hold_kd: float = 40.0
+    qp: QpConfig = field(default_factory=QpConfig)
+    task: TaskConfig = field(default_factory=PointToPlaneTaskConfig)
+    constraints: list[ConstraintConfig] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        require_positive("eta", self.eta)
+        require_nonnegative("damping", self.damping)
+        require_positive("kd", self.kd)
+        require_positive("kp", self.kp)
+        require(self.kd**2 - 4 * self.kp > 0, "kd", self.kd, f"kd² − 4·kp must be > 0 (kp = {self.kp})")
+        require_positive("k", self.k)
+        require_nonnegative("g_error_gain", self.g_error_gain)
+        require_nonnegative("hold_kp", self.hold_kp)
+        require_nonnegative("hold_kd", self.hold_kd)
+        names = [c.name for c in self.constraints]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        require(not dup, "constraints", dup, "constraint names must be unique")
+
+
+@dataclass
+class VfiDiagnostics:
+    """One control step, enough to redraw the paper's Figs. 3–5."""
+
+    time: float = 0.0
+    status: int = STATUS_OK
+    solver_status: str = ""
+    fallback: bool = False
+    task_error: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    task_rate: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    command: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    u: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    row_names: list[str] = field(default_factory=list)
+    row_measure: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    row_limit: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    row_slack: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    active: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    unsatisfied: list[str] = field(default_factory=list)
+    lemma1: dict[str, bool] = field(default_factory=dict)
+    max_violation: float = 0.0
+    solve_time_s: float = 0.0
+    step_time_s: float = 0.0
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class _Step:
+    command: np.ndarray
+    diagnostics: VfiDiagnostics
+
+
+class _VfiControllerBase(LeafSystem):
+    order = 1
+
+    def __init__(self, plant: MultibodyPlant, config: ControllerConfig, controlled_joints: list[str]) -> None:
+        super().__init__()
+        if not plant.is_finalized():
+            raise ValueError("plant: the controller plant must be finalized")
+        self._plant = plant
+        self._plant_context = plant.CreateDefaultContext()
+        self.config = config
+        nq, nv = plant.num_positions(), plant.num_velocities()
+        self._nq, self._nv = nq, nv
+        self.controlled_joints = list(controlled_joints)
+        cols = []
+        for name in self.controlled_joints:
+            if not plant.HasJointNamed(name):
+                known = [plant.get_joint(j).name() for j in plant.GetJointIndices() if plant.get_joint(j).num_velocities()]
+                raise ConfigError(f"controlled_joints: joint {name!r} does not exist (known: {known})")
+            joint = plant.GetJointByName(name)
+            require(joint.num_velocities() == 1, "controlled_joints", name, "must name 1-DOF joints")
+            cols.append(joint.velocity_start())
+        require(len(set(cols)) == len(cols), "controlled_joints", controlled_joints, "has duplicates")
+        require(len(cols) > 0, "controlled_joints", controlled_joints, "must name at least one joint")
+        self._cols = np.array(cols, dtype=int)
+        self._unc = np.array([i for i in range(nv) if i not in set(cols)], dtype=int)
+        self._task = config.task.build(plant)
+        self._constraints: list[Constraint] = [c.build(plant, controlled_joints=self.controlled_joints) for c in config.constraints]
+        self.constrained = config.constrained
+        self._qp = VfiQp(len(cols), config.qp)
+        self._dirty = True
+        self._lemma1: dict[str, bool] | None = None
+        self._last_finite_q = None
+
+        self._state_port = self.DeclareVectorInputPort("state", nq + nv)
+        cache = self.DeclareCacheEntry(
+            "vfi step",
+            ValueProducer(allocate=lambda: AbstractValue.Make(_Step(np.zeros(self._command_size()), VfiDiagnostics())),
+                          calc=self._calc_step),
+            {self.input_port_ticket(self._state_port.get_index())},
+        )
+        self._cache = cache
+        self.DeclareVectorOutputPort("command", self._command_size(), self._calc_command, {cache.ticket()})
+        self.DeclareAbstractOutputPort("diagnostics", lambda: AbstractValue.Make(VfiDiagnostics()),
+                                       self._calc_diagnostics, {cache.ticket()})
+        self.DeclareVectorOutputPort("status", 1, self._calc_status, {cache.ticket()})
+
+    # ---------------------------------------------------------------- public API
+
+    @property
+    def plant(self) -> MultibodyPlant:
+        return self._plant
+
+    @property
+    def constraints(self) -> list[Constraint]:
+        return list(self._constraints)
+
+    def add_constraint(self, constraint: Constraint | ConstraintConfig) -> Constraint:
+        """Add a constraint (a built one or a config); takes effect at the next step."""
+        if not isinstance(constraint, Constraint):
+            constraint = constraint.build(self._plant, controlled_joints=self.controlled_joints)
+        if any(c.name == constraint.name for c in self._constraints):
+            raise ValueError(f"constraint name {constraint.name!r} is already in use")
+        self._constraints.append(constraint)
+        self._dirty = True
+        return constraint
+
+    def remove_constraint(self, name: str) -> None:
+        """Remove the constraint called ``name``; takes effect at the next step."""
+        names = [c.name for c in self._constraints]
+        if name not in names:
+            raise ValueError(f"no constraint named {name!r} (have {names})")
+        self._constraints = [c for c in self._constraints if c.name != name]
+        self._dirty = True
+
+    def set_constrained(self, constrained: bool) -> None:
+        """CQP (True) or the paper's unconstrained QP baseline (False), same code path."""
+        self.constrained = bool(constrained)
+        self._dirty = True
+
+    # ---------------------------------------------------------------- internals
+
+    def _command_size(self) -> int:
+        return self._nv
+
+    def _rebuild(self) -> None:
+        pairs = list(self._task.pairs())
+        self._slices = []
+        active = self._constraints if self.constrained else []
+        for c in active:
+            start = len(pairs)
+            pairs.extend(c.pairs())
+            self._slices.append((c, slice(start, len(pairs))))
+        self._batch = DistanceBatch(self._plant, pairs)
+        self._task_slice = slice(0, self._task.size)
+        self._dirty = False
+
+    def _evaluate(self, q: np.ndarray, v: np.ndarray):
+        plant, ctx = self._plant, self._plant_context
+        plant.SetPositions(ctx, q)
+        plant.SetVelocities(ctx, v)
+        return self._batch.evaluate(ctx)
+
+    def _rows(self, ev, q, v) -> list[RowBlock]:
+        blocks = []
+        for c, sl in self._slices:
+            data = PairData(ev.values[sl], ev.jacobians[sl], ev.biases[sl], ev.xa[sl], ev.xb[sl])
+            blocks.append(c.rows(data, v, q, self.order, self.config.vfi))
+        return blocks
+
+    def _calc_step(self, context, value) -> None:
+        start = time.perf_counter()
+        x = self._state_port.Eval(context)
+        q, v = x[: self._nq], x[self._nq:]
+        if self._dirty:
+            self._rebuild()
+        if not np.all(np.isfinite(x)):
+            step = self._nonfinite_step(context.get_time(), q, v)
+        else:
+            self._last_finite_q = q.copy()
+            step = self._step(context.get_time(), q, v)
+        step.diagnostics.step_time_s = time.perf_counter() - start
+        value.set_value(step)
+
+    def _stack(self, blocks: list[RowBlock]):
+        if not blocks:
+            return (np.zeros((0, self._nv)), np.zeros(0), [], np.zeros(0), np.zeros(0))
+        A = np.vstack([b.A for b in blocks])
+        b = np.concatenate([b.b for b in blocks])
+        names = [n for blk in blocks for n in blk.names]
+        measure = np.concatenate([blk.measure for blk in blocks])
+        limit = np.concatenate([blk.limit for blk in blocks])
+        return A, b, names, measure, limit
+
+    def _check_lemma1(self, blocks: list[RowBlock]) -> dict[str, bool]:
+        out: dict[str, bool] = {}
+        for blk in blocks:
+            ok = lemma1_condition(blk.D, blk.D_safe, blk.rate, self.config.vfi.eta1, blk.keep_in)
+            out.update({n: bool(o) for n, o in zip(blk.names, ok)})
+        return out
+
+    def _solve(self, diag: VfiDiagnostics, H, f, A, b, names, lb=None, ub=None):
+        res = self._qp.solve(H, f, A, b, lb, ub, description=f"{len(names)} VFI rows")
+        diag.solver_status = res.status
+        diag.solve_time_s = res.solve_time_s
+        diag.max_violation = res.max_violation
+        if not res.success:
+            bad = unsatisfiable_rows(A, b, lb, ub) if A.shape[0] else []
+            if not bad:
+                bad = res.violated_rows
+            diag.unsatisfied = [names[i] for i in bad if i < len(names)]
+        return res
+
+    def _fill_rows(self, diag, A, b, u, names, measure, limit):
+        slack = b - A @ u if A.shape[0] else np.zeros(0)
+        diag.row_names, diag.row_measure, diag.row_limit = names, measure, limit
+        diag.row_slack = slack
+        diag.active = slack <= 1e-6 * (1 + np.abs(b))
+
+
+class VfiVelocityController(_VfiControllerBase):
+    """Eq. (1) with first-order VFIs; ``command`` = joint velocities (plant velocity order)."""
+
+    order = 1
+
+    def _step(self, t, q, v) -> _Step:
+        cfg = self.config
+        t0 = time.perf_counter()
+        ev = self._evaluate(q, v)
+        t1 = time.perf_counter()
+        ts = self._task_slice
+        x_err = self._task.error(ev.values[ts])
+        J_task = ev.jacobians[ts][:, self._cols]
+        blocks = self._rows(ev, q, v)
+        A_full, b, names, measure, limit = self._stack(blocks)
+        # Held joints have q̇ = 0, so only the controlled columns remain.
+        A = A_full[:, self._cols]
+        t2 = time.perf_counter()
+        n = len(self._cols)
+        H = 2.0 * (J_task.T @ J_task + cfg.damping**2 * np.eye(n))
+        f = 2.0 * cfg.eta * J_task.T @ x_err
+        diag = VfiDiagnostics(time=t, task_error=x_err, task_rate=ev.jacobians[ts] @ v)
+        if self._lemma1 is None:
+            self._lemma1 = self._check_lemma1(blocks)
+        diag.lemma1 = self._lemma1
+        res = self._solve(diag, H, f, A, b, names)
+        u = res.u if res.success else np.zeros(n)
+        diag.fallback = not res.success
+        diag.status = STATUS_OK if res.success else STATUS_FALLBACK
+        command = np.zeros(self._nv)
+        command[self._cols] = u
+        diag.u, diag.command = u, command
+        self._fill_rows(diag, A, b, u, names, measure, limit)
+        diag.timings_s = {"kinematics": t1 - t0, "rows": t2 - t1, "solve": res.solve_time_s,
+                          "post": time.perf_counter() - t2 - res.solve_time_s}
+        return _Step(command, diag)
+
+    def _nonfinite_step(self, t, q, v) -> _Step:
+        diag = VfiDiagnostics(time=t, status=STATUS_NONFINITE, solver_status="NonFiniteState", fallback=True,
+                              command=np.zeros(self._nv), u=np.zeros(len(self._cols)))
+        return _Step(np.zeros(self._nv), diag)
+
+    def _calc_command(self, context, output: BasicVector) -> None:
+        output.SetFromVector(self._cache.Eval(context).command)
+
+    def _calc_diagnostics(self, context, output) -> None:
+        output.set_value(self._cache.Eval(context).diagnostics)
+
+    def _calc_status(self, context, output) -> None:
+        output.SetFromVector([float(self._cache.Eval(context).diagnostics.status)])
+
+
+class VfiTorqueController(VfiVelocityController):
+    """Eq. (2)–(4) with second-order VFIs; ``command`` = actuator torques (actuator order)."""
+
+    order = 2
+
+    def __init__(self, plant: MultibodyPlant, config: ControllerConfig, controlled_joints: list[str],
+                 hold_positions: np.ndarray | None = None) -> None:
+        if plant.num_actuators() == 0:
+            raise ValueError("plant: the torque controller needs an actuated controller plant")
+        super().__init__(plant, config, controlled_joints)
+        # Actuation u maps to generalized forces by B (nv × nu); for one actuator per joint B is a
+        # permutation, so u = Bᵀ τ.
+        self._B = plant.MakeActuationMatrix()
+        self._hold_q = None if hold_positions is None else np.asarray(hold_positions, float).copy()
+
+    def _command_size(self) -> int:
+        return self._plant.num_actuators()
+
+    def _dynamics(self, q, v):
+        """Mass matrix and ``n = C(q,v)v − τ_g`` of eq. (4) (Drake: ``M v̇ + C v = τ_g + τ``)."""
+        ctx = self._plant_context
+        M = self._plant.CalcMassMatrix(ctx)
+        n = self._plant.CalcBiasTerm(ctx) - self._plant.CalcGravityGeneralizedForces(ctx)
+        return M, n
+
+    def _hold_acceleration(self, q, v) -> np.ndarray:
+        if self._hold_q is None:
+            self._hold_q = q.copy()
+        unc = self._unc
+        # Position and velocity indices coincide for the revolute-only robot the station builds.
+        return -self.config.hold_kp * (q[unc] - self._hold_q[unc]) - self.config.hold_kd * v[unc]
+
+    def _step(self, t, q, v) -> _Step:
+        cfg = self.config
+        t0 = time.perf_counter()
+        ev = self._evaluate(q, v)
+        M, n_bias = self._dynamics(q, v)
+        t1 = time.perf_counter()
+        ts = self._task_slice
+        cols, unc = self._cols, self._unc
+        a_unc = self._hold_acceleration(q, v)
+        x_err = self._task.error(ev.values[ts])
+        J_full = ev.jacobians[ts]
+        x_rate = J_full @ v
+        J_task = J_full[:, cols]
+        # β = (k_d J + J̇) q̇ + k_p x̃, plus the held joints' known acceleration (eq. 2).
+        beta = cfg.kd * x_rate + ev.biases[ts] + cfg.kp * x_err + J_full[:, unc] @ a_unc
+        blocks = self._rows(ev, q, v)
+        A_full, b, names, measure, limit = self._stack(blocks)
+        A = A_full[:, cols]
+        b = b - A_full[:, unc] @ a_unc if A_full.shape[0] else b
+        n = len(cols)
+        lb = ub = None
+        if self.constrained:
+            # Eq. (3): γ = k(±1·g − q̇), g = ‖x̃̇‖ (+ g_error_gain·‖x̃‖, see ControllerConfig).
+            g = float(np.linalg.norm(x_rate)) + cfg.g_error_gain * float(np.linalg.norm(x_err))
+            lb = cfg.k * (-g - v[cols])
+            ub = cfg.k * (g - v[cols])
+        t2 = time.perf_counter()
+        H = 2.0 * (J_task.T @ J_task + cfg.damping**2 * np.eye(n))
+        f = 2.0 * J_task.T @ beta
+        diag = VfiDiagnostics(time=t, task_error=x_err, task_rate=x_rate)
+        if self._lemma1 is None:
+            self._lemma1 = self._check_lemma1(blocks)
+        diag.lemma1 = self._lemma1
+        res = self._solve(diag, H, f, A, b, names, lb, ub)
+        if res.success:
+            u_a = res.u
+        else:
+            u_a = -cfg.k * v[cols]  # damping-only fallback
+        diag.fallback = not res.success
+        diag.status = STATUS_OK if res.success else STATUS_FALLBACK
+        qdd = np.zeros(self._nv)
+        qdd[cols] = u_a
+        qdd[unc] = a_unc
+        tau = n_bias + M @ qdd  # eq. (4)
+        command = self._B.T @ tau
+        diag.u, diag.command = u_a, command
+        self._fill_rows(diag, A, b, u_a, names, measure, limit)
+        diag.timings_s = {"kinematics": t1 - t0, "rows": t2 - t1, "solve": res.solve_time_s,
+                          "post": time.perf_counter() - t2 - res.solve_time_s}
+        return _Step(command, diag)
+
+    def _nonfinite_step(self, t, q, v) -> _Step:
+        # Gravity compensation at the last finite configuration: a defined, finite command.
+        command = np.zeros(self._command_size())
+        if self._last_finite_q is not None:
+            self._plant.SetPositions(self._plant_context, self._last_finite_q)
+            self._plant.SetVelocities(self._plant_context, np.zeros(self._nv))
+            command = self._B.T @ (-self._plant.CalcGravityGeneralizedForces(self._plant_context))
+        diag = VfiDiagnostics(time=t, status=STATUS_NONFINITE, solver_status="NonFiniteState", fallback=True,
+                              command=command, u=np.zeros(len(self._cols)))
+        return _Step(command, diag)
+
+
+ControllerLevel = Literal["velocity", "torque"]
+
+
+def make_controller(level: ControllerLevel, plant: MultibodyPlant, config: ControllerConfig,
+                    controlled_joints: list[str]) -> _VfiControllerBase:
+    """The velocity (eq. 1) or torque (eqs. 2–4) controller for ``level``."""
+    if level == "velocity":
+        return VfiVelocityController(plant, config, controlled_joints)
+    if level == "torque":
+        return VfiTorqueController(plant, config, controlled_joints)
+    raise ConfigError(f"mode = {level!r}: must be 'velocity' or 'torque'")
+
+
+__all__ = [
+    "ControllerConfig",
+    "VfiDiagnostics",
+    "VfiVelocityController",
+    "VfiTorqueController",
+    "make_controller",
+    "STATUS_OK",
+    "STATUS_FALLBACK",
+    "STATUS_NONFINITE",
+]

@@ -1,0 +1,262 @@
+"""The Poppy "station": one builder, the same exported ports for every backend.
+
+``MakePoppyStation(scenario, meshcat=None, hardware=False)`` returns a Diagram with
+
+- input ``command``: joint velocities (``velocity`` mode, and the real robot) or joint torques
+  (``torque`` mode), 15 entries in :data:`~vfi_drake.model.POPPY_JOINTS` order;
+- output ``state``: ``[q, v]`` (30), the same order;
+- output ``query_object``: SceneGraph's QueryObject, for any geometric query;
+- output ``collisions``: the penetrating collision-geometry pairs (a list of
+  :class:`CollisionPair`) — SceneGraph is the referee for every safety claim.
+
+Backends: ``velocity`` mode is kinematic (the commanded q̇ is integrated at ``time_step`` and
+positions drive SceneGraph, like a position-controlled servo); ``torque`` mode is a discrete
+MultibodyPlant with actuators; ``hardware=True`` replaces the backend with the pypot interface
+(:mod:`vfi_drake.hardware`) and SceneGraph follows the measured positions. Controllers own a
+separate plant (:func:`make_controller_plant`), so the station exposes no internals.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import (
+    Meshcat,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    QueryObject,
+    Role,
+    SceneGraph,
+)
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+
+from vfi_drake.model import POPPY_JOINTS, add_cup, add_poppy, add_table, joint_position_indices, joint_velocity_indices
+from vfi_drake.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class CollisionPair:
+    """Two bodies whose collision geometries penetrate by ``depth`` metres."""
+
+    body_a: str
+    body_b: str
+    depth: float
+
+
+def add_scene(plant: MultibodyPlant, scenario: Scenario, *, joint_limits: bool = True) -> None:
+    """Poppy, its cup and the table of ``scenario`` into an un-finalized ``plant``."""
+    poppy = add_poppy(plant)
+    if scenario.cup:
+        add_cup(plant, poppy)
+    if scenario.table is not None:
+        add_table(plant, scenario.table.pose.transform(), scenario.table.size)
+    if not joint_limits:
+        for name in POPPY_JOINTS:
+            joint = plant.GetJointByName(name)
+            joint.set_position_limits([-np.inf], [np.inf])
+
+
+def make_controller_plant(scenario: Scenario) -> MultibodyPlant:
+    """A finalized continuous plant of the same model (cup and table included), for controllers."""
+    plant = MultibodyPlant(time_step=0.0)
+    add_scene(plant, scenario)
+    plant.Finalize()
+    _check_order(plant)
+    return plant
+
+
+def _check_order(plant: MultibodyPlant) -> None:
+    # The ports promise POPPY_JOINTS order; the SDF declares the joints in that order, and this
+    # keeps it that way should the model change.
+    expected = np.arange(len(POPPY_JOINTS))
+    if not (np.array_equal(joint_position_indices(plant, POPPY_JOINTS), expected)
+            and np.array_equal(joint_velocity_indices(plant, POPPY_JOINTS), expected)):
+        raise RuntimeError("the Poppy model's joint order no longer matches POPPY_JOINTS")
+    if plant.num_actuators():
+        acts = [plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices()]
+        if acts != list(POPPY_JOINTS):
+            raise RuntimeError(f"actuator order {acts} does not match POPPY_JOINTS")
+
+
+class KinematicJointIntegrator(LeafSystem):
+    """Velocity-mode backend: ``q ← q + Δt·q̇_cmd`` every ``time_step``; ``v`` = the last command.
+
+    The state output is discrete, so a direct-feedthrough controller on it forms no algebraic
+    loop — the same timing as a servo that receives one goal per control period.
+    """
+
+    def __init__(self, q0: np.ndarray, time_step: float) -> None:
+        super().__init__()
+        n = len(q0)
+        self._n = n
+        self._dt = time_step
+        self.DeclareVectorInputPort("command", n)
+        state = self.DeclareDiscreteState(np.concatenate([q0, np.zeros(n)]))
+        self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
+        self.DeclareStateOutputPort("state", state)
+
+    def _update(self, context, discrete_state) -> None:
+        x = context.get_discrete_state_vector().value()
+        cmd = self.get_input_port(0).Eval(context)
+        if not np.all(np.isfinite(cmd)):
+            bad = [POPPY_JOINTS[i] if self._n == len(POPPY_JOINTS) else str(i) for i in np.flatnonzero(~np.isfinite(cmd))]
+            raise ValueError(f"station command has non-finite joint velocities for {bad}: {cmd}")
+        q = x[: self._n] + self._dt * cmd
+        discrete_state.get_mutable_vector().SetFromVector(np.concatenate([q, cmd]))
+
+
+class CollisionReferee(LeafSystem):
+    """Reports every penetrating pair of collision geometry (SceneGraph's point-pair query)."""
+
+    def __init__(self, plant: MultibodyPlant, scene_graph: SceneGraph) -> None:
+        super().__init__()
+        self._plant = plant
+        self._inspector = scene_graph.model_inspector()
+        self._query = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
+        self.DeclareAbstractOutputPort("collisions", lambda: AbstractValue.Make([]), self._calc)
+
+    def body_name(self, geometry_id) -> str:
+        body = self._plant.GetBodyFromFrameId(self._inspector.GetFrameId(geometry_id))
+        return body.name() if body is not None else self._inspector.GetName(geometry_id)
+
+    def _calc(self, context, output) -> None:
+        query = self._query.Eval(context)
+        pairs = [CollisionPair(self.body_name(p.id_A), self.body_name(p.id_B), float(p.depth))
+                 for p in query.ComputePointPairPenetration()]
+        output.set_value(pairs)
+
+
+class CollisionPainter(LeafSystem):
+    """Turns colliding bodies red in Meshcat (live and in recordings), as in the paper's Fig. 6."""
+
+    RED = [1.0, 0.1, 0.1, 1.0]
+
+    def __init__(self, meshcat: Meshcat, visualizer: MeshcatVisualizer, plant: MultibodyPlant,
+                 scene_graph: SceneGraph, period: float, prefix: str = "visualizer") -> None:
+        super().__init__()
+        self._meshcat = meshcat
+        self._visualizer = visualizer
+        self._prefix = prefix
+        inspector = scene_graph.model_inspector()
+        # Meshcat's "color" property recolours a whole subtree, so one path per body suffices;
+        # the body's first illustration colour is what it returns to.
+        self._paths: dict[str, tuple[str, list[float]]] = {}
+        for gid in inspector.GetAllGeometryIds(Role.kIllustration):
+            body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
+            if body is None or body.name() in self._paths:
+                continue
+            frame_path = inspector.GetName(inspector.GetFrameId(gid)).replace("::", "/")
+            props = inspector.GetIllustrationProperties(gid)
+            rgba = props.GetPropertyOrDefault("phong", "diffuse", None) if props is not None else None
+            color = [rgba.r(), rgba.g(), rgba.b(), rgba.a()] if rgba is not None else [0.9, 0.9, 0.9, 1.0]
+            self._paths[body.name()] = (f"/drake/{prefix}/{frame_path}", color)
+        self._red: set[str] = set()
+        self._recording = False
+        self._input = self.DeclareAbstractInputPort("collisions", AbstractValue.Make([]))
+        self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
+        self.DeclareForcedPublishEvent(self._publish)
+
+    def set_recording(self, recording: bool) -> None:
+        """Also write colour changes into the visualizer's recording (call with StartRecording)."""
+        self._recording = recording
+
+    def _publish(self, context) -> None:
+        pairs = self._input.Eval(context)
+        now = {p.body_a for p in pairs} | {p.body_b for p in pairs}
+        changed = (now - self._red) | (self._red - now)
+        if not changed:
+            return
+        recording = self._visualizer.get_mutable_recording() if self._recording else None
+        frame = recording.frame(context.get_time()) if recording is not None else None
+        for body in changed:
+            if body not in self._paths:
+                continue
+            path, color = self._paths[body]
+            value = self.RED if body in now else color
+            self._meshcat.SetProperty(path, "color", value)
+            if recording is not None:
+                recording.SetProperty(frame, path, "color", value)
+        self._red = now
+
+
+class PoppyStation(Diagram):
+    """The station Diagram (see the module docstring for its ports)."""
+
+    def __init__(self, scenario: Scenario, meshcat: Meshcat | None = None, hardware: bool = False) -> None:
+        super().__init__()
+        builder = DiagramBuilder()
+        q0 = scenario.initial_q()
+        n = len(POPPY_JOINTS)
+        self.scenario = scenario
+        self.hardware_interface = None
+        if scenario.mode == "torque" and not hardware:
+            plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=scenario.time_step), builder)
+            add_scene(plant, scenario, joint_limits=scenario.plant_joint_limits)
+            plant.Finalize()
+            _check_order(plant)
+            plant.SetDefaultPositions(q0)
+            builder.ExportInput(plant.get_actuation_input_port(), "command")
+            builder.ExportOutput(plant.get_state_output_port(), "state")
+        else:
+            scene_graph = builder.AddSystem(SceneGraph())
+            plant = MultibodyPlant(time_step=0.0)
+            plant.RegisterAsSourceForSceneGraph(scene_graph)
+            add_scene(plant, scenario)
+            plant.Finalize()
+            _check_order(plant)
+            if hardware:
+                from vfi_drake.hardware import make_hardware_backend  # lazy: pypot is optional
+
+                backend = builder.AddSystem(make_hardware_backend(scenario, plant))
+                self.hardware_interface = backend
+            else:
+                backend = builder.AddSystem(KinematicJointIntegrator(q0, scenario.time_step))
+            backend.set_name("backend")
+            to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(plant, input_multibody_state=True))
+            builder.Connect(backend.GetOutputPort("state"), to_pose.get_input_port())
+            builder.Connect(to_pose.get_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
+            builder.ExportInput(backend.GetInputPort("command"), "command")
+            builder.ExportOutput(backend.GetOutputPort("state"), "state")
+            # MultibodyPositionToGeometryPose keeps only a reference: the station owns the plant.
+            self._kinematic_plant = plant
+        referee = builder.AddSystem(CollisionReferee(plant, scene_graph))
+        builder.Connect(scene_graph.get_query_output_port(), referee.get_input_port(0))
+        builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+        builder.ExportOutput(referee.get_output_port(0), "collisions")
+        self.visualizer = None
+        self.painter = None
+        if meshcat is not None:
+            params = MeshcatVisualizerParams(publish_period=scenario.visualization.publish_period, role=Role.kIllustration)
+            self.visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, params)
+            if scenario.visualization.color_collisions:
+                painter = builder.AddSystem(CollisionPainter(meshcat, self.visualizer, plant, scene_graph,
+                                                             scenario.visualization.publish_period))
+                builder.Connect(referee.get_output_port(0), painter.get_input_port(0))
+                self.painter = painter
+        self.referee = referee
+        self.scene_graph = scene_graph
+        self._n = n
+        builder.BuildInto(self)
+
+
+def MakePoppyStation(scenario: Scenario, meshcat: Meshcat | None = None, hardware: bool = False) -> PoppyStation:
+    """Build the station for ``scenario`` (simulated, or the real robot with ``hardware=True``)."""
+    if hardware and scenario.mode != "velocity":
+        raise ValueError(f"mode = {scenario.mode!r}: the Poppy hardware path takes joint velocities (mode 'velocity')")
+    return PoppyStation(scenario, meshcat, hardware)
+
+
+__all__ = [
+    "MakePoppyStation",
+    "PoppyStation",
+    "CollisionPair",
+    "CollisionReferee",
+    "CollisionPainter",
+    "KinematicJointIntegrator",
+    "make_controller_plant",
+    "add_scene",
+]

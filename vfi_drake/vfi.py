@@ -1,0 +1,108 @@
+"""Vector field inequalities as plain functions of numpy arrays (paper Sec. III, eqs. 5–7).
+
+Given a distance ``D`` (squared or signed, as the pair defines), its velocity Jacobian ``J_D``
+(``Ḋ = J_D v + ζ``), its drift ``bias`` (``D̈ = J_D v̇ + bias``) and a safe value ``D_safe``,
+these functions return linear rows ``A u ≤ b`` in the control input ``u`` (``q̇`` for first
+order, ``q̈`` for second order):
+
+============  ===========================================  =============================================
+order / side  keep out (``D ≥ D_safe``)                    keep in (``D ≤ D_safe``)
+============  ===========================================  =============================================
+1 (eq. 5/7)   ``−J u ≤ η D̃ + ζ``                           ``J u ≤ −η D̃ − ζ``
+2 (eq. 6/7)   ``−J u ≤ η₁ Ḋ + η₂ D̃ + bias + ζ̇``            ``J u ≤ −(η₁ Ḋ + η₂ D̃ + bias + ζ̇)``
+============  ===========================================  =============================================
+
+with ``D̃ = D − D_safe``. ``ζ`` is the part of the distance rate caused by the motion of
+obstacles not driven by ``u`` (Marinho et al.'s residual), ``ζ̇`` its acceleration counterpart.
+For a static obstacle the second-order right-hand side is the paper's
+``β_d = (η₁ J_d + J̇_d) q̇ + η₂ d̃``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from vfi_drake.config import require, require_nonnegative, require_positive
+
+Side = Literal["keep_out", "keep_in"]
+
+
+@dataclass
+class VfiGains:
+    """Gains of the first-order (``eta``, eq. 5) and second-order (``eta1``, ``eta2``, eq. 6) VFIs.
+
+    The second-order gains must satisfy ``eta1² − 4·eta2 > 0`` (a non-oscillatory, in the worst
+    case exponential, approach; required by Lemma 1).
+    """
+
+    eta: float = 0.36
+    eta1: float = 1.5
+    eta2: float = 0.3
+
+    def __post_init__(self) -> None:
+        require_nonnegative("eta", self.eta)
+        require_positive("eta1", self.eta1)
+        require_positive("eta2", self.eta2)
+        disc = self.eta1**2 - 4.0 * self.eta2
+        require(disc > 0, "eta1", self.eta1, f"eta1² − 4·eta2 = {disc:.6g} must be > 0 (eta2 = {self.eta2})")
+
+
+def vfi_rows(
+    order: int,
+    side: Side | np.ndarray,
+    D: np.ndarray,
+    D_safe: np.ndarray,
+    J: np.ndarray,
+    gains: VfiGains,
+    *,
+    rate: np.ndarray | None = None,
+    bias: np.ndarray | None = None,
+    zeta: np.ndarray | float = 0.0,
+    zeta_dot: np.ndarray | float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Rows ``(A, b)`` of ``A u ≤ b`` for k distances (eqs. 5–7; table in the module docstring).
+
+    Args:
+        order: 1 (u = q̇) or 2 (u = q̈).
+        side: ``"keep_out"``, ``"keep_in"``, or a boolean array (True = keep in) per row.
+        D, D_safe: (k,) distances and safe distances, in the pair's units (squared metres for
+            squared distances, metres for signed point–plane distances).
+        J: (k, n) Jacobians of D w.r.t. the decision variables.
+        rate: (k,) total distance rate ``Ḋ`` (second order only).
+        bias: (k,) drift ``J̇ v`` (second order only).
+        zeta, zeta_dot: obstacle-motion contributions to ``Ḋ`` and ``D̈``.
+    """
+    D = np.asarray(D, dtype=float)
+    D_tilde = D - np.asarray(D_safe, dtype=float)
+    if isinstance(side, str):
+        keep_in = np.full(D.shape, side == "keep_in")
+    else:
+        keep_in = np.asarray(side, dtype=bool)
+    sign = np.where(keep_in, 1.0, -1.0)  # A = sign·J
+    if order == 1:
+        rhs = gains.eta * D_tilde + zeta
+    elif order == 2:
+        if rate is None or bias is None:
+            raise ValueError("second-order VFI rows need both `rate` and `bias`")
+        rhs = gains.eta1 * np.asarray(rate) + gains.eta2 * D_tilde + np.asarray(bias) + zeta_dot
+    else:
+        raise ValueError(f"order = {order!r}: must be 1 or 2")
+    A = sign[:, None] * np.asarray(J, dtype=float)
+    b = np.where(keep_in, -rhs, rhs)
+    return A, b
+
+
+def lemma1_condition(D: np.ndarray, D_safe: np.ndarray, rate: np.ndarray, eta1: float, keep_in: np.ndarray | bool = False) -> np.ndarray:
+    """Per row, whether Lemma 1's premise ``eta1 ≥ 2|Ḋ₀|/D̃₀`` with ``D̃₀ > 0`` holds.
+
+    For keep-in rows the distance error is measured the other way (``D̃ = D_safe − D``).
+    """
+    D_tilde = np.where(keep_in, np.asarray(D_safe) - D, D - np.asarray(D_safe))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return (D_tilde > 0) & (eta1 * D_tilde >= 2.0 * np.abs(rate))
+
+
+__all__ = ["VfiGains", "vfi_rows", "lemma1_condition", "Side"]
