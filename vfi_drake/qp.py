@@ -9,7 +9,11 @@ inaccurate solve is reported as such, never passed on silently.
 
 from __future__ import annotations
 
+import ctypes
+import os
+import sys
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -19,6 +23,29 @@ from pydrake.solvers import ClarabelSolver, MathematicalProgram, OsqpSolver, Sol
 from vfi_drake.config import require, require_positive
 
 SolverName = Literal["osqp", "clarabel"]
+
+_LIBC = ctypes.CDLL(None)
+
+
+@contextmanager
+def _quiet_c_stdout():
+    """Silence C-level stdout for one call: Drake 1.51's OSQP prints "Polishing not needed…"
+    whatever ``verbose`` says. Costs two dup2 calls and an fflush (~2 µs)."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # e.g. captured by pytest or a notebook
+        fd = 1
+    sys.stdout.flush()
+    saved = os.dup(fd)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, fd)
+        yield
+    finally:
+        _LIBC.fflush(None)
+        os.dup2(saved, fd)
+        os.close(saved)
+        os.close(devnull)
 
 
 @dataclass
@@ -98,7 +125,11 @@ class VfiQp:
             self._con.evaluator().UpdateCoefficients(A, np.full(rows, -np.inf), b)
         if self._bb is not None:
             self._bb.evaluator().set_bounds(lb, ub)
-        result = self._solver.Solve(self._prog, None, self._options)
+        if self.config.solver == "osqp":
+            with _quiet_c_stdout():
+                result = self._solver.Solve(self._prog, None, self._options)
+        else:
+            result = self._solver.Solve(self._prog, None, self._options)
         u = result.GetSolution(self._x)
         elapsed = time.perf_counter() - start
         status = result.get_solution_result().name.removeprefix("k")

@@ -54,6 +54,18 @@ class TableConfig:
 
 
 @dataclass
+class CupConfig:
+    """The cup, welded to ``frame`` with its base ``base_offset`` metres along the frame's z-axis."""
+
+    frame: str = "l_cup"
+    base_offset: float = -0.05
+
+    def __post_init__(self) -> None:
+        require(np.isfinite(self.base_offset), "base_offset", self.base_offset, "must be finite")
+        require(self.frame in ("l_cup", "r_cup"), "frame", self.frame, "must be 'l_cup' or 'r_cup'")
+
+
+@dataclass
 class VisualizationConfig:
     """Meshcat options (used when the builder is given a Meshcat instance)."""
 
@@ -76,7 +88,7 @@ class Scenario:
     initial_positions: dict[str, float] = field(default_factory=dict)
     controlled_joints: list[str] = field(default_factory=lambda: list(TORSO_JOINTS + LEFT_ARM_JOINTS))
     table: TableConfig | None = field(default_factory=TableConfig)
-    cup: bool = True
+    cup: CupConfig | None = field(default_factory=CupConfig)
     plant_joint_limits: bool = False
     visualization: VisualizationConfig = field(default_factory=VisualizationConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
@@ -114,18 +126,53 @@ def scenario_from_dict(data: Any, path: str = "scenario") -> Scenario:
     return from_dict(Scenario, data, path)
 
 
-def load_scenario(file: str | Path) -> Scenario:
-    """Load a scenario YAML file; a bare name is looked up in ``diagrams/``."""
+def _resolve(file: str | Path, relative_to: Path | None = None) -> Path:
     path = Path(file)
+    if relative_to is not None and not path.is_absolute():
+        path = relative_to / path
     if not path.exists() and not path.suffix:
         path = DIAGRAMS_DIR / f"{file}.yaml"
     if not path.exists():
         raise FileNotFoundError(f"scenario file {str(file)!r} not found (looked for {path})")
+    return path
+
+
+def _merge(base: dict, override: dict) -> dict:
+    """Deep-merge mappings; lists and scalars in ``override`` replace those in ``base``."""
+    out = dict(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def load_scenario_data(file: str | Path, _seen: tuple[Path, ...] = ()) -> dict:
+    """The plain data of a scenario file, with its ``base:`` chain merged in (base first)."""
+    path = _resolve(file, _seen[-1].parent if _seen else None)
+    if path.resolve() in _seen:
+        raise ConfigError(f"{path}: 'base' chain loops back to itself")
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.safe_load(path.read_text()) or {}
     except yaml.YAMLError as e:
         raise ConfigError(f"{path}: not valid YAML: {e}") from None
-    return scenario_from_dict(data, path.stem)
+    require(isinstance(data, dict), str(path), type(data).__name__, "a scenario file must hold a mapping")
+    base = data.pop("base", None)
+    if base is not None:
+        require(isinstance(base, str), f"{path.stem}.base", base, "must be a file name")
+        data = _merge(load_scenario_data(base, _seen + (path.resolve(),)), data)
+    return data
+
+
+def load_scenario(file: str | Path) -> Scenario:
+    """Load a scenario YAML file; a bare name is looked up in ``diagrams/``.
+
+    A file may start from another with ``base: other.yaml`` (resolved next to it) and override
+    any keys; mappings merge key by key, lists are replaced whole.
+    """
+    path = _resolve(file)
+    return scenario_from_dict(load_scenario_data(path), path.stem)
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
@@ -136,8 +183,10 @@ __all__ = [
     "Scenario",
     "PoseConfig",
     "TableConfig",
+    "CupConfig",
     "VisualizationConfig",
     "load_scenario",
+    "load_scenario_data",
     "scenario_from_dict",
     "scenario_to_yaml",
     "DIAGRAMS_DIR",

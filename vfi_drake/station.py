@@ -50,8 +50,8 @@ class CollisionPair:
 def add_scene(plant: MultibodyPlant, scenario: Scenario, *, joint_limits: bool = True) -> None:
     """Poppy, its cup and the table of ``scenario`` into an un-finalized ``plant``."""
     poppy = add_poppy(plant)
-    if scenario.cup:
-        add_cup(plant, poppy)
+    if scenario.cup is not None:
+        add_cup(plant, poppy, scenario.cup.frame, scenario.cup.base_offset)
     if scenario.table is not None:
         add_table(plant, scenario.table.pose.transform(), scenario.table.size)
     if not joint_limits:

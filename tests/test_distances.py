@@ -1,0 +1,204 @@
+"""Tests for vfi_drake.distances: Jacobians vs AutoDiff, biases vs finite differences, batch."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from chains import ad_gradient, autodiff_world_coordinates, chain_link_frame, make_chain_plant, random_state
+from pydrake.autodiffutils import InitializeAutoDiff
+from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.math import RotationMatrix
+from pydrake.multibody.plant import MultibodyPlant
+
+from vfi_drake import distances as D
+from vfi_drake import geometry as G
+from vfi_drake.primitives import Line, Plane, Point
+
+
+def _chain_pairs(plant):
+    W = plant.world_frame()
+    f2, f4, f5, f7 = (chain_link_frame(plant, i) for i in (2, 4, 5, 7))
+    tip = Point(f7, [0.03, 0.02, 0.1])
+    elbow_line = Line(f4, [0.2, 1.0, 0.1], [0.0, 0.02, 0.04])
+    return [
+        # static vs moving
+        ("point_to_point", tip, Point(W, [0.3, -0.2, 0.8])),
+        ("point_to_line", tip, Line(W, [0.1, 0.3, 1.0], [0.2, 0.1, 0.0])),
+        ("point_to_plane", tip, Plane(W, [0.2, -0.1, 1.0], [0.0, 0.0, 0.5])),
+        ("line_to_line", Line(f7, [1.0, 0.2, 0.1]), Line(W, [0.0, 1.0, 0.3], [0.5, 0.0, 0.6])),
+        ("line_to_line_angle", Line(f7, [0.0, 0.3, 1.0]), Line(W, [0, 0, 1])),
+        # moving vs moving
+        ("point_to_point", tip, Point(f2, [0.05, 0.0, 0.1])),
+        ("point_to_line", tip, elbow_line),
+        ("point_to_plane", Point(f5, [0.1, 0.0, 0.0]), Plane(f2, [1.0, 1.0, 0.0], [0.0, 0.0, 0.1])),
+        ("line_to_line", Line(f7, [1.0, 0.2, 0.1], [0.0, 0.0, 0.05]), elbow_line),
+        ("line_to_line_angle", Line(f7, [0.0, 0.3, 1.0]), elbow_line),
+    ]
+
+
+def _poppy():
+    model = pytest.importorskip("vfi_drake.model")
+    try:
+        plant = MultibodyPlant(0.0)
+        model.add_poppy(plant)
+        plant.Finalize()
+    except FileNotFoundError as exc:  # model files not generated yet
+        pytest.skip(str(exc))
+    return plant
+
+
+def _poppy_pairs(plant):
+    W = plant.world_frame()
+    f = plant.GetFrameByName
+    torso = Line(f("torso_line"), [0, 0, 1])
+    r_forearm = Line(f("r_forearm_line"), [0, 0, 1])
+    l_forearm = Line(f("l_forearm_line"), [0, 0, 1])
+    r_hand, l_hand = Point(f("r_hand")), Point(f("l_hand"))
+    return [
+        ("line_to_line", torso, r_forearm),  # eq. 13, moving vs moving
+        ("line_to_line", torso, l_forearm),
+        ("point_to_line", r_hand, torso),  # eq. 13 fallback
+        ("point_to_line", Point(f("l_elbow")), torso),
+        ("point_to_plane", r_hand, Plane(W, [1, 0, 0], [0.2, 0.0, 0.0])),  # eq. 14
+        ("point_to_plane", r_hand, Plane(W, [0, -1, 0.1], [0.0, 0.1, 0.3])),
+        ("point_to_point", r_hand, l_hand),
+        ("point_to_point", r_hand, Point(W, [0.2, -0.1, 0.4])),
+        ("line_to_line_angle", Line(f("l_cup"), [0, 0, 1]), Line(W, [0, 0, 1])),  # cone, eq. 11
+        ("line_to_line_angle", r_forearm, torso),
+        ("line_to_line", r_forearm, Line(W, [0, 1, 0], [0.1, 0, 0.2])),
+    ]
+
+
+def _check_against_autodiff(plant, pairs, n_configs: int, seed: int) -> None:
+    plant_ad = plant.ToAutoDiffXd()
+    ctx = plant.CreateDefaultContext()
+    ctx_ad = plant_ad.CreateDefaultContext()
+    batch = D.DistanceBatch(plant, pairs)
+    nv = plant.num_velocities()
+    assert plant.num_positions() == nv  # all revolute: v = q̇, so d/dq is the v-Jacobian
+    rng = np.random.default_rng(seed)
+    for _ in range(n_configs):
+        q, v = random_state(plant, rng, scale=1.0)
+        plant.SetPositions(ctx, q)
+        plant.SetVelocities(ctx, v)
+        res = batch.evaluate(ctx)
+        plant_ad.SetPositions(ctx_ad, InitializeAutoDiff(q).ravel())
+        for i, (kind, a, b) in enumerate(pairs):
+            val = G.value(
+                kind,
+                autodiff_world_coordinates(plant_ad, ctx_ad, a),
+                autodiff_world_coordinates(plant_ad, ctx_ad, b),
+            )
+            grad = ad_gradient(val, nv)[0]
+            value = np.asarray(val, dtype=object).reshape(-1)[0].value()
+            assert res.values[i] == pytest.approx(value, rel=1e-12, abs=1e-14), (i, kind)
+            np.testing.assert_allclose(res.jacobians[i], grad, rtol=0, atol=1e-9, err_msg=f"pair {i} {kind}")
+        # bias = d/dt (J(q(t)) v) along q(t) = q + t v, i.e. J̇ v with v̇ = 0; central
+        # differences with one Richardson step (error O(h⁴)) to resolve large biases to 1e-6.
+        def jdot_v(h: float) -> np.ndarray:
+            plant.SetPositions(ctx, q + h * v)
+            jp = batch.evaluate(ctx).jacobians
+            plant.SetPositions(ctx, q - h * v)
+            jm = batch.evaluate(ctx).jacobians
+            return (jp - jm) @ v / (2 * h)
+
+        h = 2e-4
+        fd = (4 * jdot_v(h / 2) - jdot_v(h)) / 3
+        np.testing.assert_allclose(res.biases, fd, rtol=0, atol=1e-6)
+        # Rate consistency: Ḋ = J v = ∇_a g · ẋ_a + ∇_b g · ẋ_b.
+        plant.SetPositions(ctx, q)
+        kin = batch.kinematics
+        kin.update(ctx)
+        for i, (kind, a, b) in enumerate(pairs):
+            xa_dot = kin.state(a)[1] @ v
+            xb_dot = kin.state(b)[1] @ v
+            rate = res.grad_a[i, : len(xa_dot)] @ xa_dot + res.grad_b[i, : len(xb_dot)] @ xb_dot
+            assert rate == pytest.approx(res.jacobians[i] @ v, rel=1e-10, abs=1e-12)
+
+
+def test_chain_jacobians_and_biases() -> None:
+    plant = make_chain_plant()
+    _check_against_autodiff(plant, _chain_pairs(plant), n_configs=5, seed=0)
+
+
+def test_poppy_jacobians_and_biases() -> None:
+    plant = _poppy()
+    _check_against_autodiff(plant, _poppy_pairs(plant), n_configs=4, seed=1)
+
+
+@pytest.mark.parametrize("q0", [0.0, 0.4, -1.1])
+def test_joint_angle_distance_is_exact(q0: float) -> None:
+    """Paper Sec. V joint limits: u ⊥ axis in the child frame vs u rotated by q0 in the parent."""
+    plant = make_chain_plant()
+    ctx = plant.CreateDefaultContext()
+    rng = np.random.default_rng(7)
+    for i in range(1, 8):
+        joint = plant.GetJointByName(f"chain_joint{i}")
+        k = joint.revolute_axis()
+        u = np.cross(k, [0.3, 0.5, 0.7])
+        u /= np.linalg.norm(u)
+        u_ref = RotationMatrix(AngleAxis(q0, k)).matrix() @ u
+        moving = Line(joint.frame_on_child(), u)
+        reference = Line(joint.frame_on_parent(), u_ref)
+        for _ in range(3):
+            q = rng.uniform(-2.5, 2.5, 7)
+            plant.SetPositions(ctx, q)
+            ev = D.line_to_line_angle(plant, ctx, moving, reference)
+            assert ev.value == pytest.approx(2 - 2 * np.cos(q[i - 1] - q0), abs=1e-12)
+
+
+def test_batch_identical_to_one_pair_functions() -> None:
+    plant = make_chain_plant()
+    pairs = _chain_pairs(plant)
+    shuffled = [pairs[j] for j in np.random.default_rng(3).permutation(len(pairs))]
+    ctx = plant.CreateDefaultContext()
+    q, v = random_state(plant, np.random.default_rng(4))
+    plant.SetPositions(ctx, q)
+    plant.SetVelocities(ctx, v)
+    for batch_pairs in (pairs, shuffled):
+        res = D.DistanceBatch(plant, batch_pairs).evaluate(ctx)
+        for i, (kind, a, b) in enumerate(batch_pairs):
+            one = D.PAIR_EVALUATORS[kind](plant, ctx, a, b)
+            assert isinstance(one, D.DistanceEvaluation)
+            np.testing.assert_allclose(one.value, res.values[i], rtol=1e-15, atol=1e-16)
+            np.testing.assert_allclose(one.jacobian, res.jacobians[i], rtol=1e-14, atol=1e-15)
+            np.testing.assert_allclose(one.bias, res.biases[i], rtol=1e-14, atol=1e-15)
+
+
+def test_batch_padding_and_shapes() -> None:
+    plant = make_chain_plant()
+    pairs = _chain_pairs(plant)
+    ctx = plant.CreateDefaultContext()
+    res = D.DistanceBatch(plant, pairs).evaluate(ctx)
+    k = len(pairs)
+    assert res.values.shape == (k,) and res.jacobians.shape == (k, 7) and res.biases.shape == (k,)
+    for arr in (res.xa, res.xb, res.grad_a, res.grad_b):
+        assert arr.shape == (k, 6)
+    assert not res.xa[0, 3:].any() and not res.xb[0, 3:].any()  # point-point padded
+    np.testing.assert_array_equal(res.xb[1, :3], pairs[1][2].p_F)  # static line anchor
+    empty = D.DistanceBatch(plant, []).evaluate(ctx)
+    assert empty.values.shape == (0,) and empty.jacobians.shape == (0, 7)
+
+
+def test_argument_errors() -> None:
+    plant = make_chain_plant()
+    ctx = plant.CreateDefaultContext()
+    W = plant.world_frame()
+    p, line = Point(chain_link_frame(plant, 7)), Line(W, [0, 0, 1])
+    with pytest.raises(TypeError, match="b must be a Line"):
+        D.point_to_line(plant, ctx, p, p)
+    with pytest.raises(TypeError, match="a must be a Point"):
+        D.point_to_plane(plant, ctx, line, Plane(W, [0, 0, 1]))
+    with pytest.raises(TypeError, match="plant"):
+        D.point_to_point("plant", ctx, p, p)
+    foreign = Point(chain_link_frame(make_chain_plant(), 3))
+    with pytest.raises(ValueError, match=r"b\.frame.*chain_link3"):
+        D.point_to_point(plant, ctx, p, foreign)
+    with pytest.raises(ValueError, match=r"pairs\[1\]\[2\]"):
+        D.DistanceBatch(plant, [("point_to_point", p, p), ("point_to_point", p, foreign)])
+    with pytest.raises(ValueError, match="kind"):
+        D.DistanceBatch(plant, [("sphere_to_sphere", p, p)])
+    with pytest.raises(TypeError, match=r"pairs\[0\]\[1\] \(a\)"):
+        D.DistanceBatch(plant, [("line_to_line", p, line)])
+    with pytest.raises(TypeError, match=r"pairs\[0\]"):
+        D.DistanceBatch(plant, [("point_to_point", p)])

@@ -1,0 +1,466 @@
+"""Tests of the Poppy hardware interface (vfi_drake.hardware) on pypot's dummy robot.
+
+The robot is real pypot code (``pypot.robot.from_config(..., use_dummy_io=True)``: pypot motor
+objects and its DummyController thread, which moves present_position toward goal_position at
+360 deg/s, 50 Hz); nothing of pypot is mocked. The safety logic is also tested as plain functions.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+
+import numpy as np
+import pytest
+
+try:
+    import pypot.robot  # noqa: F401
+except ImportError as e:  # not installed, or broken on this Python/NumPy
+    pytest.skip(f"pypot is not importable ({e}): pip install 'vfi-drake[poppy]' (see docs/hardware.md)",
+                allow_module_level=True)
+
+from pydrake.multibody.plant import MultibodyPlant  # noqa: E402
+from pydrake.systems.analysis import Simulator  # noqa: E402
+from pydrake.systems.framework import DiagramBuilder  # noqa: E402
+from pydrake.systems.primitives import ConstantVectorSource  # noqa: E402
+
+from vfi_drake import model  # noqa: E402
+from vfi_drake.config import ConfigError, from_dict  # noqa: E402
+from vfi_drake.hardware import (  # noqa: E402
+    POPPY_UPPER_BODY_MOTORS,
+    HardwareConfig,
+    HardwareStatus,
+    PoppyHardwareInterface,
+    clamp_goal,
+    command_is_finite,
+    connect_poppy,
+    deadline_missed,
+    finite_difference_velocity,
+    integration_base,
+    pypot_config,
+    robot_uses_dummy_io,
+    safe_limits,
+    servo_speed_limits,
+    watchdog_expired,
+)
+from vfi_drake.mapping import pypot_from_urdf, urdf_from_pypot  # noqa: E402
+
+JOINTS = model.POPPY_JOINTS
+N = len(JOINTS)
+IDX = {name: i for i, name in enumerate(JOINTS)}
+
+
+@pytest.fixture(scope="module")
+def limits():
+    plant = MultibodyPlant(0.0)
+    model.add_poppy(plant)
+    plant.Finalize()
+    return model.joint_limits(plant, JOINTS)
+
+
+class FakeClock:
+    """Deterministic wall clock: each call advances by ``step`` (plus any queued extra jumps)."""
+
+    def __init__(self, step: float = 0.02):
+        self.t = 100.0
+        self.step = step
+        self.jumps: list[float] = []
+
+    def __call__(self) -> float:
+        self.t += self.step + (self.jumps.pop(0) if self.jumps else 0.0)
+        return self.t
+
+
+@pytest.fixture
+def make_interface(limits):
+    """Factory: (config overrides, clock) -> (interface, simulator, context); shuts everything down."""
+    made = []
+
+    def make(clock=None, **overrides):
+        kw = dict(dry_run=True, register_atexit=False, shutdown_settle_s=0.0)
+        kw.update(overrides)
+        cfg = HardwareConfig(**kw)
+        robot = connect_poppy(cfg)
+        lower, upper = limits
+        args = {} if clock is None else {"clock": clock}
+        hw = PoppyHardwareInterface(robot, JOINTS, lower, upper, cfg, **args)
+        made.append(hw)
+        sim = Simulator(hw)
+        ctx = sim.get_mutable_context()
+        return hw, sim, ctx
+
+    yield make
+    for hw in made:
+        hw.shutdown()
+
+
+def fix_command(hw, ctx, cmd):
+    hw.get_command_input_port().FixValue(ctx, np.asarray(cmd, dtype=float))
+
+
+def run_updates(hw, sim, k: int) -> None:
+    """Advance the simulator over k more periodic updates (not realtime)."""
+    t = sim.get_context().get_time()
+    sim.AdvanceTo(t + k * hw.dt + 1e-9)
+
+
+def goal_state(hw, ctx) -> np.ndarray:
+    return ctx.get_discrete_state(1).CopyToVector()
+
+
+def written_goal_rad(hw) -> np.ndarray:
+    return np.array([urdf_from_pypot(n, getattr(hw.robot, n).goal_position) for n in JOINTS])
+
+
+# ------------------------------------------------------------------ plain safety functions
+
+
+def test_clamp_goal_speed_and_limits():
+    lower, upper = np.array([-1.0, -1.0, -1.0]), np.array([1.0, 1.0, 1.0])
+    base = np.array([0.0, 0.99, 0.5])
+    cmd = np.array([10.0, 1.0, -0.5])
+    goal, clamped = clamp_goal(base, cmd, 0.02, lower, upper, max_step=0.02)
+    np.testing.assert_allclose(goal, [0.02, 1.0, 0.49])  # speed cap, joint limit, untouched
+    assert clamped.tolist() == [True, True, False]
+    # Per-joint step caps.
+    goal, _ = clamp_goal(np.zeros(3), np.full(3, 100.0), 0.1, lower, upper, max_step=np.array([0.1, 0.2, 0.3]))
+    np.testing.assert_allclose(goal, [0.1, 0.2, 0.3])
+
+
+def test_clamp_goal_base_outside_limits_moves_back_at_capped_speed():
+    goal, clamped = clamp_goal(np.array([1.5]), np.array([1.0]), 0.02, np.array([-1.0]), np.array([1.0]), 0.02)
+    np.testing.assert_allclose(goal, [1.48])  # toward the limit, but no faster than max_step
+    assert clamped.all()
+
+
+def test_integration_base_modes():
+    q = np.array([0.0, 1.0])
+    goal_prev = np.array([0.05, 0.0])
+    np.testing.assert_allclose(integration_base(q, goal_prev, "measured", 0.1), q)
+    np.testing.assert_allclose(integration_base(q, goal_prev, "goal", 0.1), [0.05, 0.9])  # re-anchored
+    with pytest.raises(ValueError, match="integrate_from"):
+        integration_base(q, goal_prev, "bogus", 0.1)
+
+
+def test_small_predicates():
+    assert command_is_finite(np.zeros(3))
+    assert not command_is_finite(np.array([0.0, np.nan]))
+    assert not command_is_finite(np.array([np.inf]))
+    assert not watchdog_expired(1.0, 0.9, 0.2)
+    assert watchdog_expired(1.3, 1.0, 0.2)
+    assert not watchdog_expired(100.0, 0.0, None)
+    assert not deadline_missed(1.0, None, 0.02)
+    assert not deadline_missed(1.029, 1.0, 0.02)
+    assert deadline_missed(1.031, 1.0, 0.02)
+    np.testing.assert_allclose(finite_difference_velocity(np.array([1.0]), np.array([0.5]), 0.5), [1.0])
+    np.testing.assert_allclose(finite_difference_velocity(np.array([1.0]), np.array([0.5]), 0.0), [0.0])
+
+
+def test_safe_limits_margin_too_large():
+    lo, hi = safe_limits(np.array([-1.0, 0.0]), np.array([1.0, 0.1]), 0.05)
+    np.testing.assert_allclose(lo, [-0.95, 0.05])
+    np.testing.assert_allclose(hi, [0.95, 0.05])
+    with pytest.raises(ConfigError, match="limit_margin_rad"):
+        safe_limits(np.array([0.0]), np.array([0.1]), 0.06)
+
+
+def test_config_validation_names_field_and_value():
+    cfg = HardwareConfig()
+    assert (cfg.control_rate_hz, cfg.watchdog_timeout_s, cfg.on_watchdog, cfg.max_speed_rad_s) == (50.0, 0.2, "hold", 1.0)
+    for kw, field, shown in [
+        ({"control_rate_hz": 0.0}, "control_rate_hz", "0.0"),
+        ({"control_rate_hz": float("nan")}, "control_rate_hz", "nan"),
+        ({"watchdog_timeout_s": -1.0}, "watchdog_timeout_s", "-1.0"),
+        ({"on_watchdog": "explode"}, "on_watchdog", "'explode'"),
+        ({"on_shutdown": "limp"}, "on_shutdown", "'limp'"),
+        ({"max_speed_rad_s": 0.0}, "max_speed_rad_s", "0.0"),
+        ({"max_speed_rad_s": (1.0, -1.0)}, r"max_speed_rad_s\[1\]", "-1.0"),
+        ({"limit_margin_rad": -0.1}, "limit_margin_rad", "-0.1"),
+        ({"velocity_source": "psychic"}, "velocity_source", "'psychic'"),
+        ({"serial_port": ""}, "serial_port", "''"),
+        ({"deadline_factor": 1.0}, "deadline_factor", "1.0"),
+    ]:
+        with pytest.raises(ConfigError, match=field) as e:
+            HardwareConfig(**kw)
+        assert f"= {shown}:" in str(e.value), str(e.value)
+    with pytest.raises(ConfigError, match="max_speed_rad_s"):
+        HardwareConfig(max_speed_rad_s=(1.0, 2.0)).max_speed_vector(15)
+    # Loads strictly from plain dicts (YAML) through vfi_drake.config.
+    cfg = from_dict(HardwareConfig, {"control_rate_hz": 25, "on_watchdog": "compliant", "dry_run": True})
+    assert cfg.period_s == pytest.approx(0.04) and cfg.on_watchdog == "compliant"
+    with pytest.raises(ConfigError, match="watchdog_timout"):
+        from_dict(HardwareConfig, {"watchdog_timout_s": 1.0})
+
+
+def test_status_vector_roundtrip():
+    s = HardwareStatus(nan_commands=1, clamped=2, watchdog_trips=3, missed_deadlines=4, bus_errors=5,
+                       watchdog_active=True, bus_ok=False)
+    assert s.to_vector().shape == (HardwareStatus.SIZE,)
+    assert HardwareStatus.from_vector(s.to_vector()) == s
+
+
+# ------------------------------------------------------------------ pypot dummy robot
+
+
+def test_pypot_config_table_matches_model():
+    cfg = pypot_config(JOINTS)
+    assert list(cfg["motors"]) == list(JOINTS)
+    ids = [m["id"] for m in cfg["motors"].values()]
+    assert len(set(ids)) == N
+    # URDF limits are deg2rad(raw angle limits) (except the sign-flipped r_shoulder_x frame).
+    plant = MultibodyPlant(0.0)
+    model.add_poppy(plant)
+    plant.Finalize()
+    lower, upper = model.joint_limits(plant, JOINTS)
+    for name in JOINTS:
+        raw = np.radians(POPPY_UPPER_BODY_MOTORS[name].angle_limit_deg)
+        expect = sorted(-raw) if name == "r_shoulder_x" else raw
+        np.testing.assert_allclose([lower[IDX[name]], upper[IDX[name]]], expect, atol=1e-9)
+    assert servo_speed_limits(JOINTS).shape == (N,)
+    with pytest.raises(ConfigError, match="l_knee_y"):
+        pypot_config(["l_knee_y"])
+
+
+def test_dummy_robot_follows_goal_position():
+    robot = connect_poppy(HardwareConfig(dry_run=True))
+    try:
+        assert robot_uses_dummy_io(robot)
+        assert [m.name for m in robot.upper_body] == list(JOINTS)
+        m = robot.l_shoulder_y
+        start = m.present_position  # pypot's dummy starts at raw 0, i.e. user = -offset
+        assert start == pytest.approx(-90.0)
+        assert urdf_from_pypot("l_shoulder_y", start) == pytest.approx(0.0)
+        m.goal_position = start + 36.0
+        t0 = time.monotonic()
+        while m.present_position != pytest.approx(start + 36.0) and time.monotonic() - t0 < 1.0:
+            time.sleep(0.002)
+        elapsed = time.monotonic() - t0
+        assert m.present_position == pytest.approx(start + 36.0)
+        assert 0.05 < elapsed < 0.5  # 360 deg/s in 50 Hz ticks: ~0.1 s for 36 deg
+    finally:
+        robot.close()
+
+
+def test_ports_and_initial_state(make_interface):
+    hw, sim, ctx = make_interface()
+    assert hw.num_input_ports() == 1 and hw.num_output_ports() == 2
+    assert hw.get_input_port(0).get_name() == "command" and hw.get_input_port(0).size() == N
+    assert hw.GetOutputPort("state").size() == 2 * N
+    assert hw.GetOutputPort("status").size() == HardwareStatus.SIZE
+    fix_command(hw, ctx, np.zeros(N))
+    sim.Initialize()
+    x = hw.get_state_output_port().Eval(ctx)
+    expect = [urdf_from_pypot(n, getattr(hw.robot, n).present_position) for n in JOINTS]
+    np.testing.assert_allclose(x[:N], expect, atol=1e-12)
+    np.testing.assert_allclose(x[N:], 0.0)
+    assert not any(m.compliant for m in hw.robot.upper_body)  # torque engaged at start-up
+    assert hw.get_status(ctx) == HardwareStatus()
+
+
+def test_speed_cap_and_joint_limit_clamp(make_interface):
+    hw, sim, ctx = make_interface(max_speed_rad_s=1.0, limit_margin_rad=0.05)
+    cmd = np.zeros(N)
+    cmd[IDX["l_elbow_y"]] = -20.0  # far beyond the 1 rad/s cap
+    cmd[IDX["abs_y"]] = 5.0  # toward its 0.209 rad upper limit
+    fix_command(hw, ctx, cmd)
+    sim.Initialize()
+    run_updates(hw, sim, 1)  # the update at t = 0
+    g1 = goal_state(hw, ctx)
+    run_updates(hw, sim, 1)
+    g2 = goal_state(hw, ctx)
+    step = hw.dt * 1.0
+    assert g2[IDX["l_elbow_y"]] - g1[IDX["l_elbow_y"]] == pytest.approx(-step)
+    np.testing.assert_allclose(written_goal_rad(hw), g2, atol=1e-9)  # goal_position written in pypot deg
+    run_updates(hw, sim, 20)
+    g = goal_state(hw, ctx)
+    assert g[IDX["abs_y"]] == pytest.approx(hw.upper[IDX["abs_y"]] - 0.05)  # stops at limit - margin
+    assert np.all(g >= hw.safe_lower - 1e-12) and np.all(g <= hw.safe_upper + 1e-12)
+    assert hw.get_status(ctx).clamped >= 20
+    # A pypot-level check: the dummy motor's goal is in pypot user degrees.
+    assert hw.robot.abs_y.goal_position == pytest.approx(pypot_from_urdf("abs_y", hw.upper[IDX["abs_y"]] - 0.05))
+
+
+def test_nan_command_rejected_and_holds(make_interface, caplog):
+    hw, sim, ctx = make_interface()
+    cmd = np.zeros(N)
+    cmd[IDX["head_z"]] = 0.5
+    fix_command(hw, ctx, cmd)
+    sim.Initialize()
+    run_updates(hw, sim, 3)
+    held = goal_state(hw, ctx).copy()
+    bad = cmd.copy()
+    bad[IDX["r_arm_z"]] = np.nan
+    fix_command(hw, ctx, bad)
+    with caplog.at_level(logging.WARNING, logger="vfi_drake.hardware"):
+        run_updates(hw, sim, 5)
+    np.testing.assert_array_equal(goal_state(hw, ctx), held)  # nothing moved, not even head_z
+    np.testing.assert_allclose(written_goal_rad(hw), held, atol=1e-9)
+    assert hw.get_status(ctx).nan_commands == 5
+    assert sum("non-finite" in r.getMessage() for r in caplog.records) == 1  # warned once
+    fix_command(hw, ctx, cmd * 1.01)  # a finite command resumes motion
+    run_updates(hw, sim, 1)
+    assert goal_state(hw, ctx)[IDX["head_z"]] > held[IDX["head_z"]]
+
+
+def test_watchdog_holds_when_command_goes_stale(make_interface):
+    clock = FakeClock(step=0.02)
+    hw, sim, ctx = make_interface(clock=clock, watchdog_timeout_s=0.2)
+    cmd = np.zeros(N)
+    cmd[IDX["l_arm_z"]] = 0.5
+    fix_command(hw, ctx, cmd)
+    sim.Initialize()
+    run_updates(hw, sim, 30)  # same command for 0.6 s of (fake) wall time
+    status = hw.get_status(ctx)
+    assert status.watchdog_trips == 1 and status.watchdog_active
+    moved = goal_state(hw, ctx)[IDX["l_arm_z"]]
+    assert moved == pytest.approx(0.5 * 0.02 * 11, abs=0.011)  # ~0.2 s of motion, then hold
+    run_updates(hw, sim, 5)
+    assert goal_state(hw, ctx)[IDX["l_arm_z"]] == moved
+    # A fresh command releases the watchdog.
+    fix_command(hw, ctx, cmd * 1.1)
+    run_updates(hw, sim, 1)
+    status = hw.get_status(ctx)
+    assert not status.watchdog_active and status.watchdog_trips == 1
+    assert goal_state(hw, ctx)[IDX["l_arm_z"]] > moved
+
+
+def test_watchdog_compliant_mode(make_interface):
+    hw, sim, ctx = make_interface(clock=FakeClock(0.02), watchdog_timeout_s=0.1, on_watchdog="compliant")
+    fix_command(hw, ctx, np.zeros(N))
+    sim.Initialize()
+    run_updates(hw, sim, 10)
+    assert hw.get_status(ctx).watchdog_active
+    assert all(m.compliant for m in hw.robot.upper_body)
+    fix_command(hw, ctx, np.full(N, 1e-3))
+    run_updates(hw, sim, 1)
+    assert not hw.get_status(ctx).watchdog_active
+    assert not any(m.compliant for m in hw.robot.upper_body)  # torque back on at the present pose
+
+
+def test_missed_deadlines_counted(make_interface):
+    clock = FakeClock(step=0.02)
+    hw, sim, ctx = make_interface(clock=clock, watchdog_timeout_s=None)
+    fix_command(hw, ctx, np.zeros(N))
+    sim.Initialize()
+    run_updates(hw, sim, 3)
+    clock.jumps = [0.0, 0.015, 0.005]  # 35 ms (late: > 30 ms), then 25 ms (fine)
+    run_updates(hw, sim, 3)
+    assert hw.get_status(ctx).missed_deadlines == 1
+
+
+def test_bus_error_holds_and_reports(make_interface):
+    hw, sim, ctx = make_interface(watchdog_timeout_s=None)
+    cmd = np.zeros(N)
+    cmd[IDX["bust_y"]] = 0.3
+    fix_command(hw, ctx, cmd)
+    sim.Initialize()
+    run_updates(hw, sim, 3)
+    q_before = hw.get_state_output_port().Eval(ctx)[:N].copy()
+    goal_before = goal_state(hw, ctx).copy()
+    # Inject a non-finite reading into a real pypot motor object (pypot stores registers in __dict__).
+    hw.robot.r_elbow_y.__dict__["present_position"] = float("nan")
+    run_updates(hw, sim, 2)
+    status = hw.get_status(ctx)
+    assert status.bus_errors == 2 and not status.bus_ok
+    np.testing.assert_array_equal(goal_state(hw, ctx), goal_before)
+    np.testing.assert_array_equal(hw.get_state_output_port().Eval(ctx)[:N], q_before)
+    # pypot's sync loop only logs bus timeouts (and keeps the old values): such a warning from
+    # pypot's logger is counted as a bus error too. (Emitted here the way pypot's error handler does.)
+    hw.robot.r_elbow_y.__dict__["present_position"] = 0.0
+    run_updates(hw, sim, 1)
+    assert hw.get_status(ctx).bus_ok and hw.get_status(ctx).bus_errors == 2
+    logging.getLogger("pypot.dynamixel.error").warning("Timeout after sending <packet> to motors [54]")
+    run_updates(hw, sim, 1)
+    assert hw.get_status(ctx).bus_errors == 3
+    run_updates(hw, sim, 1)
+    assert hw.get_status(ctx).bus_ok  # recovers on the next clean read
+    # A stopped pypot sync loop is a bus error as well.
+    hw.robot.close()
+    run_updates(hw, sim, 1)
+    assert hw.get_status(ctx).bus_errors == 4 and not hw.get_status(ctx).bus_ok
+
+
+@pytest.mark.parametrize("on_shutdown", ["compliant", "hold"])
+def test_shutdown_leaves_motors_in_configured_state(make_interface, on_shutdown):
+    hw, sim, ctx = make_interface(on_shutdown=on_shutdown, shutdown_settle_s=0.03)
+    fix_command(hw, ctx, np.zeros(N))
+    sim.Initialize()
+    run_updates(hw, sim, 2)
+    with hw:
+        pass  # context-manager exit shuts down
+    assert hw.closed
+    hw.shutdown()  # second call is a no-op
+    motors = hw.robot.upper_body
+    if on_shutdown == "compliant":
+        assert all(m.compliant for m in motors)
+    else:
+        assert not any(m.compliant for m in motors)
+        for m in motors:
+            assert m.goal_position == pytest.approx(m.present_position)
+    assert not hw.robot._syncing  # pypot robot closed
+    # Updates after shutdown do not touch the robot; they report a bus error and hold.
+    run_updates(hw, sim, 1)
+    assert hw.get_status(ctx).bus_errors == 1
+
+
+def test_shutdown_on_exception_path(limits):
+    cfg = HardwareConfig(dry_run=True, shutdown_settle_s=0.0)  # registers atexit, unregisters on shutdown
+    robot = connect_poppy(cfg)
+    with pytest.raises(KeyboardInterrupt):
+        with PoppyHardwareInterface(robot, JOINTS, *limits, cfg) as hw:
+            raise KeyboardInterrupt
+    assert hw.closed and all(m.compliant for m in robot.upper_body)
+
+
+def _closed_loop(limits, cmd, duration, **overrides):
+    cfg = HardwareConfig(dry_run=True, register_atexit=False, shutdown_settle_s=0.0, **overrides)
+    robot = connect_poppy(cfg)
+    builder = DiagramBuilder()
+    hw = builder.AddSystem(PoppyHardwareInterface(robot, JOINTS, *limits, cfg))
+    src = builder.AddSystem(ConstantVectorSource(cmd))
+    builder.Connect(src.get_output_port(), hw.get_command_input_port())
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    sim.set_target_realtime_rate(1.0)
+    ctx = hw.GetMyContextFromRoot(sim.get_mutable_context())
+    try:
+        sim.Initialize()
+        q0 = hw.get_state_output_port().Eval(ctx)[:N].copy()
+        t0 = time.monotonic()
+        sim.AdvanceTo(duration)
+        wall = time.monotonic() - t0
+        x = hw.get_state_output_port().Eval(ctx).copy()
+        status = hw.get_status(ctx)
+    finally:
+        hw.shutdown()
+    return q0, x, status, wall
+
+
+def test_closed_loop_realtime_moves_dummy_motors(limits):
+    cmd = np.zeros(N)
+    cmd[IDX["l_shoulder_y"]] = 0.4
+    cmd[IDX["r_shoulder_y"]] = -0.4
+    cmd[IDX["abs_z"]] = 0.2
+    q0, x, status, wall = _closed_loop(limits, cmd, 1.0, watchdog_timeout_s=None)
+    dq = x[:N] - q0
+    assert wall == pytest.approx(1.0, abs=0.25)  # realtime rate 1.0
+    for name in ("l_shoulder_y", "r_shoulder_y", "abs_z"):
+        i = IDX[name]
+        # Measured motion of the dummy motors: commanded direction, ~1 s worth (minus a period of lag).
+        assert dq[i] == pytest.approx(cmd[i] * 1.0, rel=0.1), name
+        assert x[N + i] == pytest.approx(cmd[i], rel=0.25), name  # finite-difference velocity
+    others = [i for i in range(N) if cmd[i] == 0.0 and JOINTS[i] not in ("l_elbow_y", "r_elbow_y")]
+    np.testing.assert_allclose(dq[others], 0.0, atol=1e-9)
+    assert status.nan_commands == 0 and status.bus_errors == 0 and status.watchdog_trips == 0
+    assert status.missed_deadlines <= 3
+
+
+def test_closed_loop_constant_command_trips_default_watchdog(limits):
+    cmd = np.zeros(N)
+    cmd[IDX["head_z"]] = 0.5
+    q0, x, status, _ = _closed_loop(limits, cmd, 0.6)  # default watchdog 0.2 s, on_watchdog="hold"
+    assert status.watchdog_trips == 1 and status.watchdog_active
+    moved = x[IDX["head_z"]] - q0[IDX["head_z"]]
+    assert 0.5 * 0.15 < moved < 0.5 * 0.3  # moved for ~0.2 s, then held
+    assert not math.isnan(moved)

@@ -1,0 +1,100 @@
+"""Tests for vfi_drake.kinematics.FrameKinematics against Drake and AutoDiff."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from chains import ad_gradient, autodiff_world_coordinates, chain_link_frame, make_chain_plant, random_state
+from pydrake.autodiffutils import ExtractValue, InitializeAutoDiff
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
+
+from vfi_drake.kinematics import FrameKinematics
+from vfi_drake.primitives import Line, Plane, Point
+
+
+@pytest.fixture(scope="module")
+def chain():
+    plant = make_chain_plant()
+    return plant, plant.ToAutoDiffXd()
+
+
+def _primitives(plant):
+    f3, f5, f7 = (chain_link_frame(plant, i) for i in (3, 5, 7))
+    return [
+        Point(f7, [0.05, -0.02, 0.12]),
+        Point(f3, [0.0, 0.1, 0.0]),
+        Line(f5, [0.3, 1.0, -0.2], [0.02, 0.0, 0.05]),
+        Plane(f7, [1.0, 0.0, 1.0], [0.0, 0.03, 0.0]),
+        Line(plant.world_frame(), [0, 0, 1], [0.3, 0.0, 0.0]),
+    ]
+
+
+def test_state_matches_autodiff_and_drake(chain) -> None:
+    plant, plant_ad = chain
+    ctx = plant.CreateDefaultContext()
+    ctx_ad = plant_ad.CreateDefaultContext()
+    prims = _primitives(plant)
+    kin = FrameKinematics(plant, [p.frame for p in prims])
+    assert len(kin.bodies) == 3  # world and repeated frames are not recomputed
+    rng = np.random.default_rng(0)
+    W = plant.world_frame()
+    for _ in range(4):
+        q, v = random_state(plant, rng)
+        plant.SetPositions(ctx, q)
+        plant.SetVelocities(ctx, v)
+        kin.update(ctx)
+        plant_ad.SetPositions(ctx_ad, InitializeAutoDiff(q).ravel())
+        for prim in prims:
+            x, J, a = kin.state(prim)
+            x_ad = autodiff_world_coordinates(plant_ad, ctx_ad, prim)
+            np.testing.assert_allclose(x, ExtractValue(x_ad).ravel(), atol=1e-14)
+            # v = q̇ for revolute joints, so d x/d q is the velocity Jacobian.
+            np.testing.assert_allclose(J, ad_gradient(x_ad, plant.num_velocities()), atol=1e-12)
+            if isinstance(prim, Point):
+                J_drake = plant.CalcJacobianTranslationalVelocity(
+                    ctx, JacobianWrtVariable.kV, prim.frame, prim.p_F, W, W
+                )
+                a_drake = plant.CalcBiasTranslationalAcceleration(
+                    ctx, JacobianWrtVariable.kV, prim.frame, prim.p_F, W, W
+                ).ravel()
+                np.testing.assert_allclose(J, J_drake, atol=1e-13)
+                np.testing.assert_allclose(a, a_drake, atol=1e-12)
+            else:
+                assert np.linalg.norm(x[3:]) == pytest.approx(1.0, abs=1e-14)
+            # Bias = d/dt(J) v along q(t) = q + t v (v̇ = 0).
+            h = 1e-5
+            Js = []
+            for s in (h, -h):
+                plant.SetPositions(ctx, q + s * v)
+                kin.update(ctx)
+                Js.append(kin.state(prim)[1])
+            plant.SetPositions(ctx, q)
+            kin.update(ctx)
+            np.testing.assert_allclose(a, (Js[0] - Js[1]) @ v / (2 * h), atol=1e-7)
+        world_line = prims[-1]
+        x, J, a = kin.state(world_line)
+        assert not J.any() and not a.any()
+        np.testing.assert_array_equal(x, np.r_[world_line.p_F, world_line.direction_F])
+
+
+def test_frame_from_another_plant_raises(chain) -> None:
+    plant, _ = chain
+    other = make_chain_plant()
+    foreign = chain_link_frame(other, 4)
+    with pytest.raises(ValueError, match="chain_link4"):
+        FrameKinematics(plant, [chain_link_frame(plant, 1), foreign])
+    kin = FrameKinematics(plant, [chain_link_frame(plant, 4)])
+    with pytest.raises(ValueError, match="different MultibodyPlant"):
+        kin.slot(foreign)
+    with pytest.raises(ValueError, match="not registered"):
+        kin.slot(chain_link_frame(plant, 2))
+
+
+def test_unfinalized_plant_and_missing_update() -> None:
+    with pytest.raises(ValueError, match="finalized"):
+        FrameKinematics(MultibodyPlant(0.0), [])
+    plant = make_chain_plant()
+    kin = FrameKinematics(plant, [chain_link_frame(plant, 1)])
+    with pytest.raises(RuntimeError, match="update"):
+        kin.state(Point(chain_link_frame(plant, 1)))

@@ -1,0 +1,248 @@
+"""VFI distance functions with their Jacobians and drift (bias) terms (paper Sec. III-IV).
+
+For a pair of primitives with distance ``D = g(x_a, x_b)`` (:mod:`vfi_drake.geometry`) and
+primitive states ``ẋ = J_x v``, ``ẍ = J_x v̇ + a_x`` (:mod:`vfi_drake.kinematics`):
+
+    Ḋ = J_D v,   J_D = ∇_a gᵀ J_a + ∇_b gᵀ J_b                      (paper eqs. 5, 10)
+    D̈ = J_D v̇ + bias,   bias = ∇gᵀ a_x + ẋᵀ ∇²g ẋ  (= J̇_D v, the paper's J̇_d q̇ in eq. 6)
+
+Both primitives may move (self-collision pairs such as torso vs forearm, eq. 13); a world
+primitive contributes ``J = 0``, ``a = 0``. With ``v = q̇`` (revolute joints) ``J_D`` is the
+paper's ``J_d``.
+
+:class:`DistanceBatch` is the control-loop path: the pair list is compiled once into index
+arrays, and :meth:`DistanceBatch.evaluate` does one :class:`FrameKinematics` update plus a few
+vectorised numpy operations per pair kind. The one-pair functions (:func:`point_to_point`,
+…) are thin wrappers around a 1-pair batch, so both paths share every formula.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+
+from vfi_drake import geometry
+from vfi_drake.geometry import PAIR_DIMS, PAIR_FUNCTIONS, PAIR_KINDS, _vecdot
+from vfi_drake.kinematics import FrameKinematics, check_frame_in_plant
+from vfi_drake.primitives import Line, Plane, Point, Primitive
+
+#: Pair kind -> required (type of a, type of b).
+PAIR_TYPES: dict[str, tuple[type, type]] = {
+    "point_to_point": (Point, Point),
+    "point_to_line": (Point, Line),
+    "point_to_plane": (Point, Plane),
+    "line_to_line": (Line, Line),
+    "line_to_line_angle": (Line, Line),
+}
+
+
+@dataclass
+class DistanceEvaluation:
+    """One distance: ``value`` D, ``jacobian`` J_D (nv,) and ``bias`` with
+    ``Ḋ = jacobian · v`` and ``D̈ = jacobian · v̇ + bias``."""
+
+    value: float
+    jacobian: np.ndarray
+    bias: float
+
+
+@dataclass
+class BatchEvaluation:
+    """Results for ``k`` pairs, in the order they were given to :class:`DistanceBatch`.
+
+    ``values`` (k,), ``jacobians`` (k, nv), ``biases`` (k,) as in :class:`DistanceEvaluation`.
+    ``xa``, ``xb`` (k, 6): world coordinates of the primitives (Point ``p``, Line ``(o, l)``,
+    Plane ``(o, n)``), zero-padded to 6. ``grad_a``, ``grad_b`` (k, 6): ``∂g/∂x_a``,
+    ``∂g/∂x_b``, zero-padded the same way — e.g. ``grad_b · ẋ_b`` is the rate caused by a
+    moving obstacle (Marinho's residual ζ) when ``b`` is moved outside the plant.
+    """
+
+    values: np.ndarray
+    jacobians: np.ndarray
+    biases: np.ndarray
+    xa: np.ndarray
+    xb: np.ndarray
+    grad_a: np.ndarray
+    grad_b: np.ndarray
+
+
+def _check_pair(plant: Any, i: int, pair: Any) -> tuple[str, Primitive, Primitive]:
+    if not isinstance(pair, tuple) or len(pair) != 3:
+        raise TypeError(f"pairs[{i}] must be a tuple (kind, a, b), got {pair!r}")
+    kind, a, b = pair
+    if kind not in PAIR_TYPES:
+        raise ValueError(f"pairs[{i}][0] (kind) must be one of {PAIR_KINDS}, got {kind!r}")
+    ta, tb = PAIR_TYPES[kind]
+    for j, (prim, tp) in enumerate(((a, ta), (b, tb)), start=1):
+        name = "a" if j == 1 else "b"
+        if not isinstance(prim, tp):
+            raise TypeError(
+                f"pairs[{i}][{j}] ({name}) of a {kind} pair must be a {tp.__name__}, "
+                f"got {type(prim).__name__}"
+            )
+        check_frame_in_plant(plant, prim.frame, f"pairs[{i}][{j}] ({name}).frame")
+    return kind, a, b
+
+
+class DistanceBatch:
+    """A fixed list of primitive pairs evaluated together every control step.
+
+    ``pairs`` are ``(kind, a, b)`` with ``kind`` in :data:`~vfi_drake.geometry.PAIR_KINDS`
+    and primitive types per :data:`PAIR_TYPES`. Construction validates the pairs, registers
+    every frame with one :class:`FrameKinematics` and compiles index arrays; evaluation then
+    touches each frame once (pose, Jacobian, bias) regardless of how many primitives or pairs
+    use it.
+    """
+
+    def __init__(self, plant: Any, pairs: Sequence[tuple[str, Primitive, Primitive]]) -> None:
+        if not hasattr(plant, "CalcJacobianSpatialVelocity"):
+            raise TypeError(f"plant must be a MultibodyPlant, got {type(plant).__name__}")
+        pairs = list(pairs)
+        checked = [_check_pair(plant, i, pair) for i, pair in enumerate(pairs)]
+        self.plant = plant
+        self.pairs: tuple[tuple[str, Primitive, Primitive], ...] = tuple(checked)
+        self.num_pairs: int = len(checked)
+        prims = [p for _, a, b in checked for p in (a, b)]
+        self.kinematics = FrameKinematics(plant, [p.frame for p in prims])
+        self.nv: int = self.kinematics.nv
+
+        # Table of 3-vectors fixed in frames; a primitive is 1 (point) or 2 (anchor point plus
+        # direction/normal) rows of it. Internally pairs are grouped by kind and each group's
+        # [a, b] rows are laid out contiguously (primitives shared between pairs are simply
+        # repeated), so the per-step code slices views instead of fancy-indexing copies.
+        slots: list[int] = []
+        vecs: list[np.ndarray] = []
+        is_point: list[bool] = []
+
+        def add_rows(prim: Primitive) -> None:
+            entries = [(prim.p_F, True)]
+            if isinstance(prim, (Line, Plane)):
+                entries.append((prim.direction_F if isinstance(prim, Line) else prim.normal_F, False))
+            for r_F, pt in entries:
+                s, r_B = self.kinematics.to_body(prim.frame, r_F, pt)
+                slots.append(s)
+                vecs.append(r_B)
+                is_point.append(pt)
+
+        by_kind: dict[str, list[int]] = {}
+        for i, (kind, _, _) in enumerate(checked):
+            by_kind.setdefault(kind, []).append(i)
+        order: list[int] = []
+        # Per kind: (kind, first output row, last+1, first vector row, last+1, da, db).
+        self._groups: list[tuple[str, int, int, int, int, int, int]] = []
+        for kind, members in by_kind.items():
+            da, db = PAIR_DIMS[kind]
+            r0, v0 = len(order), len(vecs)
+            for i in members:
+                _, a, b = checked[i]
+                add_rows(a)
+                add_rows(b)
+                order.append(i)
+            self._groups.append((kind, r0, len(order), v0, len(vecs), da, db))
+        self._slots = np.array(slots, dtype=np.intp)
+        self._vecs = np.array(vecs, dtype=float).reshape(-1, 3)
+        self._is_point = np.array(is_point, dtype=bool)
+        # Internal row j holds pair order[j]; _unsort maps back (None if already in order).
+        order_arr = np.array(order, dtype=np.intp)
+        self._unsort: np.ndarray | None = (
+            None if np.array_equal(order_arr, np.arange(len(order))) else np.argsort(order_arr)
+        )
+
+    def evaluate(self, context: Any) -> BatchEvaluation:
+        """Distances, Jacobians and biases of all pairs at ``context`` (one kinematics update)."""
+        k, nv = self.num_pairs, self.nv
+        kin = self.kinematics
+        kin.update(context)
+        X, Jx, Ax = kin.vector_states(self._slots, self._vecs, self._is_point)
+        Xdot = Jx @ kin.v
+        values = np.empty(k)
+        jacobians = np.empty((k, nv))
+        biases = np.empty(k)
+        xa = np.zeros((k, 6))
+        xb = np.zeros((k, 6))
+        grad_a = np.zeros((k, 6))
+        grad_b = np.zeros((k, 6))
+        for kind, r0, r1, v0, v1, da, db in self._groups:
+            n = r1 - r0
+            d = da + db
+            x = X[v0:v1].reshape(n, d)
+            x_dot = Xdot[v0:v1].reshape(n, d)
+            res = PAIR_FUNCTIONS[kind](x[:, :da], x[:, da:], x_dot[:, :da], x_dot[:, da:])
+            grad = res.gradient
+            jacobians[r0:r1] = (grad[:, None, :] @ Jx[v0:v1].reshape(n, d, nv))[:, 0]
+            biases[r0:r1] = _vecdot(grad, Ax[v0:v1].reshape(n, d)) + res.curvature
+            values[r0:r1] = res.value
+            xa[r0:r1, :da] = x[:, :da]
+            xb[r0:r1, :db] = x[:, da:]
+            grad_a[r0:r1, :da] = grad[:, :da]
+            grad_b[r0:r1, :db] = grad[:, da:]
+        u = self._unsort
+        if u is not None:
+            return BatchEvaluation(
+                values[u], jacobians[u], biases[u], xa[u], xb[u], grad_a[u], grad_b[u]
+            )
+        return BatchEvaluation(values, jacobians, biases, xa, xb, grad_a, grad_b)
+
+
+def _one_pair(kind: str, plant: Any, context: Any, a: Any, b: Any) -> DistanceEvaluation:
+    if not hasattr(plant, "CalcJacobianSpatialVelocity"):
+        raise TypeError(f"plant must be a MultibodyPlant, got {type(plant).__name__}")
+    ta, tb = PAIR_TYPES[kind]
+    if not isinstance(a, ta):
+        raise TypeError(f"a must be a {ta.__name__} for {kind}, got {type(a).__name__}")
+    if not isinstance(b, tb):
+        raise TypeError(f"b must be a {tb.__name__} for {kind}, got {type(b).__name__}")
+    check_frame_in_plant(plant, a.frame, "a.frame")
+    check_frame_in_plant(plant, b.frame, "b.frame")
+    r = DistanceBatch(plant, [(kind, a, b)]).evaluate(context)
+    return DistanceEvaluation(float(r.values[0]), r.jacobians[0], float(r.biases[0]))
+
+
+def point_to_point(plant: Any, context: Any, a: Point, b: Point) -> DistanceEvaluation:
+    """Squared point–point distance ``‖p_a − p_b‖²`` ([17]), with Jacobian and bias."""
+    return _one_pair("point_to_point", plant, context, a, b)
+
+
+def point_to_line(plant: Any, context: Any, a: Point, b: Line) -> DistanceEvaluation:
+    """Squared point–line distance ``‖(p − o) × l‖²`` ([17]; point–static-line in eq. 13)."""
+    return _one_pair("point_to_line", plant, context, a, b)
+
+
+def point_to_plane(plant: Any, context: Any, a: Point, b: Plane) -> DistanceEvaluation:
+    """Signed point–plane distance ``nᵀ(p − o)`` ([17]; eq. 14), positive on the normal side."""
+    return _one_pair("point_to_plane", plant, context, a, b)
+
+
+def line_to_line(plant: Any, context: Any, a: Line, b: Line) -> DistanceEvaluation:
+    """Squared distance between infinite lines ([17]; eq. 13). Discontinuous at parallelism:
+    see :func:`vfi_drake.geometry.line_to_line`."""
+    return _one_pair("line_to_line", plant, context, a, b)
+
+
+def line_to_line_angle(plant: Any, context: Any, a: Line, b: Line) -> DistanceEvaluation:
+    """Angle distance ``‖l_a − l_b‖² = 2 − 2cos φ`` (eq. 9) with Jacobian (eq. 10) and bias."""
+    return _one_pair("line_to_line_angle", plant, context, a, b)
+
+
+PAIR_EVALUATORS = {
+    "point_to_point": point_to_point,
+    "point_to_line": point_to_line,
+    "point_to_plane": point_to_plane,
+    "line_to_line": line_to_line,
+    "line_to_line_angle": line_to_line_angle,
+}
+
+__all__ = [
+    "BatchEvaluation",
+    "DistanceBatch",
+    "DistanceEvaluation",
+    "PAIR_EVALUATORS",
+    "PAIR_TYPES",
+    "line_to_line",
+    "line_to_line_angle",
+    "point_to_line",
+    "point_to_plane",
+    "point_to_point",
+]

@@ -1,0 +1,222 @@
+"""Per-step kinematic cache: world coordinates, Jacobians and bias terms of primitives.
+
+For every primitive the robot side provides its world coordinates ``x``, the Jacobian ``J_x``
+(w.r.t. ``v``, ``JacobianWrtVariable.kV``) and the bias acceleration ``a_x`` with
+``ẋ = J_x v`` and ``ẍ = J_x v̇ + a_x`` (``vfi_math.md`` §1; the line Jacobian is paper eq. 8).
+They all derive from per-body quantities (every plant frame F is fixed in a body B, and
+primitive coordinates are mapped to B once with ``X_BF``), computed once per
+:meth:`FrameKinematics.update` because the Drake calls dominate the per-step cost:
+
+* ``R_WB``, ``p_WB`` (pose of B in W),
+* ``J_WB = [J_ω; J_v]`` (6×nv spatial velocity Jacobian of B's origin, in W, ``kV``),
+* ``A_bias = [α_b; a_b]`` (bias spatial acceleration of B's origin, in W), ``ω = J_ω v``.
+
+For a vector ``r = R_WB r_B`` fixed in B:
+
+* point ``p = p_WB + r``:   ``J_p = J_v − [r]× J_ω``,  ``a_p = a_b + α_b × r + ω × (ω × r)``;
+* direction ``l = r``:      ``J_l = −[l]× J_ω``,       ``a_l = α_b × l + ω × (ω × l)``.
+
+A world-frame primitive has ``J = 0`` and ``a = 0`` and triggers no Drake calls.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+from pydrake.multibody.tree import JacobianWrtVariable
+
+from vfi_drake.geometry import cross
+from vfi_drake.primitives import Line, Plane, Point, Primitive
+
+_ZERO3 = np.zeros(3)
+# r @ _NEG_SKEW_3x18 is the row-major flattening of the 3×6 block [−[r]× | 0].
+_NEG_SKEW_3x18 = np.zeros((3, 18))
+for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+    # For cyclic (i, j, k): [r]×[i, j] = −r_k and [r]×[j, i] = +r_k.
+    _NEG_SKEW_3x18[_k, 6 * _i + _j] = 1.0
+    _NEG_SKEW_3x18[_k, 6 * _j + _i] = -1.0
+_ZERO_EYE_3x6 = np.hstack((np.zeros((3, 3)), np.eye(3)))
+
+
+def _frame_label(frame: Any) -> str:
+    try:
+        return f"{frame.scoped_name()}"
+    except Exception:  # noqa: BLE001 - a label for an error message must never raise itself
+        return repr(frame)
+
+
+def check_frame_in_plant(plant: Any, frame: Any, argument: str = "frame") -> None:
+    """Raise ``ValueError`` (naming ``argument`` and the frame) unless ``frame`` is in ``plant``.
+
+    pydrake returns the same Python object for a plant from ``Frame.GetParentPlant()``, so an
+    identity test distinguishes structurally identical plants (e.g. two copies of one model).
+    """
+    if not (hasattr(frame, "GetParentPlant") and hasattr(frame, "index")):
+        raise TypeError(f"{argument} must be a pydrake Frame, got {type(frame).__name__}")
+    try:
+        parent = frame.GetParentPlant()
+    except Exception as exc:  # noqa: BLE001 - frame not yet added to any plant
+        raise ValueError(f"{argument} {_frame_label(frame)!r} is not part of any plant") from exc
+    if parent is not plant:
+        raise ValueError(
+            f"{argument} {_frame_label(frame)!r} belongs to a different MultibodyPlant than the "
+            "one given"
+        )
+
+
+class FrameKinematics:
+    """Cache of the kinematics of the frames of one plant, refreshed by :meth:`update`.
+
+    Every plant frame is rigidly fixed to a body, so the cache works per distinct *body*:
+    frames (and the primitives on them) are mapped once, at construction, to body
+    coordinates with ``X_BF``, and :meth:`update` computes per body ``R_WB``, ``p_WB``, the
+    6×nv Jacobian ``J_WB`` (angular rows first) and ``ω = J_ω v``, plus all bodies' bias
+    spatial accelerations in one ``CalcSpatialAccelerationsFromVdot(v̇ = 0)`` call (which
+    equals ``J̇ v`` at each body origin, i.e. ``CalcBiasSpatialAcceleration``). Several
+    frames on one body (joint frames, hand/elbow markers) thus cost one Drake Jacobian.
+
+    The world body occupies a constant slot (identity pose, zero Jacobian and bias) so
+    vectorised code needs no special case for static primitives; it triggers no Drake call.
+    """
+
+    def __init__(self, plant: Any, frames: Iterable[Any]) -> None:
+        if not hasattr(plant, "CalcJacobianSpatialVelocity"):
+            raise TypeError(f"plant must be a MultibodyPlant, got {type(plant).__name__}")
+        if not plant.is_finalized():
+            raise ValueError("plant must be finalized before building FrameKinematics")
+        self.plant = plant
+        self.nv: int = plant.num_velocities()
+        self._world = plant.world_frame()
+        self._bodies: list[Any] = []
+        self._body_slot: dict[int, int] = {}
+        # frame index -> (body slot or -1 for world, R_BF, p_BF)
+        self._frame_map: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}
+        world_body = int(plant.world_body().index())
+        for i, frame in enumerate(frames):
+            check_frame_in_plant(plant, frame, f"frames[{i}]")
+            key = int(frame.index())
+            if key in self._frame_map:
+                continue
+            body = frame.body()
+            bkey = int(body.index())
+            if bkey == world_body:
+                slot = -1
+            else:
+                if bkey not in self._body_slot:
+                    self._body_slot[bkey] = len(self._bodies)
+                    self._bodies.append(body)
+                slot = self._body_slot[bkey]
+            X_BF = frame.GetFixedPoseInBodyFrame().GetAsMatrix34()
+            self._frame_map[key] = (slot, X_BF[:, :3].copy(), X_BF[:, 3].copy())
+        m = len(self._bodies)
+        #: Slot of the world body in the stacked arrays (the last one).
+        self.world_slot: int = m
+        self._body_frames = [body.body_frame() for body in self._bodies]
+        self._body_indices = [int(body.index()) for body in self._bodies]
+        self.R = np.zeros((m + 1, 3, 3))
+        self.R[m] = np.eye(3)
+        self.p = np.zeros((m + 1, 3))
+        self.J = np.zeros((m + 1, 6, self.nv))  # rows: angular (3) then translational (3)
+        self.A_bias = np.zeros((m + 1, 6))  # [α_b; a_b]
+        self.omega = np.zeros((m + 1, 3))
+        self.V = np.zeros((m + 1, 6))  # V_WB = J v, [ω; v]
+        self.v = np.zeros(self.nv)
+        self._vdot0 = np.zeros(self.nv)
+        self._jw = JacobianWrtVariable.kV
+        self._updated = False
+
+    @property
+    def bodies(self) -> tuple[Any, ...]:
+        """The distinct non-world bodies carrying the registered frames, in slot order."""
+        return tuple(self._bodies)
+
+    def _lookup(self, frame: Any) -> tuple[int, np.ndarray, np.ndarray]:
+        check_frame_in_plant(self.plant, frame)
+        try:
+            slot, R_BF, p_BF = self._frame_map[int(frame.index())]
+        except KeyError:
+            raise ValueError(
+                f"frame {_frame_label(frame)!r} was not registered with this FrameKinematics"
+            ) from None
+        return (self.world_slot if slot < 0 else slot), R_BF, p_BF
+
+    def slot(self, frame: Any) -> int:
+        """Row of ``frame``'s body in the stacked arrays (``world_slot`` for the world body)."""
+        return self._lookup(frame)[0]
+
+    def to_body(self, frame: Any, r_F: np.ndarray, is_point: bool) -> tuple[int, np.ndarray]:
+        """``(slot, r_B)``: a point (``p_B = X_BF p_F``) or direction (``R_BF l_F``) of ``frame``
+        in its body's coordinates, as :meth:`vector_states` expects."""
+        slot, R_BF, p_BF = self._lookup(frame)
+        r_B = R_BF @ np.asarray(r_F, dtype=float)
+        return slot, (r_B + p_BF if is_point else r_B)
+
+    def update(self, context: Any) -> None:
+        """Recompute every body's pose, Jacobian, bias acceleration and velocity."""
+        plant = self.plant
+        W = self._world
+        jw = self._jw
+        R, p, J, A = self.R, self.p, self.J, self.A_bias
+        if self._bodies:
+            accs = plant.CalcSpatialAccelerationsFromVdot(context, self._vdot0)
+        for i, frame in enumerate(self._body_frames):
+            X = frame.CalcPoseInWorld(context).GetAsMatrix34()
+            R[i] = X[:, :3]
+            p[i] = X[:, 3]
+            J[i] = plant.CalcJacobianSpatialVelocity(context, jw, frame, _ZERO3, W, W)
+            A[i] = accs[self._body_indices[i]].get_coeffs()
+        self.v = plant.GetVelocities(context)
+        np.matmul(J, self.v, out=self.V)
+        self.omega[:] = self.V[:, :3]
+        self._updated = True
+
+    def vector_states(
+        self, slots: np.ndarray, r_F: np.ndarray, is_point: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Vectorised states of ``n`` vectors fixed in bodies.
+
+        ``slots`` (n,) body slots, ``r_F`` (n, 3) coordinates in those bodies' frames (see
+        :meth:`to_body`), ``is_point`` (n,) bool: points get the body origin's
+        position/velocity/acceleration added, directions do not. Returns ``x`` (n, 3), ``J`` (n, 3, nv), ``a`` (n, 3).
+        """
+        if not self._updated:
+            raise RuntimeError("FrameKinematics.update(context) must be called first")
+        n = len(slots)
+        r = np.einsum("nij,nj->ni", self.R[slots], r_F)
+        pt = is_point.astype(float)[:, None]
+        x = r + pt * self.p[slots]
+        # G = [−[r]× | δ_point I] (n, 3, 6) maps the frame's spatial quantities [ω; v] to the
+        # vector's, so the Jacobian and the velocity-independent bias are one matmul each.
+        G = (r @ _NEG_SKEW_3x18).reshape(n, 3, 6) + pt[:, :, None] * _ZERO_EYE_3x6
+        Jx = G @ self.J[slots]
+        w = self.omega[slots]
+        a = (G @ self.A_bias[slots][:, :, None])[:, :, 0] + cross(w, cross(w, r))
+        return x, Jx, a
+
+    def state(self, primitive: Primitive) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(x, J_x, a_x)`` of one primitive: shapes (d,), (d, nv), (d,), d = 3 or 6.
+
+        Point: ``x = p``; Line: ``x = (o, l)``; Plane: ``x = (o, n)``.
+        """
+        if isinstance(primitive, Point):
+            entries = [(primitive.p_F, True)]
+        elif isinstance(primitive, (Line, Plane)):
+            d_F = primitive.direction_F if isinstance(primitive, Line) else primitive.normal_F
+            entries = [(primitive.p_F, True), (d_F, False)]
+        else:
+            raise TypeError(f"primitive must be a Point, Line or Plane, got {type(primitive).__name__}")
+        mapped = [self.to_body(primitive.frame, r, pt) for r, pt in entries]
+        s = mapped[0][0]
+        vecs = np.stack([r_B for _, r_B in mapped])
+        is_pt = np.array([pt for _, pt in entries])
+        x, Jx, a = self.vector_states(np.full(len(vecs), s), vecs, is_pt)
+        return x.reshape(-1), Jx.reshape(-1, self.nv), a.reshape(-1)
+
+
+def frames_of(primitives: Sequence[Primitive]) -> list[Any]:
+    """The frames of ``primitives`` (with repeats), for :class:`FrameKinematics`."""
+    return [prim.frame for prim in primitives]
+
+
+__all__ = ["FrameKinematics", "check_frame_in_plant", "frames_of"]
