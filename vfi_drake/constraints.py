@@ -66,6 +66,20 @@ class PairData:
     xb: np.ndarray
 
 
+@dataclass
+class StepState:
+    """What a constraint may use besides its pairs: the time, the robot state, the VFI order and
+    gains, and the step's kinematics cache (``kinematics.state(primitive)`` gives world
+    coordinates, Jacobian and bias of any primitive on a frame of the batch)."""
+
+    t: float
+    q: np.ndarray
+    v: np.ndarray
+    order: int
+    gains: VfiGains
+    kinematics: object = None
+
+
 class Constraint(ABC):
     """Base class: build once against a plant, then produce rows every step."""
 
@@ -76,14 +90,14 @@ class Constraint(ABC):
         """Primitive pairs to evaluate each step (kind, a, b)."""
 
     @abstractmethod
-    def rows(self, data: PairData, v: np.ndarray, q: np.ndarray, order: int, gains: VfiGains) -> RowBlock:
+    def rows(self, data: PairData, step: StepState) -> RowBlock:
         """Rows for the current step."""
 
 
-def _block(name: str, row_names, D, D_safe, J, bias, v, order, gains, keep_in, measure, limit) -> RowBlock:
+def _block(row_names, D, D_safe, J, bias, step: StepState, keep_in, measure, limit) -> RowBlock:
     D = np.asarray(D, dtype=float)
-    rate = J @ v
-    A, b = vfi_rows(order, keep_in, D, D_safe, J, gains, rate=rate, bias=bias)
+    rate = J @ step.v
+    A, b = vfi_rows(step.order, keep_in, D, D_safe, J, step.gains, rate=rate, bias=bias)
     return RowBlock(A, b, list(row_names), np.asarray(measure, float), np.asarray(limit, float),
                     np.asarray(keep_in, bool), rate, D, np.asarray(D_safe, float))
 
@@ -298,10 +312,10 @@ class PlaneConstraint(Constraint):
     def pairs(self) -> list[Pair]:
         return self._pairs
 
-    def rows(self, data, v, q, order, gains):
+    def rows(self, data, step):
         keep_in = np.array([_side_is_in(self.config.side)])
         safe = np.array([self.config.d_safe])
-        return _block(self.name, [self.name], data.values, safe, data.jacobians, data.biases, v, order, gains,
+        return _block([self.name], data.values, safe, data.jacobians, data.biases, step,
                       keep_in, data.values, safe)
 
 
@@ -317,9 +331,9 @@ class PointDistanceConstraint(Constraint):
     def pairs(self) -> list[Pair]:
         return self._pairs
 
-    def rows(self, data, v, q, order, gains):
+    def rows(self, data, step):
         safe_m = np.array([self._safe])
-        return _block(self.name, [self.name], data.values, safe_m**2, data.jacobians, data.biases, v, order, gains,
+        return _block([self.name], data.values, safe_m**2, data.jacobians, data.biases, step,
                       np.array([self._keep_in]), np.sqrt(np.maximum(data.values, 0.0)), safe_m)
 
 
@@ -335,8 +349,8 @@ class ConeConstraint(Constraint):
     def pairs(self) -> list[Pair]:
         return self._pairs
 
-    def rows(self, data, v, q, order, gains):
-        return _block(self.name, [self.name], data.values, self._f_safe, data.jacobians, data.biases, v, order, gains,
+    def rows(self, data, step):
+        return _block([self.name], data.values, self._f_safe, data.jacobians, data.biases, step,
                       np.array([True]), _angle_from_f(data.values), np.array([self.phi_safe]))
 
 
@@ -382,10 +396,10 @@ class JointLimitsConstraint(Constraint):
     def pairs(self) -> list[Pair]:
         return self._pairs
 
-    def rows(self, data, v, q, order, gains):
+    def rows(self, data, step):
         k = len(self._pairs)
-        return _block(self.name, self.row_names, data.values, self._f_safe, data.jacobians, data.biases, v, order,
-                      gains, np.ones(k, bool), _angle_from_f(data.values), self.phi_safe)
+        return _block(self.row_names, data.values, self._f_safe, data.jacobians, data.biases, step,
+                      np.ones(k, bool), _angle_from_f(data.values), self.phi_safe)
 
 
 class JointBoundsConstraint(Constraint):
@@ -406,12 +420,11 @@ class JointBoundsConstraint(Constraint):
     def pairs(self) -> list[Pair]:
         return []
 
-    def rows(self, data, v, q, order, gains):
-        qj = q[self._qi]
+    def rows(self, data, step):
+        qj = step.q[self._qi]
         D = np.concatenate([self._hi - qj, qj - self._lo])
         zeros = np.zeros_like(D)
-        return _block(self.name, self.row_names, D, zeros, self._J, zeros, v, order, gains,
-                      np.zeros(len(D), bool), D, zeros)
+        return _block(self.row_names, D, zeros, self._J, zeros, step, np.zeros(len(D), bool), D, zeros)
 
 
 class TorsoArmConstraint(Constraint):
@@ -452,19 +465,20 @@ class TorsoArmConstraint(Constraint):
             return 0
         return 1 if data.values[1] <= data.values[2] else 2
 
-    def rows(self, data, v, q, order, gains):
+    def rows(self, data, step):
         i = self.select(data)
         self.mode = ("line_to_line", "point_to_line[hand]", "point_to_line[elbow]")[i]
         sl = slice(i, i + 1)
         safe = np.array([self.d_safe])
-        return _block(self.name, [f"{self.name}:{self.mode}"], data.values[sl], safe**2, data.jacobians[sl],
-                      data.biases[sl], v, order, gains, np.array([False]), np.sqrt(np.maximum(data.values[sl], 0)), safe)
+        return _block([f"{self.name}:{self.mode}"], data.values[sl], safe**2, data.jacobians[sl],
+                      data.biases[sl], step, np.array([False]), np.sqrt(np.maximum(data.values[sl], 0)), safe)
 
 
 __all__ = [
     "Constraint",
     "RowBlock",
     "PairData",
+    "StepState",
     "ConstraintConfig",
     "PlaneConstraintConfig",
     "SphereConstraintConfig",

@@ -32,7 +32,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from vfi_drake.config import ConfigError, require, require_nonnegative, require_positive
-from vfi_drake.constraints import Constraint, ConstraintConfig, PairData, RowBlock
+from vfi_drake.constraints import Constraint, ConstraintConfig, PairData, RowBlock, StepState
 from vfi_drake.distances import DistanceBatch
 from vfi_drake.qp import QpConfig, VfiQp, unsatisfiable_rows
 from vfi_drake.tasks import PointToPlaneTaskConfig, TaskConfig
@@ -117,7 +117,8 @@ class _Step:
 class _VfiControllerBase(LeafSystem):
     order = 1
 
-    def __init__(self, plant: MultibodyPlant, config: ControllerConfig, controlled_joints: list[str]) -> None:
+    def __init__(self, plant: MultibodyPlant, config: ControllerConfig, controlled_joints: list[str],
+                 scenario=None) -> None:
         super().__init__()
         if not plant.is_finalized():
             raise ValueError("plant: the controller plant must be finalized")
@@ -140,7 +141,9 @@ class _VfiControllerBase(LeafSystem):
         self._cols = np.array(cols, dtype=int)
         self._unc = np.array([i for i in range(nv) if i not in set(cols)], dtype=int)
         self._task = config.task.build(plant)
-        self._constraints: list[Constraint] = [c.build(plant, controlled_joints=self.controlled_joints) for c in config.constraints]
+        # Constraints that need more than the plant (e.g. its scene geometry) get the scenario.
+        self._build_kwargs = dict(controlled_joints=self.controlled_joints, scenario=scenario)
+        self._constraints: list[Constraint] = [c.build(plant, **self._build_kwargs) for c in config.constraints]
         self.constrained = config.constrained
         self._qp = VfiQp(len(cols), config.qp)
         self._dirty = True
@@ -173,7 +176,7 @@ class _VfiControllerBase(LeafSystem):
     def add_constraint(self, constraint: Constraint | ConstraintConfig) -> Constraint:
         """Add a constraint (a built one or a config); takes effect at the next step."""
         if not isinstance(constraint, Constraint):
-            constraint = constraint.build(self._plant, controlled_joints=self.controlled_joints)
+            constraint = constraint.build(self._plant, **self._build_kwargs)
         if any(c.name == constraint.name for c in self._constraints):
             raise ValueError(f"constraint name {constraint.name!r} is already in use")
         self._constraints.append(constraint)
@@ -216,11 +219,12 @@ class _VfiControllerBase(LeafSystem):
         plant.SetVelocities(ctx, v)
         return self._batch.evaluate(ctx)
 
-    def _rows(self, ev, q, v) -> list[RowBlock]:
+    def _rows(self, ev, t, q, v) -> list[RowBlock]:
+        step = StepState(t, q, v, self.order, self.config.vfi, self._batch.kinematics)
         blocks = []
         for c, sl in self._slices:
             data = PairData(ev.values[sl], ev.jacobians[sl], ev.biases[sl], ev.xa[sl], ev.xb[sl])
-            blocks.append(c.rows(data, v, q, self.order, self.config.vfi))
+            blocks.append(c.rows(data, step))
         return blocks
 
     def _calc_step(self, context, value) -> None:
@@ -286,7 +290,7 @@ class VfiVelocityController(_VfiControllerBase):
         ts = self._task_slice
         x_err = self._task.error(ev.values[ts])
         J_task = ev.jacobians[ts][:, self._cols]
-        blocks = self._rows(ev, q, v)
+        blocks = self._rows(ev, t, q, v)
         A_full, b, names, measure, limit = self._stack(blocks)
         # Held joints have q̇ = 0, so only the controlled columns remain.
         A = A_full[:, self._cols]
@@ -331,10 +335,10 @@ class VfiTorqueController(VfiVelocityController):
     order = 2
 
     def __init__(self, plant: MultibodyPlant, config: ControllerConfig, controlled_joints: list[str],
-                 hold_positions: np.ndarray | None = None) -> None:
+                 scenario=None, hold_positions: np.ndarray | None = None) -> None:
         if plant.num_actuators() == 0:
             raise ValueError("plant: the torque controller needs an actuated controller plant")
-        super().__init__(plant, config, controlled_joints)
+        super().__init__(plant, config, controlled_joints, scenario)
         # Actuation u maps to generalized forces by B (nv × nu); for one actuator per joint B is a
         # permutation, so u = Bᵀ τ.
         self._B = plant.MakeActuationMatrix()
@@ -372,7 +376,7 @@ class VfiTorqueController(VfiVelocityController):
         J_task = J_full[:, cols]
         # β = (k_d J + J̇) q̇ + k_p x̃, plus the held joints' known acceleration (eq. 2).
         beta = cfg.kd * x_rate + ev.biases[ts] + cfg.kp * x_err + J_full[:, unc] @ a_unc
-        blocks = self._rows(ev, q, v)
+        blocks = self._rows(ev, t, q, v)
         A_full, b, names, measure, limit = self._stack(blocks)
         A = A_full[:, cols]
         b = b - A_full[:, unc] @ a_unc if A_full.shape[0] else b
@@ -424,12 +428,12 @@ ControllerLevel = Literal["velocity", "torque"]
 
 
 def make_controller(level: ControllerLevel, plant: MultibodyPlant, config: ControllerConfig,
-                    controlled_joints: list[str]) -> _VfiControllerBase:
+                    controlled_joints: list[str], scenario=None) -> _VfiControllerBase:
     """The velocity (eq. 1) or torque (eqs. 2–4) controller for ``level``."""
     if level == "velocity":
-        return VfiVelocityController(plant, config, controlled_joints)
+        return VfiVelocityController(plant, config, controlled_joints, scenario)
     if level == "torque":
-        return VfiTorqueController(plant, config, controlled_joints)
+        return VfiTorqueController(plant, config, controlled_joints, scenario)
     raise ConfigError(f"mode = {level!r}: must be 'velocity' or 'torque'")
 
 

@@ -107,7 +107,7 @@ def build_closed_loop(scenario: Scenario, meshcat: Meshcat | None = None, hardwa
     """Station + controller (+ Meshcat drawings) for ``scenario``, ready to simulate."""
     station = MakePoppyStation(scenario, meshcat, hardware=hardware)
     plant = make_controller_plant(scenario)
-    controller = make_controller(scenario.mode, plant, scenario.controller, scenario.controlled_joints)
+    controller = make_controller(scenario.mode, plant, scenario.controller, scenario.controlled_joints, scenario)
     builder = DiagramBuilder()
     builder.AddSystem(station)
     builder.AddSystem(controller)
