@@ -277,6 +277,9 @@ class TorsoArmConstraintConfig:
                                   self.elbow.resolve(plant, f"{n}.elbow"), self.hand.resolve(plant, f"{n}.hand"), self.d_safe)
 
 
+from vfi_drake.scene_collision import SceneCollisionConstraintConfig  # noqa: E402 - needs the base classes above
+from vfi_drake.obstacles import MovingPlaneConstraintConfig, MovingSphereConstraintConfig  # noqa: E402
+
 ConstraintConfig = (
     PlaneConstraintConfig
     | SphereConstraintConfig
@@ -285,6 +288,9 @@ ConstraintConfig = (
     | JointLimitsConstraintConfig
     | JointBoundsConstraintConfig
     | TorsoArmConstraintConfig
+    | SceneCollisionConstraintConfig
+    | MovingSphereConstraintConfig
+    | MovingPlaneConstraintConfig
 )
 
 

@@ -112,20 +112,142 @@ def _velocities(
     return xa_dot, xb_dot
 
 
-def _cross_norm2(
-    r: np.ndarray, l: np.ndarray, r_dot: np.ndarray | None, l_dot: np.ndarray | None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+# --------------------------------------------------------------------------- fused kernels
+#
+# One kernel per pair kind holds the formulas; the public pair functions below and the control
+# loop (:class:`vfi_drake.distances.DistanceBatch`) both call them. Kernels take the 12-column
+# layout ``X = [a0, a1, b0, b1]`` (k, 12) of world 3-vectors — a point fills ``a0``/``b0`` and
+# leaves its second block zero, a line/plane is (point, direction/normal) — and the matching
+# velocities ``Xd``, and return ``(value (k,), gradient (k, 12), curvature (k,))`` with zero
+# gradient entries in unused blocks. The fixed layout lets the batch do the Jacobian and bias
+# contractions for all kinds in one shot; inside a kernel, independent cross products are
+# stacked into one call because numpy's per-call overhead (~1 µs), not arithmetic, is the cost
+# at these sizes.
+
+Kernel = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
+def _k_point_to_point(X: np.ndarray, Xd: np.ndarray):
+    d = X[:, 0:3] - X[:, 6:9]
+    dd = Xd[:, 0:3] - Xd[:, 6:9]
+    g = 2.0 * d
+    z = np.zeros_like(d)
+    return _vecdot(d, d), np.concatenate((g, z, -g, z), axis=1), 2.0 * _vecdot(dd, dd)
+
+
+def _k_point_to_plane(X: np.ndarray, Xd: np.ndarray):
+    n = X[:, 9:12]
+    r = X[:, 0:3] - X[:, 6:9]
+    grad = np.concatenate((n, np.zeros_like(n), -n, r), axis=1)
+    return _vecdot(n, r), grad, 2.0 * _vecdot(Xd[:, 9:12], Xd[:, 0:3] - Xd[:, 6:9])
+
+
+def _k_line_to_line_angle(X: np.ndarray, Xd: np.ndarray):
+    e = X[:, 3:6] - X[:, 9:12]
+    ed = Xd[:, 3:6] - Xd[:, 9:12]
+    g = 2.0 * e
+    z = np.zeros_like(e)
+    return _vecdot(e, e), np.concatenate((z, g, z, -g), axis=1), 2.0 * _vecdot(ed, ed)
+
+
+def _cross_norm2(r: np.ndarray, l: np.ndarray, r_dot: np.ndarray, l_dot: np.ndarray):
     """``h = ‖r × l‖²`` with ``∂h/∂r = 2 l × u``, ``∂h/∂l = 2 u × r`` (``u = r × l``) and
     ``ḧ = 2‖u̇‖² + 2uᵀü`` along ``(ṙ, l̇)`` with ``u̇ = ṙ×l + r×l̇``, ``ü = 2 ṙ×l̇``."""
+    k = r.shape[0]
     u = cross(r, l)
-    h = _dot(u, u)
-    grad_r = 2.0 * cross(l, u)
-    grad_l = 2.0 * cross(u, r)
-    curv = None
-    if r_dot is not None:
-        u_dot = cross(r_dot, l) + cross(r, l_dot)
-        curv = 2.0 * _dot(u_dot, u_dot) + 4.0 * _dot(u, cross(r_dot, l_dot))
-    return h, grad_r, grad_l, curv
+    c = cross(np.concatenate((l, u, r_dot, r, r_dot)), np.concatenate((u, r, l, l_dot, l_dot)))
+    u_dot = c[2 * k:3 * k] + c[3 * k:4 * k]
+    curv = 2.0 * _vecdot(u_dot, u_dot) + 4.0 * _vecdot(u, c[4 * k:])
+    return _vecdot(u, u), 2.0 * c[:k], 2.0 * c[k:2 * k], curv
+
+
+def _k_point_to_line(X: np.ndarray, Xd: np.ndarray):
+    r = X[:, 0:3] - X[:, 6:9]
+    h, g_r, g_l, curv = _cross_norm2(r, X[:, 9:12], Xd[:, 0:3] - Xd[:, 6:9], Xd[:, 9:12])
+    return h, np.concatenate((g_r, np.zeros_like(g_r), -g_r, g_l), axis=1), curv
+
+
+def _k_line_to_line_general(X: np.ndarray, Xd: np.ndarray, c: np.ndarray, M: np.ndarray):
+    """``g = s²/M``, ``s = dᵀc``, ``M = ‖c‖²``, ``c = l_a × l_b``; requires ``M ≥ PARALLEL_EPS²``."""
+    k = X.shape[0]
+    la, lb = X[:, 3:6], X[:, 9:12]
+    la_dot, lb_dot = Xd[:, 3:6], Xd[:, 9:12]
+    d = X[:, 6:9] - X[:, 0:3]
+    d_dot = Xd[:, 6:9] - Xd[:, 0:3]
+    s = _vecdot(d, c)
+    inv_M = 1.0 / M
+    w = 2.0 * s * inv_M
+    g_d = w[:, None] * c
+    g_c = w[:, None] * d - (w * s * inv_M)[:, None] * c
+    # dc = dl_a × l_b + l_a × dl_b  =>  ∂g/∂l_a = l_b × g_c,  ∂g/∂l_b = g_c × l_a.
+    x = cross(np.concatenate((lb, g_c, la_dot, la, la_dot)), np.concatenate((g_c, la, lb, lb_dot, lb_dot)))
+    grad = np.concatenate((-g_d, x[:k], g_d, x[k:2 * k]), axis=1)
+    c_dot = x[2 * k:3 * k] + x[3 * k:4 * k]
+    c_ddot = 2.0 * x[4 * k:]  # d̈ = 0 along a straight line in x
+    s_dot = _vecdot(d_dot, c) + _vecdot(d, c_dot)
+    s_ddot = 2.0 * _vecdot(d_dot, c_dot) + _vecdot(d, c_ddot)
+    N, N_dot, N_ddot = s * s, 2.0 * s * s_dot, 2.0 * s_dot * s_dot + 2.0 * s * s_ddot
+    M_dot = 2.0 * _vecdot(c, c_dot)
+    M_ddot = 2.0 * _vecdot(c_dot, c_dot) + 2.0 * _vecdot(c, c_ddot)
+    # Second derivative of the quotient N/M.
+    curv = inv_M * (N_ddot - inv_M * (2.0 * N_dot * M_dot + N * M_ddot) + 2.0 * N * M_dot**2 * inv_M**2)
+    return N * inv_M, grad, curv
+
+
+def _k_line_to_line_parallel(X: np.ndarray, Xd: np.ndarray):
+    """``g = ‖(o_b − o_a) × l̄‖²``, ``l̄ = (l_a + σ l_b)/2``, ``σ = sign(l_aᵀl_b)``."""
+    la, lb = X[:, 3:6], X[:, 9:12]
+    sigma = np.where(_vecdot(la, lb) >= 0.0, 1.0, -1.0)[:, None]
+    l_bar = 0.5 * (la + sigma * lb)
+    l_bar_dot = 0.5 * (Xd[:, 3:6] + sigma * Xd[:, 9:12])
+    h, g_r, g_l, curv = _cross_norm2(X[:, 6:9] - X[:, 0:3], l_bar, Xd[:, 6:9] - Xd[:, 0:3], l_bar_dot)
+    return h, np.concatenate((-g_r, 0.5 * g_l, g_r, 0.5 * sigma * g_l), axis=1), curv
+
+
+def _k_line_to_line(X: np.ndarray, Xd: np.ndarray):
+    c = cross(X[:, 3:6], X[:, 9:12])
+    M = _vecdot(c, c)
+    parallel = M < PARALLEL_EPS**2
+    # Whole-batch fast paths: boolean-mask gathers/scatters cost more than the math here.
+    if not parallel.any():
+        return _k_line_to_line_general(X, Xd, c, M)
+    if parallel.all():
+        return _k_line_to_line_parallel(X, Xd)
+    k = X.shape[0]
+    value, grad, curv = np.empty(k), np.empty((k, 12)), np.empty(k)
+    gen = ~parallel
+    for mask, res in ((gen, _k_line_to_line_general(X[gen], Xd[gen], c[gen], M[gen])),
+                      (parallel, _k_line_to_line_parallel(X[parallel], Xd[parallel]))):
+        value[mask], grad[mask], curv[mask] = res
+    return value, grad, curv
+
+
+#: Pair kind -> fused kernel on the 12-column layout.
+PAIR_KERNELS: dict[str, Kernel] = {
+    "point_to_point": _k_point_to_point,
+    "point_to_line": _k_point_to_line,
+    "point_to_plane": _k_point_to_plane,
+    "line_to_line": _k_line_to_line,
+    "line_to_line_angle": _k_line_to_line_angle,
+}
+#: Pair kind -> columns of the 12-layout that hold ``[x_a, x_b]``.
+LAYOUT_COLUMNS: dict[str, np.ndarray] = {
+    kind: np.r_[0:da, 6:6 + db] for kind, (da, db) in PAIR_DIMS.items()
+}
+
+
+def _run_kernel(kind: str, xa, xb, xa_dot, xb_dot) -> PairDerivatives:
+    xa, xb = _check(kind, xa, xb)
+    k = xa.shape[0]
+    vel = _velocities(kind, xa_dot, xb_dot, k)
+    cols = LAYOUT_COLUMNS[kind]
+    X = np.zeros((k, 12))
+    X[:, cols] = np.concatenate((xa, xb), axis=1)
+    Xd = np.zeros((k, 12))
+    if vel is not None:
+        Xd[:, cols] = np.concatenate(vel, axis=1)
+    val, grad, curv = PAIR_KERNELS[kind](X, Xd)
+    return PairDerivatives(val, grad[:, cols], None if vel is None else curv)
 
 
 def point_to_point(
@@ -135,15 +257,7 @@ def point_to_point(
 
     ``∇g = [2(p_a−p_b), −2(p_a−p_b)]``, ``ẋᵀ∇²g ẋ = 2‖ṗ_a − ṗ_b‖²``.
     """
-    xa, xb = _check("point_to_point", xa, xb)
-    d = xa - xb
-    grad = np.concatenate((2.0 * d, -2.0 * d), axis=1)
-    vel = _velocities("point_to_point", xa_dot, xb_dot, xa.shape[0])
-    curv = None
-    if vel is not None:
-        d_dot = vel[0] - vel[1]
-        curv = 2.0 * _dot(d_dot, d_dot)
-    return PairDerivatives(_dot(d, d), grad, curv)
+    return _run_kernel("point_to_point", xa, xb, xa_dot, xb_dot)
 
 
 def point_to_line(
@@ -154,15 +268,7 @@ def point_to_line(
     ``xa = p``, ``xb = (o, l)``. With ``u = (p−o) × l``: ``∂g/∂p = −∂g/∂o = 2 l × u``,
     ``∂g/∂l = 2 u × (p − o)``.
     """
-    xa, xb = _check("point_to_line", xa, xb)
-    vel = _velocities("point_to_line", xa_dot, xb_dot, xa.shape[0])
-    r = xa - xb[:, :3]
-    r_dot = l_dot = None
-    if vel is not None:
-        r_dot = vel[0] - vel[1][:, :3]
-        l_dot = vel[1][:, 3:]
-    h, g_r, g_l, curv = _cross_norm2(r, xb[:, 3:], r_dot, l_dot)
-    return PairDerivatives(h, np.concatenate((g_r, -g_r, g_l), axis=1), curv)
+    return _run_kernel("point_to_line", xa, xb, xa_dot, xb_dot)
 
 
 def point_to_plane(
@@ -172,14 +278,7 @@ def point_to_plane(
 
     ``xa = p``, ``xb = (o, n)``. ``∇g = [n, −n, p − o]``, ``ẋᵀ∇²g ẋ = 2 ṅᵀ(ṗ − ȯ)``.
     """
-    xa, xb = _check("point_to_plane", xa, xb)
-    r = xa - xb[:, :3]
-    n = xb[:, 3:]
-    vel = _velocities("point_to_plane", xa_dot, xb_dot, xa.shape[0])
-    curv = None
-    if vel is not None:
-        curv = 2.0 * _dot(vel[1][:, 3:], vel[0] - vel[1][:, :3])
-    return PairDerivatives(_dot(n, r), np.concatenate((n, -n, r), axis=1), curv)
+    return _run_kernel("point_to_plane", xa, xb, xa_dot, xb_dot)
 
 
 def line_to_line(
@@ -201,85 +300,7 @@ def line_to_line(
     (torso–arm, eq. 13) should fall back to point–line (see :func:`line_to_line_closest_parameters`).
     Both branches are finite for exactly parallel and antiparallel input.
     """
-    xa, xb = _check("line_to_line", xa, xb)
-    vel = _velocities("line_to_line", xa_dot, xb_dot, xa.shape[0])
-    c = cross(xa[:, 3:], xb[:, 3:])
-    M = _dot(c, c)
-    parallel = M < PARALLEL_EPS**2
-    # Whole-batch fast paths: boolean-mask gathers/scatters cost more than the math here.
-    if not parallel.any():
-        return _line_to_line_general(xa, xb, vel, c, M)
-    if parallel.all():
-        return _line_to_line_parallel(xa, xb, vel)
-    k = xa.shape[0]
-    value = np.empty(k)
-    grad = np.empty((k, 12))
-    curv = None if vel is None else np.empty(k)
-    for mask, res in (
-        (~parallel, _line_to_line_general(
-            xa[~parallel], xb[~parallel],
-            None if vel is None else (vel[0][~parallel], vel[1][~parallel]),
-            c[~parallel], M[~parallel])),
-        (parallel, _line_to_line_parallel(
-            xa[parallel], xb[parallel],
-            None if vel is None else (vel[0][parallel], vel[1][parallel]))),
-    ):
-        value[mask] = res.value
-        grad[mask] = res.gradient
-        if curv is not None:
-            curv[mask] = res.curvature
-    return PairDerivatives(value, grad, curv)
-
-
-def _line_to_line_general(
-    xa: np.ndarray,
-    xb: np.ndarray,
-    vel: tuple[np.ndarray, np.ndarray] | None,
-    c: np.ndarray,
-    M: np.ndarray,
-) -> PairDerivatives:
-    """``g = s²/M``, ``s = dᵀc``, ``M = ‖c‖²``; requires ``M ≥ PARALLEL_EPS²``."""
-    oa, la, ob, lb = xa[:, :3], xa[:, 3:], xb[:, :3], xb[:, 3:]
-    d = ob - oa
-    s = _dot(d, c)
-    inv_M = 1.0 / M
-    g_d = (2.0 * s * inv_M)[:, None] * c
-    g_c = (2.0 * s * inv_M)[:, None] * d - (2.0 * s * s * inv_M * inv_M)[:, None] * c
-    # dc = dl_a × l_b + l_a × dl_b  =>  ∂g/∂l_a = l_b × g_c,  ∂g/∂l_b = g_c × l_a.
-    grad = np.concatenate((-g_d, cross(lb, g_c), g_d, cross(g_c, la)), axis=1)
-    curv = None
-    if vel is not None:
-        oa_dot, la_dot = vel[0][:, :3], vel[0][:, 3:]
-        ob_dot, lb_dot = vel[1][:, :3], vel[1][:, 3:]
-        d_dot = ob_dot - oa_dot
-        c_dot = cross(la_dot, lb) + cross(la, lb_dot)
-        c_ddot = 2.0 * cross(la_dot, lb_dot)  # d̈ = 0 along a straight line in x
-        s_dot = _dot(d_dot, c) + _dot(d, c_dot)
-        s_ddot = 2.0 * _dot(d_dot, c_dot) + _dot(d, c_ddot)
-        N, N_dot, N_ddot = s * s, 2.0 * s * s_dot, 2.0 * s_dot * s_dot + 2.0 * s * s_ddot
-        M_dot = 2.0 * _dot(c, c_dot)
-        M_ddot = 2.0 * _dot(c_dot, c_dot) + 2.0 * _dot(c, c_ddot)
-        # Second derivative of the quotient N/M.
-        curv = inv_M * (
-            N_ddot - inv_M * (2.0 * N_dot * M_dot + N * M_ddot) + 2.0 * N * M_dot**2 * inv_M**2
-        )
-    return PairDerivatives(s * s * inv_M, grad, curv)
-
-
-def _line_to_line_parallel(
-    xa: np.ndarray, xb: np.ndarray, vel: tuple[np.ndarray, np.ndarray] | None
-) -> PairDerivatives:
-    """``g = ‖(o_b − o_a) × l̄‖²``, ``l̄ = (l_a + σ l_b)/2``, ``σ = sign(l_aᵀl_b)``."""
-    la, lb = xa[:, 3:], xb[:, 3:]
-    sigma = np.where(_dot(la, lb) >= 0.0, 1.0, -1.0)[:, None]
-    l_bar = 0.5 * (la + sigma * lb)
-    r_dot = l_bar_dot = None
-    if vel is not None:
-        r_dot = vel[1][:, :3] - vel[0][:, :3]
-        l_bar_dot = 0.5 * (vel[0][:, 3:] + sigma * vel[1][:, 3:])
-    h, g_r, g_l, curv = _cross_norm2(xb[:, :3] - xa[:, :3], l_bar, r_dot, l_bar_dot)
-    grad = np.concatenate((-g_r, 0.5 * g_l, g_r, 0.5 * sigma * g_l), axis=1)
-    return PairDerivatives(h, grad, curv)
+    return _run_kernel("line_to_line", xa, xb, xa_dot, xb_dot)
 
 
 def line_to_line_angle(
@@ -291,16 +312,7 @@ def line_to_line_angle(
     Hessian: ``2I`` blocks, so ``ẋᵀ∇²g ẋ = 2‖l̇_a − l̇_b‖²``. No ``arccos``: smooth at
     ``φ = 0`` and ``φ = π`` (the singularity the paper removes, Sec. IV-B).
     """
-    xa, xb = _check("line_to_line_angle", xa, xb)
-    e = xa[:, 3:] - xb[:, 3:]
-    zeros = np.zeros_like(e)
-    grad = np.concatenate((zeros, 2.0 * e, zeros, -2.0 * e), axis=1)
-    vel = _velocities("line_to_line_angle", xa_dot, xb_dot, xa.shape[0])
-    curv = None
-    if vel is not None:
-        e_dot = vel[0][:, 3:] - vel[1][:, 3:]
-        curv = 2.0 * _dot(e_dot, e_dot)
-    return PairDerivatives(_dot(e, e), grad, curv)
+    return _run_kernel("line_to_line_angle", xa, xb, xa_dot, xb_dot)
 
 
 def line_to_line_closest_parameters(xa: np.ndarray, xb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -406,8 +418,10 @@ def hessian(kind: str, xa: np.ndarray, xb: np.ndarray) -> np.ndarray:
 
 
 __all__ = [
+    "LAYOUT_COLUMNS",
     "PAIR_DIMS",
     "PAIR_FUNCTIONS",
+    "PAIR_KERNELS",
     "PAIR_KINDS",
     "PARALLEL_EPS",
     "PairDerivatives",

@@ -27,14 +27,21 @@ import atexit
 import logging
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, fields, replace
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from vfi_drake.config import ConfigError, require, require_nonnegative, require_positive
+
+if TYPE_CHECKING:  # only for annotations: scenario.py imports this module
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from vfi_drake.scenario import Scenario
 
 logger = logging.getLogger(__name__)
 
@@ -160,9 +167,21 @@ class HardwareConfig:
         sync_read: pypot's Dynamixel SYNC_READ option (``"auto"`` lets pypot decide from the adapter).
         deadline_factor: an update later than this many periods after the previous one counts as
             a missed deadline.
+        min_interval_factor: an update sooner than this many periods after the previous one first
+            waits (wall clock). Drake's real-time pacing catches up after a stall by running the
+            late steps back to back; without the wait, each would send one period's worth of
+            motion within a millisecond or two. 0 disables the wait.
         shutdown_settle_s: wall time given to pypot's 50 Hz sync loop to send the hold goal before
             switching compliance / closing the robot.
         register_atexit: call :meth:`PoppyHardwareInterface.shutdown` at interpreter exit.
+        move_to_initial: :func:`make_hardware_backend` first moves the robot to the scenario's
+            ``initial_positions`` (a straight joint-space line, ``goal_position`` writes only),
+            so the controller starts where the simulation does.
+        initial_speed_rad_s: joint speed of that move (also capped by ``max_speed_rad_s``).
+        initial_tolerance_rad: the move is done when every measured joint is this close.
+        check_initial_path: refuse the move when a pose along the line puts collision geometry
+            in contact that is not already in contact at the start (SceneGraph, the scenario's
+            table and cup included).
     """
 
     control_rate_hz: float = 50.0
@@ -178,8 +197,13 @@ class HardwareConfig:
     serial_port: str | None = None
     sync_read: bool | Literal["auto"] = True
     deadline_factor: float = 1.5
+    min_interval_factor: float = 0.9
     shutdown_settle_s: float = 0.06
     register_atexit: bool = True
+    move_to_initial: bool = True
+    initial_speed_rad_s: float = 0.3
+    initial_tolerance_rad: float = 0.03
+    check_initial_path: bool = True
 
     def __post_init__(self) -> None:
         require_positive("control_rate_hz", self.control_rate_hz)
@@ -210,8 +234,15 @@ class HardwareConfig:
         )
         require(self.sync_read in (True, False, "auto"), "sync_read", self.sync_read, "must be true, false or 'auto'")
         require_finite_gt("deadline_factor", self.deadline_factor, 1.0)
+        require_nonnegative("min_interval_factor", self.min_interval_factor)
+        require(self.min_interval_factor <= 1.0, "min_interval_factor", self.min_interval_factor, "must be <= 1")
         require_nonnegative("shutdown_settle_s", self.shutdown_settle_s)
         require(isinstance(self.register_atexit, bool), "register_atexit", self.register_atexit, "must be true or false")
+        require(isinstance(self.move_to_initial, bool), "move_to_initial", self.move_to_initial, "must be true or false")
+        require_positive("initial_speed_rad_s", self.initial_speed_rad_s)
+        require_positive("initial_tolerance_rad", self.initial_tolerance_rad)
+        require(isinstance(self.check_initial_path, bool), "check_initial_path", self.check_initial_path,
+                "must be true or false")
 
     @property
     def period_s(self) -> float:
@@ -469,6 +500,7 @@ class PoppyHardwareInterface(LeafSystem):
         lower, upper: model joint limits (rad).
         config: :class:`HardwareConfig`.
         clock: wall-clock source (seconds), ``time.monotonic`` by default (tests may inject one).
+        sleep: how to wait for ``min_interval_factor`` (``time.sleep``; same clock as ``clock``).
     """
 
     def __init__(
@@ -479,6 +511,7 @@ class PoppyHardwareInterface(LeafSystem):
         upper: Sequence[float],
         config: HardwareConfig | None = None,
         clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
     ) -> None:
         super().__init__()
         from vfi_drake.mapping import pypot_from_urdf, urdf_from_pypot
@@ -518,12 +551,20 @@ class PoppyHardwareInterface(LeafSystem):
             self._to_model(nm, 1.0) - self._to_model(nm, 0.0) for nm in self.joint_names
         ])
         self._clock = clock
+        self._sleep = sleep
+        self.paced_waits = 0  # updates that waited because they came too soon (Drake catching up)
         self._closed = False
         self._engaged = False
         self._warned: set[str] = set()
         self._bus_log = _BusLogMonitor()
         self._bus_log_seen = 0
         logging.getLogger(PYPOT_BUS_LOGGER).addHandler(self._bus_log)
+        self._start_goal: np.ndarray | None = None  # last goal of move_to, seeds the first update
+        # The status as last computed, kept outside Drake's context: a run's caller (or a Ctrl-C
+        # handler) can still read it after the simulator and its context are gone.
+        self.last_status = HardwareStatus()
+        # One row per update: [sim t, wall t, q (n), goal (n), status (7)]; bounded (2 h at 50 Hz).
+        self._log: deque[np.ndarray] = deque(maxlen=360_000)
 
         self._qv_index = self.DeclareDiscreteState(2 * n)
         self._goal_index = self.DeclareDiscreteState(np.full(n, np.nan))  # NaN: no goal written yet
@@ -608,11 +649,17 @@ class PoppyHardwareInterface(LeafSystem):
         except Exception as e:  # noqa: BLE001 - any bus failure must not crash the loop
             self._warn_once("bus_init", "Poppy hardware: reading the motors at start-up failed: %s", e)
             status = _replace(status, bus_errors=status.bus_errors + 1, bus_ok=False)
+            self.last_status = status
             discrete_state.get_mutable_vector(self._status_index).SetFromVector(status.to_vector())
             return EventStatus.Succeeded()
         v = np.zeros(n) if v is None else v
+        goal = q
+        if self._start_goal is not None and np.all(np.abs(self._start_goal - q) <= self.config.max_tracking_error_rad):
+            # Continue from the goal the start-up move left the servos holding: re-seeding with the
+            # measurement would drop a loaded joint by its steady-state sag.
+            goal = self._start_goal.copy()
         discrete_state.get_mutable_vector(self._qv_index).SetFromVector(np.concatenate([q, v]))
-        discrete_state.get_mutable_vector(self._goal_index).SetFromVector(q)
+        discrete_state.get_mutable_vector(self._goal_index).SetFromVector(goal)
         aux = np.concatenate([np.full(n, np.nan), [now, np.nan]])
         discrete_state.get_mutable_vector(self._aux_index).SetFromVector(aux)
         discrete_state.get_mutable_vector(self._status_index).SetFromVector(_replace(status, bus_ok=True).to_vector())
@@ -627,6 +674,12 @@ class PoppyHardwareInterface(LeafSystem):
         aux = discrete_state.get_vector(self._aux_index).CopyToVector()
         last_cmd, t_change, t_prev = aux[:n], aux[n], aux[n + 1]
         prev_update = None if np.isnan(t_prev) else float(t_prev)
+        if prev_update is not None:
+            wait = prev_update + cfg.min_interval_factor * self.dt - now
+            if wait > 0.0:
+                self.paced_waits += 1
+                self._sleep(wait)
+                now = self._clock()
         if np.isnan(t_change):
             t_change = now
 
@@ -636,6 +689,8 @@ class PoppyHardwareInterface(LeafSystem):
                             1e3 * (now - prev_update), 1e3 * self.dt)
 
         def finish(qv, goal, status, last_cmd=last_cmd, t_change=t_change):
+            self.last_status = status
+            self._log.append(np.concatenate([[context.get_time(), now], qv[:n], goal, status.to_vector()]))
             discrete_state.get_mutable_vector(self._qv_index).SetFromVector(qv)
             discrete_state.get_mutable_vector(self._goal_index).SetFromVector(goal)
             discrete_state.get_mutable_vector(self._status_index).SetFromVector(status.to_vector())
@@ -736,6 +791,77 @@ class PoppyHardwareInterface(LeafSystem):
         """Decode the status output for ``context`` (this system's context)."""
         return HardwareStatus.from_vector(self.get_status_output_port().Eval(context))
 
+    def update_log(self) -> dict[str, np.ndarray]:
+        """What the periodic updates saw: ``t`` (sim s), ``wall`` (s), measured ``q`` and written
+        ``goal`` (N×n, model rad), ``status`` (N×7, :class:`HardwareStatus` vectors)."""
+        n = self.n
+        rows = np.array(self._log) if self._log else np.zeros((0, 2 + 2 * n + HardwareStatus.SIZE))
+        return {"t": rows[:, 0], "wall": rows[:, 1], "q": rows[:, 2:2 + n], "goal": rows[:, 2 + n:2 + 2 * n],
+                "status": rows[:, 2 + 2 * n:]}
+
+    def timing_summary(self) -> dict[str, float | None]:
+        """Wall-clock update intervals (ms): median, max, and the configured period."""
+        wall = np.array([r[1] for r in self._log])
+        dt = np.diff(wall) * 1e3
+        return {
+            "period_ms": 1e3 * self.dt,
+            "update_interval_ms_median": float(np.median(dt)) if dt.size else None,
+            "update_interval_ms_max": float(np.max(dt)) if dt.size else None,
+            "update_interval_ms_min": float(np.min(dt)) if dt.size else None,
+            "updates": int(wall.size),
+            "paced_waits": self.paced_waits,
+        }
+
+    # ---------------------------------------------------------------- start-up move
+
+    def move_to(self, q_target: Sequence[float], speed_rad_s: float, tolerance_rad: float = 0.03,
+                timeout_s: float | None = None, sleep: Callable[[float], None] = time.sleep) -> np.ndarray:
+        """Blocking, speed-limited move to ``q_target`` (model rad), before the controller runs.
+
+        The goal walks along the straight joint-space line from the present pose at
+        ``min(speed_rad_s, max_speed)`` and is written once per period as plain ``goal_position``
+        (pypot's ``goto_position``/minjerk and ``goal_speed`` are broken, and an unpaced goal jump
+        would make the servos move at full speed). Returns the measured pose; raises
+        ``TimeoutError`` (holding the present pose) when the joints do not arrive in time, and
+        ``ConfigError`` when the target is outside the safe joint limits.
+        """
+        target = np.asarray(q_target, dtype=float).ravel()
+        require(target.shape == (self.n,) and bool(np.all(np.isfinite(target))), "q_target", target.tolist(),
+                f"must be {self.n} finite joint positions")
+        # A target inside the limits but within the margin (the scenario's r_elbow_y = 0 is 1° from
+        # its stop) is pulled in by at most the tolerance; anything further out is a config error.
+        inside = np.clip(target, self.safe_lower, self.safe_upper)
+        off = np.abs(inside - target)
+        outside = {nm: float(x) for nm, x, d in zip(self.joint_names, target, off) if d > tolerance_rad}
+        require(not outside, "initial_positions", outside,
+                f"outside the joint limits less limit_margin_rad = {self.config.limit_margin_rad}")
+        if np.any(off > 0):
+            logger.info("Poppy hardware: start pose pulled inside the limit margin for %s",
+                        [nm for nm, d in zip(self.joint_names, off) if d > 0])
+        target = inside
+        q, _ = self.measure()
+        self.engage()
+        step = np.minimum(speed_rad_s, self.max_speed) * self.dt
+        goal = np.clip(q, self.safe_lower, self.safe_upper)
+        if timeout_s is None:
+            timeout_s = float(np.max(np.abs(target - goal) / (step / self.dt))) + 2.0
+        t0 = time.monotonic()
+        while True:
+            goal = goal + np.clip(target - goal, -step, step)
+            self.write_goal(goal)
+            sleep(self.dt)
+            q, _ = self.measure()
+            if np.array_equal(goal, target) and np.all(np.abs(q - target) <= tolerance_rad):
+                break
+            if time.monotonic() - t0 > timeout_s:
+                self._try(lambda: self.write_goal(q))
+                worst = int(np.argmax(np.abs(q - target)))
+                raise TimeoutError(
+                    f"start-up move: {self.joint_names[worst]} is {abs(q[worst] - target[worst]):.3f} rad from its "
+                    f"target after {timeout_s:.1f} s (blocked, or the servo is too weak / compliant?)")
+        self._start_goal = goal.copy()
+        return q
+
     # ---------------------------------------------------------------- shutdown
 
     @property
@@ -785,6 +911,122 @@ def _replace(status: HardwareStatus, **kw) -> HardwareStatus:
     return replace(status, **kw)
 
 
+# --------------------------------------------------------------------------------------------------
+# The station backend
+# --------------------------------------------------------------------------------------------------
+
+_capture_lists: list[list[PoppyHardwareInterface]] = []
+
+
+@contextmanager
+def capture_backends() -> Iterator[list[PoppyHardwareInterface]]:
+    """Collect every interface :func:`make_hardware_backend` creates inside the ``with`` block.
+
+    ``experiment.simulate`` builds (and owns) the station, so this is how a caller reaches the
+    robot it opened: to read the status after the run, or to be sure it is shut down when the
+    run failed before ``simulate``'s own ``finally`` was entered.
+    """
+    made: list[PoppyHardwareInterface] = []
+    _capture_lists.append(made)
+    try:
+        yield made
+    finally:
+        _capture_lists.remove(made)
+
+
+def check_rate(scenario: Scenario, config: HardwareConfig) -> None:
+    """The interface must run at the scenario's control period: the controller and the step logger
+    are periodic at ``time_step``, and a different servo rate would integrate q̇ over the wrong
+    interval. Neither silently wins; a mismatch is a ``ConfigError``."""
+    require(
+        math.isclose(config.period_s, scenario.time_step, rel_tol=1e-9, abs_tol=1e-12),
+        "hardware.control_rate_hz", config.control_rate_hz,
+        f"must equal 1 / time_step = {1.0 / scenario.time_step:g} Hz (time_step = {scenario.time_step})",
+    )
+
+
+def new_contacts_along(scenario: Scenario, q_from: np.ndarray, q_to: np.ndarray,
+                       max_step_rad: float = 0.02) -> list[tuple[float, str, str]]:
+    """Contacts (SceneGraph point-pair penetration) on the straight line ``q_from → q_to`` that are
+    not already present at ``q_from``: ``[(fraction along the line, body A, body B), ...]``."""
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+
+    from vfi_drake.station import add_scene  # lazy: station imports scenario, which imports us
+
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    add_scene(plant, scenario)
+    plant.Finalize()
+    diagram = builder.Build()
+    ctx = diagram.CreateDefaultContext()
+    plant_ctx = plant.GetMyMutableContextFromRoot(ctx)
+    sg_ctx = scene_graph.GetMyContextFromRoot(ctx)
+    inspector = scene_graph.model_inspector()
+
+    def name(gid) -> str:
+        body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
+        return body.name() if body is not None else inspector.GetName(gid)
+
+    def contacts(q: np.ndarray) -> set[tuple[str, str]]:
+        plant.SetPositions(plant_ctx, q)
+        query = scene_graph.get_query_output_port().Eval(sg_ctx)
+        return {tuple(sorted((name(p.id_A), name(p.id_B)))) for p in query.ComputePointPairPenetration()}
+
+    q_from, q_to = np.asarray(q_from, float), np.asarray(q_to, float)
+    already = contacts(q_from)
+    samples = max(2, int(np.ceil(np.max(np.abs(q_to - q_from)) / max_step_rad)) + 1)
+    found = []
+    for s in np.linspace(0.0, 1.0, samples)[1:]:
+        for a, b in sorted(contacts(q_from + s * (q_to - q_from)) - already):
+            found.append((float(s), a, b))
+    return found
+
+
+def make_hardware_backend(scenario: Scenario, plant: MultibodyPlant) -> PoppyHardwareInterface:
+    """The station's hardware backend: connect the robot (pypot dummy IO with ``dry_run``), build
+    the interface with ``plant``'s joint limits, and (``move_to_initial``) bring the robot slowly
+    to ``scenario.initial_positions`` so the controller starts where the simulation does.
+
+    ``scenario.hardware`` configures it (``HardwareConfig()`` when ``None``); its rate must match
+    ``scenario.time_step`` (:func:`check_rate`). Anything failing after the robot is opened shuts
+    it down again (Ctrl-C during the move included) before the error propagates.
+    """
+    from vfi_drake.model import POPPY_JOINTS, joint_limits
+
+    config = scenario.hardware if scenario.hardware is not None else HardwareConfig()
+    require(isinstance(config, HardwareConfig), "hardware", config, "must be a HardwareConfig")
+    check_rate(scenario, config)
+    lower, upper = joint_limits(plant, POPPY_JOINTS)
+    robot = connect_poppy(config, POPPY_JOINTS)
+    try:
+        hw = PoppyHardwareInterface(robot, POPPY_JOINTS, lower, upper, config)
+    except BaseException:
+        robot.close()
+        raise
+    try:
+        for made in _capture_lists:
+            made.append(hw)
+        if config.move_to_initial:
+            q0 = scenario.initial_q()
+            q_now, _ = hw.measure()
+            if config.check_initial_path:
+                hits = new_contacts_along(scenario, q_now, q0)
+                if hits:
+                    s, a, b = hits[0]
+                    raise RuntimeError(
+                        f"start-up move refused: the straight joint path to initial_positions puts {a} and {b} "
+                        f"in contact at {100 * s:.0f}% of the way ({len(hits)} contact sample(s)). Move the robot "
+                        f"(compliant) closer to the start pose by hand, or set hardware.check_initial_path: false.")
+            logger.info("Poppy hardware: moving to the initial positions (max %.3f rad at %.2f rad/s)",
+                        float(np.max(np.abs(q0 - q_now))), config.initial_speed_rad_s)
+            hw.move_to(q0, config.initial_speed_rad_s, config.initial_tolerance_rad)
+    except BaseException:
+        hw.shutdown()
+        raise
+    return hw
+
+
 __all__ = [
     "POPPY_UPPER_BODY_MOTORS",
     "SERVO_MAX_SPEED_RAD_S",
@@ -792,7 +1034,11 @@ __all__ = [
     "HardwareStatus",
     "MotorSpec",
     "PoppyHardwareInterface",
+    "capture_backends",
+    "check_rate",
     "clamp_goal",
+    "make_hardware_backend",
+    "new_contacts_along",
     "command_is_finite",
     "connect_poppy",
     "wait_for_first_reading",

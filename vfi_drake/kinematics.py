@@ -155,19 +155,19 @@ class FrameKinematics:
     def update(self, context: Any) -> None:
         """Recompute every body's pose, Jacobian, bias acceleration and velocity."""
         plant = self.plant
-        W = self._world
-        jw = self._jw
-        R, p, J, A = self.R, self.p, self.J, self.A_bias
-        if self._bodies:
+        m = len(self._bodies)
+        if m:
+            W, jw = self._world, self._jw
+            # Lists first and one bulk copy each: per-element numpy assignment costs more
+            # than the Drake calls themselves (this runs every control step).
             accs = plant.CalcSpatialAccelerationsFromVdot(context, self._vdot0)
-        for i, frame in enumerate(self._body_frames):
-            X = frame.CalcPoseInWorld(context).GetAsMatrix34()
-            R[i] = X[:, :3]
-            p[i] = X[:, 3]
-            J[i] = plant.CalcJacobianSpatialVelocity(context, jw, frame, _ZERO3, W, W)
-            A[i] = accs[self._body_indices[i]].get_coeffs()
+            X = np.array([plant.EvalBodyPoseInWorld(context, b).GetAsMatrix34() for b in self._bodies])
+            self.R[:m] = X[:, :, :3]
+            self.p[:m] = X[:, :, 3]
+            self.J[:m] = [plant.CalcJacobianSpatialVelocity(context, jw, f, _ZERO3, W, W) for f in self._body_frames]
+            self.A_bias[:m] = [accs[i].get_coeffs() for i in self._body_indices]
         self.v = plant.GetVelocities(context)
-        np.matmul(J, self.v, out=self.V)
+        np.matmul(self.J, self.v, out=self.V)
         self.omega[:] = self.V[:, :3]
         self._updated = True
 
@@ -194,6 +194,31 @@ class FrameKinematics:
         a = (G @ self.A_bias[slots][:, :, None])[:, :, 0] + cross(w, cross(w, r))
         return x, Jx, a
 
+    def plan(self, slots: np.ndarray, r_F: np.ndarray, is_point: np.ndarray) -> "VectorPlan":
+        """Precompute what :meth:`vector_states` needs for a fixed set of vectors."""
+        return VectorPlan(np.asarray(slots, dtype=np.intp), np.asarray(r_F, dtype=float).reshape(-1, 3),
+                          np.asarray(is_point, dtype=bool))
+
+    def vector_motion(self, plan: "VectorPlan") -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The control-loop form of :meth:`vector_states` for a :class:`VectorPlan`.
+
+        Returns ``x`` (n, 3), ``ẋ`` (n, 3), ``a`` (n, 3) and ``G`` (n, 3, 6) with
+        ``J_x = G J_WB[slot]``: the Jacobians themselves are never formed, callers contract
+        their gradients with ``G`` first (3× fewer flops, one less big temporary).
+        """
+        if not self._updated:
+            raise RuntimeError("FrameKinematics.update(context) must be called first")
+        s = plan.slots
+        r = (self.R[s] @ plan.r_F[:, :, None])[:, :, 0]
+        x = r + plan.pt * self.p[s]
+        G = (r @ _NEG_SKEW_3x18).reshape(-1, 3, 6) + plan.pt_eye
+        # One matmul for velocity and velocity-independent bias: G [V | A] (n, 3, 2).
+        VA = np.stack((self.V[s], self.A_bias[s]), axis=2)
+        xd_a = G @ VA
+        w = self.omega[s]
+        a = xd_a[:, :, 1] + cross(w, cross(w, r))
+        return x, xd_a[:, :, 0], a, G
+
     def state(self, primitive: Primitive) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(x, J_x, a_x)`` of one primitive: shapes (d,), (d, nv), (d,), d = 3 or 6.
 
@@ -214,9 +239,19 @@ class FrameKinematics:
         return x.reshape(-1), Jx.reshape(-1, self.nv), a.reshape(-1)
 
 
+class VectorPlan:
+    """Fixed per-vector data for :meth:`FrameKinematics.vector_motion` (built by ``plan``)."""
+
+    def __init__(self, slots: np.ndarray, r_F: np.ndarray, is_point: np.ndarray) -> None:
+        self.slots = slots
+        self.r_F = r_F
+        self.pt = is_point.astype(float)[:, None]
+        self.pt_eye = self.pt[:, :, None] * _ZERO_EYE_3x6
+
+
 def frames_of(primitives: Sequence[Primitive]) -> list[Any]:
     """The frames of ``primitives`` (with repeats), for :class:`FrameKinematics`."""
     return [prim.frame for prim in primitives]
 
 
-__all__ = ["FrameKinematics", "check_frame_in_plant", "frames_of"]
+__all__ = ["FrameKinematics", "VectorPlan", "check_frame_in_plant", "frames_of"]

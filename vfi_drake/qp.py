@@ -10,6 +10,7 @@ inaccurate solve is reported as such, never passed on silently.
 from __future__ import annotations
 
 import ctypes
+import importlib
 import os
 import sys
 import time
@@ -22,7 +23,14 @@ from pydrake.solvers import ClarabelSolver, MathematicalProgram, OsqpSolver, Sol
 
 from vfi_drake.config import require, require_positive
 
-SolverName = Literal["osqp", "clarabel"]
+SolverName = Literal["osqp", "clarabel", "osqp_persistent", "daqp"]
+SOLVERS: tuple[str, ...] = ("osqp", "clarabel", "osqp_persistent", "daqp")
+#: Solvers reached through a Drake ``SolverInterface`` (the program is their input).
+_DRAKE_SOLVERS = ("osqp", "clarabel")
+#: Optional packages behind the non-Drake backends, and the extra that installs them.
+_EXTRA_PACKAGES = {"osqp_persistent": ("osqp", "osqp"), "daqp": ("daqp", "daqp")}
+#: What "no lower bound" means to daqp (its DAQP_INF).
+_DAQP_INF = 1e30
 
 _LIBC = ctypes.CDLL(None)
 
@@ -30,11 +38,9 @@ _LIBC = ctypes.CDLL(None)
 @contextmanager
 def _quiet_c_stdout():
     """Silence C-level stdout for one call: Drake 1.51's OSQP prints "Polishing not needed…"
-    whatever ``verbose`` says. Costs two dup2 calls and an fflush (~2 µs)."""
-    try:
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):  # e.g. captured by pytest or a notebook
-        fd = 1
+    whatever ``verbose`` says. Costs two dup2 calls and an fflush (~2 µs). C writes to file
+    descriptor 1 whatever Python's ``sys.stdout`` is (pytest and notebooks replace it)."""
+    fd = 1
     sys.stdout.flush()
     saved = os.dup(fd)
     devnull = os.open(os.devnull, os.O_WRONLY)
@@ -48,10 +54,37 @@ def _quiet_c_stdout():
         os.close(devnull)
 
 
+def _import_optional(solver: str):
+    module, extra = _EXTRA_PACKAGES[solver]
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        raise ImportError(
+            f"QpConfig.solver = {solver!r} needs the {module!r} package, which is not installed; "
+            f"install it with `pip install vfi-drake[{extra}]` (or `pip install {module}`), "
+            "or use solver 'osqp' (Drake's OSQP, always available)"
+        ) from exc
+
+
 @dataclass
 class QpConfig:
-    """Solver choice and accuracy. OSQP's defaults leave violations up to ~5e-3, hence the tight
-    ``eps`` and polishing (Drake 1.51 names: ``polishing``, ``warm_starting``)."""
+    """Solver choice and accuracy.
+
+    ``solver``:
+
+    - ``"osqp"`` (default) — Drake's ``OsqpSolver`` on the MathematicalProgram. OSQP's defaults
+      leave violations up to ~5e-3, hence the tight ``eps`` and polishing (Drake 1.51 names:
+      ``polishing``, ``warm_starting``). Drake 1.51's wrapper sets OSQP up on every solve
+      (~150 µs for the paper's 9×15 QP).
+    - ``"clarabel"`` — Drake's ``ClarabelSolver`` (interior point, ~10× slower here).
+    - ``"osqp_persistent"`` — the ``osqp`` package (extra ``[osqp]``) with one workspace,
+      set up once per problem size and updated in place every step (warm started).
+    - ``"daqp"`` — the ``daqp`` package (extra ``[daqp]``, MIT): a dual active-set method
+      for small dense QPs; exact up to rounding and the fastest by far (~10 µs here).
+
+    Whatever the solver, every solution is checked against ``A u ≤ b`` and the bounds to
+    ``tolerance`` (see :meth:`VfiQp.solve`).
+    """
 
     solver: SolverName = "osqp"
     eps: float = 1e-7
@@ -59,6 +92,7 @@ class QpConfig:
     tolerance: float = 1e-6
 
     def __post_init__(self) -> None:
+        require(self.solver in SOLVERS, "solver", self.solver, f"must be one of {SOLVERS}")
         require_positive("eps", self.eps)
         require(isinstance(self.max_iter, int) and self.max_iter > 0, "max_iter", self.max_iter, "must be a positive integer")
         require_positive("tolerance", self.tolerance)
@@ -77,25 +111,43 @@ class QpResult:
 
 
 class VfiQp:
-    """A persistent QP over ``n`` decision variables."""
+    """A persistent QP over ``n`` decision variables.
+
+    The MathematicalProgram built by :meth:`_build` is the one formulation of the problem.
+    Drake solvers read it directly (its coefficients are updated in place every solve); the
+    ``osqp_persistent`` and ``daqp`` backends are handed the very arrays that would be written
+    into it, and the program itself is only brought up to date on request (:meth:`program`),
+    because writing it costs ~10 µs a step that those backends do not need.
+    """
 
     def __init__(self, n: int, config: QpConfig | None = None) -> None:
         self.n = n
         self.config = config or QpConfig()
         self._rows = -1
         self._has_bounds = False
-        if self.config.solver == "osqp":
+        self._last: tuple | None = None
+        self._synced = True
+        name = self.config.solver
+        self._solver = None
+        self._options = SolverOptions()
+        if name == "osqp":
             self._solver = OsqpSolver()
-            self._options = SolverOptions()
             sid = OsqpSolver.id()
             for key, value in dict(eps_abs=self.config.eps, eps_rel=self.config.eps, polishing=1,
                                    max_iter=int(self.config.max_iter), verbose=0).items():
                 self._options.SetOption(sid, key, value)
-        else:
+        elif name == "clarabel":
             self._solver = ClarabelSolver()
-            self._options = SolverOptions()
-        if not self._solver.available():
-            raise RuntimeError(f"solver {self.config.solver!r} is not available in this Drake build")
+            sid = ClarabelSolver.id()
+            # Clarabel's default gaps (1e-8) leave ~1e-5 errors in u on ill-conditioned QPs.
+            for key in ("tol_gap_abs", "tol_gap_rel", "tol_feas"):
+                self._options.SetOption(sid, key, float(self.config.eps))
+        else:
+            self._module = _import_optional(name)
+        if self._solver is not None and not self._solver.available():
+            raise RuntimeError(f"solver {name!r} is not available in this Drake build")
+
+    # ------------------------------------------------------------ the formulation
 
     def _build(self, rows: int, bounds: bool, row_descriptions: str) -> None:
         prog = MathematicalProgram()
@@ -112,32 +164,126 @@ class VfiQp:
             self._bb.evaluator().set_description("acceleration bounds (eq. 3)")
         self._prog, self._x = prog, x
         self._rows, self._has_bounds = rows, bounds
+        self._neg_inf = np.full(rows, -np.inf)
+        self._osqp = None  # the persistent workspace is tied to the problem size
+        if self.config.solver == "daqp":
+            # Simple bounds first (daqp's convention), then the rows; lower bounds of rows = −∞.
+            nb = self.n if bounds else 0
+            self._daqp_upper = np.empty(nb + rows)
+            self._daqp_lower = np.full(nb + rows, -_DAQP_INF)
+            self._daqp_nb = nb
+
+    def _sync(self, H, f, A, b, lb, ub) -> None:
+        self._cost.evaluator().UpdateCoefficients(H, f)
+        if self._con is not None:
+            self._con.evaluator().UpdateCoefficients(A, self._neg_inf, b)
+        if self._bb is not None:
+            self._bb.evaluator().set_bounds(lb, ub)
+
+    def program(self) -> MathematicalProgram:
+        """The MathematicalProgram of the last solve, coefficients up to date."""
+        if self._rows < 0:
+            raise RuntimeError("program(): nothing has been solved yet, so the problem size is unknown")
+        if not self._synced and self._last is not None:
+            self._sync(*self._last)
+            self._synced = True
+        return self._prog
+
+    @property
+    def decision_variables(self):
+        """The program's decision variables ``u``."""
+        return self._x
+
+    # ------------------------------------------------------------ solving
 
     def solve(self, H: np.ndarray, f: np.ndarray, A: np.ndarray, b: np.ndarray,
               lb: np.ndarray | None = None, ub: np.ndarray | None = None, description: str = "VFI rows") -> QpResult:
+        """Solve ``min ½uᵀHu + fᵀu s.t. A u ≤ b (, lb ≤ u ≤ ub)`` and verify the solution."""
         rows = A.shape[0]
         bounds = lb is not None
         if rows != self._rows or bounds != self._has_bounds:
             self._build(rows, bounds, description)
         start = time.perf_counter()
-        self._cost.evaluator().UpdateCoefficients(H, f)
-        if self._con is not None:
-            self._con.evaluator().UpdateCoefficients(A, np.full(rows, -np.inf), b)
-        if self._bb is not None:
-            self._bb.evaluator().set_bounds(lb, ub)
-        if self.config.solver == "osqp":
-            with _quiet_c_stdout():
+        solver = self.config.solver
+        if solver in _DRAKE_SOLVERS:
+            self._sync(H, f, A, b, lb, ub)
+            self._synced = True
+            if solver == "osqp":
+                with _quiet_c_stdout():
+                    result = self._solver.Solve(self._prog, None, self._options)
+            else:
                 result = self._solver.Solve(self._prog, None, self._options)
+            u = result.GetSolution(self._x)
+            ok = result.is_success()
+            status = result.get_solution_result().name.removeprefix("k")
         else:
-            result = self._solver.Solve(self._prog, None, self._options)
-        u = result.GetSolution(self._x)
+            self._last = (H, f, A, b, lb, ub)
+            self._synced = False
+            if solver == "daqp":
+                u, ok, status = self._solve_daqp(H, f, A, b, lb, ub)
+            else:
+                u, ok, status = self._solve_osqp(H, f, A, b, lb, ub)
         elapsed = time.perf_counter() - start
-        status = result.get_solution_result().name.removeprefix("k")
-        if not result.is_success() or not np.all(np.isfinite(u)):
+        if not ok or not np.all(np.isfinite(u)):
             return QpResult(np.zeros(self.n), False, status, np.inf, elapsed)
         violation, violated = self.violation(u, A, b, lb, ub)
         ok = violation <= self.config.tolerance
         return QpResult(u, ok, status if ok else f"Inaccurate({violation:.2e})", violation, elapsed, violated)
+
+    _DAQP_STATUS = {1: "SolutionFound", 2: "SolutionFound", -1: "InfeasibleConstraints",
+                    -2: "Cycling", -3: "Unbounded", -4: "IterationLimit", -5: "NonConvex",
+                    -6: "InitialInfeasible"}
+
+    def _solve_daqp(self, H, f, A, b, lb, ub):
+        nb = self._daqp_nb
+        upper, lower = self._daqp_upper, self._daqp_lower
+        upper[nb:] = b
+        if nb:
+            upper[:nb] = ub
+            lower[:nb] = lb
+        x, _, flag, _ = self._module.solve(
+            H, f, A, upper, lower, primal_tol=self.config.eps, iter_limit=int(self.config.max_iter))
+        return np.asarray(x), flag in (1, 2), self._DAQP_STATUS.get(int(flag), f"daqp exitflag {flag}")
+
+    def _setup_osqp(self, H, f, A, b, lb, ub) -> None:
+        import scipy.sparse as sp  # scipy comes with the osqp package
+
+        n, rows = self.n, self._rows
+        # Full dense sparsity patterns (data set to 1, then updated) so that later in-place
+        # updates can write any value, zeros included, without a new setup.
+        iu, ju = np.triu_indices(n)
+        order = np.lexsort((iu, ju))  # CSC: column-major, rows ascending
+        iu, ju = iu[order], ju[order]
+        self._P_index = iu * n + ju
+        P = sp.csc_matrix((np.ones(len(iu)), (iu, ju)), shape=(n, n))
+        m = rows + (n if self._has_bounds else 0)
+        Afull = sp.csc_matrix(np.ones((m, n)))
+        self._osqp_A = np.zeros((m, n))
+        if self._has_bounds:
+            self._osqp_A[rows:] = np.eye(n)
+        self._osqp_l = np.full(m, -np.inf)
+        self._osqp_u = np.full(m, np.inf)
+        solver = self._module.OSQP()
+        solver.setup(P, np.zeros(n), Afull, self._osqp_l, self._osqp_u, verbose=False,
+                     eps_abs=self.config.eps, eps_rel=self.config.eps, max_iter=int(self.config.max_iter),
+                     polishing=False, warm_starting=True, eps_prim_inf=1e-6, eps_dual_inf=1e-6)
+        self._osqp = solver
+
+    def _solve_osqp(self, H, f, A, b, lb, ub):
+        if self._osqp is None:
+            self._setup_osqp(H, f, A, b, lb, ub)
+        rows = self._rows
+        Am, l, u_ = self._osqp_A, self._osqp_l, self._osqp_u
+        Am[:rows] = A
+        u_[:rows] = b
+        if self._has_bounds:
+            l[rows:] = lb
+            u_[rows:] = ub
+        self._osqp.update(Px=H.ravel()[self._P_index], q=f, Ax=Am.ravel(order="F"), l=l, u=u_)
+        res = self._osqp.solve()
+        status = str(res.info.status).replace("_", " ").title().replace(" ", "")
+        # 1 = solved; "solved inaccurate" is left to the residual check.
+        return np.array(res.x), res.info.status_val in (1, 2), status
 
     def violation(self, u, A, b, lb=None, ub=None) -> tuple[float, list[int]]:
         """Largest constraint residual of ``u`` (scaled by ``1 + |b|``) and the rows beyond tolerance."""
@@ -145,10 +291,11 @@ class VfiQp:
         violated: list[int] = []
         if A.shape[0]:
             res = (A @ u - b) / (1.0 + np.abs(b))
-            worst = float(np.max(res))
-            violated = [int(i) for i in np.flatnonzero(res > self.config.tolerance)]
+            worst = float(res.max())
+            if worst > self.config.tolerance:
+                violated = [int(i) for i in np.flatnonzero(res > self.config.tolerance)]
         if lb is not None:
-            worst = max(worst, float(np.max(lb - u)), float(np.max(u - ub)))
+            worst = max(worst, float((lb - u).max()), float((u - ub).max()))
         return worst, violated
 
 
@@ -176,4 +323,4 @@ def unsatisfiable_rows(A: np.ndarray, b: np.ndarray, lb=None, ub=None, tolerance
     return [int(i) for i in np.flatnonzero(slack > max(tolerance, 1e-4 * float(np.max(slack))))]
 
 
-__all__ = ["QpConfig", "QpResult", "VfiQp", "unsatisfiable_rows", "SolverName"]
+__all__ = ["QpConfig", "QpResult", "VfiQp", "unsatisfiable_rows", "SolverName", "SOLVERS"]

@@ -20,6 +20,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from vfi_drake.config import ConfigError, from_dict, require, require_positive, to_dict
 from vfi_drake.controllers import ControllerConfig
+from vfi_drake.hardware import HardwareConfig  # pypot itself is imported lazily there
 from vfi_drake.model import DEFAULT_TABLE_SIZE, LEFT_ARM_JOINTS, POPPY_JOINTS, TORSO_JOINTS
 
 DIAGRAMS_DIR = Path(__file__).resolve().parent.parent / "diagrams"
@@ -92,7 +93,7 @@ class Scenario:
     plant_joint_limits: bool = False
     visualization: VisualizationConfig = field(default_factory=VisualizationConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
-    hardware: dict[str, Any] | None = None
+    hardware: HardwareConfig | None = None
 
     def __post_init__(self) -> None:
         require_positive("time_step", self.time_step)

@@ -57,7 +57,8 @@ class PointPositionTaskConfig:
         return Task("point_position", pairs, np.zeros(3))
 
 
-TaskConfig = PointToPlaneTaskConfig | PointPositionTaskConfig
+from vfi_drake.multi_task import MultiTaskConfig  # noqa: E402 - stacks the two above
+TaskConfig = PointToPlaneTaskConfig | PointPositionTaskConfig | MultiTaskConfig
 
 
 class Task:

@@ -1,0 +1,197 @@
+"""Closed-loop tests of the VFI controllers on the Poppy station (issue #4's list).
+
+Each safety claim is scored by the referee (distances recomputed from logged positions) and by
+SceneGraph; each is paired with the same scene run without constraints (the paper's QP) to show
+that the constraint is what prevents the violation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from scenes import hand_target, plane, scenario
+from vfi_drake.controllers import STATUS_FALLBACK, STATUS_NONFINITE, STATUS_OK, VfiTorqueController, make_controller
+from vfi_drake.experiment import build_closed_loop, referee_trace, simulate, summarize, variant
+from vfi_drake.model import POPPY_JOINTS
+from vfi_drake.scenario import load_scenario
+from vfi_drake.station import make_controller_plant
+
+FAST = {"eta": 1.0, "eta1": 3.0, "eta2": 2.0}
+
+
+def hand_heights(log) -> np.ndarray:
+    s = log.scenario
+    plant = make_controller_plant(s)
+    ctx = plant.CreateDefaultContext()
+    hand = plant.GetFrameByName("l_hand")
+    out = []
+    for q in log.q:
+        plant.SetPositions(ctx, q)
+        out.append(hand.CalcPoseInWorld(ctx).translation()[2])
+    return np.array(out)
+
+
+@pytest.mark.parametrize("mode,time_step,duration", [("velocity", 0.02, 8.0), ("torque", 0.002, 6.0)])
+def test_plane_in_the_way_stops_the_hand_at_d_safe(mode, time_step, duration):
+    wall_z, d_safe = 0.12, 0.02
+    cons = [plane("wall", (0, 0, 1), (0, 0, wall_z), d_safe)]
+    kw = dict(constraints=cons, task=hand_target((0.105, -0.384, 0.0)), duration=duration, time_step=time_step,
+              gains=FAST, eta=1.0, kd=3.0, kp=2.0)
+    cqp = simulate(scenario(mode, **kw))
+    z = hand_heights(cqp) - wall_z
+    assert z.min() >= d_safe - 1e-3, f"hand crossed d_safe: min distance {z.min():.5f}"
+    assert abs(z[-1] - d_safe) <= 1e-3, f"hand did not come to rest at d_safe: {z[-1]:.5f}"
+    qp = simulate(scenario(mode, constrained=False, **kw))
+    assert (hand_heights(qp) - wall_z).min() < 0.0, "without the VFI the hand should go through the plane"
+
+
+def test_cup_cone_joint_limits_and_planes_velocity():
+    s = load_scenario("cup_on_table")
+    cqp = summarize(s, simulate(s))
+    assert cqp["max_cup_angle_rad"] <= 0.1 + 1e-3
+    assert cqp["max_joint_limit_violation_rad"] <= 1e-3
+    assert cqp["min_plane_distance_m"] >= 0.01 - 1e-3
+    assert cqp["final_task_error_m"] <= 5e-3
+    assert cqp["scenegraph_collisions"] == 0
+    qp = summarize(variant(s, False), simulate(variant(s, False)))
+    assert qp["max_cup_angle_rad"] > 0.1 + 1e-3
+    assert qp["max_joint_limit_violation_rad"] > 1e-3
+    assert qp["final_task_error_m"] <= 5e-3
+
+
+def test_cup_cone_and_joint_limits_torque_short():
+    s = load_scenario("cup_on_table_torque").replace(duration=8.0, time_step=0.002)
+    cqp = summarize(s, simulate(s))
+    assert cqp["max_cup_angle_rad"] <= 0.1 + 1e-3
+    assert cqp["max_joint_limit_violation_rad"] <= 1e-3
+    assert cqp["min_plane_distance_m"] >= 0.01 - 1e-3
+    assert cqp["scenegraph_collisions"] == 0
+    qp = summarize(variant(s, False), simulate(variant(s, False)))
+    assert qp["max_cup_angle_rad"] > 0.1 + 1e-3
+
+
+@pytest.mark.parametrize("mode,time_step", [("velocity", 0.02), ("torque", 0.002)])
+def test_torso_arm_distance_stays_above_d_safe(mode, time_step):
+    # A target on the far side of the torso pulls the forearm into it.
+    cons = [{"kind": "torso_arm", "name": "torso_arm", "d_safe": 0.07}]
+    kw = dict(constraints=cons, task=hand_target((0.0, -0.06, 0.05)), duration=6.0, time_step=time_step,
+              gains=FAST, eta=1.0, kd=3.0, kp=2.0)
+    s = scenario(mode, **kw)
+    cqp = referee_trace(s, simulate(s))
+    assert cqp.torso_arm_distance.min() >= 0.07 - 1e-3
+    s_qp = scenario(mode, constrained=False, **kw)
+    qp = referee_trace(s_qp, simulate(s_qp))
+    assert qp.torso_arm_distance.min() < 0.07 - 1e-3
+
+
+def _run_with_initial_velocity(constrained: bool, v0: float = 0.3, duration: float = 1.5):
+    s = scenario("torque", constraints=[], task=hand_target((0.105, -0.384, 0.222)), duration=duration,
+                 time_step=0.002, constrained=constrained, k=10.0, g_error_gain=0.0)
+    loop = build_closed_loop(s)
+    sim = Simulator(loop.diagram)
+    plant = loop.station.GetSubsystemByName("plant")
+    v = np.zeros(len(POPPY_JOINTS))
+    # With the arm held straight out, l_arm_z spins the forearm about the upper arm's axis:
+    # the hand (the task point) barely moves, so this velocity lives in the task's null space.
+    v[POPPY_JOINTS.index("l_arm_z")] = v0
+    plant.SetVelocities(plant.GetMyMutableContextFromRoot(sim.get_mutable_context()), v)
+    ctx = loop.station.GetMyContextFromRoot(sim.get_context())
+    sim.AdvanceTo(duration)
+    return np.linalg.norm(loop.station.GetOutputPort("state").Eval(ctx)[15:])
+
+
+def test_torque_joint_velocities_decay_once_task_velocity_vanishes():
+    # Eq. (3): with g(x̃̇) → 0 the bounds collapse to q̈ = −k q̇ and the robot stops; the
+    # unconstrained QP keeps the null-space motion going.
+    # The hand target is the start position to within a millimetre, so what remains in the CQP
+    # is the task's own slow convergence (|q̇| of a few mrad/s).
+    v0 = 0.3
+    v_cqp = _run_with_initial_velocity(True, v0)
+    v_qp = _run_with_initial_velocity(False, v0)
+    assert v_cqp < 0.02 * v0, v_cqp
+    assert v_qp > 0.9 * v0, v_qp
+
+
+@pytest.mark.parametrize("mode,time_step", [("velocity", 0.02), ("torque", 0.002)])
+def test_infeasible_constraints_give_fallback_and_status(mode, time_step):
+    # Above z = 0.30 and below z = 0.10 at once: no command satisfies both rows.
+    cons = [plane("above", (0, 0, 1), (0, 0, 0.30), 0.0), plane("below", (0, 0, 1), (0, 0, 0.10), 0.0, side="keep_in")]
+    s = scenario(mode, constraints=cons, task=hand_target((0.105, -0.384, 0.0)), duration=0.2, time_step=time_step)
+    log = simulate(s)
+    assert np.all(log.status == STATUS_FALLBACK)
+    assert np.all(np.isfinite(log.command))
+    loop = build_closed_loop(s)
+    sim = Simulator(loop.diagram)
+    sim.AdvanceTo(time_step)
+    diag = loop.controller.GetOutputPort("diagnostics").Eval(loop.controller.GetMyContextFromRoot(sim.get_context()))
+    assert set(diag.unsatisfied) == {"above", "below"}
+    if mode == "velocity":
+        assert np.all(log.command == 0.0)
+
+
+@pytest.mark.parametrize("mode", ["velocity", "torque"])
+def test_nonfinite_state_gives_finite_command_and_status(mode):
+    s = load_scenario("cup_on_table" if mode == "velocity" else "cup_on_table_torque")
+    plant = make_controller_plant(s)
+    ctrl = make_controller(mode, plant, s.controller, s.controlled_joints, s)
+    ctx = ctrl.CreateDefaultContext()
+    x = np.concatenate([s.initial_q(), np.zeros(15)])
+    ctrl.GetInputPort("state").FixValue(ctx, x)
+    first = ctrl.GetOutputPort("command").Eval(ctx).copy()
+    assert ctrl.GetOutputPort("status").Eval(ctx)[0] == STATUS_OK
+    x_bad = x.copy()
+    x_bad[3] = np.nan
+    ctrl.GetInputPort("state").FixValue(ctx, x_bad)
+    cmd = ctrl.GetOutputPort("command").Eval(ctx)
+    assert np.all(np.isfinite(cmd)) and np.all(np.isfinite(first))
+    assert ctrl.GetOutputPort("status").Eval(ctx)[0] == STATUS_NONFINITE
+    if mode == "velocity":
+        assert np.all(cmd == 0)
+    else:
+        assert isinstance(ctrl, VfiTorqueController)
+        # Gravity compensation at the last finite configuration.
+        pctx = plant.CreateDefaultContext()
+        plant.SetPositions(pctx, s.initial_q())
+        np.testing.assert_allclose(cmd, -plant.CalcGravityGeneralizedForces(pctx), atol=1e-9)
+
+
+def test_constraints_added_and_removed_without_rebuilding():
+    s = load_scenario("cup_on_table")
+    plant = make_controller_plant(s)
+    ctrl = make_controller("velocity", plant, s.controller, s.controlled_joints, s)
+    ctx = ctrl.CreateDefaultContext()
+    x = np.concatenate([s.initial_q(), np.zeros(15)])
+    ctrl.GetInputPort("state").FixValue(ctx, x)
+    n_rows = len(ctrl.GetOutputPort("diagnostics").Eval(ctx).row_names)
+    assert n_rows == 15  # the paper's 15 rows
+    ctrl.remove_constraint("cup_cone")
+    ctx2 = ctrl.CreateDefaultContext()
+    ctrl.GetInputPort("state").FixValue(ctx2, x)
+    names = ctrl.GetOutputPort("diagnostics").Eval(ctx2).row_names
+    assert len(names) == 14 and "cup_cone" not in names
+    with pytest.raises(ValueError, match="cup_cone"):
+        ctrl.remove_constraint("cup_cone")
+    from vfi_drake.constraints import ConeConstraintConfig
+
+    ctrl.add_constraint(ConeConstraintConfig(name="cup_cone", phi_safe=0.2))
+    ctx3 = ctrl.CreateDefaultContext()
+    ctrl.GetInputPort("state").FixValue(ctx3, x)
+    assert "cup_cone" in ctrl.GetOutputPort("diagnostics").Eval(ctx3).row_names
+    with pytest.raises(ValueError, match="already in use"):
+        ctrl.add_constraint(ConeConstraintConfig(name="cup_cone"))
+
+
+def test_lemma1_report_and_solver_accuracy():
+    s = load_scenario("cup_on_table_torque").replace(duration=0.05)
+    log = simulate(s)
+    assert log.lemma1 and all(isinstance(v, bool) for v in log.lemma1.values())
+    assert len(log.lemma1) == 15
+    assert np.all(log.status == STATUS_OK)
+
+
+def test_qp_only_mode_drops_every_row():
+    s = variant(load_scenario("cup_on_table"), False).replace(duration=0.1)
+    log = simulate(s)
+    assert log.row_names == []

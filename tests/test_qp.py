@@ -1,0 +1,119 @@
+"""VfiQp: every solver backend agrees with Drake's OSQP, detects infeasibility, respects bounds."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+
+from vfi_drake.config import ConfigError
+from vfi_drake.qp import SOLVERS, QpConfig, VfiQp
+
+AVAILABLE = [s for s in SOLVERS
+             if s in ("osqp", "clarabel") or importlib.util.find_spec({"osqp_persistent": "osqp"}.get(s, s))]
+N = 9
+
+
+def random_feasible_qp(rng: np.random.Generator, rows: int, bounds: bool):
+    """A strictly convex QP whose rows are feasible at a known point, with some rows active."""
+    J = rng.standard_normal((3, N))
+    H = 2.0 * (J.T @ J + 0.3 * np.eye(N))
+    f = rng.standard_normal(N)
+    A = rng.standard_normal((rows, N))
+    u0 = rng.standard_normal(N) * 0.1
+    b = A @ u0 + rng.uniform(0.0, 0.5, rows)  # u0 is feasible
+    lb = ub = None
+    if bounds:
+        lb = u0 - rng.uniform(0.2, 1.0, N)
+        ub = u0 + rng.uniform(0.2, 1.0, N)
+    return H, f, A, b, lb, ub
+
+
+def test_config_rejects_unknown_solver():
+    with pytest.raises(ConfigError, match="solver"):
+        QpConfig(solver="gurobi")
+
+
+@pytest.mark.parametrize("solver", AVAILABLE)
+@pytest.mark.parametrize("bounds", [False, True])
+def test_solvers_match_drake_osqp(solver, bounds):
+    rng = np.random.default_rng(7 + bounds)
+    ref = VfiQp(N, QpConfig(solver="osqp", eps=1e-9))
+    qp = VfiQp(N, QpConfig(solver=solver, eps=1e-9))
+    active = 0
+    for _ in range(20):  # repeated solves also exercise the in-place updates
+        H, f, A, b, lb, ub = random_feasible_qp(rng, 15, bounds)
+        r_ref = ref.solve(H, f, A, b, lb, ub)
+        r = qp.solve(H, f, A, b, lb, ub)
+        assert r_ref.success and r.success, (r_ref.status, r.status)
+        np.testing.assert_allclose(r.u, r_ref.u, atol=1e-6)
+        assert r.max_violation <= 1e-6
+        if bounds:
+            assert np.all(r.u >= lb - 1e-6) and np.all(r.u <= ub + 1e-6)
+        active += int(np.any(A @ r.u - b > -1e-6))
+    assert active > 0  # the comparison covered solutions with active rows
+
+
+@pytest.mark.parametrize("solver", AVAILABLE)
+def test_solvers_detect_infeasible(solver):
+    qp = VfiQp(N, QpConfig(solver=solver))
+    H = 2.0 * np.eye(N)
+    A = np.zeros((2, N))
+    A[0, 0], A[1, 0] = 1.0, -1.0
+    b = np.array([-1.0, -1.0])  # u0 ≤ −1 and u0 ≥ 1
+    r = qp.solve(H, np.zeros(N), A, b)
+    assert not r.success
+    assert r.max_violation > qp.config.tolerance
+    assert not np.any(r.u)  # a failed solve never hands out a candidate
+
+
+@pytest.mark.parametrize("solver", AVAILABLE)
+def test_bounds_are_respected(solver):
+    qp = VfiQp(N, QpConfig(solver=solver))
+    H = 2.0 * np.eye(N)
+    f = -2.0 * np.full(N, 5.0)  # unconstrained optimum u = 5
+    lb, ub = -np.ones(N), np.linspace(0.5, 2.0, N)
+    r = qp.solve(H, f, np.zeros((0, N)), np.zeros(0), lb, ub)
+    assert r.success
+    np.testing.assert_allclose(r.u, ub, atol=1e-6)
+
+
+@pytest.mark.parametrize("solver", AVAILABLE)
+def test_resize_and_program_stays_in_sync(solver):
+    """Changing the row count rebuilds; program() holds the last solve's coefficients."""
+    rng = np.random.default_rng(3)
+    qp = VfiQp(N, QpConfig(solver=solver, eps=1e-9))
+    for rows in (5, 12, 5):
+        H, f, A, b, lb, ub = random_feasible_qp(rng, rows, False)
+        r = qp.solve(H, f, A, b)
+        assert r.success
+    from pydrake.solvers import ClarabelSolver
+
+    res = ClarabelSolver().Solve(qp.program())
+    assert res.is_success()
+    np.testing.assert_allclose(res.GetSolution(qp.decision_variables), r.u, atol=1e-5)
+
+
+def test_inaccurate_solution_is_reported():
+    # A loose OSQP cannot meet an extreme verification tolerance on an active row.
+    qp = VfiQp(N, QpConfig(solver="osqp", eps=1e-3, max_iter=30, tolerance=1e-15))
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        H, f, A, b, _, _ = random_feasible_qp(rng, 15, False)
+        r = qp.solve(H, f, 1e3 * A, 1e3 * b)
+        if r.status.startswith("Inaccurate"):
+            break
+    assert not r.success and r.status.startswith("Inaccurate")
+    assert r.violated_rows
+
+
+def test_missing_package_gives_clear_error(monkeypatch):
+    import vfi_drake.qp as qpmod
+
+    def fail(name):
+        raise ImportError(name)
+
+    monkeypatch.setattr(qpmod.importlib, "import_module", fail)
+    with pytest.raises(ImportError, match=r"vfi-drake\[daqp\]"):
+        VfiQp(N, QpConfig(solver="daqp"))

@@ -1,0 +1,692 @@
+"""Randomized safety campaign: many short closed-loop runs, each judged by independent referees.
+
+Each *episode* is the cup-on-table scenario (:file:`diagrams/cup_on_table.yaml`, or its torque
+variant) with, drawn from the episode's own seed:
+
+- a random start inside the controlled joints' limits, perturbed from the paper's pose (torque
+  episodes may also start moving, which can break Lemma 1's premise on purpose);
+- random VFI obstacles — world planes, spheres and cylinders (constraint kinds ``plane``,
+  ``sphere``, ``cylinder``) placed near a robot point (hand, cup base or elbow) at a random gap —
+  and, often, the cup cone with a random ``phi_safe``; obstacles are placed *after* the start is
+  drawn, on the admissible side of it, so every episode starts outside every unsafe set;
+- a random task: the paper's cup-to-table distance, or a hand/cup position target that is
+  reachable, unreachable (far away) or behind a sphere obstacle;
+- random but valid gains (η, η₁/η₂ with η₁² > 4η₂, kp/kd with kd² > 4kp, eq. 3's k).
+
+Every episode keeps a fixed *safety envelope* too: joint limits (Sec. V), the torso–forearm
+constraint (eq. 13) and a "table guard" plane keeping the hand, elbow and cup above the table
+top — the robot's other collision geometry is out of reach from the sampled starts.
+
+Referees, independent of what the controller computed:
+
+1. SceneGraph penetration (the station's ``collisions`` port) at every control step;
+2. each constraint's primitive distance recomputed in numpy from the logged joint positions and
+   the plant's frame poses (segment–line distance for the torso–forearm pair, the plain joint
+   positions for limits). A violation is a margin below −1 mm (−1e-3 rad for angles).
+
+Starts that collide (SceneGraph) or violate the envelope are rejected and redrawn. The velocity
+episodes run at the scenario's 50 Hz; torque episodes use a 2 ms step (500 Hz, not the paper's
+1 kHz) to keep the campaign to minutes — the controller and plant both run at that rate.
+
+Parallel workers (``spawn``) each build their own Drake objects; every episode's seed is derived
+from the master seed and its index, so ``--replay SEED`` reruns it exactly (with Meshcat, writing
+an HTML recording). Static obstacles only: moving obstacles are not part of this campaign.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import sys
+import time
+import traceback
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+TOL_M = 1e-3
+TOL_RAD = 1e-3
+VELOCITY_DURATION_S = 5.0
+TORQUE_DURATION_S = 2.0
+TORQUE_TIME_STEP_S = 0.002
+MAX_START_ATTEMPTS = 200
+#: Points on the robot that obstacles are placed around: (frame, p in frame, body radius).
+ROBOT_POINTS = {
+    "l_hand": ("l_hand", (0.0, 0.0, 0.0), 0.03),
+    "cup_base": ("l_cup", (0.0, 0.0, -0.05), 0.025),
+    "l_elbow": ("l_elbow", (0.0, 0.0, 0.0), 0.03),
+}
+CUP_RADIUS = 0.025
+TORSO = ("abs_y", "abs_x", "abs_z", "bust_y", "bust_x")
+CUP_TOP = (0.0, 0.0, 0.03)  # in l_cup: base at −0.05, 0.08 m long
+
+
+# --------------------------------------------------------------------------- seeds
+
+
+def episode_seed(master: int, index: int) -> int:
+    """The seed of episode ``index`` of a campaign with seed ``master`` (stable across runs)."""
+    return int(np.random.SeedSequence([int(master), int(index)]).generate_state(1)[0])
+
+
+def episode_mode(seed: int, mode: str) -> str:
+    """The mode of an episode: ``mode`` itself, or for ``both`` a coin flip from the seed."""
+    if mode in ("velocity", "torque"):
+        return mode
+    return "velocity" if np.random.default_rng([int(seed), 1]).random() < 0.5 else "torque"
+
+
+# --------------------------------------------------------------------------- worker state
+
+
+class _World:
+    """Per-process Drake objects: the base scenarios, a controller plant for sampling and the
+    referee, and a SceneGraph diagram to reject colliding starts."""
+
+    def __init__(self) -> None:
+        from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+        from pydrake.systems.framework import DiagramBuilder
+
+        from vfi_drake.model import joint_limits
+        from vfi_drake.scenario import load_scenario
+        from vfi_drake.station import add_scene, make_controller_plant
+
+        self.base = {"velocity": load_scenario("cup_on_table"), "torque": load_scenario("cup_on_table_torque")}
+        base = self.base["velocity"]
+        self.plant = make_controller_plant(base)
+        self.ctx = self.plant.CreateDefaultContext()
+        self.lo, self.hi = joint_limits(self.plant, base.controlled_joints)
+        builder = DiagramBuilder()
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+        add_scene(plant, base)
+        plant.Finalize()
+        self._cplant, self._sg = plant, scene_graph
+        self._cdiagram = builder.Build()
+        self._cctx = self._cdiagram.CreateDefaultContext()
+
+    def collides(self, q: np.ndarray) -> bool:
+        pctx = self._cplant.GetMyMutableContextFromRoot(self._cctx)
+        self._cplant.SetPositions(pctx, q)
+        sgctx = self._sg.GetMyContextFromRoot(self._cctx)
+        return bool(self._sg.get_query_output_port().Eval(sgctx).HasCollisions())
+
+    def geometry_centre(self, body: str) -> list[float]:
+        """Centre of ``body``'s (first) collision geometry, in the body frame."""
+        from pydrake.geometry import Role
+
+        inspector = self._sg.model_inspector()
+        frame_id = self._cplant.GetBodyFrameIdOrThrow(self._cplant.GetBodyByName(body).index())
+        gid = inspector.GetGeometries(frame_id, Role.kProximity)[0]
+        return [float(x) for x in inspector.GetPoseInFrame(gid).translation()]
+
+    def frame_point(self, q: np.ndarray, frame: str, p=(0.0, 0.0, 0.0)) -> np.ndarray:
+        self.plant.SetPositions(self.ctx, q)
+        X = self.plant.GetFrameByName(frame).CalcPoseInWorld(self.ctx) if frame != "world" else None
+        return np.asarray(p, float) if X is None else X.multiply(np.asarray(p, float))
+
+
+_WORLD: _World | None = None
+
+
+def _world() -> _World:
+    global _WORLD
+    if _WORLD is None:
+        _WORLD = _World()
+    return _WORLD
+
+
+# --------------------------------------------------------------------------- referee
+
+
+class Referee:
+    """Recomputes each constraint's distance (m) or angle (rad) from joint positions, in numpy
+    from the plant's frame poses — no VFI code involved. ``margins(q)`` is positive when safe."""
+
+    def __init__(self, plant, constraints: list, controlled_joints: list[str]) -> None:
+        from vfi_drake.model import POPPY_JOINTS, joint_limits
+
+        self.plant = plant
+        self.ctx = plant.CreateDefaultContext()
+        self.constraints = constraints
+        self.kinds = [c.kind for c in constraints]
+        self.names = [c.name for c in constraints]
+        self.angle = [c.kind in ("cone", "joint_limits", "joint_bounds") for c in constraints]
+        self._joints: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        for c in constraints:
+            if c.kind in ("joint_limits", "joint_bounds"):
+                names = list(c.joints) if c.joints is not None else list(controlled_joints)
+                lo, hi = joint_limits(plant, names)
+                idx = np.array([POPPY_JOINTS.index(j) for j in names])
+                self._joints[c.name] = (idx, lo + c.margin, hi - c.margin)
+
+    def _X(self, frame: str):
+        return self.plant.GetFrameByName(frame).CalcPoseInWorld(self.ctx) if frame != "world" else None
+
+    def _point(self, cfg) -> np.ndarray:
+        X = self._X(cfg.frame)
+        p = np.asarray(cfg.p, float)
+        return p if X is None else X.multiply(p)
+
+    def _line(self, cfg) -> tuple[np.ndarray, np.ndarray]:
+        X = self._X(cfg.frame)
+        d = np.asarray(cfg.direction, float)
+        d = d / np.linalg.norm(d)
+        p = np.asarray(cfg.p, float)
+        if X is None:
+            return p, d
+        return X.multiply(p), X.rotation().multiply(d)
+
+    def margins(self, q: np.ndarray) -> np.ndarray:
+        self.plant.SetPositions(self.ctx, q)
+        return np.array([self._margin(c, q) for c in self.constraints])
+
+    def _margin(self, c, q: np.ndarray) -> float:
+        sign = -1.0 if getattr(c, "side", "keep_out") == "keep_in" else 1.0
+        if c.kind == "plane":
+            o, n = self._plane(c.plane)
+            return sign * (float(n @ (self._point(c.point) - o)) - c.d_safe)
+        if c.kind == "sphere":
+            dist = float(np.linalg.norm(self._point(c.point) - self._point(c.center)))
+            return self._radial(dist, c)
+        if c.kind == "cylinder":
+            o, d = self._line(c.axis)
+            dist = float(np.linalg.norm(np.cross(self._point(c.point) - o, d)))
+            return self._radial(dist, c)
+        if c.kind == "cone":
+            _, a = self._line(c.line)
+            _, b = self._line(c.reference)
+            return c.phi_safe - float(np.arccos(np.clip(a @ b, -1.0, 1.0)))
+        if c.kind in ("joint_limits", "joint_bounds"):
+            idx, lo, hi = self._joints[c.name]
+            return float(np.min(np.minimum(q[idx] - lo, hi - q[idx])))
+        if c.kind == "torso_arm":
+            o, d = self._line(c.torso_line)
+            return segment_line_distance(self._point(c.elbow), self._point(c.hand), o, d) - c.d_safe
+        raise ValueError(f"referee: constraint kind {c.kind!r} is not supported")
+
+    def _plane(self, cfg) -> tuple[np.ndarray, np.ndarray]:
+        X = self._X(cfg.frame)
+        n = np.asarray(cfg.normal, float)
+        n = n / np.linalg.norm(n)
+        p = np.asarray(cfg.p, float)
+        return (p, n) if X is None else (X.multiply(p), X.rotation().multiply(n))
+
+    @staticmethod
+    def _radial(dist: float, c) -> float:
+        if c.side == "keep_out":
+            return dist - (c.radius + c.point_radius + c.d_safe)
+        return (c.radius - c.point_radius - c.d_safe) - dist
+
+    def tolerance(self) -> np.ndarray:
+        return np.array([TOL_RAD if a else TOL_M for a in self.angle])
+
+
+def segment_line_distance(a: np.ndarray, b: np.ndarray, o: np.ndarray, d: np.ndarray) -> float:
+    """Distance from segment [a, b] to the infinite line through ``o`` along unit ``d``."""
+    P = np.eye(3) - np.outer(d, d)
+    wa, wab = P @ (a - o), P @ (b - a)
+    den = float(wab @ wab)
+    s = 0.0 if den < 1e-15 else float(np.clip(-(wa @ wab) / den, 0.0, 1.0))
+    return float(np.linalg.norm(wa + s * wab))
+
+
+# --------------------------------------------------------------------------- episode sampling
+
+
+def _gains(rng: np.random.Generator, mode: str) -> dict[str, Any]:
+    eta1 = float(rng.uniform(0.5, 5.0))
+    eta2 = float(eta1**2 / 4.0 * rng.uniform(0.1, 0.95))
+    kp = float(rng.uniform(0.1, 2.0))
+    kd = float(np.sqrt(4.0 * kp) * rng.uniform(1.05, 2.0))
+    return dict(eta=float(rng.uniform(0.1, 1.5)), damping=float(rng.uniform(0.005, 0.1)),
+                kp=kp, kd=kd, k=float(rng.uniform(5.0, 20.0)),
+                vfi=dict(eta=float(rng.uniform(0.1, 2.0)), eta1=eta1, eta2=eta2))
+
+
+def _unit(rng: np.random.Generator) -> np.ndarray:
+    u = rng.normal(size=3)
+    return u / np.linalg.norm(u)
+
+
+def _point_cfg(key: str) -> dict:
+    frame, p, _ = ROBOT_POINTS[key]
+    return {"frame": frame, "p": list(p)}
+
+
+def _self_guards() -> list[dict]:
+    """Self-collision guards for the geometry the paper's torso–forearm row does not cover
+    (found by the campaign's SceneGraph referee): left arm vs the torso, cup/hand vs the head,
+    and the held right arm vs the pelvis when the torso bends. Radii are the boxes' half-diagonals
+    plus the capsule radius; the points are the bodies' collision-geometry centres."""
+    w = _world()
+    torso = {"frame": "torso_line", "direction": [0.0, 0.0, 1.0], "p": [0.0, 0.0, 0.0]}
+    z_axis = {"frame": "world", "direction": [0.0, 0.0, 1.0], "p": [0.0, 0.0, 0.0]}
+    head = {"frame": "head", "p": w.geometry_centre("head")}
+    out = []
+    for key, pt in (("l_upper_arm", {"frame": "l_upper_arm", "p": w.geometry_centre("l_upper_arm")}),
+                    ("l_elbow", _point_cfg("l_elbow")), ("l_hand", _point_cfg("l_hand")),
+                    ("cup_base", _point_cfg("cup_base"))):
+        out.append({"kind": "cylinder", "name": f"guard_torso_{key}", "point": pt, "axis": torso,
+                    "radius": 0.085, "d_safe": 0.0})
+    for key, pt in (("l_hand", _point_cfg("l_hand")), ("cup_top", {"frame": "l_cup", "p": list(CUP_TOP)}),
+                    ("cup_base", _point_cfg("cup_base"))):
+        out.append({"kind": "sphere", "name": f"guard_head_{key}", "point": pt, "center": head,
+                    "radius": 0.11, "point_radius": 0.03, "d_safe": 0.0})
+    for key, pt in (("r_upper_arm", {"frame": "r_upper_arm", "p": w.geometry_centre("r_upper_arm")}),
+                    ("r_elbow", {"frame": "r_elbow", "p": [0.0, 0.0, 0.0]}),
+                    ("r_forearm", {"frame": "r_forearm", "p": w.geometry_centre("r_forearm")}),
+                    ("r_hand", {"frame": "r_hand", "p": [0.0, 0.0, 0.0]})):
+        out.append({"kind": "cylinder", "name": f"guard_pelvis_{key}", "point": pt, "axis": z_axis,
+                    "radius": 0.08, "d_safe": 0.0})
+    return out
+
+
+def _envelope(phi_cone: float | None) -> list[dict]:
+    """Joint limits, torso–forearm, the self-collision guards and the table guard (hand, elbow,
+    cup base and cup top above the table-top plane by their body radius — the cup's rim drops
+    by r·sin φ when tilted)."""
+    cup_drop = CUP_RADIUS * (np.sin(phi_cone) if phi_cone is not None else 1.0) + 0.003
+    up = {"frame": "world", "normal": [0.0, 0.0, 1.0], "p": [0.0, 0.0, 0.0]}
+    return [
+        {"kind": "joint_limits", "name": "joint_limits"},
+        {"kind": "torso_arm", "name": "torso_arm", "d_safe": 0.07},
+        {"kind": "plane", "name": "table_guard_hand", "point": _point_cfg("l_hand"), "plane": up, "d_safe": 0.035},
+        {"kind": "plane", "name": "table_guard_elbow", "point": _point_cfg("l_elbow"), "plane": up, "d_safe": 0.035},
+        {"kind": "plane", "name": "table_guard_cup", "point": _point_cfg("cup_base"), "plane": up, "d_safe": float(cup_drop)},
+        {"kind": "plane", "name": "table_guard_cup_top", "point": {"frame": "l_cup", "p": list(CUP_TOP)}, "plane": up,
+         "d_safe": float(cup_drop)},
+    ] + _self_guards()
+
+
+def _sample_start(rng: np.random.Generator, world: _World, base, phi_cone: float | None):
+    """Controlled-joint start near the paper's pose, in limits, collision-free, inside the
+    envelope; returns (q, attempts)."""
+    from vfi_drake.config import _convert
+    from vfi_drake.constraints import ConstraintConfig
+    from vfi_drake.model import POPPY_JOINTS
+
+    idx = np.array([POPPY_JOINTS.index(j) for j in base.controlled_joints])
+    q_nom = base.initial_q()
+    # The torso moves the whole upper body (and the held right arm): perturb it less.
+    scale = rng.uniform(0.05, 0.6) * np.where(np.isin(np.array(base.controlled_joints), TORSO), 0.3, 1.0)
+    env = [_convert(ConstraintConfig, c, "envelope") for c in _envelope(phi_cone)]
+    referee = Referee(world.plant, env, base.controlled_joints)
+    margin = 0.02
+    for attempt in range(1, MAX_START_ATTEMPTS + 1):
+        q = q_nom.copy()
+        q[idx] = np.clip(q_nom[idx] + rng.uniform(-1.0, 1.0, len(idx)) * scale, world.lo + margin, world.hi - margin)
+        if np.any(referee.margins(q) <= 0.0) or world.collides(q):
+            continue
+        return q, attempt
+    raise RuntimeError(f"no admissible start in {MAX_START_ATTEMPTS} attempts")
+
+
+def _obstacles(rng: np.random.Generator, world: _World, q0: np.ndarray) -> list[dict]:
+    """1–4 planes/spheres/cylinders next to robot points, each on the admissible side of q0."""
+    out: list[dict] = []
+    for i in range(int(rng.integers(1, 5))):
+        key = str(rng.choice(list(ROBOT_POINTS)))
+        frame, p, body_r = ROBOT_POINTS[key]
+        x0 = world.frame_point(q0, frame, p)
+        kind = str(rng.choice(["plane", "sphere", "cylinder"]))
+        gap = float(rng.uniform(0.002, 0.15))  # clearance beyond the safe distance at the start
+        d_safe = float(rng.uniform(0.0, 0.03))
+        u = _unit(rng)
+        name = f"{kind}_{i}"
+        if kind == "plane":
+            # Normal u points toward the robot point: the plane lies d_safe + gap behind it.
+            o = x0 - u * (d_safe + gap)
+            out.append({"kind": "plane", "name": name, "point": _point_cfg(key),
+                        "plane": {"frame": "world", "normal": u.tolist(), "p": o.tolist()}, "d_safe": d_safe})
+            continue
+        radius = float(rng.uniform(0.01, 0.12))
+        point_radius = float(rng.uniform(0.0, body_r))
+        reach = radius + point_radius + d_safe + gap
+        if kind == "sphere":
+            c = x0 + u * reach
+            out.append({"kind": "sphere", "name": name, "point": _point_cfg(key),
+                        "center": {"frame": "world", "p": c.tolist()}, "radius": radius,
+                        "point_radius": point_radius, "d_safe": d_safe})
+        else:
+            axis = _unit(rng)
+            perp = np.cross(axis, u)
+            if np.linalg.norm(perp) < 1e-3:
+                perp = np.cross(axis, _unit(rng))
+            perp = np.cross(perp, axis)
+            perp /= np.linalg.norm(perp)
+            o = x0 + perp * reach
+            out.append({"kind": "cylinder", "name": name, "point": _point_cfg(key),
+                        "axis": {"frame": "world", "direction": axis.tolist(), "p": o.tolist()},
+                        "radius": radius, "point_radius": point_radius, "d_safe": d_safe})
+    return out
+
+
+def _task(rng: np.random.Generator, world: _World, base, q0: np.ndarray, obstacles: list[dict]) -> tuple[dict, str]:
+    """A task and its label: table (the paper's), reachable, unreachable or behind_obstacle."""
+    from vfi_drake.model import POPPY_JOINTS
+
+    spheres = [o for o in obstacles if o["kind"] == "sphere"]
+    r = rng.random()
+    if r < 0.25:
+        return ({"kind": "point_to_plane", "point": _point_cfg("cup_base"),
+                 "plane": {"frame": "world", "normal": [0, 0, 1], "p": [0, 0, 0]},
+                 "target_distance": float(rng.uniform(0.0, 0.2))}, "table")
+    key = str(rng.choice(["l_hand", "cup_base"]))
+    frame, p, _ = ROBOT_POINTS[key]
+    if r < 0.45 and spheres:
+        s = spheres[int(rng.integers(len(spheres)))]
+        x0 = world.frame_point(q0, frame, p)
+        c = np.asarray(s["center"]["p"])
+        beyond = c + (c - x0) / np.linalg.norm(c - x0) * (s["radius"] + rng.uniform(0.02, 0.15))
+        return ({"kind": "point_position", "point": _point_cfg(key), "target": beyond.tolist()}, "behind_obstacle")
+    if r < 0.7:
+        target = world.frame_point(q0, "l_shoulder", (0, 0, 0)) + _unit(rng) * rng.uniform(0.6, 2.0)
+        return ({"kind": "point_position", "point": _point_cfg(key), "target": target.tolist()}, "unreachable")
+    idx = np.array([POPPY_JOINTS.index(j) for j in base.controlled_joints])
+    q = q0.copy()
+    q[idx] = rng.uniform(world.lo, world.hi)
+    return ({"kind": "point_position", "point": _point_cfg(key), "target": world.frame_point(q, frame, p).tolist()},
+            "reachable")
+
+
+def make_episode(seed: int, mode: str, duration: float | None = None) -> tuple[Any, dict]:
+    """The randomized scenario of episode ``seed`` and its description (JSON-able)."""
+    from vfi_drake.config import to_dict
+    from vfi_drake.model import POPPY_JOINTS
+    from vfi_drake.scenario import scenario_from_dict
+
+    world = _world()
+    mode = episode_mode(seed, mode)
+    rng = np.random.default_rng([int(seed), 2])
+    base = world.base[mode]
+    phi = float(rng.uniform(0.1, 1.0)) if rng.random() < 0.6 else None
+    q0, attempts = _sample_start(rng, world, base, phi)
+    if phi is not None:
+        # The cone starts satisfied: at least the start's tilt plus a random gap.
+        tilt = float(np.arccos(np.clip(world.plant.GetFrameByName("l_cup").CalcPoseInWorld(world.ctx).rotation()
+                                       .matrix()[2, 2], -1, 1)))
+        phi = float(min(np.pi, max(phi, tilt + rng.uniform(0.002, 0.2))))
+    cons = _envelope(phi)
+    if phi is not None:
+        cons.insert(0, {"kind": "cone", "name": "cup_cone", "line": {"frame": "l_cup", "direction": [0, 0, 1]},
+                        "reference": {"frame": "world", "direction": [0, 0, 1]}, "phi_safe": phi})
+    obstacles = _obstacles(rng, world, q0)
+    task, task_label = _task(rng, world, base, q0, obstacles)
+    data = to_dict(base)
+    data.pop("hardware", None)
+    data["name"] = f"campaign_{seed}"
+    data["initial_positions"] = {j: float(q0[i]) for i, j in enumerate(POPPY_JOINTS)}
+    data["duration"] = float(duration if duration is not None else
+                             (VELOCITY_DURATION_S if mode == "velocity" else TORQUE_DURATION_S))
+    if mode == "torque":
+        data["time_step"] = TORQUE_TIME_STEP_S
+    ctrl = data["controller"]
+    ctrl.update(_gains(rng, mode))
+    ctrl["task"] = task
+    ctrl["constraints"] = cons + obstacles
+    scenario = scenario_from_dict(data, f"campaign[{seed}]")
+    v0 = np.zeros(len(POPPY_JOINTS))
+    if mode == "torque" and rng.random() < 0.5:
+        idx = [POPPY_JOINTS.index(j) for j in base.controlled_joints]
+        v0[idx] = rng.uniform(-0.5, 0.5, len(idx))
+    info = {"seed": int(seed), "mode": mode, "task": task_label, "start_attempts": attempts,
+            "obstacles": Counter(o["kind"] for o in obstacles), "cone": phi is not None,
+            "initial_speed_rad_s": float(np.linalg.norm(v0))}
+    return scenario, {"info": info, "v0": v0}
+
+
+# --------------------------------------------------------------------------- running one episode
+
+
+def run_episode(seed: int, mode: str, duration: float | None = None, html: Path | None = None) -> dict:
+    """Simulate episode ``seed`` and score it; never raises (a crash is reported as such)."""
+    try:
+        return _run_episode(seed, mode, duration, html)
+    except Exception:  # noqa: BLE001 - the campaign's job is to report crashes, not to stop
+        return {"seed": int(seed), "mode": episode_mode(seed, mode), "crash": traceback.format_exc()}
+
+
+def _run_episode(seed: int, mode: str, duration: float | None, html: Path | None) -> dict:
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.systems.analysis import Simulator
+
+    from vfi_drake.experiment import build_closed_loop
+
+    scenario, extra = make_episode(seed, mode, duration)
+    info = extra["info"]
+    meshcat = None
+    if html is not None:
+        from pydrake.geometry import Meshcat, MeshcatParams
+
+        meshcat = Meshcat(MeshcatParams(host="localhost", port=0))
+    loop = build_closed_loop(scenario, meshcat)
+    simulator = Simulator(loop.diagram)
+    root = simulator.get_mutable_context()
+    if np.any(extra["v0"]):
+        plant = next(s for s in loop.station.GetSystems() if isinstance(s, MultibodyPlant))
+        plant.SetVelocities(plant.GetMyMutableContextFromRoot(root), extra["v0"])
+    recording = html is not None and loop.station.visualizer is not None
+    if recording:
+        loop.station.visualizer.StartRecording()
+        for system in (loop.station.painter, loop.drawer):
+            if system is not None:
+                system.set_recording(True)
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(scenario.duration)
+    wall = time.perf_counter() - start
+    if recording:
+        loop.station.visualizer.StopRecording()
+        loop.station.visualizer.PublishRecording()
+        Path(html).write_text(meshcat.StaticHtml())
+    return _score(scenario, loop, info, wall)
+
+
+def _score(scenario, loop, info: dict, wall: float) -> dict:
+    from vfi_drake.model import POPPY_JOINTS
+
+    rows = loop.logger.rows
+    n = len(POPPY_JOINTS)
+    referee = Referee(_world().plant, scenario.controller.constraints, scenario.controlled_joints)
+    margins = np.array([referee.margins(r[1][:n]) for r in rows])  # (steps, constraints)
+    tol = referee.tolerance()
+    worst = margins.min(axis=0)
+    violated = [referee.names[j] for j in np.flatnonzero(worst < -tol)]
+    collisions = [(r[0], p) for r in rows for p in r[3]]
+    diags = [r[4] for r in rows]
+    status = Counter(int(d.status) for d in diags)
+    fb = [d for d in diags if d.fallback]
+    unsat = Counter(u.split("[")[0].split(":")[0] for d in fb for u in d.unsatisfied)
+    lemma1 = diags[0].lemma1 if diags else {}
+    first_margin = margins[0] if len(margins) else np.zeros(len(referee.names))
+    fb_cmd = max((float(np.max(np.abs(d.command))) for d in fb), default=0.0)
+    out = dict(info)
+    out.update({
+        "obstacles": dict(info["obstacles"]),
+        "steps": len(rows),
+        "sim_wall_s": wall,
+        "violations": violated,
+        "worst_margin": {nm: float(m) for nm, m in zip(referee.names, worst)},
+        "margin_by_kind": _by_kind(referee.kinds, worst),
+        "start_margin_min": float(np.min(first_margin)) if len(first_margin) else None,
+        "penetrations": len(collisions),
+        "penetrating_bodies": sorted({f"{p.body_a}–{p.body_b}" for _, p in collisions}),
+        "max_penetration_m": max((p.depth for _, p in collisions), default=0.0),
+        "status_counts": {str(k): v for k, v in sorted(status.items())},
+        "fallback_steps": len(fb),
+        "first_fallback_s": float(fb[0].time) if fb else None,
+        "fallback_max_abs_command": fb_cmd,
+        "infeasible_steps": sum(1 for d in fb if d.unsatisfied),
+        "unsatisfied_kinds": dict(unsat),
+        "lemma1_premise": bool(all(lemma1.values())) if lemma1 else True,
+        "lemma1_failing_rows": sorted(k for k, v in lemma1.items() if not v),
+        "final_task_error": float(np.linalg.norm(diags[-1].task_error)) if diags else None,
+    })
+    return out
+
+
+def _by_kind(kinds: list[str], worst: np.ndarray) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for k, m in zip(kinds, worst):
+        out[k] = min(out.get(k, np.inf), float(m))
+    return out
+
+
+def _run_spec(spec: tuple[int, str, float | None]) -> dict:
+    return run_episode(*spec)
+
+
+# --------------------------------------------------------------------------- campaign
+
+
+def run_campaign(episodes: int, mode: str, seed: int, workers: int, out_dir: str | Path,
+                 progress: bool = True, duration: float | None = None) -> dict:
+    """Run ``episodes`` randomized episodes (``mode`` velocity | torque | both — both draws each
+    episode's mode from its seed) on ``workers`` processes; write and return the JSON report."""
+    if mode not in ("velocity", "torque", "both"):
+        raise ValueError(f"mode = {mode!r}: must be 'velocity', 'torque' or 'both'")
+    if episodes < 1:
+        raise ValueError(f"episodes = {episodes!r}: must be >= 1")
+    if workers < 1:
+        raise ValueError(f"workers = {workers!r}: must be >= 1")
+    if duration is not None and not duration > 0:
+        raise ValueError(f"duration = {duration!r}: must be > 0")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    specs = [(episode_seed(seed, i), mode, duration) for i in range(episodes)]
+    start = time.perf_counter()
+    results: list[dict] = []
+    if workers == 1:
+        iterator = map(_run_spec, specs)
+        pool = None
+    else:
+        # spawn: every worker imports Drake afresh and builds its own plants and diagrams.
+        pool = mp.get_context("spawn").Pool(workers)
+        iterator = pool.imap_unordered(_run_spec, specs)
+    try:
+        for r in iterator:
+            results.append(r)
+            if progress:
+                _show(results, episodes, time.perf_counter() - start)
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
+    if progress:
+        sys.stderr.write("\n")
+    report = _report(results, dict(episodes=episodes, mode=mode, seed=seed, workers=workers, duration=duration),
+                     time.perf_counter() - start)
+    (out / "campaign.json").write_text(json.dumps(report, indent=2, ensure_ascii=False))
+    return report
+
+
+def _show(results: list[dict], total: int, elapsed: float) -> None:
+    crashes = sum(1 for r in results if "crash" in r)
+    viol = sum(1 for r in results if r.get("violations"))
+    pen = sum(1 for r in results if r.get("penetrations"))
+    bar = "#" * int(30 * len(results) / total)
+    sys.stderr.write(f"\rcampaign [{bar:30s}] {len(results)}/{total}  violations {viol}  penetrations {pen}  "
+                     f"crashes {crashes}  {elapsed:6.1f} s")
+    sys.stderr.flush()
+
+
+def _report(results: list[dict], params: dict, wall: float) -> dict:
+    ok = [r for r in results if "crash" not in r]
+    results = sorted(results, key=lambda r: r["seed"])
+    margin_by_kind: dict[str, float] = {}
+    for r in ok:
+        for k, m in r["margin_by_kind"].items():
+            margin_by_kind[k] = min(margin_by_kind.get(k, np.inf), m)
+    dur = f" --duration {params['duration']}" if params["duration"] is not None else ""
+
+    def replay(r):
+        return f"vfi-drake campaign --mode {params['mode']}{dur} --replay {r['seed']}"
+
+    violations = [{"seed": r["seed"], "mode": r["mode"], "constraints": r["violations"],
+                   "worst_margin": {k: r["worst_margin"][k] for k in r["violations"]},
+                   "penetrations": r["penetrations"], "penetrating_bodies": r["penetrating_bodies"],
+                   "lemma1_premise": r["lemma1_premise"], "fallback_steps": r["fallback_steps"],
+                   "replay": replay(r)}
+                  for r in ok if r["violations"] or r["penetrations"]]
+    fb = [r for r in ok if r["fallback_steps"]]
+    modes = Counter(r["mode"] for r in results)
+    report = {
+        "params": params,
+        "wall_time_s": wall,
+        "episodes": len(results),
+        "episodes_by_mode": dict(modes),
+        "episodes_with_violations": sum(1 for r in ok if r["violations"]),
+        "episodes_with_penetrations": sum(1 for r in ok if r["penetrations"]),
+        "crashes": sum(1 for r in results if "crash" in r),
+        "tolerance": {"m": TOL_M, "rad": TOL_RAD},
+        "min_margin_by_constraint_kind": margin_by_kind,
+        "violations": violations,
+        "qp_failures": {
+            "episodes_with_fallback": len(fb),
+            "fallback_steps": sum(r["fallback_steps"] for r in ok),
+            "infeasible_steps": sum(r["infeasible_steps"] for r in ok),
+            "unsatisfied_kinds": dict(sum((Counter(r["unsatisfied_kinds"]) for r in ok), Counter())),
+            "fallback_episodes_safe": sum(1 for r in fb if not r["violations"] and not r["penetrations"]),
+            "velocity_fallback_max_abs_command": max((r["fallback_max_abs_command"] for r in fb if r["mode"] == "velocity"),
+                                                     default=0.0),
+            "what_the_fallback_does": {"velocity": "zero joint velocity (the robot stops where it is)",
+                                       "torque": "damping-only acceleration q̈ = −k q̇ through eq. (4)"},
+            "status_counts": dict(sum((Counter(r["status_counts"]) for r in ok), Counter())),
+        },
+        "lemma1_premise_violated_at_start": sum(1 for r in ok if not r["lemma1_premise"]),
+        "tasks": dict(Counter(r["task"] for r in ok)),
+        "obstacles": dict(sum((Counter(r["obstacles"]) for r in ok), Counter())),
+        "crash_reports": [{"seed": r["seed"], "mode": r["mode"], "traceback": r["crash"], "replay": replay(r)}
+                          for r in results if "crash" in r],
+        "moving_obstacles": False,
+        "torque_time_step_s": TORQUE_TIME_STEP_S,
+        "episode_details": results,
+    }
+    return report
+
+
+def _summary_lines(report: dict) -> list[str]:
+    q = report["qp_failures"]
+    return [
+        f"episodes {report['episodes']} {report['episodes_by_mode']} in {report['wall_time_s']:.1f} s",
+        f"violations {report['episodes_with_violations']}  SceneGraph penetrations {report['episodes_with_penetrations']}  "
+        f"crashes {report['crashes']}",
+        "min margin by kind: " + ", ".join(f"{k} {v * 1e3:.2f}" + (" mrad" if k in ("cone", "joint_limits") else " mm")
+                                           for k, v in sorted(report["min_margin_by_constraint_kind"].items())),
+        f"QP fallback: {q['fallback_steps']} steps in {q['episodes_with_fallback']} episodes "
+        f"({q['infeasible_steps']} infeasible), {q['fallback_episodes_safe']} of those episodes stayed safe",
+        f"Lemma 1 premise violated at start: {report['lemma1_premise_violated_at_start']} episodes",
+    ]
+
+
+def main(args: argparse.Namespace) -> int:
+    """CLI entry (``vfi-drake campaign``): returns 0 when nothing was violated and nothing crashed."""
+    out = Path(getattr(args, "out", "vfi-results/campaign"))
+    mode = getattr(args, "mode", "both")
+    duration = getattr(args, "duration", None)
+    replay = getattr(args, "replay", None)
+    if replay is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        html = out / f"episode_{replay}.html"
+        result = run_episode(int(replay), mode, duration, html=html)
+        (out / f"episode_{replay}.json").write_text(json.dumps(result, indent=2, ensure_ascii=False))
+        if "crash" in result:
+            print(result["crash"], file=sys.stderr)
+            return 1
+        print(f"episode {replay} ({result['mode']}): violations {result['violations'] or 'none'}, "
+              f"penetrations {result['penetrations']}, fallback steps {result['fallback_steps']}; wrote {html}")
+        return 0 if not result["violations"] and not result["penetrations"] else 1
+    report = run_campaign(int(args.episodes), mode, int(args.seed), int(args.workers), out,
+                          progress=True, duration=duration)
+    for line in _summary_lines(report):
+        print(line)
+    print(f"report: {out / 'campaign.json'}")
+    bad = report["episodes_with_violations"] or report["episodes_with_penetrations"] or report["crashes"]
+    return 1 if bad else 0
+
+
+__all__ = ["run_campaign", "run_episode", "make_episode", "episode_seed", "episode_mode", "Referee",
+           "segment_line_distance", "main"]

@@ -1,0 +1,180 @@
+"""``vfi-drake hardware``: the paper's velocity CQP on the real Poppy (Sec. VI-D), or on pypot's
+dummy robot with ``--dry-run``.
+
+The run goes through :func:`vfi_drake.experiment.simulate` with ``hardware=True`` and real-time
+pacing, so the controller, the step logger and the SceneGraph referee are exactly those of the
+simulated runs; only the station's backend is the robot. Outputs in ``--out``:
+
+- ``summary.json``: ``{scenario name: summarize(...) + {"hardware": status counters, timing}}``,
+  the format of the simulated runs plus the interface's counters;
+- ``<name>.csv``: the per-step log, same columns as ``vfi-drake simulate`` / ``reproduce``;
+- ``<name>_hardware.csv``: what the interface saw at every update (measured q, goal written,
+  status), written even when the run is interrupted;
+- ``<name>.png``: task error, cup angle vs φ_safe and joint positions within their limits.
+
+Exit codes: 0 done and every constraint respected, 1 done with a violation, 2 error, 130 Ctrl-C.
+The robot is shut down (hold, then ``on_shutdown``) on every path out.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import logging
+import sys
+import traceback
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vfi_drake.config import to_dict
+from vfi_drake.constraints import ConeConstraintConfig
+from vfi_drake.experiment import RefereeTrace, RunLog, progress_printer, referee_trace, simulate, summarize
+from vfi_drake.hardware import HardwareConfig, HardwareStatus, PoppyHardwareInterface, capture_backends
+from vfi_drake.model import POPPY_JOINTS, joint_limits
+from vfi_drake.scenario import DIAGRAMS_DIR, Scenario, load_scenario
+from vfi_drake.station import make_controller_plant
+
+DEFAULT_SCENARIO = DIAGRAMS_DIR / "cup_on_table_hardware.yaml"
+DEFAULT_OUT = Path("vfi-results/hardware")
+
+logger = logging.getLogger(__name__)
+
+
+def prepare_scenario(file: str | Path | None, dry_run: bool, duration: float | None) -> Scenario:
+    """The scenario to run: ``file`` (default :data:`DEFAULT_SCENARIO`) with ``--dry-run`` and
+    ``--duration`` applied; a scenario without a ``hardware`` section gets ``HardwareConfig()``."""
+    scenario = load_scenario(file if file is not None else DEFAULT_SCENARIO)
+    config = scenario.hardware if scenario.hardware is not None else HardwareConfig()
+    if dry_run:
+        config = dataclasses.replace(config, dry_run=True)
+    scenario = scenario.replace(hardware=config)
+    if duration is not None:
+        scenario = scenario.replace(duration=duration)
+    return scenario
+
+
+def hardware_summary(hw: PoppyHardwareInterface | None) -> dict[str, Any]:
+    """Status counters and update timing of the interface (empty when it was never created)."""
+    if hw is None:
+        return {"connected": False}
+    return {"connected": True, "dry_run": hw.config.dry_run, **dataclasses.asdict(hw.last_status),
+            **hw.timing_summary()}
+
+
+def write_hardware_csv(path: Path, hw: PoppyHardwareInterface) -> None:
+    """One row per interface update: sim time, wall time, status counters, measured q and goal."""
+    data = hw.update_log()
+    names = [f.name for f in dataclasses.fields(HardwareStatus)]
+    wall0 = data["wall"][0] if data["wall"].size else 0.0
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["t", "wall_s"] + names + [f"q_{j}" for j in hw.joint_names] + [f"goal_{j}" for j in hw.joint_names])
+        for i in range(data["t"].size):
+            w.writerow([f"{data['t'][i]:.4f}", f"{data['wall'][i] - wall0:.4f}"]
+                       + [int(x) for x in data["status"][i]]
+                       + [f"{x:.6e}" for x in data["q"][i]] + [f"{x:.6e}" for x in data["goal"][i]])
+
+
+def plot_run(path: Path, scenario: Scenario, log: RunLog, trace: RefereeTrace) -> None:
+    """Task error, cup angle vs φ_safe, and each controlled joint's position as a fraction of its
+    range (0 = lower, 1 = upper limit), so nine joints with different ranges share one panel."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cone = next((c for c in scenario.controller.constraints if isinstance(c, ConeConstraintConfig)), None)
+    lo, hi = joint_limits(make_controller_plant(scenario), scenario.controlled_joints)
+    idx = [POPPY_JOINTS.index(j) for j in scenario.controlled_joints]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.4))
+    axes[0].plot(log.t, log.task_error)
+    axes[0].set_title("task error ‖x̃‖ (m)", fontsize=10)
+    axes[1].plot(log.t, trace.cup_angle, label="cup angle φ")
+    if cone is not None:
+        axes[1].axhline(cone.phi_safe, color="r", ls="--", lw=1, label="φ_safe")
+    axes[1].set_title("cup angle (rad)", fontsize=10)
+    axes[1].legend(fontsize=8)
+    frac = (log.q[:, idx] - lo) / (hi - lo)
+    for k, joint in enumerate(scenario.controlled_joints):
+        axes[2].plot(log.t, frac[:, k], lw=1, label=joint)
+    for y in (0.0, 1.0):
+        axes[2].axhline(y, color="r", ls="--", lw=1)
+    axes[2].set_title("joint position within limits (0 = lower, 1 = upper)", fontsize=10)
+    axes[2].legend(fontsize=6, ncol=2)
+    for ax in axes:
+        ax.set_xlabel("t (s)")
+        ax.grid(alpha=0.3)
+    dry = scenario.hardware is not None and scenario.hardware.dry_run
+    fig.suptitle(f"{scenario.name}: velocity CQP on {'pypot dummy robot' if dry else 'Poppy'} (measured positions)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run(scenario: Scenario, out: Path, stream=sys.stderr) -> tuple[int, dict]:
+    """Run ``scenario`` on the robot, write the outputs, return (exit code, summary)."""
+    from vfi_drake.reproduce import summary_table, write_csv
+
+    out.mkdir(parents=True, exist_ok=True)
+    log: RunLog | None = None
+    outcome = "completed"
+    error: str | None = None
+    with capture_backends() as made:
+        try:
+            log = simulate(scenario, hardware=True, realtime_rate=1.0, progress=progress_printer(scenario.name, stream))
+        except KeyboardInterrupt:
+            outcome = "interrupted"
+        except Exception as e:  # noqa: BLE001 - report any failure, after the robot is safe
+            outcome, error = "error", f"{type(e).__name__}: {e}"
+            logger.debug("hardware run failed", exc_info=True)
+            traceback.print_exc(file=stream)
+        finally:
+            # simulate() shuts the interface down itself, but not when it failed before its own
+            # try (station build, Initialize); shutdown() is idempotent.
+            for hw in made:
+                hw.shutdown()
+    hw = made[-1] if made else None
+    name = scenario.name
+    entry: dict[str, Any] = {}
+    if log is not None:
+        trace = referee_trace(scenario, log)
+        entry = summarize(scenario, log, trace)
+        write_csv(out / f"{name}.csv", log, trace)
+        plot_run(out / f"{name}.png", scenario, log, trace)
+    entry["outcome"] = outcome
+    if error is not None:
+        entry["error"] = error
+    entry["hardware"] = hardware_summary(hw)
+    entry["hardware_config"] = to_dict(scenario.hardware)
+    if hw is not None:
+        write_hardware_csv(out / f"{name}_hardware.csv", hw)
+    summary = {name: entry}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, ensure_ascii=False))
+    if log is not None:
+        print(summary_table({name: entry}), file=stream)
+    status = entry["hardware"]
+    print(f"{outcome}; hardware: " + ", ".join(f"{k}={status[k]}" for k in
+          ("nan_commands", "clamped", "watchdog_trips", "missed_deadlines", "bus_errors") if k in status)
+          + f"\nwrote {out}/summary.json" + (f", {name}.csv, {name}.png" if log is not None else "")
+          + (f", {name}_hardware.csv" if hw is not None else ""), file=stream)
+    if outcome == "interrupted":
+        return 130, summary
+    if outcome == "error":
+        return 2, summary
+    return (0 if entry["constraints_respected"] else 1), summary
+
+
+def main(args) -> int:
+    """``vfi-drake hardware [--dry-run] [--scenario FILE] [--out DIR] [--duration S]``."""
+    scenario = prepare_scenario(getattr(args, "scenario", None), bool(getattr(args, "dry_run", False)),
+                                getattr(args, "duration", None))
+    out = Path(getattr(args, "out", None) or DEFAULT_OUT)
+    code, _ = run(scenario, out)
+    return code
+
+
+__all__ = ["main", "run", "prepare_scenario", "plot_run", "write_hardware_csv", "hardware_summary",
+           "DEFAULT_SCENARIO"]

@@ -1,0 +1,341 @@
+"""Scene-driven collision VFIs: one row per collision-geometry pair SceneGraph reports close.
+
+Beyond the paper, which hand-picks primitive pairs (eqs. 13–14), this constraint asks SceneGraph
+for the signed distance of *every* pair of collision geometries of the controller's own model
+(robot–robot and robot–environment: boxes, spheres, cylinders, capsules, the table) that is
+closer than ``influence_distance``, and turns each into a VFI row (eqs. 5–7):
+
+- ``d`` = the pair's signed distance, ``D_safe = d_safe`` (metres, not squared);
+- ``J_d = n̂ᵀ (J_A − J_B)``: ``n̂ = nhat_BA_W`` (unit, from B towards A) and ``J_A``, ``J_B``
+  the translational Jacobians of the witness points ``C_a``, ``C_b`` taken as points fixed in
+  their bodies. For convex shapes ``ḋ = n̂ᵀ(v_Ca − v_Cb)`` exactly (the witness points' sliding
+  on the surfaces is tangential, i.e. ⊥ n̂), so the first-order row is exact;
+- second order, drift ``n̂ᵀ(a_A − a_B)`` with ``a`` the witness points' bias accelerations
+  (``J̇ v``), the normal and the witness points treated as fixed. The neglected term is
+  ``ṅ̂ᵀ(v_Ca − v_Cb)`` (plus the witness points' own motion): for two spheres it is
+  ``‖v_rel,⊥‖² / ‖c_A − c_B‖ ≥ 0`` (sideways motion opens the gap), so dropping it under-estimates
+  ``d̈`` and the row is conservative; for flat faces it is zero; in general it is bounded by
+  ``‖v_rel‖² κ`` with ``κ`` the larger surface curvature at the witness points. It vanishes at
+  rest. ``tests/test_scene_collision.py`` checks it against finite differences of ``ḋ``.
+
+The model's collision filters hold (adjacent links, the torso group, bodies welded together)
+and ``exclude`` adds body pairs, applied with a ``CollisionFilterDeclaration`` through
+``scene_graph.collision_filter_manager(context)``.
+
+The row block has a fixed size — one row per candidate geometry pair, named by body pair — and
+pairs beyond ``influence_distance`` are padded inactive rows ``0·u ≤ 1``, so the QP is not
+rebuilt whenever a pair enters or leaves the influence zone.
+
+Tunnelling guard: only pairs within ``influence_distance`` get a row, so a pair just outside it
+may close ``v_max Δt`` in one control period before it is seen; ``influence_distance − d_safe``
+must exceed that (see :func:`tunnelling_margin` and ``docs/collisions.md``).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from pydrake.geometry import Box, Capsule, CollisionFilterDeclaration, Cylinder, GeometrySet, Role, SceneGraph, Sphere
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable
+from pydrake.systems.framework import DiagramBuilder
+
+from vfi_drake.config import ConfigError, require, require_nonnegative, require_positive
+from vfi_drake.vfi import vfi_rows
+
+_INACTIVE_RHS = 1.0  # padded rows read 0·u ≤ 1: always satisfied, never active
+
+
+@dataclass
+class SceneCollisionConstraintConfig:
+    """Signed-distance VFIs for all collision-geometry pairs of the scene (module docstring).
+
+    ``influence_distance`` (m): pairs closer than this get a live row; ``d_safe`` (m): the
+    distance kept; ``exclude``: extra ``[body_a, body_b]`` pairs never checked (on top of the
+    model's filters); ``bodies``: if given, only pairs with at least one of these bodies;
+    ``max_closing_speed`` (m/s, the fastest two geometries are expected to approach) and
+    ``tunnelling_check`` (``warn``, ``error`` or ``off``) set the build-time guard of
+    :func:`tunnelling_margin`; :func:`max_closing_speed_bound` gives the kinematic worst case.
+    """
+
+    kind: Literal["scene_collision"] = "scene_collision"
+    name: str = "scene_collision"
+    influence_distance: float = 0.05
+    d_safe: float = 0.01
+    exclude: list[tuple[str, str]] = field(default_factory=list)
+    bodies: list[str] | None = None
+    max_closing_speed: float = 0.5
+    tunnelling_check: Literal["warn", "error", "off"] = "warn"
+
+    def __post_init__(self) -> None:
+        require_nonnegative("d_safe", self.d_safe)
+        require_positive("influence_distance", self.influence_distance)
+        require(self.influence_distance > self.d_safe, "influence_distance", self.influence_distance,
+                f"must exceed d_safe = {self.d_safe}")
+        require_positive("max_closing_speed", self.max_closing_speed)
+        self.exclude = [tuple(p) for p in self.exclude]
+        for i, p in enumerate(self.exclude):
+            require(len(p) == 2 and all(isinstance(s, str) for s in p), f"exclude[{i}]", list(p),
+                    "must be a pair of body names")
+
+    def build(self, plant: MultibodyPlant, *, scenario=None, **_) -> "SceneCollisionConstraint":
+        if scenario is None:
+            raise ConfigError(f"{self.name}: a scene_collision constraint needs the scenario (its scene geometry)")
+        return SceneCollisionConstraint(self, plant, scenario)
+
+
+# After the config: constraints.py imports it for its ConstraintConfig union.
+from vfi_drake.constraints import Constraint, PairData, RowBlock, StepState  # noqa: E402
+
+
+class SceneCollisionConstraint(Constraint):
+    """The built constraint: owns a small Diagram (plant + SceneGraph of the same scene)."""
+
+    def __init__(self, config: SceneCollisionConstraintConfig, controller_plant: MultibodyPlant, scenario) -> None:
+        from vfi_drake.station import add_scene  # station imports controllers → constraints
+
+        self.name = config.name
+        self.config = config
+        builder = DiagramBuilder()
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+        add_scene(plant, scenario)
+        plant.Finalize()
+        self._diagram = builder.Build()
+        self._context = self._diagram.CreateDefaultContext()
+        self.plant: MultibodyPlant = plant
+        self.scene_graph: SceneGraph = scene_graph
+        self._plant_context = plant.GetMyMutableContextFromRoot(self._context)
+        self._sg_context = scene_graph.GetMyMutableContextFromRoot(self._context)
+        if (plant.num_positions(), plant.num_velocities()) != (controller_plant.num_positions(), controller_plant.num_velocities()):
+            raise ValueError(f"{self.name}: the scene model ({plant.num_positions()} q) differs from the controller plant "
+                             f"({controller_plant.num_positions()} q)")
+        self._inspector = scene_graph.model_inspector()
+        self._W = plant.world_frame()
+        self._jw = JacobianWrtVariable.kV
+
+        def body_of(gid):
+            return plant.GetBodyFromFrameId(self._inspector.GetFrameId(gid))
+
+        known = {plant.get_body(i).name() for i in plant.GetBodyIndices(plant.GetModelInstanceByName("poppy"))}
+        known |= {body_of(g).name() for g in self._inspector.GetAllGeometryIds(Role.kProximity)}
+        for i, (a, b) in enumerate(config.exclude):
+            for s in (a, b):
+                if s not in known:
+                    raise ConfigError(f"{self.name}.exclude[{i}] = {[a, b]!r}: no body {s!r} (known: {sorted(known)})")
+        for s in config.bodies or []:
+            if s not in known:
+                raise ConfigError(f"{self.name}.bodies: no body {s!r} (known: {sorted(known)})")
+
+        excluded = {frozenset(p) for p in config.exclude}
+        if config.exclude:
+            decl = CollisionFilterDeclaration()
+            for a, b in config.exclude:
+                ga = GeometrySet(plant.GetCollisionGeometriesForBody(_body(plant, a)))
+                gb = GeometrySet(plant.GetCollisionGeometriesForBody(_body(plant, b)))
+                decl.ExcludeBetween(ga, gb)
+            scene_graph.collision_filter_manager(self._sg_context).Apply(decl)
+
+        # One row per candidate pair, in a stable order; the query reports a subset each step.
+        self._gid_body = {}
+        rows = []
+        for ga, gb in self._inspector.GetCollisionCandidates():
+            A, B = body_of(ga), body_of(gb)
+            if frozenset((A.name(), B.name())) in excluded:
+                continue
+            if config.bodies is not None and not ({A.name(), B.name()} & set(config.bodies)):
+                continue
+            self._gid_body[ga], self._gid_body[gb] = A, B
+            rows.append((ga, gb, A.name(), B.name()))
+        rows.sort(key=lambda r: (r[2], r[3], self._inspector.GetName(r[0]), self._inspector.GetName(r[1])))
+        self._slot = {frozenset((r[0], r[1])): i for i, r in enumerate(rows)}
+        self.body_pairs: list[tuple[str, str]] = [(r[2], r[3]) for r in rows]
+        counts: dict[tuple[str, str], int] = {}
+        self.row_names: list[str] = []
+        for a, b in self.body_pairs:
+            k = counts.get((a, b), 0)
+            counts[(a, b)] = k + 1
+            self.row_names.append(f"{self.name}[{a}|{b}]" + (f"#{k}" if k else ""))
+        self._X_BG = {g: self._inspector.GetPoseInFrame(g) for r in rows for g in r[:2]}
+        self.last_pairs: list = []
+        self._check_tunnelling(scenario)
+
+    # ------------------------------------------------------------------ public helpers
+
+    @property
+    def num_rows(self) -> int:
+        return len(self.row_names)
+
+    def pairs(self):
+        return []
+
+    def set_state(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
+        """Set the scene model's state (same q/v indexing as the controller plant)."""
+        self.plant.SetPositions(self._plant_context, q)
+        self.plant.SetVelocities(self._plant_context, np.zeros(self.plant.num_velocities()) if v is None else v)
+
+    def query(self, max_distance: float | None = None):
+        """SceneGraph's signed-distance pairs at the current state, within ``max_distance``."""
+        qo = self.plant.get_geometry_query_input_port().Eval(self._plant_context)
+        d = self.config.influence_distance if max_distance is None else max_distance
+        return [p for p in qo.ComputeSignedDistancePairwiseClosestPoints(d)
+                if frozenset((p.id_A, p.id_B)) in self._slot]
+
+    def distances(self, q: np.ndarray, max_distance: float = 1.0) -> np.ndarray:
+        """Signed distance of every row's pair at ``q`` (``inf`` beyond ``max_distance``)."""
+        self.set_state(q)
+        out = np.full(self.num_rows, np.inf)
+        for p in self.query(max_distance):
+            i = self._slot[frozenset((p.id_A, p.id_B))]
+            out[i] = min(out[i], p.distance)
+        return out
+
+    def witness_terms(self, pair) -> tuple[float, np.ndarray, float]:
+        """``(d, J_d, drift)`` of one SceneGraph pair at the current state (module docstring)."""
+        plant, ctx, W, jw = self.plant, self._plant_context, self._W, self._jw
+        n = np.asarray(pair.nhat_BA_W, float)
+        terms = []
+        for gid, p_G in ((pair.id_A, pair.p_ACa), (pair.id_B, pair.p_BCb)):
+            frame = self._gid_body[gid].body_frame()
+            p_B = self._X_BG[gid] @ np.asarray(p_G, float)
+            J = plant.CalcJacobianTranslationalVelocity(ctx, jw, frame, p_B, W, W)
+            a = np.ravel(plant.CalcBiasTranslationalAcceleration(ctx, jw, frame, p_B, W, W))
+            terms.append((J, a))
+        (J_A, a_A), (J_B, a_B) = terms
+        return float(pair.distance), n @ (J_A - J_B), float(n @ (a_A - a_B))
+
+    # ------------------------------------------------------------------ rows
+
+    def rows(self, data: PairData, step: StepState) -> RowBlock:
+        k, nv = self.num_rows, self.plant.num_velocities()
+        self.set_state(step.q, step.v)
+        cfg = self.config
+        D = np.full(k, cfg.influence_distance)
+        J = np.zeros((k, nv))
+        bias = np.zeros(k)
+        live = np.zeros(k, bool)
+        measure = np.full(k, np.nan)
+        pairs = self.query()
+        self.last_pairs = pairs
+        for p in pairs:
+            i = self._slot[frozenset((p.id_A, p.id_B))]
+            if live[i] and p.distance >= D[i]:
+                continue
+            D[i], J[i], bias[i] = self.witness_terms(p)
+            live[i] = True
+            measure[i] = D[i]
+        rate = J @ step.v
+        D_safe = np.full(k, cfg.d_safe)
+        keep_in = np.zeros(k, bool)
+        A, b = vfi_rows(step.order, keep_in, D, D_safe, J, step.gains, rate=rate, bias=bias)
+        A[~live] = 0.0
+        b[~live] = _INACTIVE_RHS
+        return RowBlock(A, b, list(self.row_names), measure, D_safe.copy(), keep_in, rate, D, D_safe)
+
+    # ------------------------------------------------------------------ guard
+
+    def _check_tunnelling(self, scenario) -> None:
+        cfg = self.config
+        if cfg.tunnelling_check == "off":
+            return
+        v_max = cfg.max_closing_speed
+        margin = tunnelling_margin(cfg.influence_distance, cfg.d_safe, scenario.time_step, v_max)
+        if margin < 0:
+            msg = (f"{self.name}.influence_distance = {cfg.influence_distance}: a pair outside it can close "
+                   f"{v_max * scenario.time_step:.4g} m in one control period ({scenario.time_step} s at "
+                   f"max_closing_speed = {v_max:.3g} m/s), more than "
+                   f"influence_distance − d_safe = {cfg.influence_distance - cfg.d_safe:.4g} m (docs/collisions.md)")
+            if cfg.tunnelling_check == "error":
+                raise ConfigError(msg)
+            warnings.warn(msg, stacklevel=3)
+
+
+def _body(plant: MultibodyPlant, name: str):
+    for i in plant.GetBodyIndices(plant.GetModelInstanceByName("poppy")):
+        if plant.get_body(i).name() == name:
+            return plant.get_body(i)
+    return plant.GetBodyByName(name)
+
+
+def tunnelling_margin(influence_distance: float, d_safe: float, period: float, max_closing_speed: float,
+                      max_closing_acceleration: float = 0.0) -> float:
+    """``(influence_distance − d_safe) − (v Δt + ½ a Δt²)``: ≥ 0 means no pair can jump from
+    outside the influence zone to below ``d_safe`` within one control period unseen."""
+    return (influence_distance - d_safe) - (max_closing_speed * period + 0.5 * max_closing_acceleration * period**2)
+
+
+def displacement_bound_rhs(D_tilde: np.ndarray, eta: float, period: float, *, scale_by_period: bool = True) -> np.ndarray:
+    """Right-hand side, in velocity units, of a keep-out bound written per control step.
+
+    Per step the displacement ``Δd = J_d Δq`` with ``Δq = q̇ Δt`` must satisfy
+    ``−Δd ≤ (η Δt) d̃`` — the rate bound ``ḋ ≥ −η d̃`` integrated over one period. Divided by
+    ``Δt`` this is the VFI row ``−J_d q̇ ≤ η d̃``. Forgetting the ``Δt`` on the right
+    (``scale_by_period=False``: ``−Δd ≤ η d̃``) mixes a rate gain with a displacement and gives
+    ``−J_d q̇ ≤ η d̃ / Δt``: the distance may then drop by ``η d̃`` per step, which overshoots
+    ``d_safe`` once ``η ≥ 1`` (docs/collisions.md). Kept for the test that catches that bug.
+    """
+    D_tilde = np.asarray(D_tilde, float)
+    return eta * D_tilde if scale_by_period else eta * D_tilde / period
+
+
+def max_closing_speed_bound(plant: MultibodyPlant, inspector, joints: list[str], joint_speed: float) -> float:
+    """An upper bound (m/s) on how fast two collision geometries can approach each other.
+
+    A point of a body moves at most ``Σ_j |q̇_j| R_j`` over the controlled joints ``j`` between
+    the body and the world, where ``R_j`` bounds the point's distance to joint ``j``: the sum,
+    along the kinematic path, of the configuration-independent distances between successive
+    joint origins plus the body's collision bounding radius (triangle inequality). Two
+    geometries approach at most at the sum of the two largest such speeds.
+    """
+    context = plant.CreateDefaultContext()
+    controlled = {plant.GetJointByName(n).index() for n in joints}
+    inboard = {plant.get_joint(ji).child_body().index(): plant.get_joint(ji) for ji in plant.GetJointIndices()}
+    speeds = []
+    for bi in range(plant.num_bodies()):
+        body = plant.get_body(BodyIndex(bi))
+        gids = plant.GetCollisionGeometriesForBody(body)
+        if not gids:
+            continue
+        reach = max(_bounding_radius(inspector, g) for g in gids)
+        speed = 0.0
+        p_here = body.EvalPoseInWorld(context).translation()
+        b = body
+        while b.index() in inboard:
+            j = inboard[b.index()]
+            p_joint = j.frame_on_child().CalcPoseInWorld(context).translation()
+            reach += float(np.linalg.norm(p_here - p_joint))
+            p_here = p_joint
+            if j.index() in controlled:
+                speed += joint_speed * reach
+            b = j.parent_body()
+        speeds.append(speed)
+    speeds.sort(reverse=True)
+    return float(sum(speeds[:2]))
+
+
+def _bounding_radius(inspector, gid) -> float:
+    """Radius of a ball about the body origin containing geometry ``gid``."""
+    shape = inspector.GetShape(gid)
+    X_BG = inspector.GetPoseInFrame(gid)
+    if isinstance(shape, Box):
+        r = 0.5 * float(np.linalg.norm([shape.width(), shape.depth(), shape.height()]))
+    elif isinstance(shape, Sphere):
+        r = shape.radius()
+    elif isinstance(shape, Capsule):
+        r = shape.radius() + 0.5 * shape.length()
+    elif isinstance(shape, Cylinder):
+        r = float(np.hypot(shape.radius(), 0.5 * shape.length()))
+    else:
+        r = 0.5
+    return r + float(np.linalg.norm(X_BG.translation()))
+
+
+__all__ = [
+    "SceneCollisionConstraintConfig",
+    "SceneCollisionConstraint",
+    "tunnelling_margin",
+    "max_closing_speed_bound",
+    "displacement_bound_rhs",
+]
