@@ -77,13 +77,16 @@ def make_interface(limits):
     """Factory: (config overrides, clock) -> (interface, simulator, context); shuts everything down."""
     made = []
 
-    def make(clock=None, **overrides):
-        kw = dict(dry_run=True, register_atexit=False, shutdown_settle_s=0.0)
+    def make(clock=None, sleep=None, **overrides):
+        # Unit tests step the simulator back to back: no pacing wait unless a test asks for it.
+        kw = dict(dry_run=True, register_atexit=False, shutdown_settle_s=0.0, min_interval_factor=0.0)
         kw.update(overrides)
         cfg = HardwareConfig(**kw)
         robot = connect_poppy(cfg)
         lower, upper = limits
         args = {} if clock is None else {"clock": clock}
+        if sleep is not None:
+            args["sleep"] = sleep
         hw = PoppyHardwareInterface(robot, JOINTS, lower, upper, cfg, **args)
         made.append(hw)
         sim = Simulator(hw)
@@ -347,6 +350,27 @@ def test_missed_deadlines_counted(make_interface):
     clock.jumps = [0.0, 0.015, 0.005]  # 35 ms (late: > 30 ms), then 25 ms (fine)
     run_updates(hw, sim, 3)
     assert hw.get_status(ctx).missed_deadlines == 1
+
+
+def test_updates_that_come_too_soon_wait(make_interface):
+    # Drake's real-time catch-up runs late steps back to back; the interface spaces them out.
+    clock = FakeClock(step=0.002)
+    waits: list[float] = []
+
+    def sleep(s: float) -> None:
+        waits.append(s)
+        clock.t += s
+
+    hw, sim, ctx = make_interface(clock=clock, sleep=sleep, watchdog_timeout_s=None, min_interval_factor=0.9)
+    fix_command(hw, ctx, np.zeros(N))
+    sim.Initialize()
+    run_updates(hw, sim, 5)
+    wall = hw.update_log()["wall"]
+    assert len(wall) >= 5
+    assert len(waits) == len(wall) - 1 == hw.paced_waits  # the first update has nothing to wait for
+    # Each wait tops the 2 ms the fake clock advanced (one reading) up to 0.9 periods (18 ms).
+    np.testing.assert_allclose(waits, 0.9 * hw.dt - 0.002, atol=1e-9)
+    assert np.all(np.diff(wall) >= 0.9 * hw.dt - 1e-9)
 
 
 def test_bus_error_holds_and_reports(make_interface):

@@ -271,6 +271,12 @@ def _self_guards() -> list[dict]:
                     ("cup_base", _point_cfg("cup_base"))):
         out.append({"kind": "cylinder", "name": f"guard_torso_{key}", "point": pt, "axis": torso,
                     "radius": 0.085, "d_safe": 0.0})
+    # The chest's shoulder band: a bar along the chest's x-axis, 18 mm above the torso line's origin.
+    band = {"frame": "torso_line", "direction": [1.0, 0.0, 0.0], "p": [0.0, 0.0, 0.018]}
+    for key, pt in (("l_upper_arm", {"frame": "l_upper_arm", "p": w.geometry_centre("l_upper_arm")}),
+                    ("l_elbow", _point_cfg("l_elbow"))):
+        out.append({"kind": "cylinder", "name": f"guard_chest_{key}", "point": pt, "axis": band,
+                    "radius": 0.08, "d_safe": 0.0})
     for key, pt in (("l_hand", _point_cfg("l_hand")), ("cup_top", {"frame": "l_cup", "p": list(CUP_TOP)}),
                     ("cup_base", _point_cfg("cup_base"))):
         out.append({"kind": "sphere", "name": f"guard_head_{key}", "point": pt, "center": head,

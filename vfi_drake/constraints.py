@@ -28,10 +28,10 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import RevoluteJoint
 
 from vfi_drake.config import ConfigError, require, require_nonnegative, require_positive
-from vfi_drake.geometry import PARALLEL_EPS, line_to_line_closest_parameters
+from vfi_drake.geometry import PARALLEL_EPS
 from vfi_drake.primitive_configs import LineConfig, PlaneConfig, PointConfig
 from vfi_drake.primitives import Line, Point
-from vfi_drake.vfi import Side, VfiGains, vfi_rows
+from vfi_drake.vfi import Side, VfiGains
 
 Pair = tuple[str, object, object]
 
@@ -95,11 +95,25 @@ class Constraint(ABC):
 
 
 def _block(row_names, D, D_safe, J, bias, step: StepState, keep_in, measure, limit) -> RowBlock:
+    # vfi_rows' formulas (eqs. 5–7) inlined: this runs for every constraint at every control
+    # step, and the generic function's argument normalisation cost more than the rows.
+    # A = sign·J, b = −sign·rhs with sign = +1 for keep-in rows, −1 for keep-out rows.
     D = np.asarray(D, dtype=float)
+    D_safe = np.asarray(D_safe, dtype=float)
+    keep_in = np.asarray(keep_in, dtype=bool)
     rate = J @ step.v
-    A, b = vfi_rows(step.order, keep_in, D, D_safe, J, step.gains, rate=rate, bias=bias)
-    return RowBlock(A, b, list(row_names), np.asarray(measure, float), np.asarray(limit, float),
-                    np.asarray(keep_in, bool), rate, D, np.asarray(D_safe, float))
+    gains = step.gains
+    if step.order == 1:
+        rhs = gains.eta * (D - D_safe)
+    elif step.order == 2:
+        rhs = gains.eta1 * rate + gains.eta2 * (D - D_safe) + bias
+    else:
+        raise ValueError(f"order = {step.order!r}: must be 1 or 2")
+    sign = np.where(keep_in, 1.0, -1.0)
+    A = sign[:, None] * J
+    b = np.where(keep_in, -rhs, rhs)
+    return RowBlock(A, b, row_names if isinstance(row_names, list) else list(row_names),
+                    np.asarray(measure, float), np.asarray(limit, float), keep_in, rate, D, D_safe)
 
 
 def _side_is_in(side: Side) -> bool:
@@ -459,16 +473,28 @@ class TorsoArmConstraint(Constraint):
 
     def select(self, data: PairData) -> int:
         """Index of the pair that defines the row now (0 line–line, 1 hand, 2 elbow)."""
-        s_forearm, _ = line_to_line_closest_parameters(data.xa[:1], data.xb[:1])
-        hand, elbow = data.xa[1, :3], data.xa[2, :3]
-        forearm_origin = data.xa[0, :3]
-        forearm_dir = data.xa[0, 3:6]
-        parallel = np.linalg.norm(np.cross(forearm_dir, data.xb[0, 3:6])) < PARALLEL_EPS
-        s_hand = float(forearm_dir @ (hand - forearm_origin))
-        s_elbow = float(forearm_dir @ (elbow - forearm_origin))
-        lo, hi = min(s_hand, s_elbow), max(s_hand, s_elbow)
-        if not parallel and lo <= float(s_forearm[0]) <= hi:
-            return 0
+        # Plain-float arithmetic on 3-vectors: ~10× cheaper than numpy at this size, and this
+        # runs every control step. Same rules as line_to_line_closest_parameters.
+        oa = data.xa[0, :3].tolist()
+        la = data.xa[0, 3:6].tolist()
+        ob = data.xb[0, :3].tolist()
+        lb = data.xb[0, 3:6].tolist()
+        c = (la[1] * lb[2] - la[2] * lb[1], la[2] * lb[0] - la[0] * lb[2], la[0] * lb[1] - la[1] * lb[0])
+        cc = c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
+        parallel = cc < PARALLEL_EPS**2
+        if not parallel:
+            w = [oa[i] - ob[i] for i in range(3)]
+            b = sum(la[i] * lb[i] for i in range(3))
+            delta = sum(la[i] * w[i] for i in range(3))
+            eps_ = sum(lb[i] * w[i] for i in range(3))
+            A = sum(x * x for x in la)
+            C = sum(x * x for x in lb)
+            s_forearm = (b * eps_ - C * delta) / (A * C - b * b)
+            hand, elbow = data.xa[1, :3].tolist(), data.xa[2, :3].tolist()
+            s_hand = sum(la[i] * (hand[i] - oa[i]) for i in range(3))
+            s_elbow = sum(la[i] * (elbow[i] - oa[i]) for i in range(3))
+            if min(s_hand, s_elbow) <= s_forearm <= max(s_hand, s_elbow):
+                return 0
         return 1 if data.values[1] <= data.values[2] else 2
 
     def rows(self, data, step):

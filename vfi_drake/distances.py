@@ -24,7 +24,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from vfi_drake import geometry
-from vfi_drake.geometry import PAIR_DIMS, PAIR_FUNCTIONS, PAIR_KINDS, _vecdot
+from vfi_drake.geometry import PAIR_KERNELS, PAIR_KINDS, _vecdot
 from vfi_drake.kinematics import FrameKinematics, check_frame_in_plant
 from vfi_drake.primitives import Line, Plane, Point, Primitive
 
@@ -108,10 +108,12 @@ class DistanceBatch:
         self.kinematics = FrameKinematics(plant, [p.frame for p in prims])
         self.nv: int = self.kinematics.nv
 
-        # Table of 3-vectors fixed in frames; a primitive is 1 (point) or 2 (anchor point plus
-        # direction/normal) rows of it. Internally pairs are grouped by kind and each group's
-        # [a, b] rows are laid out contiguously (primitives shared between pairs are simply
-        # repeated), so the per-step code slices views instead of fancy-indexing copies.
+        # Every pair occupies four 3-vector rows [a0, a1, b0, b1] (geometry's 12-column kernel
+        # layout): a point fills a0/b0 and its second row is a zero vector on the world slot
+        # (x = 0, J = 0, a = 0), so kernels and contractions need no per-kind special cases.
+        # Pairs are grouped by kind so each kernel sees a contiguous slice; _unsort restores
+        # the caller's order once at the end.
+        world = self.kinematics.world_slot
         slots: list[int] = []
         vecs: list[np.ndarray] = []
         is_point: list[bool] = []
@@ -125,25 +127,29 @@ class DistanceBatch:
                 slots.append(s)
                 vecs.append(r_B)
                 is_point.append(pt)
+            if len(entries) == 1:
+                slots.append(world)
+                vecs.append(np.zeros(3))
+                is_point.append(False)
 
         by_kind: dict[str, list[int]] = {}
         for i, (kind, _, _) in enumerate(checked):
             by_kind.setdefault(kind, []).append(i)
         order: list[int] = []
-        # Per kind: (kind, first output row, last+1, first vector row, last+1, da, db).
-        self._groups: list[tuple[str, int, int, int, int, int, int]] = []
+        # Per kind: (kernel, first internal row, last+1).
+        self._groups: list[tuple] = []
         for kind, members in by_kind.items():
-            da, db = PAIR_DIMS[kind]
-            r0, v0 = len(order), len(vecs)
+            r0 = len(order)
             for i in members:
                 _, a, b = checked[i]
                 add_rows(a)
                 add_rows(b)
                 order.append(i)
-            self._groups.append((kind, r0, len(order), v0, len(vecs), da, db))
+            self._groups.append((PAIR_KERNELS[kind], r0, len(order)))
         self._slots = np.array(slots, dtype=np.intp)
         self._vecs = np.array(vecs, dtype=float).reshape(-1, 3)
         self._is_point = np.array(is_point, dtype=bool)
+        self._plan = self.kinematics.plan(self._slots, self._vecs, self._is_point)
         # Internal row j holds pair order[j]; _unsort maps back (None if already in order).
         order_arr = np.array(order, dtype=np.intp)
         self._unsort: np.ndarray | None = (
@@ -155,35 +161,25 @@ class DistanceBatch:
         k, nv = self.num_pairs, self.nv
         kin = self.kinematics
         kin.update(context)
-        X, Jx, Ax = kin.vector_states(self._slots, self._vecs, self._is_point)
-        Xdot = Jx @ kin.v
-        values = np.empty(k)
-        jacobians = np.empty((k, nv))
-        biases = np.empty(k)
-        xa = np.zeros((k, 6))
-        xb = np.zeros((k, 6))
-        grad_a = np.zeros((k, 6))
-        grad_b = np.zeros((k, 6))
-        for kind, r0, r1, v0, v1, da, db in self._groups:
-            n = r1 - r0
-            d = da + db
-            x = X[v0:v1].reshape(n, d)
-            x_dot = Xdot[v0:v1].reshape(n, d)
-            res = PAIR_FUNCTIONS[kind](x[:, :da], x[:, da:], x_dot[:, :da], x_dot[:, da:])
-            grad = res.gradient
-            jacobians[r0:r1] = (grad[:, None, :] @ Jx[v0:v1].reshape(n, d, nv))[:, 0]
-            biases[r0:r1] = _vecdot(grad, Ax[v0:v1].reshape(n, d)) + res.curvature
-            values[r0:r1] = res.value
-            xa[r0:r1, :da] = x[:, :da]
-            xb[r0:r1, :db] = x[:, da:]
-            grad_a[r0:r1, :da] = grad[:, :da]
-            grad_b[r0:r1, :db] = grad[:, da:]
+        if k == 0:
+            z6 = np.zeros((0, 6))
+            return BatchEvaluation(np.zeros(0), np.zeros((0, nv)), np.zeros(0), z6, z6, z6, z6)
+        x, xd, a, G = kin.vector_motion(self._plan)
+        X, Xd = x.reshape(k, 12), xd.reshape(k, 12)
+        parts = [kernel(X[r0:r1], Xd[r0:r1]) for kernel, r0, r1 in self._groups]
+        if len(parts) == 1:
+            values, grad, curv = parts[0]
+        else:
+            values, grad, curv = (np.concatenate(p) for p in zip(*parts))
+        # J_D = Σ_vectors ∇gᵀ G J_WB[slot]: contract the gradient with G (3 → 6 per vector)
+        # before touching the wide (6 × nv) body Jacobians.
+        w = (grad.reshape(-1, 1, 3) @ G).reshape(k, 1, 24)
+        jacobians = (w @ kin.J[self._slots].reshape(k, 24, nv))[:, 0]
+        biases = _vecdot(grad, a.reshape(k, 12)) + curv
         u = self._unsort
         if u is not None:
-            return BatchEvaluation(
-                values[u], jacobians[u], biases[u], xa[u], xb[u], grad_a[u], grad_b[u]
-            )
-        return BatchEvaluation(values, jacobians, biases, xa, xb, grad_a, grad_b)
+            values, jacobians, biases, X, grad = values[u], jacobians[u], biases[u], X[u], grad[u]
+        return BatchEvaluation(values, jacobians, biases, X[:, :6], X[:, 6:], grad[:, :6], grad[:, 6:])
 
 
 def _one_pair(kind: str, plant: Any, context: Any, a: Any, b: Any) -> DistanceEvaluation:

@@ -10,13 +10,19 @@ closer than ``influence_distance``, and turns each into a VFI row (eqs. 5–7):
   the translational Jacobians of the witness points ``C_a``, ``C_b`` taken as points fixed in
   their bodies. For convex shapes ``ḋ = n̂ᵀ(v_Ca − v_Cb)`` exactly (the witness points' sliding
   on the surfaces is tangential, i.e. ⊥ n̂), so the first-order row is exact;
-- second order, drift ``n̂ᵀ(a_A − a_B)`` with ``a`` the witness points' bias accelerations
-  (``J̇ v``), the normal and the witness points treated as fixed. The neglected term is
-  ``ṅ̂ᵀ(v_Ca − v_Cb)`` (plus the witness points' own motion): for two spheres it is
-  ``‖v_rel,⊥‖² / ‖c_A − c_B‖ ≥ 0`` (sideways motion opens the gap), so dropping it under-estimates
-  ``d̈`` and the row is conservative; for flat faces it is zero; in general it is bounded by
-  ``‖v_rel‖² κ`` with ``κ`` the larger surface curvature at the witness points. It vanishes at
-  rest. ``tests/test_scene_collision.py`` checks it against finite differences of ``ḋ``.
+- second order, ``d̈ = J_d v̇ + J̇_d v``. Two drift estimates (``drift``):
+
+  * ``finite_difference`` (default): ``J̇_d v ≈ (J_d(q + h v) − J_d(q)) v / h`` with
+    ``h = fd_step / ‖v‖`` (a second SceneGraph query at the shifted configuration). Because
+    ``ḋ = J_d(q) v`` holds exactly, this captures everything — the witness points' bias
+    accelerations, the rotation of the normal and the witness points sliding — to ``O(h)``.
+  * ``fixed_normal``: ``n̂ᵀ(a_A − a_B)`` with ``a`` the bias accelerations of the witness points,
+    normal and witness points held fixed. It drops ``ṅ̂ᵀ(v_Ca − v_Cb)``: for two spheres that is
+    ``‖v_rel,⊥‖² / ‖c_A − c_B‖ ≥ 0`` (sideways motion opens the gap), so dropping it is
+    conservative; for a face normal it is ``(ω × n̂)ᵀ v_rel`` of either sign, as large as the
+    drift itself on the boxes of this model. It vanishes at rest and costs no second query.
+
+  ``tests/test_scene_collision.py`` checks both against finite differences of ``d``.
 
 The model's collision filters hold (adjacent links, the torso group, bodies welded together)
 and ``exclude`` adds body pairs, applied with a ``CollisionFilterDeclaration`` through
@@ -59,6 +65,8 @@ class SceneCollisionConstraintConfig:
     ``max_closing_speed`` (m/s, the fastest two geometries are expected to approach) and
     ``tunnelling_check`` (``warn``, ``error`` or ``off``) set the build-time guard of
     :func:`tunnelling_margin`; :func:`max_closing_speed_bound` gives the kinematic worst case.
+    ``drift`` picks the second-order drift estimate and ``fd_step`` (m or rad of joint travel)
+    its finite-difference step (module docstring).
     """
 
     kind: Literal["scene_collision"] = "scene_collision"
@@ -68,6 +76,8 @@ class SceneCollisionConstraintConfig:
     exclude: list[tuple[str, str]] = field(default_factory=list)
     bodies: list[str] | None = None
     max_closing_speed: float = 0.5
+    drift: Literal["finite_difference", "fixed_normal"] = "finite_difference"
+    fd_step: float = 1e-5
     tunnelling_check: Literal["warn", "error", "off"] = "warn"
 
     def __post_init__(self) -> None:
@@ -76,6 +86,7 @@ class SceneCollisionConstraintConfig:
         require(self.influence_distance > self.d_safe, "influence_distance", self.influence_distance,
                 f"must exceed d_safe = {self.d_safe}")
         require_positive("max_closing_speed", self.max_closing_speed)
+        require_positive("fd_step", self.fd_step)
         self.exclude = [tuple(p) for p in self.exclude]
         for i, p in enumerate(self.exclude):
             require(len(p) == 2 and all(isinstance(s, str) for s in p), f"exclude[{i}]", list(p),
@@ -208,24 +219,45 @@ class SceneCollisionConstraint(Constraint):
 
     # ------------------------------------------------------------------ rows
 
+    def _live_terms(self, q, v, max_distance=None) -> dict:
+        """Per row slot ``(d, J_d, fixed-normal drift)`` of the closest pair of that slot."""
+        self.set_state(q, v)
+        out: dict[int, tuple[float, np.ndarray, float]] = {}
+        for p in self.query(max_distance):
+            i = self._slot[frozenset((p.id_A, p.id_B))]
+            if i in out and p.distance >= out[i][0]:
+                continue
+            out[i] = self.witness_terms(p)
+        return out
+
+    def drift_finite_difference(self, q, v, live: dict) -> dict:
+        """``J̇_d v ≈ (J_d(q + h v) − J_d(q)) v / h`` per slot of ``live`` (module docstring)."""
+        speed = float(np.linalg.norm(v))
+        if speed == 0.0:
+            return {i: 0.0 for i in live}
+        h = self.config.fd_step / speed
+        # A pair may leave the influence zone over h: look a little further.
+        shifted = self._live_terms(q + h * v, v, self.config.influence_distance + 2 * self.config.fd_step + 1e-3)
+        return {i: (float(shifted[i][1] @ v) - float(J @ v)) / h if i in shifted else bias
+                for i, (_, J, bias) in live.items()}
+
     def rows(self, data: PairData, step: StepState) -> RowBlock:
         k, nv = self.num_rows, self.plant.num_velocities()
-        self.set_state(step.q, step.v)
         cfg = self.config
         D = np.full(k, cfg.influence_distance)
         J = np.zeros((k, nv))
         bias = np.zeros(k)
         live = np.zeros(k, bool)
         measure = np.full(k, np.nan)
-        pairs = self.query()
-        self.last_pairs = pairs
-        for p in pairs:
-            i = self._slot[frozenset((p.id_A, p.id_B))]
-            if live[i] and p.distance >= D[i]:
-                continue
-            D[i], J[i], bias[i] = self.witness_terms(p)
+        terms = self._live_terms(step.q, step.v)
+        if step.order == 2 and cfg.drift == "finite_difference" and terms:
+            fd = self.drift_finite_difference(step.q, step.v, terms)
+            terms = {i: (d, Jd, fd[i]) for i, (d, Jd, _) in terms.items()}
+            self.set_state(step.q, step.v)
+        for i, (d, Jd, drift) in terms.items():
+            D[i], J[i], bias[i] = d, Jd, drift
             live[i] = True
-            measure[i] = D[i]
+            measure[i] = d
         rate = J @ step.v
         D_safe = np.full(k, cfg.d_safe)
         keep_in = np.zeros(k, bool)

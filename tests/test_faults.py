@@ -1,0 +1,147 @@
+"""Fault injection (docs/reliability.md, "Faults"): each fault has a documented, asserted outcome.
+
+Controller faults run the paper's cup_on_table scenario (velocity, 50 Hz) in closed loop; the
+referee is vfi_drake.campaign.Referee (distances recomputed from logged joint positions)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from vfi_drake.campaign import Referee
+from vfi_drake.constraints import PlaneConstraintConfig
+from vfi_drake.controllers import STATUS_FALLBACK, STATUS_NONFINITE, STATUS_OK, make_controller
+from vfi_drake.experiment import build_closed_loop
+from vfi_drake.model import POPPY_JOINTS
+from vfi_drake.primitive_configs import PlaneConfig, PointConfig
+from vfi_drake.qp import QpConfig
+from vfi_drake.scenario import load_scenario
+from vfi_drake.station import make_controller_plant
+
+N = len(POPPY_JOINTS)
+CUP_BASE = PointConfig("l_cup", (0.0, 0.0, -0.05))
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return load_scenario("cup_on_table")
+
+
+def margins(scenario, rows, since: float = -1.0) -> np.ndarray:
+    """Worst referee margin of each constraint over the logged steps at t ≥ since (m or rad)."""
+    ref = Referee(make_controller_plant(scenario), scenario.controller.constraints, scenario.controlled_joints)
+    return np.array([ref.margins(r[1][:N]) for r in rows if r[0] >= since]).min(axis=0)
+
+
+def test_contradictory_constraints_added_mid_run_fall_back_to_zero_velocity(paper):
+    s = paper.replace(duration=2.0)
+    loop = build_closed_loop(s)
+    sim = Simulator(loop.diagram)
+    sim.AdvanceTo(1.0)
+    # Cup base both ≥ 1 m above and ≥ 1 m below z = 0: no velocity satisfies both rows.
+    up = PlaneConstraintConfig(name="above", point=CUP_BASE, plane=PlaneConfig(normal=(0, 0, 1), p=(0, 0, 1.0)))
+    down = PlaneConstraintConfig(name="below", point=CUP_BASE, plane=PlaneConfig(normal=(0, 0, -1), p=(0, 0, -1.0)))
+    loop.controller.add_constraint(up)
+    loop.controller.add_constraint(down)
+    sim.AdvanceTo(2.0)  # no exception inside the simulator
+    after = [r for r in loop.logger.rows if r[0] > 1.0 + 1e-9]
+    before = [r for r in loop.logger.rows if r[0] <= 1.0]
+    assert all(r[4].status == STATUS_OK for r in before)
+    assert after and all(r[4].status == STATUS_FALLBACK and r[4].fallback for r in after)
+    assert all(np.all(r[2] == 0.0) for r in after)  # zero joint velocity
+    assert {"above", "below"} <= set(after[-1][4].unsatisfied)
+    q_stop = after[1][1][:N]
+    np.testing.assert_allclose(after[-1][1][:N], q_stop)  # the robot stays put
+    loop.controller.remove_constraint("above")
+    loop.controller.remove_constraint("below")
+    sim.AdvanceTo(2.5)  # and recovers when the conflict goes away
+    assert loop.logger.rows[-1][4].status == STATUS_OK
+
+
+def test_solver_failure_max_iter_1_gives_fallback_not_exception(paper):
+    s = paper.with_controller(qp=QpConfig(max_iter=1)).replace(duration=0.5)
+    loop = build_closed_loop(s)
+    Simulator(loop.diagram).AdvanceTo(0.5)
+    diags = [r[4] for r in loop.logger.rows]
+    assert diags and all(d.status == STATUS_FALLBACK for d in diags)
+    assert all(np.all(r[2] == 0.0) for r in loop.logger.rows)
+    np.testing.assert_allclose(loop.logger.rows[-1][1][:N], s.initial_q())  # never moved
+    assert all(m >= 0 for m in margins(s, loop.logger.rows))
+
+
+@pytest.mark.parametrize("mode", ["velocity", "torque"])
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_non_finite_state_gives_status_2_and_finite_command(paper, mode, bad):
+    s = load_scenario("cup_on_table_torque") if mode == "torque" else paper
+    c = make_controller(mode, make_controller_plant(s), s.controller, s.controlled_joints, s)
+    ctx = c.CreateDefaultContext()
+    x = np.concatenate([s.initial_q(), np.zeros(N)])
+    c.GetInputPort("state").FixValue(ctx, x)
+    good = c.GetOutputPort("command").Eval(ctx).copy()
+    assert c.GetOutputPort("status").Eval(ctx)[0] == STATUS_OK
+    x_bad = x.copy()
+    x_bad[3] = bad
+    c.GetInputPort("state").FixValue(ctx, x_bad)
+    cmd = c.GetOutputPort("command").Eval(ctx)
+    assert c.GetOutputPort("status").Eval(ctx)[0] == STATUS_NONFINITE
+    assert np.all(np.isfinite(cmd))
+    if mode == "velocity":
+        assert np.all(cmd == 0.0)
+    else:  # gravity compensation at the last finite configuration
+        assert np.linalg.norm(cmd) > 0
+    c.GetInputPort("state").FixValue(ctx, x)  # the state comes back: normal operation
+    np.testing.assert_allclose(c.GetOutputPort("command").Eval(ctx), good)
+
+
+def test_state_jump_sensor_glitch_is_followed_and_constraints_recover(paper):
+    s = paper.replace(duration=4.0)
+    loop = build_closed_loop(s)
+    sim = Simulator(loop.diagram)
+    sim.AdvanceTo(1.0)
+    backend = loop.station.GetSubsystemByName("backend")
+    bctx = backend.GetMyMutableContextFromRoot(sim.get_mutable_context())
+    x = bctx.get_discrete_state_vector().CopyToVector()
+    x[POPPY_JOINTS.index("l_elbow_y")] -= 0.3  # the measured elbow jumps by 0.3 rad (within limits)
+    bctx.SetDiscreteState(x)
+    sim.AdvanceTo(4.0)
+    rows = [r for r in loop.logger.rows if r[0] > 1.0]
+    # The controller is memoryless: it acts on the jumped state at once, without a fallback.
+    assert all(r[4].status == STATUS_OK for r in rows)
+    ref = Referee(make_controller_plant(s), s.controller.constraints, s.controlled_joints)
+    m = np.array([ref.margins(r[1][:N]) for r in rows])
+    cone = [c.name for c in s.controller.constraints].index("cup_cone")
+    # The jump tilts the cup outside its cone; the VFI (D̃ < 0 ⇒ Ḋ ≥ η|D̃|) brings it back
+    # without ever getting worse, then keeps it inside, while every other constraint holds.
+    assert m[0, cone] < -0.05
+    back = int(np.argmax(m[:, cone] >= 0.0))
+    assert back > 0 and np.all(np.diff(m[: back + 1, cone]) >= -1e-6)
+    assert np.all(m[back:, cone] >= -1e-3)
+    others = np.delete(m, cone, axis=1)
+    assert np.all(others >= -1e-3)
+
+
+def test_control_period_ten_times_larger_than_tuned(paper):
+    # Gains tuned for 20 ms run at 200 ms: η·Δt = 0.072 stays far below 1 (the discrete VFI
+    # D̃ₖ₊₁ ≥ (1 − ηΔt) D̃ₖ is still a contraction), so the constraints hold; only the
+    # linearization error per step grows. Documented outcome: no violation, no fallback.
+    s = paper.replace(time_step=0.2, duration=20.0)
+    loop = build_closed_loop(s)
+    Simulator(loop.diagram).AdvanceTo(s.duration)
+    rows = loop.logger.rows
+    assert len(rows) == 101
+    assert all(r[4].status == STATUS_OK for r in rows)
+    assert np.all(margins(s, rows) >= -1e-3)
+    assert all(not r[3] for r in rows)  # no SceneGraph penetration
+
+
+def test_control_period_much_larger_with_large_gain_documents_overshoot(paper):
+    # With η·Δt ≥ 1 the one-step prediction overshoots: the discrete VFI no longer contracts.
+    s = paper.replace(time_step=0.2, duration=10.0)
+    s = s.with_controller(vfi=dataclasses.replace(s.controller.vfi, eta=8.0), eta=8.0)
+    loop = build_closed_loop(s)
+    Simulator(loop.diagram).AdvanceTo(s.duration)  # no exception either way
+    m = margins(s, loop.logger.rows)
+    assert np.all(np.isfinite(m))

@@ -1,0 +1,47 @@
+"""`vfi-drake reproduce` on shortened runs: every output is written with the documented keys."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from vfi_drake.reproduce import reproduce, summary_table
+
+KEYS = {"final_task_error_m", "max_cup_angle_rad", "min_plane_distance_m", "min_torso_arm_distance_m",
+        "max_joint_limit_violation_rad", "scenegraph_collisions", "qp_failures", "steps", "control_period_s",
+        "step_time_us_median", "constraints_respected"}
+
+
+def test_reproduce_writes_everything(tmp_path):
+    summary, _ = reproduce(tmp_path, ["velocity", "torque"], meshcat_html=True, duration_scale=0.08)
+    assert set(summary) == {"velocity/qp", "velocity/cqp", "torque/qp", "torque/cqp"}
+    for run in summary.values():
+        assert KEYS <= set(run)
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert on_disk == json.loads(json.dumps(summary))
+    for mode in ("velocity", "torque"):
+        for key in ("qp", "cqp"):
+            assert (tmp_path / f"{mode}_{key}.csv").stat().st_size > 1000
+            assert (tmp_path / f"{mode}_{key}.html").stat().st_size > 100_000
+        assert (tmp_path / f"{mode}_signals.png").exists() and (tmp_path / f"{mode}_joints.png").exists()
+    # Even the shortened CQP runs respect every constraint; the QP ones already tilt the cup.
+    assert summary["velocity/cqp"]["constraints_respected"] and summary["torque/cqp"]["constraints_respected"]
+    assert summary["velocity/qp"]["max_cup_angle_rad"] > 0.1
+    assert "velocity/cqp" in summary_table(summary)
+
+
+def test_cli_help_lists_subcommands():
+    out = subprocess.run([sys.executable, "-m", "vfi_drake", "--help"], capture_output=True, text=True, check=True).stdout
+    for cmd in ("reproduce", "simulate", "hardware", "campaign", "whole-body"):
+        assert cmd in out
+
+
+def test_cli_bad_scenario_is_a_clear_error(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("base: cup_on_table.yaml\ncontroller: {eta: -1}\n")
+    (tmp_path / "cup_on_table.yaml").write_text((__import__("vfi_drake.scenario").scenario.DIAGRAMS_DIR / "cup_on_table.yaml").read_text())
+    res = subprocess.run([sys.executable, "-m", "vfi_drake", "simulate", str(bad), "--no-html", "--out", str(tmp_path)],
+                         capture_output=True, text=True)
+    assert res.returncode == 2
+    assert "controller.eta = -1" in res.stderr and "Traceback" not in res.stderr

@@ -1,0 +1,107 @@
+"""The Poppy station: same ports in both modes, 2 s simulations from the YAML scenarios with
+Meshcat recordings, the kinematic integrator, and SceneGraph as the collision referee."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.geometry import Meshcat, MeshcatParams
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from vfi_drake.model import POPPY_JOINTS, PYPOT_ZERO_Q
+from vfi_drake.scenario import load_scenario
+from vfi_drake.station import KinematicJointIntegrator, MakePoppyStation
+
+
+def port_signature(system):
+    ins = [(system.get_input_port(i).get_name(), system.get_input_port(i).get_data_type(), system.get_input_port(i).size())
+           for i in range(system.num_input_ports())]
+    outs = [(system.get_output_port(i).get_name(), system.get_output_port(i).get_data_type(), system.get_output_port(i).size())
+            for i in range(system.num_output_ports())]
+    return ins, outs
+
+
+def test_ports_are_the_same_in_both_modes():
+    v = MakePoppyStation(load_scenario("cup_on_table"))
+    t = MakePoppyStation(load_scenario("cup_on_table_torque"))
+    assert port_signature(v) == port_signature(t)
+    names = [n for n, _, _ in port_signature(v)[1]]
+    assert names == ["state", "query_object", "collisions"]
+    assert v.GetInputPort("command").size() == 15 and v.GetOutputPort("state").size() == 30
+
+
+@pytest.mark.parametrize("name", ["cup_on_table", "cup_on_table_torque"])
+def test_two_second_simulation_with_meshcat_recording(name, tmp_path):
+    scenario = load_scenario(name).replace(duration=2.0)
+    meshcat = Meshcat(MeshcatParams(host="localhost", port=0))
+    station = MakePoppyStation(scenario, meshcat)
+    builder = DiagramBuilder()
+    builder.AddSystem(station)
+    if scenario.mode == "torque":
+        # Gravity compensation would need a controller; zero torque lets the body sag — still a
+        # valid 2 s physics run. Hold it with a constant torque of zero.
+        cmd = np.zeros(15)
+    else:
+        cmd = np.zeros(15)
+        cmd[POPPY_JOINTS.index("l_elbow_y")] = -0.2
+    src = builder.AddSystem(ConstantVectorSource(cmd))
+    builder.Connect(src.get_output_port(), station.GetInputPort("command"))
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    station.visualizer.StartRecording()
+    sim.AdvanceTo(2.0)
+    station.visualizer.StopRecording()
+    station.visualizer.PublishRecording()
+    html = tmp_path / f"{name}.html"
+    html.write_text(meshcat.StaticHtml())
+    assert html.stat().st_size > 100_000
+    x = station.GetOutputPort("state").Eval(station.GetMyContextFromRoot(sim.get_context()))
+    assert np.all(np.isfinite(x))
+    if scenario.mode == "velocity":
+        i = POPPY_JOINTS.index("l_elbow_y")
+        assert x[i] == pytest.approx(scenario.initial_q()[i] - 0.4, abs=1e-12)
+        assert x[15 + i] == pytest.approx(-0.2)
+
+
+def test_kinematic_integrator_is_exact_euler():
+    integ = KinematicJointIntegrator(np.zeros(3), 0.1)
+    ctx = integ.CreateDefaultContext()
+    integ.get_input_port(0).FixValue(ctx, [1.0, -2.0, 0.5])
+    sim = Simulator(integ, ctx)
+    sim.AdvanceTo(1.0)
+    x = integ.get_output_port(0).Eval(ctx)
+    np.testing.assert_allclose(x, [1.0, -2.0, 0.5, 1.0, -2.0, 0.5], atol=1e-12)
+
+
+def test_nonfinite_command_is_rejected_with_the_joint_named():
+    integ = KinematicJointIntegrator(np.zeros(15), 0.1)
+    ctx = integ.CreateDefaultContext()
+    cmd = np.zeros(15)
+    cmd[POPPY_JOINTS.index("abs_z")] = np.nan
+    integ.get_input_port(0).FixValue(ctx, cmd)
+    with pytest.raises(ValueError, match="abs_z"):
+        Simulator(integ, ctx).AdvanceTo(0.2)
+
+
+def _collisions_at(q_dict):
+    scenario = load_scenario("cup_on_table").replace(initial_positions=q_dict)
+    station = MakePoppyStation(scenario)
+    ctx = station.CreateDefaultContext()
+    station.GetInputPort("command").FixValue(ctx, np.zeros(15))
+    return station.GetOutputPort("collisions").Eval(ctx)
+
+
+def test_scenegraph_referee_sees_a_forearm_through_the_torso():
+    assert _collisions_at(dict(PYPOT_ZERO_Q)) == []
+    bad = dict(PYPOT_ZERO_Q)
+    bad.update(l_arm_z=np.pi / 2, l_elbow_y=-np.pi / 2)
+    pairs = _collisions_at(bad)
+    bodies = {p.body_a for p in pairs} | {p.body_b for p in pairs}
+    assert "l_forearm" in bodies and all(p.depth > 0 for p in pairs)
+
+
+def test_hardware_station_needs_velocity_mode():
+    with pytest.raises(ValueError, match="velocity"):
+        MakePoppyStation(load_scenario("cup_on_table_torque"), hardware=True)
