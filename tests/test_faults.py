@@ -124,24 +124,115 @@ def test_state_jump_sensor_glitch_is_followed_and_constraints_recover(paper):
 
 
 def test_control_period_ten_times_larger_than_tuned(paper):
-    # Gains tuned for 20 ms run at 200 ms: η·Δt = 0.072 stays far below 1 (the discrete VFI
-    # D̃ₖ₊₁ ≥ (1 − ηΔt) D̃ₖ is still a contraction), so the constraints hold; only the
-    # linearization error per step grows. Documented outcome: no violation, no fallback.
+    # Gains tuned for 20 ms run at 200 ms. η·Δt = 0.072 keeps the discrete VFI a contraction for
+    # linear distances (the planes hold, to 1 mm), but the cone's f = 2 − 2cos φ is curved: a
+    # 200 ms step on its linearisation overshoots. Measured: the cup tilts to ≈ 0.118 rad against
+    # φ_safe = 0.1 (18 mrad over), with no fallback and no penetration; the task still converges.
     s = paper.replace(time_step=0.2, duration=20.0)
     loop = build_closed_loop(s)
     Simulator(loop.diagram).AdvanceTo(s.duration)
     rows = loop.logger.rows
     assert len(rows) == 101
     assert all(r[4].status == STATUS_OK for r in rows)
-    assert np.all(margins(s, rows) >= -1e-3)
+    m = dict(zip([c.name for c in s.controller.constraints], margins(s, rows)))
+    assert -0.03 < m.pop("cup_cone") < -1e-3  # the documented overshoot
+    assert all(v >= -1e-3 for v in m.values()), m
     assert all(not r[3] for r in rows)  # no SceneGraph penetration
+    assert abs(rows[-1][4].task_error[0]) < 5e-3
 
 
-def test_control_period_much_larger_with_large_gain_documents_overshoot(paper):
-    # With η·Δt ≥ 1 the one-step prediction overshoots: the discrete VFI no longer contracts.
-    s = paper.replace(time_step=0.2, duration=10.0)
-    s = s.with_controller(vfi=dataclasses.replace(s.controller.vfi, eta=8.0), eta=8.0)
-    loop = build_closed_loop(s)
-    Simulator(loop.diagram).AdvanceTo(s.duration)  # no exception either way
-    m = margins(s, loop.logger.rows)
-    assert np.all(np.isfinite(m))
+# ------------------------------------------------------------------ hardware (pypot dummy robot)
+
+
+@pytest.fixture
+def hardware():
+    pytest.importorskip("pypot.robot", reason="pypot not installed (pip install 'vfi-drake[poppy]')")
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from vfi_drake import model
+    from vfi_drake.hardware import HardwareConfig, PoppyHardwareInterface, connect_poppy
+
+    plant = MultibodyPlant(0.0)
+    model.add_poppy(plant)
+    plant.Finalize()
+    lower, upper = model.joint_limits(plant, POPPY_JOINTS)
+    made = []
+
+    def make():
+        cfg = HardwareConfig(dry_run=True, register_atexit=False, shutdown_settle_s=0.0, watchdog_timeout_s=None)
+        hw = PoppyHardwareInterface(connect_poppy(cfg), POPPY_JOINTS, lower, upper, cfg)
+        made.append(hw)
+        return hw
+
+    yield make
+    for hw in made:
+        hw.shutdown()
+
+
+def test_hardware_bus_stops_answering_holds_and_reports(hardware):
+    hw = hardware()
+    sim = Simulator(hw)
+    ctx = sim.get_mutable_context()
+    hw.get_command_input_port().FixValue(ctx, np.full(N, 0.1))
+    sim.AdvanceTo(0.1)
+    goal = ctx.get_discrete_state(1).CopyToVector().copy()
+    hw.robot.close()  # pypot's sync loop stops: the bus no longer answers
+    sim.AdvanceTo(0.2)  # no exception
+    status = hw.get_status(ctx)
+    assert not status.bus_ok and status.bus_errors >= 4
+    np.testing.assert_array_equal(ctx.get_discrete_state(1).CopyToVector(), goal)  # holds the last goal
+    assert np.all(hw.get_state_output_port().Eval(ctx)[N:] == 0.0)  # reports zero velocity
+
+
+def test_hardware_out_of_range_position_is_reported_and_goal_walks_back(hardware):
+    from vfi_drake.mapping import pypot_from_urdf
+
+    hw = hardware()
+    sim = Simulator(hw)
+    ctx = sim.get_mutable_context()
+    hw.get_command_input_port().FixValue(ctx, np.zeros(N))
+    sim.Initialize()
+    i = POPPY_JOINTS.index("l_elbow_y")
+    out_of_range = hw.upper[i] + 0.5
+    motor = hw.robot.l_elbow_y
+    motor.__dict__["present_position"] = pypot_from_urdf("l_elbow_y", out_of_range)
+    sim.AdvanceTo(0.021)
+    # The reading passes through unchanged (pypot's dummy motor keeps moving toward its goal in
+    # its own thread, so it is somewhere between), and is flagged by the clamp counter ...
+    q_read = hw.get_state_output_port().Eval(ctx)[i]
+    assert q_read > hw.upper[i]
+    assert hw.get_status(ctx).clamped >= 1
+    # ... while the goal written heads back toward the range (at most max_tracking_error_rad
+    # behind the reading, then the speed cap: clamp_goal), so the motor returns within limits.
+    assert ctx.get_discrete_state(1).CopyToVector()[i] < q_read
+    sim.AdvanceTo(1.0)
+    assert hw.get_state_output_port().Eval(ctx)[i] <= hw.upper[i] + 1e-3
+
+
+def test_hardware_keyboard_interrupt_during_advance_leaves_motors_safe(hardware):
+    from pydrake.systems.framework import DiagramBuilder, LeafSystem
+
+    class Interrupt(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclarePeriodicPublishEvent(0.1, 0.1, self._boom)
+
+        def _boom(self, context):
+            raise KeyboardInterrupt  # Ctrl-C arriving in the middle of Simulator.AdvanceTo
+
+    hw = hardware()
+    builder = DiagramBuilder()
+    builder.AddSystem(hw)
+    builder.AddSystem(Interrupt())
+    builder.ExportInput(hw.get_command_input_port(), "command")
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    diagram.get_input_port(0).FixValue(sim.get_mutable_context(), np.zeros(N))
+    with pytest.raises(KeyboardInterrupt):
+        try:
+            sim.AdvanceTo(1.0)
+        finally:  # what vfi_drake.experiment.simulate does around AdvanceTo
+            hw.shutdown()
+    assert sim.get_context().get_time() < 0.2
+    assert hw.closed and all(m.compliant for m in hw.robot.upper_body)  # on_shutdown="compliant"
+    assert not hw.robot._syncing

@@ -17,6 +17,10 @@ The safety logic lives in plain NumPy functions (:func:`clamp_goal`, :func:`inte
 :func:`command_is_finite`, :func:`watchdog_expired`, :func:`deadline_missed`) so it can be tested
 without pypot or Drake; the LeafSystem only sequences them.
 
+:func:`make_hardware_backend` is the station's backend for ``MakePoppyStation(..., hardware=True)``:
+it connects, checks the rate against the scenario's ``time_step`` and moves the robot slowly (and
+collision-checked) to the scenario's initial positions before the controller starts.
+
 pypot is an optional dependency (``pip install 'vfi-drake[poppy]'``, see docs/hardware.md); it is
 imported lazily by :func:`connect_poppy`, so importing this module never needs it.
 """

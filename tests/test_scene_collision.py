@@ -1,0 +1,208 @@
+"""Scene-driven collision VFIs: indexing, witness-point Jacobians and drift against finite
+differences of SceneGraph's signed distance, filters, the fixed-size block, and the
+tunnelling guard (a unit-mixed displacement bound penetrates, the VFI row does not)."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from vfi_drake.config import ConfigError, from_dict
+from vfi_drake.constraints import PlaneConstraint, StepState
+from vfi_drake.controllers import ControllerConfig
+from vfi_drake.experiment import _to_log, build_closed_loop
+from vfi_drake.model import POPPY_JOINTS
+from vfi_drake.scenario import load_scenario
+from vfi_drake.scene_collision import (
+    SceneCollisionConstraintConfig,
+    displacement_bound_rhs,
+    tunnelling_margin,
+)
+from vfi_drake.station import make_controller_plant
+from vfi_drake.vfi import VfiGains
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario("whole_body")
+
+
+@pytest.fixture(scope="module")
+def plant(scenario):
+    return make_controller_plant(scenario)
+
+
+@pytest.fixture(scope="module")
+def evaluator(scenario, plant):
+    cfg = SceneCollisionConstraintConfig(influence_distance=0.08, d_safe=0.01, tunnelling_check="off")
+    return cfg.build(plant, scenario=scenario)
+
+
+def test_scene_model_has_the_controller_plant_indexing(evaluator, plant):
+    own = evaluator.plant
+    assert (own.num_positions(), own.num_velocities()) == (plant.num_positions(), plant.num_velocities())
+    for name in POPPY_JOINTS:
+        a, b = own.GetJointByName(name), plant.GetJointByName(name)
+        assert (a.position_start(), a.velocity_start()) == (b.position_start(), b.velocity_start())
+    q = np.random.default_rng(3).uniform(-0.5, 0.5, plant.num_positions())
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, q)
+    evaluator.set_state(q)
+    own_ctx = evaluator._plant_context
+    for frame in ("l_hand", "r_hand", "l_cup", "torso_line"):
+        X1 = plant.GetFrameByName(frame).CalcPoseInWorld(ctx)
+        X2 = own.GetFrameByName(frame).CalcPoseInWorld(own_ctx)
+        np.testing.assert_allclose(X1.GetAsMatrix4(), X2.GetAsMatrix4(), atol=1e-12)
+
+
+def _random_states(scenario, n, seed):
+    rng = np.random.default_rng(seed)
+    q0 = scenario.initial_q()
+    return [(q0 + rng.normal(0, 0.1, 15), rng.normal(0, 1, 15), rng.normal(0, 1, 15)) for _ in range(n)]
+
+
+def test_row_jacobians_match_finite_differences_of_signed_distance(scenario, evaluator):
+    errors, scales = [], []
+    for q, v, _ in _random_states(scenario, 4, 0):
+        live = evaluator._live_terms(q, v)
+        h = 1e-6
+        fd = (evaluator.distances(q + h * v, 0.5) - evaluator.distances(q - h * v, 0.5)) / (2 * h)
+        for i, (d, J, _) in live.items():
+            if d > 0:
+                errors.append(abs(fd[i] - J @ v))
+                scales.append(abs(J @ v))
+    errors, scales = np.array(errors), np.array(scales)
+    assert len(errors) > 50
+    # Signed distance is differentiable almost everywhere; witness switches (box edges) are rare.
+    assert np.median(errors) < 1e-4
+    assert np.mean(errors <= 1e-4 + 0.01 * scales) > 0.95
+
+
+def test_second_order_drift_matches_finite_differences(scenario, evaluator):
+    err_fd, err_fixed, scale = [], [], []
+    for q, v, a in _random_states(scenario, 4, 1):
+        live = evaluator._live_terms(q, v)
+        fd_drift = evaluator.drift_finite_difference(q, v, live)
+        h = 1e-4
+        d = [evaluator.distances(q + v * t + 0.5 * a * t * t, 0.5) for t in (-h, 0.0, h)]
+        ddot = (d[0] - 2 * d[1] + d[2]) / h**2
+        for i, (dist, J, fixed) in live.items():
+            if dist > 0:
+                err_fd.append(abs(ddot[i] - (J @ a + fd_drift[i])))
+                err_fixed.append(abs(ddot[i] - (J @ a + fixed)))
+                scale.append(abs(ddot[i]))
+    err_fd, err_fixed, scale = map(np.array, (err_fd, err_fixed, scale))
+    assert np.mean(err_fd <= 1e-3 + 0.05 * scale) > 0.9
+    # The fixed-normal drift drops ṅᵀ v_rel, which on box faces is as large as d̈ itself.
+    assert np.median(err_fixed / scale) > 10 * np.median(err_fd / scale)
+
+
+def test_filters_and_exclusions(scenario, plant):
+    cfg = SceneCollisionConstraintConfig(exclude=[("chest", "l_upper_arm")], tunnelling_check="off")
+    c = cfg.build(plant, scenario=scenario)
+    names = set(c.row_names)
+    assert not any("chest|l_upper_arm" in n or "l_upper_arm|chest" in n for n in names)
+    assert any("chest|r_upper_arm" in n for n in names)
+    # Adjacent links and the torso group are filtered by the model.
+    for a, b in (("l_upper_arm", "l_forearm"), ("chest", "head"), ("l_forearm", "cup")):
+        assert (a, b) not in c.body_pairs and (b, a) not in c.body_pairs
+    c.set_state(scenario.initial_q())
+    assert all({c._gid_body[p.id_A].name(), c._gid_body[p.id_B].name()} != {"chest", "l_upper_arm"}
+               for p in c.query(0.5))
+    # SceneGraph itself excludes the pair (the filter is applied to the scene's context).
+    qo = c.plant.get_geometry_query_input_port().Eval(c._plant_context)
+    raw = {frozenset((c._gid_body[p.id_A].name(), c._gid_body[p.id_B].name()))
+           for p in qo.ComputeSignedDistancePairwiseClosestPoints(0.5)}
+    assert frozenset(("chest", "l_upper_arm")) not in raw
+    with pytest.raises(ConfigError, match="no_such_body"):
+        SceneCollisionConstraintConfig(exclude=[("chest", "no_such_body")]).build(plant, scenario=scenario)
+    with pytest.raises(ConfigError, match="influence_distance"):
+        from_dict(SceneCollisionConstraintConfig, {"influence_distance": 0.01, "d_safe": 0.02})
+
+
+def test_fixed_size_block_pads_inactive_rows(scenario, evaluator, plant):
+    sizes = set()
+    for q, v, _ in _random_states(scenario, 3, 2):
+        for order in (1, 2):
+            blk = evaluator.rows(None, StepState(0.0, q, v, order, VfiGains()))
+            sizes.add(blk.A.shape)
+            inactive = np.isnan(blk.measure)
+            assert inactive.any() and (~inactive).any()
+            assert np.all(blk.A[inactive] == 0.0) and np.all(blk.b[inactive] == 1.0)
+            assert blk.names == evaluator.row_names
+    assert sizes == {(evaluator.num_rows, plant.num_velocities())}
+
+
+def test_tunnelling_guard():
+    assert tunnelling_margin(0.05, 0.01, 0.02, 0.5) == pytest.approx(0.03)
+    assert tunnelling_margin(0.02, 0.01, 0.02, 1.0) < 0
+    scenario = load_scenario("whole_body").replace(time_step=0.1)
+    plant = make_controller_plant(scenario)
+    cfg = SceneCollisionConstraintConfig(influence_distance=0.03, d_safe=0.01, max_closing_speed=0.5)
+    with pytest.warns(UserWarning, match="influence_distance"):
+        cfg.build(plant, scenario=scenario)
+    with pytest.raises(ConfigError, match="influence_distance"):
+        SceneCollisionConstraintConfig(influence_distance=0.03, d_safe=0.01, tunnelling_check="error").build(
+            plant, scenario=scenario)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        SceneCollisionConstraintConfig(influence_distance=0.08, d_safe=0.01).build(plant, scenario=scenario)
+    # The displacement bound with Δt gives the VFI row; without it the gain grows by 1/Δt.
+    assert displacement_bound_rhs(np.array([0.1]), 2.0, 0.01)[0] == pytest.approx(0.2)
+    assert displacement_bound_rhs(np.array([0.1]), 2.0, 0.01, scale_by_period=False)[0] == pytest.approx(20.0)
+
+
+class _UnitMixedPlane(PlaneConstraint):
+    """The peer-library bug: a per-step displacement bound whose right side lacks Δt."""
+
+    period = 0.01
+
+    def rows(self, data, step):
+        blk = super().rows(data, step)
+        blk.b[:] = displacement_bound_rhs(blk.D - blk.D_safe, step.gains.eta, self.period, scale_by_period=False)
+        return blk
+
+
+def _wall_run(unit_mixed: bool) -> np.ndarray:
+    """Velocity control at 10 ms, large VFI eta, the cup base driven 5 cm into a wall (z = 0)."""
+    base = load_scenario("cup_on_table")
+    wall = {"kind": "plane", "name": "wall", "point": {"frame": "l_cup", "p": [0, 0, -0.05]}, "plane": {},
+            "d_safe": 0.002}
+    cc = from_dict(ControllerConfig, {
+        "eta": 10.0, "vfi": {"eta": 20.0},
+        "task": {"kind": "point_to_plane", "point": {"frame": "l_cup", "p": [0, 0, -0.05]}, "plane": {},
+                 "target_distance": -0.05},
+        "constraints": [wall]})
+    scenario = base.replace(name="wall", time_step=0.01, duration=1.0, controller=cc, table=None)
+    loop = build_closed_loop(scenario)
+    if unit_mixed:
+        ctrl = loop.controller
+        ctrl.remove_constraint("wall")
+        w = cc.constraints[0]
+        ctrl.add_constraint(_UnitMixedPlane(w, w.point.resolve(ctrl.plant), w.plane.resolve(ctrl.plant)))
+    sim = Simulator(loop.diagram)
+    sim.Initialize()
+    sim.AdvanceTo(scenario.duration)
+    log = _to_log(scenario, loop.logger.rows, 0.0, loop.controller)
+    assert not log.fallback.any()
+    plant = make_controller_plant(scenario)
+    ctx = plant.CreateDefaultContext()
+    z = []
+    for q in log.q:
+        plant.SetPositions(ctx, q)
+        z.append(plant.GetFrameByName("l_cup").CalcPoseInWorld(ctx).multiply([0.0, 0.0, -0.05])[2])
+    return np.array(z)
+
+
+def test_rate_bound_does_not_tunnel_but_unit_mixed_bound_does():
+    # ηΔt = 0.2: the VFI row brings the point to d_safe and no further.
+    z = _wall_run(False)
+    assert z.min() >= 0.002 - 1e-6
+    assert z[-1] == pytest.approx(0.002, abs=1e-4)
+    # The unscaled displacement bound lets the distance drop by η·d̃ = 20·d̃ per step: it
+    # overshoots through the wall.
+    z_bug = _wall_run(True)
+    assert z_bug.min() < -1e-3

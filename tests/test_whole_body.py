@@ -1,0 +1,95 @@
+"""15 DOF, both hands with tasks, every collision pair protected by SceneGraph-driven VFIs:
+SceneGraph reports no penetration and the minimum protected distance stays ≥ d_safe − 1 mm in
+velocity and torque mode, while the unconstrained QP drives the arms into each other and the
+torso."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+import pytest
+
+from vfi_drake.experiment import simulate
+from vfi_drake.model import POPPY_JOINTS
+from vfi_drake.multi_task import MultiTaskConfig
+from vfi_drake.scenario import load_scenario
+from vfi_drake.scene_collision import SceneCollisionConstraintConfig
+from vfi_drake.station import make_controller_plant
+from vfi_drake.whole_body import collision_trace, main, summarize_run
+
+TOL = 1e-3
+TORSO = {"pelvis", "abs_motors", "abdomen", "spine", "bust_motors", "chest", "neck", "head"}
+
+
+def _d_safe(scenario) -> float:
+    return next(c.d_safe for c in scenario.controller.constraints if isinstance(c, SceneCollisionConstraintConfig))
+
+
+@pytest.fixture(scope="module")
+def velocity_runs():
+    scenario = load_scenario("whole_body")
+    out = {}
+    for constrained in (True, False):
+        s = scenario.with_controller(constrained=constrained)
+        log = simulate(s)
+        out[constrained] = (s, log, collision_trace(s, log))
+    return out
+
+
+def test_scenario_controls_all_joints_with_a_two_hand_task():
+    scenario = load_scenario("whole_body")
+    assert sorted(scenario.controlled_joints) == sorted(POPPY_JOINTS)
+    task = scenario.controller.task
+    assert isinstance(task, MultiTaskConfig)
+    built = task.build(make_controller_plant(scenario))
+    assert built.size == 4 and [s.stop - s.start for s in built.slices] == [1, 3]
+    kinds = {c.kind for c in scenario.controller.constraints}
+    assert {"scene_collision", "joint_limits", "cone"} <= kinds
+    torque = load_scenario("whole_body_torque")
+    assert torque.mode == "torque" and torque.controlled_joints == scenario.controlled_joints
+
+
+def test_velocity_cqp_keeps_every_pair_at_d_safe(velocity_runs):
+    scenario, log, trace = velocity_runs[True]
+    d_safe = _d_safe(scenario)
+    assert trace.penetrations.sum() == 0
+    assert trace.min_distance.min() >= d_safe - TOL
+    assert not log.fallback.any()
+    s = summarize_run(scenario, log, trace)
+    assert s["constraints_respected"] and s["max_cup_angle_rad"] <= 0.1 + TOL
+    # Both hands get (close to) their targets despite the detour.
+    assert log.task_error[-1] < 0.02
+
+
+def test_without_the_rows_the_arms_hit_each_other_and_the_torso(velocity_runs):
+    _, log, trace = velocity_runs[False]
+    pairs = {frozenset((p.body_a, p.body_b)) for c in log.collisions for p in c}
+    assert trace.penetrations.sum() > 0
+    assert any(all(b.startswith(("l_", "cup")) or b.startswith("r_") for b in p) and
+               any(b.startswith("l_") for b in p) and any(b.startswith("r_") for b in p) for p in pairs)
+    assert any(p & TORSO and any(b.startswith("r_") for b in p) for p in pairs)
+
+
+def test_torque_cqp_keeps_every_pair_at_d_safe():
+    scenario = load_scenario("whole_body_torque").replace(duration=3.0)
+    log = simulate(scenario)
+    trace = collision_trace(scenario, log, stride=10)
+    assert not log.fallback.any()
+    assert trace.penetrations.sum() == 0
+    assert all(len(c) == 0 for c in log.collisions)
+    assert trace.min_distance.min() >= _d_safe(scenario) - TOL
+    assert np.isfinite(log.q).all()
+
+
+def test_main_writes_summary_csv_and_figure(tmp_path):
+    rc = main(argparse.Namespace(mode="velocity", out=str(tmp_path), duration=1.0))
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert set(summary) == {"velocity_qp", "velocity_cqp"}
+    assert summary["velocity_cqp"]["scenegraph_penetration_steps"] == 0
+    assert summary["velocity_cqp"]["min_protected_distance_m"] >= summary["velocity_cqp"]["d_safe_m"] - TOL
+    assert rc == 0
+    header = (tmp_path / "velocity_cqp.csv").read_text().splitlines()[0]
+    assert "min_protected_distance_m" in header
+    assert (tmp_path / "whole_body.png").stat().st_size > 10_000
