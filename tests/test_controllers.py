@@ -74,16 +74,19 @@ def test_cup_cone_and_joint_limits_torque_short():
 
 @pytest.mark.parametrize("mode,time_step", [("velocity", 0.02), ("torque", 0.002)])
 def test_torso_arm_distance_stays_above_d_safe(mode, time_step):
-    # A target on the far side of the torso pulls the forearm into it.
-    cons = [{"kind": "torso_arm", "name": "torso_arm", "d_safe": 0.07}]
-    kw = dict(constraints=cons, task=hand_target((0.0, -0.06, 0.05)), duration=6.0, time_step=time_step,
+    # A target in front of the chest pulls the forearm towards the torso line. d_safe is 0.12 m
+    # here rather than the paper's 0.07 m because, with physics, the forearm capsule already
+    # touches the torso boxes at about 0.07 m: the margin shows the VFI, not the contact, acting.
+    d_safe = 0.12
+    cons = [{"kind": "torso_arm", "name": "torso_arm", "d_safe": d_safe}]
+    kw = dict(constraints=cons, task=hand_target((-0.05, -0.05, 0.1)), duration=6.0, time_step=time_step,
               gains=FAST, eta=1.0, kd=3.0, kp=2.0)
     s = scenario(mode, **kw)
     cqp = referee_trace(s, simulate(s))
-    assert cqp.torso_arm_distance.min() >= 0.07 - 1e-3
+    assert cqp.torso_arm_distance.min() >= d_safe - 1e-3
     s_qp = scenario(mode, constrained=False, **kw)
     qp = referee_trace(s_qp, simulate(s_qp))
-    assert qp.torso_arm_distance.min() < 0.07 - 1e-3
+    assert qp.torso_arm_distance.min() < d_safe - 0.02
 
 
 def _run_with_initial_velocity(constrained: bool, v0: float = 0.3, duration: float = 1.5):

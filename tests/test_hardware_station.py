@@ -30,7 +30,7 @@ from vfi_drake import hardware_run  # noqa: E402
 from vfi_drake.config import ConfigError  # noqa: E402
 from vfi_drake.constraints import ConeConstraintConfig, PlaneConstraintConfig  # noqa: E402
 from vfi_drake.experiment import referee_trace, simulate, summarize  # noqa: E402
-from vfi_drake.hardware import HardwareConfig, capture_backends, make_hardware_backend, new_contacts_along  # noqa: E402
+from vfi_drake.hardware import capture_backends, make_hardware_backend, new_contacts_along  # noqa: E402
 from vfi_drake.mapping import urdf_from_pypot  # noqa: E402
 from vfi_drake.model import POPPY_JOINTS  # noqa: E402
 from vfi_drake.scenario import load_scenario  # noqa: E402

@@ -412,6 +412,7 @@ def make_episode(seed: int, mode: str, duration: float | None = None) -> tuple[A
     q0, attempts = _sample_start(rng, world, base, phi)
     if phi is not None:
         # The cone starts satisfied: at least the start's tilt plus a random gap.
+        world.plant.SetPositions(world.ctx, q0)  # the shared context must hold this start, not the last one
         tilt = float(np.arccos(np.clip(world.plant.GetFrameByName("l_cup").CalcPoseInWorld(world.ctx).rotation()
                                        .matrix()[2, 2], -1, 1)))
         phi = float(min(np.pi, max(phi, tilt + rng.uniform(0.002, 0.2))))
@@ -577,10 +578,14 @@ def run_campaign(episodes: int, mode: str, seed: int, workers: int, out_dir: str
             results.append(r)
             if progress:
                 _show(results, episodes, time.perf_counter() - start)
-    finally:
-        if pool is not None:
-            pool.close()
+    except BaseException:
+        if pool is not None:  # Ctrl-C: stop the workers now rather than finish the queue
+            pool.terminate()
             pool.join()
+        raise
+    if pool is not None:
+        pool.close()
+        pool.join()
     if progress:
         sys.stderr.write("\n")
     report = _report(results, dict(episodes=episodes, mode=mode, seed=seed, workers=workers, duration=duration),

@@ -81,6 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("whole-body", help="15-DOF upper body, both arms, scene-driven self-collision avoidance")
     p.add_argument("--mode", choices=["velocity", "torque", "both"], default="both")
     p.add_argument("--out", default="vfi-results/whole-body")
+    p.add_argument("--duration", type=float, default=None, help="seconds per run (default: the scenario's)")
     p.set_defaults(handler=_run("vfi_drake.whole_body"))
     return parser
 

@@ -27,7 +27,6 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 
 from vfi_drake.config import to_dict
 from vfi_drake.constraints import ConeConstraintConfig
@@ -122,6 +121,11 @@ def run(scenario: Scenario, out: Path, stream=sys.stderr) -> tuple[int, dict]:
     log: RunLog | None = None
     outcome = "completed"
     error: str | None = None
+    hw_cfg = scenario.hardware or HardwareConfig()
+    print(f"{scenario.name}: connecting to {'pypot dummy robot' if hw_cfg.dry_run else 'the Poppy'}"
+          + (f", moving to the start pose at {hw_cfg.initial_speed_rad_s} rad/s" if hw_cfg.move_to_initial else "")
+          + f", then {scenario.duration:g} s of control at {hw_cfg.control_rate_hz:g} Hz (Ctrl-C stops safely)",
+          file=stream)
     with capture_backends() as made:
         try:
             log = simulate(scenario, hardware=True, realtime_rate=1.0, progress=progress_printer(scenario.name, stream))

@@ -280,7 +280,7 @@ class VfiQp:
             l[rows:] = lb
             u_[rows:] = ub
         self._osqp.update(Px=H.ravel()[self._P_index], q=f, Ax=Am.ravel(order="F"), l=l, u=u_)
-        res = self._osqp.solve()
+        res = self._osqp.solve(raise_error=False)
         status = str(res.info.status).replace("_", " ").title().replace(" ", "")
         # 1 = solved; "solved inaccurate" is left to the residual check.
         return np.array(res.x), res.info.status_val in (1, 2), status
