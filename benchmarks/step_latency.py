@@ -36,7 +36,7 @@ def available_solvers() -> list[str]:
     return [s for s in SOLVERS if s not in mods or importlib.util.find_spec(mods[s])]
 
 
-def run_closed_loop(level: str, solver: str, steps: int) -> dict:
+def _closed_loop(level: str, solver: str, steps: int):
     s = with_solver(load_scenario(SCENARIOS[level]), solver)
     s = s.replace(duration=max(s.duration, (steps + 1) * s.time_step) if level == "velocity"
                   else (steps + 1) * s.time_step)
@@ -44,6 +44,22 @@ def run_closed_loop(level: str, solver: str, steps: int) -> dict:
     sim = Simulator(loop.diagram)
     sim.Initialize()
     sim.AdvanceTo(s.duration)
+    return s, loop
+
+
+def closed_loop_states(level: str, solver: str, steps: int):
+    """``([(q, command, diagnostics)], controller)`` of a closed-loop run, for replaying its
+    states through another implementation (dq_workload.py)."""
+    s, loop = _closed_loop(level, solver, steps)
+    nq = loop.controller.plant.num_positions()
+    return [(r[1][:nq], r[2], r[4]) for r in loop.logger.rows], loop.controller
+
+
+def run_closed_loop(level: str, solver: str, steps: int, keep: dict | None = None) -> dict:
+    s, loop = _closed_loop(level, solver, steps)
+    if keep is not None:
+        nq = loop.controller.plant.num_positions()
+        keep[level] = ([(r[1][:nq], r[2], r[4]) for r in loop.logger.rows], loop.controller)
     diags = [r[4] for r in loop.logger.rows][1:]  # the first step includes one-off setup
     out = {"scenario": s.name, "solver": solver, "rows": len(diags[-1].row_names),
            "dof": len(s.controlled_joints), "step_us": stats_us([d.step_time_s for d in diags]),
@@ -61,13 +77,16 @@ def main(argv=None) -> dict:
     args = ap.parse_args(argv)
     solvers = args.solvers or available_solvers()
     result = {"machine": machine(), "ours": {}}
+    states: dict = {}
     for level in ("velocity", "torque"):
         for solver in solvers:
-            result["ours"][f"{level}/{solver}"] = run_closed_loop(level, solver, args.steps)
+            keep = states if (args.dq and level == "velocity" and not states) else None
+            result["ours"][f"{level}/{solver}"] = run_closed_loop(level, solver, args.steps, keep)
     if args.dq:
-        from dq_workload import run_dq  # benchmarks-only dependency (pip install .[benchmarks])
+        from dq_workload import run_dq  # benchmarks-only dependency (dqrobotics, quadprog)
 
-        result["dq"] = run_dq(args.steps)
+        # DQ's step replays the states of our first velocity run (identical inputs).
+        result["dq"] = run_dq(args.steps, states)
         for key, ours in result["ours"].items():
             level = key.split("/")[0]
             if level in result["dq"]:
@@ -84,6 +103,10 @@ def main(argv=None) -> dict:
         if isinstance(r, dict) and "step_us" in r:
             st = r["step_us"]
             print(f"{'dq/' + level:28s} {st['median']:8.1f} {st['p90']:8.1f} {st['p99']:8.1f}  {r.get('note', '')}")
+            print(f"{'':28s} DH pose error vs Drake {r['pose_error_vs_drake']:.1e}; max |u_DQ − u_ours| "
+                  f"{r['max_command_difference']:.1e} over {r['compared_states']} states")
+        elif isinstance(r, dict):
+            print(f"{'dq/' + level:28s} {r.get('note', '')}")
     return result
 
 

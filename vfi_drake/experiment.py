@@ -135,6 +135,9 @@ def simulate(scenario: Scenario, *, meshcat: Meshcat | None = None, html: Path |
     """Run ``scenario`` for its duration; optionally record Meshcat to a standalone ``html``."""
     if html is not None and meshcat is None:
         meshcat = Meshcat(MeshcatParams(host="localhost", port=0))
+        # Frame the robot and the table (the default camera is set for much larger scenes).
+        meshcat.SetCameraPose([0.75, -0.95, 0.55], [0.05, -0.2, 0.1])
+        meshcat.SetProperty("/Axes", "visible", False)
     loop = build_closed_loop(scenario, meshcat, hardware=hardware)
     simulator = Simulator(loop.diagram)
     simulator.set_target_realtime_rate(realtime_rate)

@@ -51,10 +51,18 @@ class PrimitiveDrawer(LeafSystem):
                 X = RigidTransform(_z_to(c.line.direction), np.asarray(c.line.p) + height / 2 * np.asarray(c.line.direction) / np.linalg.norm(c.line.direction))
                 self._moving.append((f"{self.ROOT}/{c.name}/axis", frame, X, False))
             elif isinstance(c, PlaneConstraintConfig):
+                # A patch of the plane where it matters: around the foot of the constrained
+                # point's starting position.
                 frame = find_frame(plant, c.plane.frame)
-                meshcat.SetObject(f"{self.ROOT}/{c.name}", Box(0.25, 0.25, 0.001), PLANE)
-                X = RigidTransform(_z_to(c.plane.normal), c.plane.p)
-                self._moving.append((f"{self.ROOT}/{c.name}", frame, X, False))
+                point_frame = find_frame(plant, c.point.frame)
+                plant.SetPositions(self._ctx, scenario.initial_q())
+                p0_W = point_frame.CalcPoseInWorld(self._ctx).multiply(np.asarray(c.point.p, float))
+                X_WF = frame.CalcPoseInWorld(self._ctx)
+                n_F = np.asarray(c.plane.normal, float) / np.linalg.norm(c.plane.normal)
+                p0_F = X_WF.inverse().multiply(p0_W)
+                foot_F = p0_F - n_F * float(n_F @ (p0_F - np.asarray(c.plane.p, float)))
+                meshcat.SetObject(f"{self.ROOT}/{c.name}", Box(0.12, 0.12, 0.001), PLANE)
+                self._moving.append((f"{self.ROOT}/{c.name}", frame, RigidTransform(_z_to(n_F), foot_F), False))
             elif isinstance(c, TorsoArmConstraintConfig):
                 for key, line, length in (("torso", c.torso_line, 0.5), ("forearm", c.forearm_line, 0.21)):
                     frame = find_frame(plant, line.frame)
