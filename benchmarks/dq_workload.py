@@ -38,7 +38,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from dqrobotics import DQ, E_, conj, haminus8, i_, j_, k_, translation, vec4, vec8  # noqa: E402
+from dqrobotics import DQ, E_, conj, haminus8, translation, vec4  # noqa: E402
 from dqrobotics.robot_modeling import DQ_Kinematics, DQ_SerialManipulatorDH  # noqa: E402
 import quadprog  # noqa: E402
 
@@ -50,7 +50,6 @@ from vfi_drake.geometry import PARALLEL_EPS  # noqa: E402
 def _dq_from_matrix(X: np.ndarray) -> DQ:
     """Unit dual quaternion of a 4×4 (or 3×4) homogeneous transform."""
     R, p = X[:3, :3], X[:3, 3]
-    from pydrake.common.eigen_geometry import Quaternion
     from pydrake.math import RotationMatrix
     qt = RotationMatrix(R).ToQuaternion()
     r = DQ([qt.w(), qt.x(), qt.y(), qt.z()])

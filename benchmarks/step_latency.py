@@ -78,19 +78,23 @@ def main(argv=None) -> dict:
     solvers = args.solvers or available_solvers()
     result = {"machine": machine(), "ours": {}}
     states: dict = {}
+    # DQ replays the states of one of our velocity runs; its command is compared with that run's,
+    # so take the exact (active-set) solver if it is there: OSQP's eps leaves ~1e-4 in u.
+    ref = "daqp" if "daqp" in solvers else solvers[0]
     for level in ("velocity", "torque"):
         for solver in solvers:
-            keep = states if (args.dq and level == "velocity" and not states) else None
+            keep = states if (args.dq and level == "velocity" and solver == ref) else None
             result["ours"][f"{level}/{solver}"] = run_closed_loop(level, solver, args.steps, keep)
     if args.dq:
         from dq_workload import run_dq  # benchmarks-only dependency (dqrobotics, quadprog)
 
         # DQ's step replays the states of our first velocity run (identical inputs).
         result["dq"] = run_dq(args.steps, states)
-        for key, ours in result["ours"].items():
-            level = key.split("/")[0]
-            if level in result["dq"]:
-                ours["ratio_to_dq_median"] = ours["step_us"]["median"] / result["dq"][level]["step_us"]["median"]
+        # DQ has a velocity-level step only (see dq_workload.py), so the torque runs are compared
+        # with it too: ours does more work there (second-order rows, bounds, M and n).
+        dq_med = result["dq"]["velocity"]["step_us"]["median"]
+        for ours in result["ours"].values():
+            ours["ratio_to_dq_median"] = ours["step_us"]["median"] / dq_med
     print(json.dumps(result, indent=1))
     print(f"\n{'run':28s} {'median':>8s} {'p90':>8s} {'p99':>8s}  {'kin':>6s} {'rows':>6s} {'solve':>6s} {'post':>6s}  ratio/DQ  (µs)")
     for key, r in result["ours"].items():

@@ -50,8 +50,50 @@ def test_episode_is_reproducible_and_starts_safe():
     assert np.all(ref.margins(s1.initial_q()) > 0)
     assert s1.controller.vfi.eta1**2 > 4 * s1.controller.vfi.eta2
     kinds = {c.kind for c in s1.controller.constraints}
-    assert {"joint_limits", "torso_arm", "plane", "cylinder", "sphere"} <= kinds
+    assert {"joint_limits", "torso_arm", "plane", "scene_collision"} <= kinds
+    assert any(c.name.startswith(("plane_", "sphere_", "cylinder_")) for c in s1.controller.constraints)
     assert e1["info"]["seed"] == seed
+    # The whole robot is protected: one scene_collision constraint over all candidate pairs except
+    # those no controlled joint moves (constant distance), which the referee still measures.
+    scene = next(c for c in s1.controller.constraints if c.kind == "scene_collision")
+    assert (scene.influence_distance, scene.d_safe) == (campaign.SCENE_INFLUENCE_M, campaign.SCENE_D_SAFE_M)
+    assert ("chest", "r_upper_arm") in scene.exclude and ("chest", "l_upper_arm") not in scene.exclude
+    assert ref.margins(s1.initial_q())[ref.kinds.index("scene_collision")] > campaign.SCENE_START_CLEARANCE_M
+
+
+def test_referee_scene_and_moving_sphere():
+    from vfi_drake.config import _convert
+    from vfi_drake.constraints import ConstraintConfig
+
+    scenario, _ = make_episode(episode_seed(0, 3), "velocity")
+    plant = make_controller_plant(scenario)
+    q = scenario.initial_q()
+    x0 = campaign._world().frame_point(q, "l_hand")
+    moving = _convert(ConstraintConfig, {
+        "kind": "moving_sphere", "name": "mv", "point": {"frame": "l_hand"}, "radius": 0.05, "point_radius": 0.01,
+        "d_safe": 0.02, "trajectory": {"kind": "linear", "start": (x0 + [0.2, 0, 0]).tolist(), "velocity": [-0.1, 0, 0],
+                                       "t_start": 0.0, "t_stop": 10.0}}, "mv")
+    scene = next(c for c in scenario.controller.constraints if c.kind == "scene_collision")
+    ref = Referee(plant, [moving, scene], scenario.controlled_joints)
+    # Moving sphere: from the trajectory's position at the given time.
+    assert ref.margins(q, 0.0)[0] == pytest.approx(0.2 - 0.08)
+    assert ref.margins(q, 1.0)[0] == pytest.approx(0.1 - 0.08)
+    # Scene: SceneGraph's closest pair over every candidate pair, excluded ones included.
+    oracle = campaign._world().scene(scene)
+    assert ref.margins(q)[1] == pytest.approx(float(np.min(oracle.distances(q, 0.2))) - scene.d_safe)
+    assert ref.scene_closest["scene_collision"][1]
+    # A colliding configuration (SceneGraph) gives a negative scene margin.
+    from vfi_drake.model import POPPY_JOINTS
+
+    world, rng = campaign._world(), np.random.default_rng(0)
+    idx = [POPPY_JOINTS.index(j) for j in scenario.controlled_joints]
+    for _ in range(500):
+        q_bad = q.copy()
+        q_bad[idx] = rng.uniform(world.lo, world.hi)
+        if world.collides(q_bad):
+            break
+    assert world.collides(q_bad)
+    assert ref.margins(q_bad)[1] < -scene.d_safe
 
 
 def test_torque_episode_uses_campaign_time_step():
@@ -64,8 +106,35 @@ def test_run_episode_scores_with_referees():
     r = run_episode(episode_seed(0, 0), "velocity", duration=1.0)
     assert "crash" not in r, r.get("crash")
     assert r["steps"] == 51 and r["mode"] == "velocity"
-    assert set(r["margin_by_kind"]) >= {"joint_limits", "torso_arm", "plane"}
+    assert set(r["margin_by_kind"]) >= {"joint_limits", "torso_arm", "plane", "scene_collision"}
     assert r["violations"] == [] and r["penetrations"] == 0
+    assert r["within_guarantee"] and r["scene_min_distance_m"] > campaign.SCENE_D_SAFE_M - campaign.TOL_M
+
+
+def test_moving_sphere_episode_starts_at_rest_and_safe():
+    seeds = [episode_seed(0, i) for i in range(12)]
+    moving = [s for s in seeds if make_episode(s, "velocity")[1]["info"]["moving_obstacle"]]
+    assert moving, "no moving-sphere episode among the first 12"
+    scenario, _ = make_episode(moving[0], "velocity")
+    mv = next(c for c in scenario.controller.constraints if c.kind == "moving_sphere")
+    t0, t1 = mv.trajectory.times
+    assert 0 < t0 < t1 and np.allclose(mv.trajectory.velocity_at(0.0), 0)
+    ref = Referee(make_controller_plant(scenario), [mv], scenario.controlled_joints)
+    assert ref.margins(scenario.initial_q(), 0.0)[0] > 0  # starts safe
+    assert ref.margins(scenario.initial_q(), t1)[0] < ref.margins(scenario.initial_q(), 0.0)[0]  # then closes in
+
+
+def test_broken_lemma1_premise_is_outside_the_guarantee():
+    # Torque episode 5 of master seed 0 starts moving fast enough to break Lemma 1's premise.
+    seed = episode_seed(0, 5)
+    r = run_episode(seed, "torque", duration=0.1)
+    assert "crash" not in r, r.get("crash")
+    assert r["initial_speed_rad_s"] > 0 and r["lemma1_failing_rows"] and not r["within_guarantee"]
+    report = campaign._report([r, run_episode(episode_seed(0, 4), "torque", duration=0.1)],
+                              dict(episodes=2, mode="torque", seed=0, workers=1, duration=0.1), 1.0)
+    assert report["outside_guarantee"]["episodes"] == 1 and report["within_guarantee"]["episodes"] == 1
+    assert report["outside_guarantee"]["outcomes"][0]["seed"] == seed  # reported, not hidden
+    assert all(v["seed"] != seed for v in report["violations"])
 
 
 def test_exception_in_episode_is_reported_as_crash(monkeypatch):
@@ -78,15 +147,25 @@ def test_exception_in_episode_is_reported_as_crash(monkeypatch):
 
 
 def test_small_campaign_report(tmp_path):
-    report = run_campaign(3, "velocity", seed=5, workers=1, out_dir=tmp_path, progress=False, duration=0.6)
+    report = run_campaign(4, "velocity", seed=5, workers=1, out_dir=tmp_path, progress=False, duration=1.0)
     on_disk = json.loads((tmp_path / "campaign.json").read_text())
-    assert on_disk["episodes"] == report["episodes"] == 3
+    assert on_disk["episodes"] == report["episodes"] == 4
     assert report["crashes"] == 0
-    for key in ("violations", "min_margin_by_constraint_kind", "qp_failures", "crash_reports",
+    for key in ("violations", "min_margin_by_constraint_kind", "qp_failures", "crash_reports", "within_guarantee",
+                "outside_guarantee", "scene_collision", "moving_obstacles", "machine", "timing",
                 "lemma1_premise_violated_at_start", "episode_details"):
         assert key in report
     assert report["qp_failures"]["what_the_fallback_does"]["velocity"].startswith("zero joint velocity")
-    assert sorted(r["seed"] for r in report["episode_details"]) == sorted(episode_seed(5, i) for i in range(3))
+    assert sorted(r["seed"] for r in report["episode_details"]) == sorted(episode_seed(5, i) for i in range(4))
+    # With the whole-robot envelope this fixed-seed campaign is clean: every episode inside the
+    # guarantee, nothing violated beyond 1 mm / 1 mrad, no SceneGraph penetration.
+    assert report["within_guarantee"]["episodes"] == 4
+    assert report["episodes_with_violations"] == 0 and report["episodes_with_penetrations"] == 0
+    assert report["scene_collision"]["min_distance_m_within_guarantee"] > campaign.SCENE_D_SAFE_M - campaign.TOL_M
+    assert "scene_collision" in report["min_margin_by_constraint_kind"]
+    # Reproducible from the seed: a second run gives the same margins.
+    again = run_campaign(4, "velocity", seed=5, workers=1, out_dir=tmp_path / "again", progress=False, duration=1.0)
+    assert again["min_margin_by_constraint_kind"] == report["min_margin_by_constraint_kind"]
 
 
 def test_parallel_workers_match_serial(tmp_path):

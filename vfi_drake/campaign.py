@@ -9,20 +9,32 @@ variant) with, drawn from the episode's own seed:
   ``sphere``, ``cylinder``) placed near a robot point (hand, cup base or elbow) at a random gap —
   and, often, the cup cone with a random ``phi_safe``; obstacles are placed *after* the start is
   drawn, on the admissible side of it, so every episode starts outside every unsafe set;
+- in a fraction (``MOVING_FRACTION``) of the episodes a *moving* sphere (kind ``moving_sphere``)
+  that starts at rest near a robot point and later moves toward it, stopping up to 6 cm past
+  the point's safe boundary (the point has to get out of the way);
 - a random task: the paper's cup-to-table distance, or a hand/cup position target that is
   reachable, unreachable (far away) or behind a sphere obstacle;
 - random but valid gains (η, η₁/η₂ with η₁² > 4η₂, kp/kd with kd² > 4kp, eq. 3's k).
 
 Every episode keeps a fixed *safety envelope* too: joint limits (Sec. V), the torso–forearm
-constraint (eq. 13) and a "table guard" plane keeping the hand, elbow and cup above the table
-top — the robot's other collision geometry is out of reach from the sampled starts.
+constraint (eq. 13), a "table guard" plane keeping the hand, elbow and cup above the table top,
+and a ``scene_collision`` constraint (SceneGraph signed distances of every non-filtered
+collision-geometry pair, robot–robot and robot–table, within ``SCENE_INFLUENCE_M``, kept at
+``SCENE_D_SAFE_M``). Pairs no controlled joint moves relative to each other (the held right arm
+vs the chest or head) have a constant distance and are left out of the controller's rows.
 
 Referees, independent of what the controller computed:
 
 1. SceneGraph penetration (the station's ``collisions`` port) at every control step;
-2. each constraint's primitive distance recomputed in numpy from the logged joint positions and
+2. each constraint's distance recomputed from the logged joint positions (and time): numpy from
    the plant's frame poses (segment–line distance for the torso–forearm pair, the plain joint
-   positions for limits). A violation is a margin below −1 mm (−1e-3 rad for angles).
+   positions for limits, the trajectory's position at the logged time for moving spheres) and,
+   for ``scene_collision``, SceneGraph's signed distance of *every* candidate pair (a separate
+   model). A violation is a margin below −1 mm (−1e-3 rad for angles).
+
+Episodes whose initial state breaks Lemma 1's premise (``η₁ D̃₀ ≥ 2|Ḋ₀|`` false for some row,
+or ``D̃₀ ≤ 0``) are *outside the guarantee*: they are run and reported with their outcome, but
+counted separately from the violations of the episodes the theory covers.
 
 Starts that collide (SceneGraph) or violate the envelope are rejected and redrawn. The velocity
 episodes run at the scenario's 50 Hz; torque episodes use a 2 ms step (500 Hz, not the paper's
@@ -30,7 +42,7 @@ episodes run at the scenario's 50 Hz; torque episodes use a 2 ms step (500 Hz, n
 
 Parallel workers (``spawn``) each build their own Drake objects; every episode's seed is derived
 from the master seed and its index, so ``--replay SEED`` reruns it exactly (with Meshcat, writing
-an HTML recording). Static obstacles only: moving obstacles are not part of this campaign.
+an HTML recording).
 """
 
 from __future__ import annotations
@@ -62,6 +74,18 @@ ROBOT_POINTS = {
 CUP_RADIUS = 0.025
 TORSO = ("abs_y", "abs_x", "abs_z", "bust_y", "bust_x")
 CUP_TOP = (0.0, 0.0, 0.03)  # in l_cup: base at −0.05, 0.08 m long
+#: The envelope's scene-collision constraint: every non-filtered collision-geometry pair
+#: (robot–robot, robot–table) within SCENE_INFLUENCE_M gets a VFI row keeping SCENE_D_SAFE_M.
+#: At the paper's pose the closest pairs (chest–right upper arm, head–right shoulder, both held
+#: fixed relative to each other) are 10.5 mm apart, so d_safe must stay below that.
+SCENE_INFLUENCE_M = 0.05
+SCENE_D_SAFE_M = 0.005
+#: Starts must clear every scene pair by d_safe plus this much.
+SCENE_START_CLEARANCE_M = 0.002
+#: The referee measures scene distances up to this range (beyond: reported as this range).
+SCENE_REFEREE_RANGE_M = 0.2
+#: Fraction of episodes that get a moving sphere (constraint kind ``moving_sphere``).
+MOVING_FRACTION = 0.35
 
 
 # --------------------------------------------------------------------------- seeds
@@ -106,6 +130,43 @@ class _World:
         self._cplant, self._sg = plant, scene_graph
         self._cdiagram = builder.Build()
         self._cctx = self._cdiagram.CreateDefaultContext()
+        self._scene: dict[tuple, Any] = {}
+
+        self.rigid_pairs = self._rigid_pairs(base.controlled_joints)
+
+    def scene(self, cfg):
+        """The referee's distance oracle for a ``scene_collision`` config (cached): a built
+        constraint over *every* candidate geometry pair — ``exclude`` and ``bodies`` dropped."""
+        import dataclasses
+
+        key = (cfg.influence_distance, cfg.d_safe)
+        if key not in self._scene:
+            full = dataclasses.replace(cfg, exclude=[], bodies=None, tunnelling_check="off")
+            self._scene[key] = full.build(self.plant, scenario=self.base["velocity"])
+        return self._scene[key]
+
+    def _rigid_pairs(self, controlled_joints: list[str]) -> list[list[str]]:
+        """Body pairs whose relative pose no controlled joint changes (e.g. the chest and the held
+        right arm): their distance is constant, so their rows would be ``0·u ≤ η D̃`` — dropped
+        from the controller's scene rows (the referee still measures them)."""
+        from vfi_drake.scene_collision import SceneCollisionConstraintConfig
+
+        plant = self.plant
+        parent = list(range(plant.num_bodies()))
+
+        def find(i: int) -> int:
+            while parent[i] != i:
+                i = parent[i]
+            return i
+
+        for ji in plant.GetJointIndices():
+            j = plant.get_joint(ji)
+            if j.name() not in controlled_joints:
+                parent[find(int(j.parent_body().index()))] = find(int(j.child_body().index()))
+        oracle = SceneCollisionConstraintConfig(tunnelling_check="off").build(plant, scenario=self.base["velocity"])
+        index = {plant.get_body(i).name(): int(i) for i in (plant.GetBodyByName(a).index() for p in oracle.body_pairs
+                                                             for a in p)}
+        return sorted([a, b] for a, b in set(oracle.body_pairs) if find(index[a]) == find(index[b]))
 
     def collides(self, q: np.ndarray) -> bool:
         pctx = self._cplant.GetMyMutableContextFromRoot(self._cctx)
@@ -142,10 +203,16 @@ def _world() -> _World:
 
 
 class Referee:
-    """Recomputes each constraint's distance (m) or angle (rad) from joint positions, in numpy
-    from the plant's frame poses — no VFI code involved. ``margins(q)`` is positive when safe."""
+    """Recomputes each constraint's distance (m) or angle (rad) from joint positions (and the
+    time, for moving obstacles), in numpy from the plant's frame poses — no VFI code involved.
+    ``margins(q, t)`` is positive when safe.
 
-    def __init__(self, plant, constraints: list, controlled_joints: list[str]) -> None:
+    ``scene_collision``: SceneGraph's signed distance of every candidate geometry pair (a second
+    SceneGraph model of the same scene), minimum over the pairs, minus ``d_safe``; the closest
+    pair is kept in ``scene_closest``. ``moving_sphere``/``moving_plane``: the point's distance
+    to the obstacle at its trajectory's position at ``t`` (``trajectory.position(t)``)."""
+
+    def __init__(self, plant, constraints: list, controlled_joints: list[str], scene_oracle=None) -> None:
         from vfi_drake.model import POPPY_JOINTS, joint_limits
 
         self.plant = plant
@@ -155,12 +222,16 @@ class Referee:
         self.names = [c.name for c in constraints]
         self.angle = [c.kind in ("cone", "joint_limits", "joint_bounds") for c in constraints]
         self._joints: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._scene: dict[str, Any] = {}
+        self.scene_closest: dict[str, tuple[float, str]] = {}
         for c in constraints:
             if c.kind in ("joint_limits", "joint_bounds"):
                 names = list(c.joints) if c.joints is not None else list(controlled_joints)
                 lo, hi = joint_limits(plant, names)
                 idx = np.array([POPPY_JOINTS.index(j) for j in names])
                 self._joints[c.name] = (idx, lo + c.margin, hi - c.margin)
+            if c.kind == "scene_collision":
+                self._scene[c.name] = (scene_oracle or _world().scene)(c)
 
     def _X(self, frame: str):
         return self.plant.GetFrameByName(frame).CalcPoseInWorld(self.ctx) if frame != "world" else None
@@ -179,11 +250,11 @@ class Referee:
             return p, d
         return X.multiply(p), X.rotation().multiply(d)
 
-    def margins(self, q: np.ndarray) -> np.ndarray:
+    def margins(self, q: np.ndarray, t: float = 0.0) -> np.ndarray:
         self.plant.SetPositions(self.ctx, q)
-        return np.array([self._margin(c, q) for c in self.constraints])
+        return np.array([self._margin(c, q, t) for c in self.constraints])
 
-    def _margin(self, c, q: np.ndarray) -> float:
+    def _margin(self, c, q: np.ndarray, t: float) -> float:
         sign = -1.0 if getattr(c, "side", "keep_out") == "keep_in" else 1.0
         if c.kind == "plane":
             o, n = self._plane(c.plane)
@@ -205,6 +276,21 @@ class Referee:
         if c.kind == "torso_arm":
             o, d = self._line(c.torso_line)
             return segment_line_distance(self._point(c.elbow), self._point(c.hand), o, d) - c.d_safe
+        if c.kind == "scene_collision":
+            oracle = self._scene[c.name]
+            d = oracle.distances(q, SCENE_REFEREE_RANGE_M)
+            i = int(np.argmin(d))
+            dmin = float(min(d[i], SCENE_REFEREE_RANGE_M))
+            pair = "|".join(oracle.body_pairs[i]) if np.isfinite(d[i]) else ""
+            if c.name not in self.scene_closest or dmin < self.scene_closest[c.name][0]:
+                self.scene_closest[c.name] = (dmin, pair)
+            return dmin - c.d_safe
+        if c.kind == "moving_sphere":
+            dist = float(np.linalg.norm(self._point(c.point) - c.trajectory.position(t)))
+            return dist - (c.radius + c.point_radius + c.d_safe)
+        if c.kind == "moving_plane":
+            n = np.asarray(c.normal, float) / np.linalg.norm(c.normal)
+            return float(n @ (self._point(c.point) - c.trajectory.position(t))) - c.d_safe
         raise ValueError(f"referee: constraint kind {c.kind!r} is not supported")
 
     def _plane(self, cfg) -> tuple[np.ndarray, np.ndarray]:
@@ -256,44 +342,16 @@ def _point_cfg(key: str) -> dict:
     return {"frame": frame, "p": list(p)}
 
 
-def _self_guards() -> list[dict]:
-    """Self-collision guards for the geometry the paper's torso–forearm row does not cover
-    (found by the campaign's SceneGraph referee): left arm vs the torso, cup/hand vs the head,
-    and the held right arm vs the pelvis when the torso bends. Radii are the boxes' half-diagonals
-    plus the capsule radius; the points are the bodies' collision-geometry centres."""
-    w = _world()
-    torso = {"frame": "torso_line", "direction": [0.0, 0.0, 1.0], "p": [0.0, 0.0, 0.0]}
-    z_axis = {"frame": "world", "direction": [0.0, 0.0, 1.0], "p": [0.0, 0.0, 0.0]}
-    head = {"frame": "head", "p": w.geometry_centre("head")}
-    out = []
-    for key, pt in (("l_upper_arm", {"frame": "l_upper_arm", "p": w.geometry_centre("l_upper_arm")}),
-                    ("l_elbow", _point_cfg("l_elbow")), ("l_hand", _point_cfg("l_hand")),
-                    ("cup_base", _point_cfg("cup_base"))):
-        out.append({"kind": "cylinder", "name": f"guard_torso_{key}", "point": pt, "axis": torso,
-                    "radius": 0.085, "d_safe": 0.0})
-    # The chest's shoulder band: a bar along the chest's x-axis, 18 mm above the torso line's origin.
-    band = {"frame": "torso_line", "direction": [1.0, 0.0, 0.0], "p": [0.0, 0.0, 0.018]}
-    for key, pt in (("l_upper_arm", {"frame": "l_upper_arm", "p": w.geometry_centre("l_upper_arm")}),
-                    ("l_elbow", _point_cfg("l_elbow"))):
-        out.append({"kind": "cylinder", "name": f"guard_chest_{key}", "point": pt, "axis": band,
-                    "radius": 0.08, "d_safe": 0.0})
-    for key, pt in (("l_hand", _point_cfg("l_hand")), ("cup_top", {"frame": "l_cup", "p": list(CUP_TOP)}),
-                    ("cup_base", _point_cfg("cup_base"))):
-        out.append({"kind": "sphere", "name": f"guard_head_{key}", "point": pt, "center": head,
-                    "radius": 0.11, "point_radius": 0.03, "d_safe": 0.0})
-    for key, pt in (("r_upper_arm", {"frame": "r_upper_arm", "p": w.geometry_centre("r_upper_arm")}),
-                    ("r_elbow", {"frame": "r_elbow", "p": [0.0, 0.0, 0.0]}),
-                    ("r_forearm", {"frame": "r_forearm", "p": w.geometry_centre("r_forearm")}),
-                    ("r_hand", {"frame": "r_hand", "p": [0.0, 0.0, 0.0]})):
-        out.append({"kind": "cylinder", "name": f"guard_pelvis_{key}", "point": pt, "axis": z_axis,
-                    "radius": 0.08, "d_safe": 0.0})
-    return out
+def _scene_cfg() -> dict:
+    return {"kind": "scene_collision", "name": "scene_collision", "influence_distance": SCENE_INFLUENCE_M,
+            "d_safe": SCENE_D_SAFE_M, "exclude": [list(p) for p in _world().rigid_pairs]}
 
 
 def _envelope(phi_cone: float | None) -> list[dict]:
-    """Joint limits, torso–forearm, the self-collision guards and the table guard (hand, elbow,
-    cup base and cup top above the table-top plane by their body radius — the cup's rim drops
-    by r·sin φ when tilted)."""
+    """Joint limits and torso–forearm (the paper's), the table guard (hand, elbow, cup base and
+    cup top above the table-top plane by their body radius — the cup's rim drops by r·sin φ when
+    tilted; it covers the face-on-face case the scene rows miss, docs/collisions.md) and the
+    ``scene_collision`` rows for every collision-geometry pair of the scene."""
     cup_drop = CUP_RADIUS * (np.sin(phi_cone) if phi_cone is not None else 1.0) + 0.003
     up = {"frame": "world", "normal": [0.0, 0.0, 1.0], "p": [0.0, 0.0, 0.0]}
     return [
@@ -304,7 +362,8 @@ def _envelope(phi_cone: float | None) -> list[dict]:
         {"kind": "plane", "name": "table_guard_cup", "point": _point_cfg("cup_base"), "plane": up, "d_safe": float(cup_drop)},
         {"kind": "plane", "name": "table_guard_cup_top", "point": {"frame": "l_cup", "p": list(CUP_TOP)}, "plane": up,
          "d_safe": float(cup_drop)},
-    ] + _self_guards()
+        _scene_cfg(),
+    ]
 
 
 def _sample_start(rng: np.random.Generator, world: _World, base, phi_cone: float | None):
@@ -320,11 +379,13 @@ def _sample_start(rng: np.random.Generator, world: _World, base, phi_cone: float
     scale = rng.uniform(0.05, 0.6) * np.where(np.isin(np.array(base.controlled_joints), TORSO), 0.3, 1.0)
     env = [_convert(ConstraintConfig, c, "envelope") for c in _envelope(phi_cone)]
     referee = Referee(world.plant, env, base.controlled_joints)
+    scene = np.array([k == "scene_collision" for k in referee.kinds])
     margin = 0.02
     for attempt in range(1, MAX_START_ATTEMPTS + 1):
         q = q_nom.copy()
         q[idx] = np.clip(q_nom[idx] + rng.uniform(-1.0, 1.0, len(idx)) * scale, world.lo + margin, world.hi - margin)
-        if np.any(referee.margins(q) <= 0.0) or world.collides(q):
+        m = referee.margins(q)
+        if np.any(m <= np.where(scene, SCENE_START_CLEARANCE_M, 0.0)) or world.collides(q):
             continue
         return q, attempt
     raise RuntimeError(f"no admissible start in {MAX_START_ATTEMPTS} attempts")
@@ -368,6 +429,33 @@ def _obstacles(rng: np.random.Generator, world: _World, q0: np.ndarray) -> list[
                         "axis": {"frame": "world", "direction": axis.tolist(), "p": o.tolist()},
                         "radius": radius, "point_radius": point_radius, "d_safe": d_safe})
     return out
+
+
+def _moving_obstacles(rng: np.random.Generator, world: _World, q0: np.ndarray, duration: float) -> list[dict]:
+    """A moving sphere (kind ``moving_sphere``) that starts at rest ``gap`` beyond a robot
+    point's safe distance, then — from ``t0`` — moves straight toward where the point was and
+    stops ``push`` past the point's safe boundary: the point must get out of the way by up to
+    ``push``. The path is a cubic with zero end velocities (PiecewisePolynomial), so the
+    obstacle's velocity is continuous and it starts at rest (Lemma 1's premise holds at t = 0)."""
+    key = str(rng.choice(list(ROBOT_POINTS)))
+    frame, p, body_r = ROBOT_POINTS[key]
+    x0 = world.frame_point(q0, frame, p)
+    u = _unit(rng)
+    radius = float(rng.uniform(0.02, 0.08))
+    point_radius = float(rng.uniform(0.0, body_r))
+    d_safe = float(rng.uniform(0.0, 0.02))
+    gap = float(rng.uniform(0.02, 0.12))
+    push = float(rng.uniform(0.0, 0.06))
+    speed = float(rng.uniform(0.03, 0.2))  # mean speed; the cubic peaks at 1.5×
+    safe = radius + point_radius + d_safe
+    c0 = x0 + u * (safe + gap)
+    c1 = x0 + u * (safe - push)
+    t0 = float(rng.uniform(0.05, 0.4)) * duration
+    t1 = t0 + max((gap + push) / speed, 0.05)
+    return [{"kind": "moving_sphere", "name": "moving_sphere", "point": _point_cfg(key), "radius": radius,
+             "point_radius": point_radius, "d_safe": d_safe,
+             "trajectory": {"kind": "piecewise", "times": [t0, t1], "positions": [c0.tolist(), c1.tolist()],
+                            "interpolation": "cubic"}}]
 
 
 def _task(rng: np.random.Generator, world: _World, base, q0: np.ndarray, obstacles: list[dict]) -> tuple[dict, str]:
@@ -422,25 +510,29 @@ def make_episode(seed: int, mode: str, duration: float | None = None) -> tuple[A
                         "reference": {"frame": "world", "direction": [0, 0, 1]}, "phi_safe": phi})
     obstacles = _obstacles(rng, world, q0)
     task, task_label = _task(rng, world, base, q0, obstacles)
+    dur = float(duration if duration is not None else (VELOCITY_DURATION_S if mode == "velocity" else TORQUE_DURATION_S))
+    # Its own random stream: the rest of the episode does not depend on whether it gets one.
+    mrng = np.random.default_rng([int(seed), 3])
+    moving = _moving_obstacles(mrng, world, q0, dur) if mrng.random() < MOVING_FRACTION else []
     data = to_dict(base)
     data.pop("hardware", None)
     data["name"] = f"campaign_{seed}"
     data["initial_positions"] = {j: float(q0[i]) for i, j in enumerate(POPPY_JOINTS)}
-    data["duration"] = float(duration if duration is not None else
-                             (VELOCITY_DURATION_S if mode == "velocity" else TORQUE_DURATION_S))
+    data["duration"] = dur
     if mode == "torque":
         data["time_step"] = TORQUE_TIME_STEP_S
     ctrl = data["controller"]
     ctrl.update(_gains(rng, mode))
     ctrl["task"] = task
-    ctrl["constraints"] = cons + obstacles
+    ctrl["constraints"] = cons + obstacles + moving
     scenario = scenario_from_dict(data, f"campaign[{seed}]")
     v0 = np.zeros(len(POPPY_JOINTS))
     if mode == "torque" and rng.random() < 0.5:
         idx = [POPPY_JOINTS.index(j) for j in base.controlled_joints]
         v0[idx] = rng.uniform(-0.5, 0.5, len(idx))
     info = {"seed": int(seed), "mode": mode, "task": task_label, "start_attempts": attempts,
-            "obstacles": Counter(o["kind"] for o in obstacles), "cone": phi is not None,
+            "obstacles": Counter(o["kind"] for o in obstacles + moving), "cone": phi is not None,
+            "moving_obstacle": bool(moving),
             "initial_speed_rad_s": float(np.linalg.norm(v0))}
     return scenario, {"info": info, "v0": v0}
 
@@ -498,10 +590,12 @@ def _score(scenario, loop, info: dict, wall: float) -> dict:
     rows = loop.logger.rows
     n = len(POPPY_JOINTS)
     referee = Referee(_world().plant, scenario.controller.constraints, scenario.controlled_joints)
-    margins = np.array([referee.margins(r[1][:n]) for r in rows])  # (steps, constraints)
+    margins = np.array([referee.margins(r[1][:n], r[0]) for r in rows])  # (steps, constraints)
     tol = referee.tolerance()
     worst = margins.min(axis=0)
     violated = [referee.names[j] for j in np.flatnonzero(worst < -tol)]
+    first_bad = {referee.names[j]: float(rows[int(np.argmax(margins[:, j] < -tol[j]))][0])
+                 for j in np.flatnonzero(worst < -tol)}
     collisions = [(r[0], p) for r in rows for p in r[3]]
     diags = [r[4] for r in rows]
     status = Counter(int(d.status) for d in diags)
@@ -510,15 +604,22 @@ def _score(scenario, loop, info: dict, wall: float) -> dict:
     lemma1 = diags[0].lemma1 if diags else {}
     first_margin = margins[0] if len(margins) else np.zeros(len(referee.names))
     fb_cmd = max((float(np.max(np.abs(d.command))) for d in fb), default=0.0)
+    failing = sorted(k for k, v in lemma1.items() if not v)
+    start_ok = bool(np.all(first_margin > 0.0))
+    scene = referee.scene_closest.get("scene_collision", (None, ""))
     out = dict(info)
     out.update({
         "obstacles": dict(info["obstacles"]),
         "steps": len(rows),
         "sim_wall_s": wall,
+        "step_time_median_ms": float(np.median([d.step_time_s for d in diags]) * 1e3) if diags else None,
         "violations": violated,
+        "first_violation_s": first_bad,
         "worst_margin": {nm: float(m) for nm, m in zip(referee.names, worst)},
         "margin_by_kind": _by_kind(referee.kinds, worst),
         "start_margin_min": float(np.min(first_margin)) if len(first_margin) else None,
+        "scene_min_distance_m": scene[0],
+        "scene_closest_pair": scene[1],
         "penetrations": len(collisions),
         "penetrating_bodies": sorted({f"{p.body_a}–{p.body_b}" for _, p in collisions}),
         "max_penetration_m": max((p.depth for _, p in collisions), default=0.0),
@@ -528,8 +629,11 @@ def _score(scenario, loop, info: dict, wall: float) -> dict:
         "fallback_max_abs_command": fb_cmd,
         "infeasible_steps": sum(1 for d in fb if d.unsatisfied),
         "unsatisfied_kinds": dict(unsat),
-        "lemma1_premise": bool(all(lemma1.values())) if lemma1 else True,
-        "lemma1_failing_rows": sorted(k for k, v in lemma1.items() if not v),
+        "lemma1_premise": bool(not failing),
+        "lemma1_failing_rows": failing,
+        # Inside the guarantee: every row starts strictly safe (referee and controller agree) and
+        # Lemma 1's premise η₁ D̃₀ ≥ 2|Ḋ₀| holds for every row (velocity episodes start at rest).
+        "within_guarantee": bool(not failing and start_ok),
         "final_task_error": float(np.linalg.norm(diags[-1].task_error)) if diags else None,
     })
     return out
@@ -596,47 +700,118 @@ def run_campaign(episodes: int, mode: str, seed: int, workers: int, out_dir: str
 
 def _show(results: list[dict], total: int, elapsed: float) -> None:
     crashes = sum(1 for r in results if "crash" in r)
-    viol = sum(1 for r in results if r.get("violations"))
-    pen = sum(1 for r in results if r.get("penetrations"))
+    viol = sum(1 for r in results if r.get("violations") and r.get("within_guarantee"))
+    pen = sum(1 for r in results if r.get("penetrations") and r.get("within_guarantee"))
+    out = sum(1 for r in results if "crash" not in r and not r.get("within_guarantee"))
     bar = "#" * int(30 * len(results) / total)
     sys.stderr.write(f"\rcampaign [{bar:30s}] {len(results)}/{total}  violations {viol}  penetrations {pen}  "
-                     f"crashes {crashes}  {elapsed:6.1f} s")
+                     f"outside guarantee {out}  crashes {crashes}  {elapsed:6.1f} s")
     sys.stderr.flush()
 
 
-def _report(results: list[dict], params: dict, wall: float) -> dict:
-    ok = [r for r in results if "crash" not in r]
-    results = sorted(results, key=lambda r: r["seed"])
-    margin_by_kind: dict[str, float] = {}
-    for r in ok:
+def _machine() -> dict:
+    import os
+    import platform
+
+    cpu = platform.processor()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cpus": os.cpu_count(), "python": platform.python_version(), "system": platform.system()}
+
+
+def _group(rs: list[dict]) -> dict:
+    """Counts and worst margins of a group of (non-crashed) episodes."""
+    margin: dict[str, float] = {}
+    for r in rs:
         for k, m in r["margin_by_kind"].items():
-            margin_by_kind[k] = min(margin_by_kind.get(k, np.inf), m)
+            margin[k] = min(margin.get(k, np.inf), m)
+    scene = [r["scene_min_distance_m"] for r in rs if r.get("scene_min_distance_m") is not None]
+    kinds = Counter()
+    for r in rs:
+        kinds.update({k for k, m in r["margin_by_kind"].items() if m < -(TOL_RAD if k in _ANGLE_KINDS else TOL_M)})
+    return {
+        "episodes": len(rs),
+        "by_mode": dict(Counter(r["mode"] for r in rs)),
+        "with_violations": sum(1 for r in rs if r["violations"]),
+        "with_penetrations": sum(1 for r in rs if r["penetrations"]),
+        "violated_kinds": dict(kinds),
+        "max_penetration_m": max((r["max_penetration_m"] for r in rs), default=0.0),
+        "min_margin_by_constraint_kind": margin,
+        "scene_min_distance_m": min(scene) if scene else None,
+        "episodes_with_fallback": sum(1 for r in rs if r["fallback_steps"]),
+        "fallback_steps": sum(r["fallback_steps"] for r in rs),
+    }
+
+
+_ANGLE_KINDS = ("cone", "joint_limits", "joint_bounds")
+
+
+def _report(results: list[dict], params: dict, wall: float) -> dict:
+    results = sorted(results, key=lambda r: r["seed"])
+    ok = [r for r in results if "crash" not in r]
+    inside = [r for r in ok if r["within_guarantee"]]
+    outside = [r for r in ok if not r["within_guarantee"]]
     dur = f" --duration {params['duration']}" if params["duration"] is not None else ""
 
     def replay(r):
         return f"vfi-drake campaign --mode {params['mode']}{dur} --replay {r['seed']}"
 
-    violations = [{"seed": r["seed"], "mode": r["mode"], "constraints": r["violations"],
-                   "worst_margin": {k: r["worst_margin"][k] for k in r["violations"]},
-                   "penetrations": r["penetrations"], "penetrating_bodies": r["penetrating_bodies"],
-                   "lemma1_premise": r["lemma1_premise"], "fallback_steps": r["fallback_steps"],
-                   "replay": replay(r)}
-                  for r in ok if r["violations"] or r["penetrations"]]
+    def entry(r):
+        return {"seed": r["seed"], "mode": r["mode"], "within_guarantee": r["within_guarantee"],
+                "constraints": r["violations"], "worst_margin": {k: r["worst_margin"][k] for k in r["violations"]},
+                "first_violation_s": r["first_violation_s"],
+                "penetrations": r["penetrations"], "penetrating_bodies": r["penetrating_bodies"],
+                "max_penetration_m": r["max_penetration_m"], "lemma1_failing_rows": r["lemma1_failing_rows"],
+                "initial_speed_rad_s": r["initial_speed_rad_s"], "fallback_steps": r["fallback_steps"],
+                "moving_obstacle": r["moving_obstacle"], "replay": replay(r)}
+
     fb = [r for r in ok if r["fallback_steps"]]
-    modes = Counter(r["mode"] for r in results)
+    inside_g, outside_g = _group(inside), _group(outside)
+    moving = [r for r in ok if r["moving_obstacle"]]
+    per_mode = {}
+    for m in ("velocity", "torque"):
+        rs = [r for r in ok if r["mode"] == m]
+        if rs:
+            per_mode[m] = {"episodes": len(rs), "median_episode_wall_s": float(np.median([r["sim_wall_s"] for r in rs])),
+                           "median_step_ms": float(np.median([r["step_time_median_ms"] for r in rs])),
+                           "steps_per_episode": int(np.median([r["steps"] for r in rs]))}
     report = {
         "params": params,
         "wall_time_s": wall,
+        "machine": _machine(),
         "episodes": len(results),
-        "episodes_by_mode": dict(modes),
-        "episodes_with_violations": sum(1 for r in ok if r["violations"]),
-        "episodes_with_penetrations": sum(1 for r in ok if r["penetrations"]),
+        "episodes_by_mode": dict(Counter(r["mode"] for r in results)),
+        # The headline counts are of the episodes inside the guarantee (Lemma 1's premise holds
+        # and every row starts safe); the others are reported under "outside_guarantee".
+        "episodes_with_violations": inside_g["with_violations"],
+        "episodes_with_penetrations": inside_g["with_penetrations"],
         "crashes": sum(1 for r in results if "crash" in r),
         "tolerance": {"m": TOL_M, "rad": TOL_RAD},
-        "min_margin_by_constraint_kind": margin_by_kind,
-        "violations": violations,
+        "min_margin_by_constraint_kind": inside_g["min_margin_by_constraint_kind"],
+        "within_guarantee": inside_g,
+        "outside_guarantee": dict(outside_g, definition="an initial state that breaks Lemma 1's premise "
+                                  "(η₁ D̃₀ ≥ 2|Ḋ₀| false for some row) or starts a row unsafe (D̃₀ ≤ 0)",
+                                  outcomes=[entry(r) for r in outside]),
+        "violations": [entry(r) for r in inside if r["violations"] or r["penetrations"]],
+        "scene_collision": {"influence_distance_m": SCENE_INFLUENCE_M, "d_safe_m": SCENE_D_SAFE_M,
+                            "min_distance_m_within_guarantee": inside_g["scene_min_distance_m"],
+                            "min_distance_m_outside_guarantee": outside_g["scene_min_distance_m"],
+                            "closest_pairs": dict(Counter(r["scene_closest_pair"] for r in inside
+                                                          if r["scene_min_distance_m"] is not None
+                                                          and r["scene_min_distance_m"] < SCENE_D_SAFE_M + 0.002))},
+        "moving_obstacles": {"episodes": len(moving),
+                             "with_violations": sum(1 for r in moving if "moving_sphere" in r["violations"]),
+                             "min_margin_m": min((r["worst_margin"]["moving_sphere"] for r in moving), default=None),
+                             "min_margin_m_within_guarantee": min((r["worst_margin"]["moving_sphere"] for r in moving
+                                                                   if r["within_guarantee"]), default=None)},
         "qp_failures": {
             "episodes_with_fallback": len(fb),
+            "episodes_with_fallback_within_guarantee": sum(1 for r in fb if r["within_guarantee"]),
             "fallback_steps": sum(r["fallback_steps"] for r in ok),
             "infeasible_steps": sum(r["infeasible_steps"] for r in ok),
             "unsatisfied_kinds": dict(sum((Counter(r["unsatisfied_kinds"]) for r in ok), Counter())),
@@ -648,28 +823,38 @@ def _report(results: list[dict], params: dict, wall: float) -> dict:
             "status_counts": dict(sum((Counter(r["status_counts"]) for r in ok), Counter())),
         },
         "lemma1_premise_violated_at_start": sum(1 for r in ok if not r["lemma1_premise"]),
+        "timing": per_mode,
         "tasks": dict(Counter(r["task"] for r in ok)),
         "obstacles": dict(sum((Counter(r["obstacles"]) for r in ok), Counter())),
         "crash_reports": [{"seed": r["seed"], "mode": r["mode"], "traceback": r["crash"], "replay": replay(r)}
                           for r in results if "crash" in r],
-        "moving_obstacles": False,
         "torque_time_step_s": TORQUE_TIME_STEP_S,
         "episode_details": results,
     }
     return report
 
 
+def _fmt_margins(m: dict) -> str:
+    return ", ".join(f"{k} {v * 1e3:.2f}" + (" mrad" if k in _ANGLE_KINDS else " mm") for k, v in sorted(m.items()))
+
+
 def _summary_lines(report: dict) -> list[str]:
     q = report["qp_failures"]
+    w, o = report["within_guarantee"], report["outside_guarantee"]
+    mv = report["moving_obstacles"]
     return [
-        f"episodes {report['episodes']} {report['episodes_by_mode']} in {report['wall_time_s']:.1f} s",
-        f"violations {report['episodes_with_violations']}  SceneGraph penetrations {report['episodes_with_penetrations']}  "
+        f"episodes {report['episodes']} {report['episodes_by_mode']} in {report['wall_time_s']:.1f} s, "
         f"crashes {report['crashes']}",
-        "min margin by kind: " + ", ".join(f"{k} {v * 1e3:.2f}" + (" mrad" if k in ("cone", "joint_limits") else " mm")
-                                           for k, v in sorted(report["min_margin_by_constraint_kind"].items())),
+        f"within the guarantee: {w['episodes']} {w['by_mode']}: violations {w['with_violations']} {w['violated_kinds']}, "
+        f"SceneGraph penetrations {w['with_penetrations']}",
+        "  min margin by kind: " + _fmt_margins(w["min_margin_by_constraint_kind"]),
+        f"outside the guarantee (Lemma 1's premise broken at start): {o['episodes']} {o['by_mode']}: "
+        f"violations {o['with_violations']} {o['violated_kinds']}, penetrations {o['with_penetrations']}",
+        "  min margin by kind: " + _fmt_margins(o["min_margin_by_constraint_kind"]),
+        f"moving spheres: {mv['episodes']} episodes, {mv['with_violations']} violated",
         f"QP fallback: {q['fallback_steps']} steps in {q['episodes_with_fallback']} episodes "
-        f"({q['infeasible_steps']} infeasible), {q['fallback_episodes_safe']} of those episodes stayed safe",
-        f"Lemma 1 premise violated at start: {report['lemma1_premise_violated_at_start']} episodes",
+        f"({q['episodes_with_fallback_within_guarantee']} within the guarantee; {q['infeasible_steps']} steps infeasible), "
+        f"{q['fallback_episodes_safe']} of those episodes stayed safe",
     ]
 
 
@@ -687,8 +872,9 @@ def main(args: argparse.Namespace) -> int:
         if "crash" in result:
             print(result["crash"], file=sys.stderr)
             return 1
-        print(f"episode {replay} ({result['mode']}): violations {result['violations'] or 'none'}, "
-              f"penetrations {result['penetrations']}, fallback steps {result['fallback_steps']}; wrote {html}")
+        print(f"episode {replay} ({result['mode']}, {'within' if result['within_guarantee'] else 'outside'} the "
+              f"guarantee): violations {result['violations'] or 'none'}, penetrations {result['penetrations']}, "
+              f"fallback steps {result['fallback_steps']}; wrote {html}")
         return 0 if not result["violations"] and not result["penetrations"] else 1
     report = run_campaign(int(args.episodes), mode, int(args.seed), int(args.workers), out,
                           progress=True, duration=duration)

@@ -93,6 +93,34 @@ class Constraint(ABC):
     def rows(self, data: PairData, step: StepState) -> RowBlock:
         """Rows for the current step."""
 
+    def vector_spec(self) -> "VectorSpec | None":
+        """Static per-row data if this constraint's rows are the plain VFI rows of its pairs
+        (one row per pair, ``D`` = pair value, fixed ``D_safe``/side/limit), so the controller
+        can assemble them together with other such constraints in a few vectorised operations;
+        ``None`` (the default) means: call :meth:`rows` every step."""
+        return None
+
+
+#: :attr:`VectorSpec.measure_kind` codes: the measure is ``D`` itself, ``√D`` (squared
+#: distances) or the angle ``arccos(1 − D/2)`` (line-to-line angle rows).
+MEASURE_VALUE, MEASURE_SQRT, MEASURE_ANGLE = 0, 1, 2
+
+
+@dataclass
+class VectorSpec:
+    """What :meth:`Constraint.vector_spec` returns: one entry per row (= per pair), in pair order."""
+
+    names: list[str]
+    D_safe: np.ndarray
+    keep_in: np.ndarray
+    limit: np.ndarray
+    measure_kind: np.ndarray
+
+
+def _own_rows(obj, cls) -> bool:
+    # A subclass that overrides rows() may build anything: it must not take the vectorised path.
+    return type(obj).rows is cls.rows
+
 
 def _block(row_names, D, D_safe, J, bias, step: StepState, keep_in, measure, limit) -> RowBlock:
     # vfi_rows' formulas (eqs. 5–7) inlined: this runs for every constraint at every control
@@ -338,6 +366,13 @@ class PlaneConstraint(Constraint):
         return _block([self.name], data.values, safe, data.jacobians, data.biases, step,
                       keep_in, data.values, safe)
 
+    def vector_spec(self):
+        if not _own_rows(self, PlaneConstraint):
+            return None
+        safe = np.array([float(self.config.d_safe)])
+        return VectorSpec([self.name], safe, np.array([_side_is_in(self.config.side)]), safe.copy(),
+                          np.array([MEASURE_VALUE]))
+
 
 class PointDistanceConstraint(Constraint):
     """Squared point–point (sphere) or point–line (cylinder) distance VFI with ``D_safe = r²``."""
@@ -356,6 +391,12 @@ class PointDistanceConstraint(Constraint):
         return _block([self.name], data.values, safe_m**2, data.jacobians, data.biases, step,
                       np.array([self._keep_in]), np.sqrt(np.maximum(data.values, 0.0)), safe_m)
 
+    def vector_spec(self):
+        if not _own_rows(self, PointDistanceConstraint):
+            return None
+        safe_m = np.array([float(self._safe)])
+        return VectorSpec([self.name], safe_m**2, np.array([self._keep_in]), safe_m, np.array([MEASURE_SQRT]))
+
 
 class ConeConstraint(Constraint):
     """Line-to-line-angle cone (eqs. 9–12): ``f = ‖l − l_ref‖² ≤ 2 − 2cos φ_safe``, keep in."""
@@ -372,6 +413,12 @@ class ConeConstraint(Constraint):
     def rows(self, data, step):
         return _block([self.name], data.values, self._f_safe, data.jacobians, data.biases, step,
                       np.array([True]), _angle_from_f(data.values), np.array([self.phi_safe]))
+
+    def vector_spec(self):
+        if not _own_rows(self, ConeConstraint):
+            return None
+        return VectorSpec([self.name], np.array(self._f_safe, float), np.array([True]),
+                          np.array([float(self.phi_safe)]), np.array([MEASURE_ANGLE]))
 
 
 def _perpendicular(k: np.ndarray) -> np.ndarray:
@@ -420,6 +467,13 @@ class JointLimitsConstraint(Constraint):
         k = len(self._pairs)
         return _block(self.row_names, data.values, self._f_safe, data.jacobians, data.biases, step,
                       np.ones(k, bool), _angle_from_f(data.values), self.phi_safe)
+
+    def vector_spec(self):
+        if not _own_rows(self, JointLimitsConstraint):
+            return None
+        k = len(self._pairs)
+        return VectorSpec(list(self.row_names), np.array(self._f_safe, float), np.ones(k, bool),
+                          np.array(self.phi_safe, float), np.full(k, MEASURE_ANGLE))
 
 
 class JointBoundsConstraint(Constraint):
@@ -510,6 +564,7 @@ __all__ = [
     "Constraint",
     "RowBlock",
     "PairData",
+    "VectorSpec",
     "StepState",
     "ConstraintConfig",
     "PlaneConstraintConfig",

@@ -32,7 +32,8 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from vfi_drake.config import ConfigError, require, require_nonnegative, require_positive
-from vfi_drake.constraints import Constraint, ConstraintConfig, PairData, RowBlock, StepState
+from vfi_drake.constraints import (MEASURE_ANGLE, MEASURE_SQRT, Constraint, ConstraintConfig, PairData, RowBlock,
+                                   StepState)
 from vfi_drake.distances import DistanceBatch
 from vfi_drake.qp import QpConfig, VfiQp, unsatisfiable_rows
 from vfi_drake.tasks import PointToPlaneTaskConfig, TaskConfig
@@ -106,6 +107,17 @@ class VfiDiagnostics:
     solve_time_s: float = 0.0
     step_time_s: float = 0.0
     timings_s: dict[str, float] = field(default_factory=dict)
+
+
+_EMPTY = np.zeros(0)
+_EMPTY_BOOL = np.zeros(0, bool)
+
+
+def _new_diagnostics(t, task_error, task_rate, lemma1) -> VfiDiagnostics:
+    # All fields given: the dataclass's default factories (a dozen small allocations) are
+    # skipped. The row fields, command and u are overwritten by the step.
+    return VfiDiagnostics(t, STATUS_OK, "", False, task_error, task_rate, _EMPTY, _EMPTY, [], _EMPTY, _EMPTY,
+                          _EMPTY, _EMPTY_BOOL, [], lemma1, 0.0, 0.0, 0.0, {})
 
 
 @dataclass
@@ -203,28 +215,53 @@ class _VfiControllerBase(LeafSystem):
 
     def _rebuild(self) -> None:
         pairs = list(self._task.pairs())
+        # Segments in constraint order: a run of consecutive constraints with a vector_spec()
+        # becomes one _FusedRows (all its rows in a few numpy operations); any other constraint
+        # keeps its per-step rows() call. Row order is the constraint order either way.
         self._slices = []
+        self._segments: list = []
+        run: list = []
+
+        def close_run() -> None:
+            if run:
+                self._segments.append(_FusedRows(run))
+                run.clear()
+
         active = self._constraints if self.constrained else []
         for c in active:
             start = len(pairs)
             pairs.extend(c.pairs())
-            self._slices.append((c, slice(start, len(pairs))))
+            sl = slice(start, len(pairs))
+            self._slices.append((c, sl))
+            spec = c.vector_spec()
+            if spec is not None and len(spec.names) == sl.stop - sl.start:
+                run.append((sl, spec))
+            else:
+                close_run()
+                self._segments.append((c, sl))
+        close_run()
         self._batch = DistanceBatch(self._plant, pairs)
         self._task_slice = slice(0, self._task.size)
+        self._eye = np.eye(len(self._cols))
         self._dirty = False
 
     def _evaluate(self, q: np.ndarray, v: np.ndarray):
         plant, ctx = self._plant, self._plant_context
         plant.SetPositions(ctx, q)
         plant.SetVelocities(ctx, v)
-        return self._batch.evaluate(ctx)
+        # First-order rows and the velocity-level task use no bias terms.
+        return self._batch.evaluate(ctx, bias=self.order != 1)
 
     def _rows(self, ev, t, q, v) -> list[RowBlock]:
         step = StepState(t, q, v, self.order, self.config.vfi, self._batch.kinematics)
         blocks = []
-        for c, sl in self._slices:
-            data = PairData(ev.values[sl], ev.jacobians[sl], ev.biases[sl], ev.xa[sl], ev.xb[sl])
-            blocks.append(c.rows(data, step))
+        for seg in self._segments:
+            if type(seg) is _FusedRows:
+                blocks.append(seg.rows(ev, step))
+            else:
+                c, sl = seg
+                data = PairData(ev.values[sl], ev.jacobians[sl], ev.biases[sl], ev.xa[sl], ev.xb[sl])
+                blocks.append(c.rows(data, step))
         return blocks
 
     def _calc_step(self, context, value) -> None:
@@ -244,7 +281,10 @@ class _VfiControllerBase(LeafSystem):
     def _stack(self, blocks: list[RowBlock]):
         if not blocks:
             return (np.zeros((0, self._nv)), np.zeros(0), [], np.zeros(0), np.zeros(0))
-        A = np.vstack([b.A for b in blocks])
+        if len(blocks) == 1:
+            blk = blocks[0]
+            return blk.A, blk.b, list(blk.names), blk.measure, blk.limit
+        A = np.concatenate([b.A for b in blocks])
         b = np.concatenate([b.b for b in blocks])
         names = [n for blk in blocks for n in blk.names]
         measure = np.concatenate([blk.measure for blk in blocks])
@@ -271,10 +311,55 @@ class _VfiControllerBase(LeafSystem):
         return res
 
     def _fill_rows(self, diag, A, b, u, names, measure, limit):
-        slack = b - A @ u if A.shape[0] else np.zeros(0)
+        slack = b - A @ u
         diag.row_names, diag.row_measure, diag.row_limit = names, measure, limit
         diag.row_slack = slack
-        diag.active = slack <= 1e-6 * (1 + np.abs(b))
+        diag.active = slack <= 1e-6 * (1.0 + np.abs(b))
+
+
+class _FusedRows:
+    """The rows of consecutive constraints that expose a :class:`~vfi_drake.constraints.VectorSpec`
+    (plane, sphere, cylinder, cone, joint limits), built together: eqs. (5)–(7) with
+    ``A = σ J``, ``b = −σ·rhs`` (σ = +1 keep in, −1 keep out) on the whole pair slice at once —
+    the same arithmetic as ``constraints._block``, a handful of numpy calls for all rows."""
+
+    def __init__(self, members: list) -> None:
+        self.slice = slice(members[0][0].start, members[-1][0].stop)
+        specs = [spec for _, spec in members]
+        self.names = [n for spec in specs for n in spec.names]
+        self.D_safe = np.concatenate([spec.D_safe for spec in specs]).astype(float)
+        self.keep_in = np.concatenate([spec.keep_in for spec in specs]).astype(bool)
+        self.limit = np.concatenate([spec.limit for spec in specs]).astype(float)
+        kind = np.concatenate([spec.measure_kind for spec in specs])
+        self.sign = np.where(self.keep_in, 1.0, -1.0)
+        self.sign_col = self.sign[:, None]
+        self._sqrt = np.flatnonzero(kind == MEASURE_SQRT)
+        self._angle = np.flatnonzero(kind == MEASURE_ANGLE)
+        self._all_angle = len(self._angle) == len(kind)
+
+    def rows(self, ev, step: StepState) -> RowBlock:
+        sl = self.slice
+        D = ev.values[sl]
+        J = ev.jacobians[sl]
+        rate = J @ step.v
+        gains = step.gains
+        if step.order == 1:
+            rhs = gains.eta * (D - self.D_safe)
+        elif step.order == 2:
+            rhs = gains.eta1 * rate + gains.eta2 * (D - self.D_safe) + ev.biases[sl]
+        else:
+            raise ValueError(f"order = {step.order!r}: must be 1 or 2")
+        # Only for reporting: the constraint itself never takes arccos (eq. 9's point).
+        if self._all_angle:
+            measure = np.arccos(np.clip(1.0 - 0.5 * D, -1.0, 1.0))
+        else:
+            measure = D.copy()
+            if len(self._sqrt):
+                measure[self._sqrt] = np.sqrt(np.maximum(D[self._sqrt], 0.0))
+            if len(self._angle):
+                measure[self._angle] = np.arccos(np.clip(1.0 - 0.5 * D[self._angle], -1.0, 1.0))
+        return RowBlock(self.sign_col * J, -self.sign * rhs, self.names, measure, self.limit,
+                        self.keep_in, rate, D, self.D_safe)
 
 
 class VfiVelocityController(_VfiControllerBase):
@@ -296,12 +381,11 @@ class VfiVelocityController(_VfiControllerBase):
         A = A_full[:, self._cols]
         t2 = time.perf_counter()
         n = len(self._cols)
-        H = 2.0 * (J_task.T @ J_task + cfg.damping**2 * np.eye(n))
+        H = 2.0 * (J_task.T @ J_task + cfg.damping**2 * self._eye)
         f = 2.0 * cfg.eta * J_task.T @ x_err
-        diag = VfiDiagnostics(time=t, task_error=x_err, task_rate=ev.jacobians[ts] @ v)
         if self._lemma1 is None:
             self._lemma1 = self._check_lemma1(blocks)
-        diag.lemma1 = self._lemma1
+        diag = _new_diagnostics(t, x_err, ev.jacobians[ts] @ v, self._lemma1)
         res = self._solve(diag, H, f, A, b, names)
         u = res.u if res.success else np.zeros(n)
         diag.fallback = not res.success
@@ -388,12 +472,11 @@ class VfiTorqueController(VfiVelocityController):
             lb = cfg.k * (-g - v[cols])
             ub = cfg.k * (g - v[cols])
         t2 = time.perf_counter()
-        H = 2.0 * (J_task.T @ J_task + cfg.damping**2 * np.eye(n))
+        H = 2.0 * (J_task.T @ J_task + cfg.damping**2 * self._eye)
         f = 2.0 * J_task.T @ beta
-        diag = VfiDiagnostics(time=t, task_error=x_err, task_rate=x_rate)
         if self._lemma1 is None:
             self._lemma1 = self._check_lemma1(blocks)
-        diag.lemma1 = self._lemma1
+        diag = _new_diagnostics(t, x_err, x_rate, self._lemma1)
         res = self._solve(diag, H, f, A, b, names, lb, ub)
         if res.success:
             u_a = res.u

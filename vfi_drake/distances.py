@@ -156,26 +156,35 @@ class DistanceBatch:
             None if np.array_equal(order_arr, np.arange(len(order))) else np.argsort(order_arr)
         )
 
-    def evaluate(self, context: Any) -> BatchEvaluation:
-        """Distances, Jacobians and biases of all pairs at ``context`` (one kinematics update)."""
+    def evaluate(self, context: Any, bias: bool = True) -> BatchEvaluation:
+        """Distances, Jacobians and biases of all pairs at ``context`` (one kinematics update).
+
+        ``bias=False`` skips the bias terms (``biases`` is then all zeros): first-order VFIs and
+        the velocity-level task do not use them, and they cost about a third of the evaluation.
+        """
         k, nv = self.num_pairs, self.nv
         kin = self.kinematics
-        kin.update(context)
+        kin.update(context, bias=bias)
         if k == 0:
             z6 = np.zeros((0, 6))
             return BatchEvaluation(np.zeros(0), np.zeros((0, nv)), np.zeros(0), z6, z6, z6, z6)
-        x, xd, a, G = kin.vector_motion(self._plan)
-        X, Xd = x.reshape(k, 12), xd.reshape(k, 12)
-        parts = [kernel(X[r0:r1], Xd[r0:r1]) for kernel, r0, r1 in self._groups]
-        if len(parts) == 1:
-            values, grad, curv = parts[0]
+        x, xd, a, G = kin.vector_motion(self._plan, rates=bias)
+        X = x.reshape(k, 12)
+        Xd = xd.reshape(k, 12) if bias else None
+        groups = self._groups
+        if len(groups) == 1:
+            kernel, r0, r1 = groups[0]
+            values, grad, curv = kernel(X, Xd)
         else:
-            values, grad, curv = (np.concatenate(p) for p in zip(*parts))
+            parts = [kernel(X[r0:r1], None if Xd is None else Xd[r0:r1]) for kernel, r0, r1 in groups]
+            values = np.concatenate([p[0] for p in parts])
+            grad = np.concatenate([p[1] for p in parts])
+            curv = np.concatenate([p[2] for p in parts]) if bias else None
         # J_D = Σ_vectors ∇gᵀ G J_WB[slot]: contract the gradient with G (3 → 6 per vector)
         # before touching the wide (6 × nv) body Jacobians.
         w = (grad.reshape(-1, 1, 3) @ G).reshape(k, 1, 24)
         jacobians = (w @ kin.J[self._slots].reshape(k, 24, nv))[:, 0]
-        biases = _vecdot(grad, a.reshape(k, 12)) + curv
+        biases = _vecdot(grad, a.reshape(k, 12)) + curv if bias else np.zeros(k)
         u = self._unsort
         if u is not None:
             values, jacobians, biases, X, grad = values[u], jacobians[u], biases[u], X[u], grad[u]

@@ -122,32 +122,41 @@ def _velocities(
 # gradient entries in unused blocks. The fixed layout lets the batch do the Jacobian and bias
 # contractions for all kinds in one shot; inside a kernel, independent cross products are
 # stacked into one call because numpy's per-call overhead (~1 µs), not arithmetic, is the cost
-# at these sizes.
+# at these sizes. ``Xd = None`` skips the curvature (returned as ``None``): first-order VFIs and
+# the velocity-level task need no bias.
 
 Kernel = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
-def _k_point_to_point(X: np.ndarray, Xd: np.ndarray):
+def _k_point_to_point(X: np.ndarray, Xd: np.ndarray | None):
     d = X[:, 0:3] - X[:, 6:9]
-    dd = Xd[:, 0:3] - Xd[:, 6:9]
     g = 2.0 * d
     z = np.zeros_like(d)
-    return _vecdot(d, d), np.concatenate((g, z, -g, z), axis=1), 2.0 * _vecdot(dd, dd)
+    grad = np.concatenate((g, z, -g, z), axis=1)
+    if Xd is None:
+        return _vecdot(d, d), grad, None
+    dd = Xd[:, 0:3] - Xd[:, 6:9]
+    return _vecdot(d, d), grad, 2.0 * _vecdot(dd, dd)
 
 
-def _k_point_to_plane(X: np.ndarray, Xd: np.ndarray):
+def _k_point_to_plane(X: np.ndarray, Xd: np.ndarray | None):
     n = X[:, 9:12]
     r = X[:, 0:3] - X[:, 6:9]
     grad = np.concatenate((n, np.zeros_like(n), -n, r), axis=1)
+    if Xd is None:
+        return _vecdot(n, r), grad, None
     return _vecdot(n, r), grad, 2.0 * _vecdot(Xd[:, 9:12], Xd[:, 0:3] - Xd[:, 6:9])
 
 
-def _k_line_to_line_angle(X: np.ndarray, Xd: np.ndarray):
+def _k_line_to_line_angle(X: np.ndarray, Xd: np.ndarray | None):
     e = X[:, 3:6] - X[:, 9:12]
-    ed = Xd[:, 3:6] - Xd[:, 9:12]
     g = 2.0 * e
     z = np.zeros_like(e)
-    return _vecdot(e, e), np.concatenate((z, g, z, -g), axis=1), 2.0 * _vecdot(ed, ed)
+    grad = np.concatenate((z, g, z, -g), axis=1)
+    if Xd is None:
+        return _vecdot(e, e), grad, None
+    ed = Xd[:, 3:6] - Xd[:, 9:12]
+    return _vecdot(e, e), grad, 2.0 * _vecdot(ed, ed)
 
 
 def _cross_norm2(r: np.ndarray, l: np.ndarray, r_dot: np.ndarray, l_dot: np.ndarray):
@@ -155,30 +164,39 @@ def _cross_norm2(r: np.ndarray, l: np.ndarray, r_dot: np.ndarray, l_dot: np.ndar
     ``ḧ = 2‖u̇‖² + 2uᵀü`` along ``(ṙ, l̇)`` with ``u̇ = ṙ×l + r×l̇``, ``ü = 2 ṙ×l̇``."""
     k = r.shape[0]
     u = cross(r, l)
+    if r_dot is None:  # no velocities: value and gradient only
+        c = cross(np.concatenate((l, u)), np.concatenate((u, r)))
+        return _vecdot(u, u), 2.0 * c[:k], 2.0 * c[k:], None
     c = cross(np.concatenate((l, u, r_dot, r, r_dot)), np.concatenate((u, r, l, l_dot, l_dot)))
     u_dot = c[2 * k:3 * k] + c[3 * k:4 * k]
     curv = 2.0 * _vecdot(u_dot, u_dot) + 4.0 * _vecdot(u, c[4 * k:])
     return _vecdot(u, u), 2.0 * c[:k], 2.0 * c[k:2 * k], curv
 
 
-def _k_point_to_line(X: np.ndarray, Xd: np.ndarray):
+def _k_point_to_line(X: np.ndarray, Xd: np.ndarray | None):
     r = X[:, 0:3] - X[:, 6:9]
-    h, g_r, g_l, curv = _cross_norm2(r, X[:, 9:12], Xd[:, 0:3] - Xd[:, 6:9], Xd[:, 9:12])
+    if Xd is None:
+        h, g_r, g_l, curv = _cross_norm2(r, X[:, 9:12], None, None)
+    else:
+        h, g_r, g_l, curv = _cross_norm2(r, X[:, 9:12], Xd[:, 0:3] - Xd[:, 6:9], Xd[:, 9:12])
     return h, np.concatenate((g_r, np.zeros_like(g_r), -g_r, g_l), axis=1), curv
 
 
-def _k_line_to_line_general(X: np.ndarray, Xd: np.ndarray, c: np.ndarray, M: np.ndarray):
+def _k_line_to_line_general(X: np.ndarray, Xd: np.ndarray | None, c: np.ndarray, M: np.ndarray):
     """``g = s²/M``, ``s = dᵀc``, ``M = ‖c‖²``, ``c = l_a × l_b``; requires ``M ≥ PARALLEL_EPS²``."""
     k = X.shape[0]
     la, lb = X[:, 3:6], X[:, 9:12]
-    la_dot, lb_dot = Xd[:, 3:6], Xd[:, 9:12]
     d = X[:, 6:9] - X[:, 0:3]
-    d_dot = Xd[:, 6:9] - Xd[:, 0:3]
     s = _vecdot(d, c)
     inv_M = 1.0 / M
     w = 2.0 * s * inv_M
     g_d = w[:, None] * c
     g_c = w[:, None] * d - (w * s * inv_M)[:, None] * c
+    if Xd is None:  # no velocities: value and gradient only
+        x = cross(np.concatenate((lb, g_c)), np.concatenate((g_c, la)))
+        return s * s * inv_M, np.concatenate((-g_d, x[:k], g_d, x[k:]), axis=1), None
+    la_dot, lb_dot = Xd[:, 3:6], Xd[:, 9:12]
+    d_dot = Xd[:, 6:9] - Xd[:, 0:3]
     # dc = dl_a × l_b + l_a × dl_b  =>  ∂g/∂l_a = l_b × g_c,  ∂g/∂l_b = g_c × l_a.
     x = cross(np.concatenate((lb, g_c, la_dot, la, la_dot)), np.concatenate((g_c, la, lb, lb_dot, lb_dot)))
     grad = np.concatenate((-g_d, x[:k], g_d, x[k:2 * k]), axis=1)
@@ -194,17 +212,20 @@ def _k_line_to_line_general(X: np.ndarray, Xd: np.ndarray, c: np.ndarray, M: np.
     return N * inv_M, grad, curv
 
 
-def _k_line_to_line_parallel(X: np.ndarray, Xd: np.ndarray):
+def _k_line_to_line_parallel(X: np.ndarray, Xd: np.ndarray | None):
     """``g = ‖(o_b − o_a) × l̄‖²``, ``l̄ = (l_a + σ l_b)/2``, ``σ = sign(l_aᵀl_b)``."""
     la, lb = X[:, 3:6], X[:, 9:12]
     sigma = np.where(_vecdot(la, lb) >= 0.0, 1.0, -1.0)[:, None]
     l_bar = 0.5 * (la + sigma * lb)
-    l_bar_dot = 0.5 * (Xd[:, 3:6] + sigma * Xd[:, 9:12])
-    h, g_r, g_l, curv = _cross_norm2(X[:, 6:9] - X[:, 0:3], l_bar, Xd[:, 6:9] - Xd[:, 0:3], l_bar_dot)
+    if Xd is None:
+        h, g_r, g_l, curv = _cross_norm2(X[:, 6:9] - X[:, 0:3], l_bar, None, None)
+    else:
+        l_bar_dot = 0.5 * (Xd[:, 3:6] + sigma * Xd[:, 9:12])
+        h, g_r, g_l, curv = _cross_norm2(X[:, 6:9] - X[:, 0:3], l_bar, Xd[:, 6:9] - Xd[:, 0:3], l_bar_dot)
     return h, np.concatenate((-g_r, 0.5 * g_l, g_r, 0.5 * sigma * g_l), axis=1), curv
 
 
-def _k_line_to_line(X: np.ndarray, Xd: np.ndarray):
+def _k_line_to_line(X: np.ndarray, Xd: np.ndarray | None):
     c = cross(X[:, 3:6], X[:, 9:12])
     M = _vecdot(c, c)
     parallel = M < PARALLEL_EPS**2
@@ -216,10 +237,13 @@ def _k_line_to_line(X: np.ndarray, Xd: np.ndarray):
     k = X.shape[0]
     value, grad, curv = np.empty(k), np.empty((k, 12)), np.empty(k)
     gen = ~parallel
-    for mask, res in ((gen, _k_line_to_line_general(X[gen], Xd[gen], c[gen], M[gen])),
-                      (parallel, _k_line_to_line_parallel(X[parallel], Xd[parallel]))):
-        value[mask], grad[mask], curv[mask] = res
-    return value, grad, curv
+    sub = (lambda m: None) if Xd is None else (lambda m: Xd[m])
+    for mask, res in ((gen, _k_line_to_line_general(X[gen], sub(gen), c[gen], M[gen])),
+                      (parallel, _k_line_to_line_parallel(X[parallel], sub(parallel)))):
+        value[mask], grad[mask] = res[0], res[1]
+        if Xd is not None:
+            curv[mask] = res[2]
+    return value, grad, (None if Xd is None else curv)
 
 
 #: Pair kind -> fused kernel on the 12-column layout.

@@ -118,7 +118,9 @@ class FrameKinematics:
         self.R[m] = np.eye(3)
         self.p = np.zeros((m + 1, 3))
         self.J = np.zeros((m + 1, 6, self.nv))  # rows: angular (3) then translational (3)
-        self.A_bias = np.zeros((m + 1, 6))  # [α_b; a_b]
+        self._A_bias = np.zeros((m + 1, 6))  # [α_b; a_b], see the A_bias property
+        self._bias_valid = True
+        self._bias_context = None
         self.omega = np.zeros((m + 1, 3))
         self.V = np.zeros((m + 1, 6))  # V_WB = J v, [ω; v]
         self.v = np.zeros(self.nv)
@@ -152,24 +154,47 @@ class FrameKinematics:
         r_B = R_BF @ np.asarray(r_F, dtype=float)
         return slot, (r_B + p_BF if is_point else r_B)
 
-    def update(self, context: Any) -> None:
-        """Recompute every body's pose, Jacobian, bias acceleration and velocity."""
+    def update(self, context: Any, bias: bool = True) -> None:
+        """Recompute every body's pose, Jacobian, velocity and (``bias``) bias acceleration.
+
+        ``bias=False`` defers the bias accelerations (one ``CalcSpatialAccelerationsFromVdot``,
+        the most expensive call here) until something asks for them (:meth:`vector_states`,
+        :meth:`state`, ``vector_motion(rates=True)``, the ``A_bias`` attribute): first-order
+        (velocity-level) control never does. ``context`` must then be left unchanged until the
+        next update.
+        """
         plant = self.plant
         m = len(self._bodies)
         if m:
             W, jw = self._world, self._jw
             # Lists first and one bulk copy each: per-element numpy assignment costs more
             # than the Drake calls themselves (this runs every control step).
-            accs = plant.CalcSpatialAccelerationsFromVdot(context, self._vdot0)
             X = np.array([plant.EvalBodyPoseInWorld(context, b).GetAsMatrix34() for b in self._bodies])
             self.R[:m] = X[:, :, :3]
             self.p[:m] = X[:, :, 3]
             self.J[:m] = [plant.CalcJacobianSpatialVelocity(context, jw, f, _ZERO3, W, W) for f in self._body_frames]
-            self.A_bias[:m] = [accs[i].get_coeffs() for i in self._body_indices]
+        self._bias_context = context
+        self._bias_valid = not m
+        if bias:
+            self._calc_bias()
         self.v = plant.GetVelocities(context)
         np.matmul(self.J, self.v, out=self.V)
         self.omega[:] = self.V[:, :3]
         self._updated = True
+
+    def _calc_bias(self) -> None:
+        m = len(self._bodies)
+        if m and not self._bias_valid:
+            accs = self.plant.CalcSpatialAccelerationsFromVdot(self._bias_context, self._vdot0)
+            self._A_bias[:m] = [accs[i].get_coeffs() for i in self._body_indices]
+        self._bias_valid = True
+
+    @property
+    def A_bias(self) -> np.ndarray:
+        """Bias spatial accelerations ``[α_b; a_b]`` (m+1, 6), computed on first use after an update."""
+        if not self._bias_valid:
+            self._calc_bias()
+        return self._A_bias
 
     def vector_states(
         self, slots: np.ndarray, r_F: np.ndarray, is_point: np.ndarray
@@ -199,12 +224,14 @@ class FrameKinematics:
         return VectorPlan(np.asarray(slots, dtype=np.intp), np.asarray(r_F, dtype=float).reshape(-1, 3),
                           np.asarray(is_point, dtype=bool))
 
-    def vector_motion(self, plan: "VectorPlan") -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def vector_motion(self, plan: "VectorPlan", rates: bool = True
+                      ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray]:
         """The control-loop form of :meth:`vector_states` for a :class:`VectorPlan`.
 
         Returns ``x`` (n, 3), ``ẋ`` (n, 3), ``a`` (n, 3) and ``G`` (n, 3, 6) with
         ``J_x = G J_WB[slot]``: the Jacobians themselves are never formed, callers contract
         their gradients with ``G`` first (3× fewer flops, one less big temporary).
+        ``rates=False`` returns ``None`` for ``ẋ`` and ``a`` (and needs no bias accelerations).
         """
         if not self._updated:
             raise RuntimeError("FrameKinematics.update(context) must be called first")
@@ -212,6 +239,8 @@ class FrameKinematics:
         r = (self.R[s] @ plan.r_F[:, :, None])[:, :, 0]
         x = r + plan.pt * self.p[s]
         G = (r @ _NEG_SKEW_3x18).reshape(-1, 3, 6) + plan.pt_eye
+        if not rates:
+            return x, None, None, G
         # One matmul for velocity and velocity-independent bias: G [V | A] (n, 3, 2).
         VA = np.stack((self.V[s], self.A_bias[s]), axis=2)
         xd_a = G @ VA
