@@ -198,3 +198,26 @@ def test_qp_only_mode_drops_every_row():
     s = variant(load_scenario("cup_on_table"), False).replace(duration=0.1)
     log = simulate(s)
     assert log.row_names == []
+
+
+def test_torque_relaxes_eq3_box_before_falling_back():
+    # At rest with no task error, eq. (3)'s box is closed (q̈ = 0), but the hand starts 1 cm on
+    # the wrong side of a keep-out plane: the VFI row needs q̈ ≠ 0. Safety rows win over eq. (3):
+    # the box is dropped for that step instead of falling back to damping.
+    hand_z = 0.222
+    cons = [plane("floor", (0, 0, 1), (0, 0, hand_z + 0.01), 0.0)]
+    kw = dict(constraints=cons, task=hand_target((0.105, -0.384, hand_z)), duration=1.0, time_step=0.002,
+              gains=FAST, g_error_gain=0.0)
+    relaxed = simulate(scenario("torque", **kw))
+    assert np.all(relaxed.status == STATUS_OK)
+    assert (hand_heights(relaxed)[-1] - (hand_z + 0.01)) > -2e-3  # pushed back towards the plane
+    strict = simulate(scenario("torque", relax_eq3_on_infeasible=False, **kw))
+    assert np.all(strict.status[:10] == STATUS_FALLBACK)
+
+
+def test_discrete_correction_keeps_the_cone_at_a_long_control_period():
+    s = load_scenario("cup_on_table").replace(time_step=0.2, duration=20.0)
+    with_correction = summarize(s, simulate(s))
+    assert with_correction["max_cup_angle_rad"] <= 0.1 + 1e-3
+    without = s.with_controller(discrete_correction=False)
+    assert summarize(without, simulate(without))["max_cup_angle_rad"] > 0.1 + 5e-3

@@ -126,19 +126,26 @@ def test_state_jump_sensor_glitch_is_followed_and_constraints_recover(paper):
 def test_control_period_ten_times_larger_than_tuned(paper):
     # Gains tuned for 20 ms run at 200 ms. η·Δt = 0.072 keeps the discrete VFI a contraction for
     # linear distances (the planes hold, to 1 mm), but the cone's f = 2 − 2cos φ is curved: a
-    # 200 ms step on its linearisation overshoots. Measured: the cup tilts to ≈ 0.118 rad against
-    # φ_safe = 0.1 (18 mrad over), with no fallback and no penetration; the task still converges.
-    s = paper.replace(time_step=0.2, duration=20.0)
-    loop = build_closed_loop(s)
-    Simulator(loop.diagram).AdvanceTo(s.duration)
-    rows = loop.logger.rows
-    assert len(rows) == 101
-    assert all(r[4].status == STATUS_OK for r in rows)
-    m = dict(zip([c.name for c in s.controller.constraints], margins(s, rows)))
-    assert -0.03 < m.pop("cup_cone") < -1e-3  # the documented overshoot
-    assert all(v >= -1e-3 for v in m.values()), m
-    assert all(not r[3] for r in rows)  # no SceneGraph penetration
-    assert abs(rows[-1][4].task_error[0]) < 5e-3
+    # 200 ms step on its linearisation overshoots, unless the rows account for the period
+    # (ControllerConfig.discrete_correction, the default; see vfi.vfi_rhs). Measured: with the
+    # correction φ ≤ 0.0999 rad; without it the cup tilts to ≈ 0.118 rad against φ_safe = 0.1.
+    # In both cases no fallback, no penetration, and the task converges.
+    def run(correction: bool):
+        s = paper.replace(time_step=0.2, duration=20.0).with_controller(discrete_correction=correction)
+        loop = build_closed_loop(s)
+        Simulator(loop.diagram).AdvanceTo(s.duration)
+        rows = loop.logger.rows
+        assert len(rows) == 101
+        assert all(r[4].status == STATUS_OK for r in rows)
+        assert all(not r[3] for r in rows)  # no SceneGraph penetration
+        assert abs(rows[-1][4].task_error[0]) < 5e-3
+        return dict(zip([c.name for c in s.controller.constraints], margins(s, rows)))
+
+    corrected = run(True)
+    assert all(v >= -1e-3 for v in corrected.values()), corrected
+    plain = run(False)
+    assert -0.03 < plain.pop("cup_cone") < -1e-3  # the overshoot the correction removes
+    assert all(v >= -1e-3 for v in plain.values()), plain
 
 
 # ------------------------------------------------------------------ hardware (pypot dummy robot)

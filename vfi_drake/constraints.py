@@ -31,7 +31,7 @@ from vfi_drake.config import ConfigError, require, require_nonnegative, require_
 from vfi_drake.geometry import PARALLEL_EPS
 from vfi_drake.primitive_configs import LineConfig, PlaneConfig, PointConfig
 from vfi_drake.primitives import Line, Point
-from vfi_drake.vfi import Side, VfiGains
+from vfi_drake.vfi import Side, VfiGains, vfi_rhs
 
 Pair = tuple[str, object, object]
 
@@ -78,6 +78,7 @@ class StepState:
     order: int
     gains: VfiGains
     kinematics: object = None
+    dt: float = 0.0  # control period for the first-order discrete-time correction (vfi.vfi_rhs)
 
 
 class Constraint(ABC):
@@ -123,24 +124,14 @@ def _own_rows(obj, cls) -> bool:
 
 
 def _block(row_names, D, D_safe, J, bias, step: StepState, keep_in, measure, limit) -> RowBlock:
-    # vfi_rows' formulas (eqs. 5–7) inlined: this runs for every constraint at every control
-    # step, and the generic function's argument normalisation cost more than the rows.
-    # A = sign·J, b = −sign·rhs with sign = +1 for keep-in rows, −1 for keep-out rows.
+    # A = sign·J, b from vfi_rhs (eqs. 5–7), sign = +1 for keep-in rows, −1 for keep-out rows.
     D = np.asarray(D, dtype=float)
     D_safe = np.asarray(D_safe, dtype=float)
     keep_in = np.asarray(keep_in, dtype=bool)
     rate = J @ step.v
-    gains = step.gains
-    if step.order == 1:
-        rhs = gains.eta * (D - D_safe)
-    elif step.order == 2:
-        rhs = gains.eta1 * rate + gains.eta2 * (D - D_safe) + bias
-    else:
-        raise ValueError(f"order = {step.order!r}: must be 1 or 2")
+    b = vfi_rhs(step.order, keep_in, D - D_safe, step.gains, rate=rate, bias=bias, dt=step.dt)
     sign = np.where(keep_in, 1.0, -1.0)
-    A = sign[:, None] * J
-    b = np.where(keep_in, -rhs, rhs)
-    return RowBlock(A, b, row_names if isinstance(row_names, list) else list(row_names),
+    return RowBlock(sign[:, None] * J, b, row_names if isinstance(row_names, list) else list(row_names),
                     np.asarray(measure, float), np.asarray(limit, float), keep_in, rate, D, D_safe)
 
 

@@ -37,7 +37,7 @@ from vfi_drake.constraints import (MEASURE_ANGLE, MEASURE_SQRT, Constraint, Cons
 from vfi_drake.distances import DistanceBatch
 from vfi_drake.qp import QpConfig, VfiQp, unsatisfiable_rows
 from vfi_drake.tasks import PointToPlaneTaskConfig, TaskConfig
-from vfi_drake.vfi import VfiGains, lemma1_condition
+from vfi_drake.vfi import VfiGains, lemma1_condition, vfi_rhs
 
 STATUS_OK, STATUS_FALLBACK, STATUS_NONFINITE = 0, 1, 2
 
@@ -53,6 +53,13 @@ class ControllerConfig:
     (0 reproduces the paper's g exactly). ``constrained: false`` is the paper's "QP" baseline: no
     VFI rows and no eq. (3) bounds. ``hold_kp``/``hold_kd`` hold the uncontrolled joints in
     torque mode.
+
+    ``discrete_correction`` (velocity level) accounts for the command being held over a control
+    period ``control_period`` (default: the scenario's ``time_step``), see
+    :func:`vfi_drake.vfi.vfi_rhs`. ``relax_eq3_on_infeasible`` (torque level): when the VFI rows
+    and eq. (3)'s acceleration box cannot hold together (the box nearly closes at rest, or when
+    a row asks for stronger braking than the box allows), solve again without the box — safety
+    rows come before the task-related damping bounds — before falling back.
     """
 
     constrained: bool = True
@@ -66,6 +73,9 @@ class ControllerConfig:
     hold_kp: float = 400.0
     hold_kd: float = 40.0
     qp: QpConfig = field(default_factory=QpConfig)
+    discrete_correction: bool = True
+    control_period: float | None = None
+    relax_eq3_on_infeasible: bool = True
     task: TaskConfig = field(default_factory=PointToPlaneTaskConfig)
     constraints: list[ConstraintConfig] = field(default_factory=list)
 
@@ -79,6 +89,8 @@ class ControllerConfig:
         require_nonnegative("g_error_gain", self.g_error_gain)
         require_nonnegative("hold_kp", self.hold_kp)
         require_nonnegative("hold_kd", self.hold_kd)
+        if self.control_period is not None:
+            require_positive("control_period", self.control_period)
         names = [c.name for c in self.constraints]
         dup = sorted({n for n in names if names.count(n) > 1})
         require(not dup, "constraints", dup, "constraint names must be unique")
@@ -107,6 +119,7 @@ class VfiDiagnostics:
     solve_time_s: float = 0.0
     step_time_s: float = 0.0
     timings_s: dict[str, float] = field(default_factory=dict)
+    eq3_relaxed: bool = False
 
 
 _EMPTY = np.zeros(0)
@@ -160,6 +173,9 @@ class _VfiControllerBase(LeafSystem):
         self._qp = VfiQp(len(cols), config.qp)
         self._dirty = True
         self._lemma1: dict[str, bool] | None = None
+        period = config.control_period if config.control_period is not None else (
+            scenario.time_step if scenario is not None else 0.0)
+        self._dt = float(period) if (config.discrete_correction and self.order == 1) else 0.0
         self._last_finite_q = None
 
         self._state_port = self.DeclareVectorInputPort("state", nq + nv)
@@ -249,11 +265,11 @@ class _VfiControllerBase(LeafSystem):
         plant, ctx = self._plant, self._plant_context
         plant.SetPositions(ctx, q)
         plant.SetVelocities(ctx, v)
-        # First-order rows and the velocity-level task use no bias terms.
-        return self._batch.evaluate(ctx, bias=self.order != 1)
+        # First-order rows need bias terms only for the discrete-time correction.
+        return self._batch.evaluate(ctx, bias=self.order != 1 or self._dt > 0.0)
 
     def _rows(self, ev, t, q, v) -> list[RowBlock]:
-        step = StepState(t, q, v, self.order, self.config.vfi, self._batch.kinematics)
+        step = StepState(t, q, v, self.order, self.config.vfi, self._batch.kinematics, self._dt)
         blocks = []
         for seg in self._segments:
             if type(seg) is _FusedRows:
@@ -298,12 +314,12 @@ class _VfiControllerBase(LeafSystem):
             out.update({n: bool(o) for n, o in zip(blk.names, ok)})
         return out
 
-    def _solve(self, diag: VfiDiagnostics, H, f, A, b, names, lb=None, ub=None):
+    def _solve(self, diag: VfiDiagnostics, H, f, A, b, names, lb=None, ub=None, name_unsatisfied: bool = True):
         res = self._qp.solve(H, f, A, b, lb, ub, description=f"{len(names)} VFI rows")
         diag.solver_status = res.status
-        diag.solve_time_s = res.solve_time_s
+        diag.solve_time_s += res.solve_time_s
         diag.max_violation = res.max_violation
-        if not res.success:
+        if not res.success and name_unsatisfied:
             bad = unsatisfiable_rows(A, b, lb, ub) if A.shape[0] else []
             if not bad:
                 bad = res.violated_rows
@@ -342,13 +358,8 @@ class _FusedRows:
         D = ev.values[sl]
         J = ev.jacobians[sl]
         rate = J @ step.v
-        gains = step.gains
-        if step.order == 1:
-            rhs = gains.eta * (D - self.D_safe)
-        elif step.order == 2:
-            rhs = gains.eta1 * rate + gains.eta2 * (D - self.D_safe) + ev.biases[sl]
-        else:
-            raise ValueError(f"order = {step.order!r}: must be 1 or 2")
+        b = vfi_rhs(step.order, self.keep_in, D - self.D_safe, step.gains, rate=rate,
+                    bias=ev.biases[sl] if ev.biases is not None else None, dt=step.dt)
         # Only for reporting: the constraint itself never takes arccos (eq. 9's point).
         if self._all_angle:
             measure = np.arccos(np.clip(1.0 - 0.5 * D, -1.0, 1.0))
@@ -358,7 +369,7 @@ class _FusedRows:
                 measure[self._sqrt] = np.sqrt(np.maximum(D[self._sqrt], 0.0))
             if len(self._angle):
                 measure[self._angle] = np.arccos(np.clip(1.0 - 0.5 * D[self._angle], -1.0, 1.0))
-        return RowBlock(self.sign_col * J, -self.sign * rhs, self.names, measure, self.limit,
+        return RowBlock(self.sign_col * J, b, self.names, measure, self.limit,
                         self.keep_in, rate, D, self.D_safe)
 
 
@@ -477,7 +488,13 @@ class VfiTorqueController(VfiVelocityController):
         if self._lemma1 is None:
             self._lemma1 = self._check_lemma1(blocks)
         diag = _new_diagnostics(t, x_err, x_rate, self._lemma1)
-        res = self._solve(diag, H, f, A, b, names, lb, ub)
+        relax = lb is not None and cfg.relax_eq3_on_infeasible
+        res = self._solve(diag, H, f, A, b, names, lb, ub, name_unsatisfied=not relax)
+        if not res.success and relax:
+            first = res.status
+            res = self._solve(diag, H, f, A, b, names)
+            diag.eq3_relaxed = res.success
+            diag.solver_status = f"{res.status} (eq. 3 box relaxed after {first})"
         if res.success:
             u_a = res.u
         else:

@@ -50,6 +50,44 @@ class VfiGains:
         require(disc > 0, "eta1", self.eta1, f"eta1² − 4·eta2 = {disc:.6g} must be > 0 (eta2 = {self.eta2})")
 
 
+def vfi_rhs(
+    order: int,
+    keep_in: np.ndarray,
+    D_tilde: np.ndarray,
+    gains: VfiGains,
+    *,
+    rate: np.ndarray | None = None,
+    bias: np.ndarray | None = None,
+    zeta: np.ndarray | float = 0.0,
+    zeta_dot: np.ndarray | float = 0.0,
+    dt: float = 0.0,
+) -> np.ndarray:
+    """Right-hand sides ``b`` of the rows ``A u ≤ b`` with ``A = ±J`` (+ keep in, − keep out).
+
+    The one place where eqs. (5)–(7) are written; every constraint uses it.
+
+    ``dt > 0`` (first order only) corrects the continuous-time bound for a control period: the
+    velocity command is held for ``dt``, so over a step ``D`` changes by
+    ``dt·J u + ½dt²·uᵀ∇²D u + …``, and the curvature term — invisible to eq. (5) — makes the
+    distance overshoot when the motion is tangent to the boundary (e.g. sliding along the cup's
+    cone). With ``bias = q̇ᵀ∇²D q̇`` at the current (last commanded) velocity, requiring
+    ``D̃ₖ₊₁ ≥ (1 − η dt) D̃ₖ`` gives ``−J u ≤ η D̃ + ½dt·bias`` (keep out) and
+    ``J u ≤ −η D̃ − ½dt·bias`` (keep in); the correction is applied only where it tightens.
+    """
+    if order == 1:
+        rhs = gains.eta * D_tilde + zeta
+        if dt > 0.0 and bias is not None:
+            c = 0.5 * dt * np.asarray(bias)
+            rhs = rhs + np.where(keep_in, np.maximum(c, 0.0), np.minimum(c, 0.0))
+    elif order == 2:
+        if rate is None or bias is None:
+            raise ValueError("second-order VFI rows need both `rate` and `bias`")
+        rhs = gains.eta1 * rate + gains.eta2 * D_tilde + bias + zeta_dot
+    else:
+        raise ValueError(f"order = {order!r}: must be 1 or 2")
+    return np.where(keep_in, -rhs, rhs)
+
+
 def vfi_rows(
     order: int,
     side: Side | np.ndarray,
@@ -62,6 +100,7 @@ def vfi_rows(
     bias: np.ndarray | None = None,
     zeta: np.ndarray | float = 0.0,
     zeta_dot: np.ndarray | float = 0.0,
+    dt: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Rows ``(A, b)`` of ``A u ≤ b`` for k distances (eqs. 5–7; table in the module docstring).
 
@@ -72,8 +111,9 @@ def vfi_rows(
             squared distances, metres for signed point–plane distances).
         J: (k, n) Jacobians of D w.r.t. the decision variables.
         rate: (k,) total distance rate ``Ḋ`` (second order only).
-        bias: (k,) drift ``J̇ v`` (second order only).
+        bias: (k,) drift ``J̇ v`` (second order; first order with ``dt``, see :func:`vfi_rhs`).
         zeta, zeta_dot: obstacle-motion contributions to ``Ḋ`` and ``D̈``.
+        dt: control period for the first-order discrete-time correction (0 = none).
     """
     D = np.asarray(D, dtype=float)
     D_tilde = D - np.asarray(D_safe, dtype=float)
@@ -82,17 +122,10 @@ def vfi_rows(
     else:
         keep_in = np.asarray(side, dtype=bool)
     sign = np.where(keep_in, 1.0, -1.0)  # A = sign·J
-    if order == 1:
-        rhs = gains.eta * D_tilde + zeta
-    elif order == 2:
-        if rate is None or bias is None:
-            raise ValueError("second-order VFI rows need both `rate` and `bias`")
-        rhs = gains.eta1 * np.asarray(rate) + gains.eta2 * D_tilde + np.asarray(bias) + zeta_dot
-    else:
-        raise ValueError(f"order = {order!r}: must be 1 or 2")
-    A = sign[:, None] * np.asarray(J, dtype=float)
-    b = np.where(keep_in, -rhs, rhs)
-    return A, b
+    rate = None if rate is None else np.asarray(rate, dtype=float)
+    bias = None if bias is None else np.asarray(bias, dtype=float)
+    b = vfi_rhs(order, keep_in, D_tilde, gains, rate=rate, bias=bias, zeta=zeta, zeta_dot=zeta_dot, dt=dt)
+    return sign[:, None] * np.asarray(J, dtype=float), b
 
 
 def lemma1_condition(D: np.ndarray, D_safe: np.ndarray, rate: np.ndarray, eta1: float, keep_in: np.ndarray | bool = False) -> np.ndarray:
@@ -105,4 +138,4 @@ def lemma1_condition(D: np.ndarray, D_safe: np.ndarray, rate: np.ndarray, eta1: 
         return (D_tilde > 0) & (eta1 * D_tilde >= 2.0 * np.abs(rate))
 
 
-__all__ = ["VfiGains", "vfi_rows", "lemma1_condition", "Side"]
+__all__ = ["VfiGains", "vfi_rows", "vfi_rhs", "lemma1_condition", "Side"]
