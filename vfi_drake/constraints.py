@@ -166,6 +166,23 @@ class PlaneConstraintConfig:
         return PlaneConstraint(self, self.point.resolve(plant, f"{self.name}.point"), self.plane.resolve(plant, f"{self.name}.plane"))
 
 
+def _check_radial(cfg) -> None:
+    """Validation shared by the sphere and cylinder configs."""
+    require_nonnegative("radius", cfg.radius)
+    require_nonnegative("point_radius", cfg.point_radius)
+    require_nonnegative("d_safe", cfg.d_safe)
+    if cfg.side == "keep_in":
+        require(cfg.radius - cfg.point_radius - cfg.d_safe > 0, "radius", cfg.radius,
+                "keep_in needs radius > point_radius + d_safe")
+
+
+def _radial_safe(cfg) -> float:
+    """Safe distance from the centre (point or axis): radii folded into ``d_safe``."""
+    if cfg.side == "keep_out":
+        return cfg.radius + cfg.point_radius + cfg.d_safe
+    return cfg.radius - cfg.point_radius - cfg.d_safe
+
+
 @dataclass
 class SphereConstraintConfig:
     """Point (with radius ``point_radius``) vs a sphere of ``radius`` around ``center``."""
@@ -180,20 +197,11 @@ class SphereConstraintConfig:
     side: Side = "keep_out"
 
     def __post_init__(self) -> None:
-        require_nonnegative("radius", self.radius)
-        require_nonnegative("point_radius", self.point_radius)
-        require_nonnegative("d_safe", self.d_safe)
-        if self.side == "keep_in":
-            require(self.radius - self.point_radius - self.d_safe > 0, "radius", self.radius,
-                    "keep_in needs radius > point_radius + d_safe")
+        _check_radial(self)
 
     def build(self, plant: MultibodyPlant, **_) -> "PointDistanceConstraint":
-        if self.side == "keep_out":
-            safe = self.radius + self.point_radius + self.d_safe
-        else:
-            safe = self.radius - self.point_radius - self.d_safe
         return PointDistanceConstraint(self.name, "point_to_point", self.point.resolve(plant, f"{self.name}.point"),
-                                       self.center.resolve(plant, f"{self.name}.center"), safe, self.side)
+                                       self.center.resolve(plant, f"{self.name}.center"), _radial_safe(self), self.side)
 
 
 @dataclass
@@ -210,20 +218,11 @@ class CylinderConstraintConfig:
     side: Side = "keep_out"
 
     def __post_init__(self) -> None:
-        require_nonnegative("radius", self.radius)
-        require_nonnegative("point_radius", self.point_radius)
-        require_nonnegative("d_safe", self.d_safe)
-        if self.side == "keep_in":
-            require(self.radius - self.point_radius - self.d_safe > 0, "radius", self.radius,
-                    "keep_in needs radius > point_radius + d_safe")
+        _check_radial(self)
 
     def build(self, plant: MultibodyPlant, **_) -> "PointDistanceConstraint":
-        if self.side == "keep_out":
-            safe = self.radius + self.point_radius + self.d_safe
-        else:
-            safe = self.radius - self.point_radius - self.d_safe
         return PointDistanceConstraint(self.name, "point_to_line", self.point.resolve(plant, f"{self.name}.point"),
-                                       self.axis.resolve(plant, f"{self.name}.axis"), safe, self.side)
+                                       self.axis.resolve(plant, f"{self.name}.axis"), _radial_safe(self), self.side)
 
 
 @dataclass

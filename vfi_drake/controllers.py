@@ -326,6 +326,17 @@ class _VfiControllerBase(LeafSystem):
             diag.unsatisfied = [names[i] for i in bad if i < len(names)]
         return res
 
+    def _finish(self, diag, success, u, command, A, b, names, measure, limit, marks) -> "_Step":
+        """Status, command, row diagnostics and the timing breakdown of one step."""
+        t0, t1, t2 = marks
+        diag.fallback = not success
+        diag.status = STATUS_OK if success else STATUS_FALLBACK
+        diag.u, diag.command = u, command
+        self._fill_rows(diag, A, b, u, names, measure, limit)
+        diag.timings_s = {"kinematics": t1 - t0, "rows": t2 - t1, "solve": diag.solve_time_s,
+                          "post": time.perf_counter() - t2 - diag.solve_time_s}
+        return _Step(command, diag)
+
     def _fill_rows(self, diag, A, b, u, names, measure, limit):
         slack = b - A @ u
         diag.row_names, diag.row_measure, diag.row_limit = names, measure, limit
@@ -399,15 +410,9 @@ class VfiVelocityController(_VfiControllerBase):
         diag = _new_diagnostics(t, x_err, ev.jacobians[ts] @ v, self._lemma1)
         res = self._solve(diag, H, f, A, b, names)
         u = res.u if res.success else np.zeros(n)
-        diag.fallback = not res.success
-        diag.status = STATUS_OK if res.success else STATUS_FALLBACK
         command = np.zeros(self._nv)
         command[self._cols] = u
-        diag.u, diag.command = u, command
-        self._fill_rows(diag, A, b, u, names, measure, limit)
-        diag.timings_s = {"kinematics": t1 - t0, "rows": t2 - t1, "solve": res.solve_time_s,
-                          "post": time.perf_counter() - t2 - res.solve_time_s}
-        return _Step(command, diag)
+        return self._finish(diag, res.success, u, command, A, b, names, measure, limit, (t0, t1, t2))
 
     def _nonfinite_step(self, t, q, v) -> _Step:
         diag = VfiDiagnostics(time=t, status=STATUS_NONFINITE, solver_status="NonFiniteState", fallback=True,
@@ -499,18 +504,12 @@ class VfiTorqueController(VfiVelocityController):
             u_a = res.u
         else:
             u_a = -cfg.k * v[cols]  # damping-only fallback
-        diag.fallback = not res.success
-        diag.status = STATUS_OK if res.success else STATUS_FALLBACK
         qdd = np.zeros(self._nv)
         qdd[cols] = u_a
         qdd[unc] = a_unc
         tau = n_bias + M @ qdd  # eq. (4)
         command = self._B.T @ tau
-        diag.u, diag.command = u_a, command
-        self._fill_rows(diag, A, b, u_a, names, measure, limit)
-        diag.timings_s = {"kinematics": t1 - t0, "rows": t2 - t1, "solve": res.solve_time_s,
-                          "post": time.perf_counter() - t2 - res.solve_time_s}
-        return _Step(command, diag)
+        return self._finish(diag, res.success, u_a, command, A, b, names, measure, limit, (t0, t1, t2))
 
     def _nonfinite_step(self, t, q, v) -> _Step:
         # Gravity compensation at the last finite configuration: a defined, finite command.
