@@ -100,6 +100,65 @@ def test_second_order_drift_matches_finite_differences(scenario, evaluator):
     assert np.median(err_fixed / scale) > 10 * np.median(err_fd / scale)
 
 
+def test_hybrid_drift_uses_the_finite_difference_unless_the_witness_jumps(scenario, evaluator):
+    """``hybrid``: finite difference where the witness geometry is continuous over the step, the
+    fixed-normal drift where it jumps; it matches second differences of ``d`` like the
+    finite difference and never gives the finite difference's jump-sized outliers."""
+    err, scale, jumps, worst_fd, worst_hy = [], [], 0, 0.0, 0.0
+    for q, v, a in _random_states(scenario, 4, 1):
+        witness: dict = {}
+        live = evaluator._live_terms(q, v, witness=witness)
+        fd = evaluator.drift_finite_difference(q, v, live)
+        hy = evaluator.drift_finite_difference(q, v, live, witness)
+        jumped = set(evaluator.last_jumps)
+        jumps += len(jumped)
+        h = 1e-4
+        d = [evaluator.distances(q + v * t + 0.5 * a * t * t, 0.5) for t in (-h, 0.0, h)]
+        ddot = (d[0] - 2 * d[1] + d[2]) / h**2
+        for i, (dist, J, fixed) in live.items():
+            if i in jumped:
+                assert hy[i] == fixed
+            else:
+                assert hy[i] == fd[i]
+            if dist > 0:
+                err.append(abs(ddot[i] - (J @ a + hy[i])))
+                scale.append(abs(ddot[i]))
+            worst_fd, worst_hy = max(worst_fd, abs(fd[i])), max(worst_hy, abs(hy[i]))
+    err, scale = np.array(err), np.array(scale)
+    assert np.mean(err <= 1e-3 + 0.05 * scale) > 0.9
+    assert worst_hy <= worst_fd
+
+
+def test_witness_jump_test():
+    """The hybrid drift's jump test: a witness point moving across a face (as on the cup's flat
+    base over the table top) is a jump; motion of order fd_step, or the pair reported the other
+    way round, is not."""
+    from vfi_drake.scene_collision import _witness_jump
+
+    w0 = (1, np.zeros(3), np.zeros(3), np.array([0.0, 0.0, 1.0]))
+    assert not _witness_jump(w0, (1, np.full(3, 1e-6), np.zeros(3), np.array([0.0, 1e-6, 1.0])), 1e-4)
+    assert _witness_jump(w0, (1, np.array([0.02, 0.0, 0.0]), np.zeros(3), w0[3]), 1e-4)
+    # The same pair reported the other way round: points swap, the normal flips.
+    assert not _witness_jump(w0, (2, np.zeros(3), np.zeros(3), -w0[3]), 1e-4)
+
+
+def test_scene_rows_take_their_own_second_order_gains(scenario, plant):
+    q, v, _ = _random_states(scenario, 1, 4)[0]
+    base = SceneCollisionConstraintConfig(influence_distance=0.08, tunnelling_check="off", drift="fixed_normal")
+    stiff = SceneCollisionConstraintConfig(influence_distance=0.08, tunnelling_check="off", drift="fixed_normal",
+                                           eta1=20.0, eta2=80.0)
+    gains = VfiGains(eta=0.36, eta1=1.5, eta2=0.3)
+    b0 = base.build(plant, scenario=scenario).rows(None, StepState(0.0, q, v, 2, gains))
+    b1 = stiff.build(plant, scenario=scenario).rows(None, StepState(0.0, q, v, 2, gains))
+    live = ~np.isnan(b0.measure)
+    expected = 20.0 * b0.rate + 80.0 * (b0.D - b0.D_safe) + (b0.b - 1.5 * b0.rate - 0.3 * (b0.D - b0.D_safe))
+    np.testing.assert_allclose(b1.b[live], expected[live], rtol=1e-9, atol=1e-12)
+    with pytest.raises(ConfigError, match="eta1"):
+        SceneCollisionConstraintConfig(eta1=20.0)
+    with pytest.raises(ConfigError, match="eta1"):
+        SceneCollisionConstraintConfig(eta1=1.0, eta2=1.0)
+
+
 def test_filters_and_exclusions(scenario, plant):
     cfg = SceneCollisionConstraintConfig(exclude=[("chest", "l_upper_arm")], tunnelling_check="off")
     c = cfg.build(plant, scenario=scenario)

@@ -73,9 +73,14 @@ def test_without_the_rows_the_arms_hit_each_other_and_the_torso(velocity_runs):
 
 
 def test_torque_cqp_keeps_every_pair_at_d_safe():
-    scenario = load_scenario("whole_body_torque").replace(duration=3.0)
+    # 0–6 s at 1 kHz: the arms sweep along the chest and shoulders from ~1.5 s to ~5.5 s; there
+    # the pure finite-difference drift made the QP infeasible (t ≈ 1.85 s) and the fixed-normal
+    # drift with the controller's gains let chest|r_upper_arm reach 8.5 mm (t ≈ 6 s).
+    scenario = load_scenario("whole_body_torque").replace(duration=6.0)
+    cfg = next(c for c in scenario.controller.constraints if isinstance(c, SceneCollisionConstraintConfig))
+    assert cfg.drift == "hybrid"
     log = simulate(scenario)
-    trace = collision_trace(scenario, log, stride=10)
+    trace = collision_trace(scenario, log, stride=5)
     assert not log.fallback.any()
     assert trace.penetrations.sum() == 0
     assert all(len(c) == 0 for c in log.collisions)

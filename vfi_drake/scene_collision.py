@@ -12,7 +12,11 @@ closer than ``influence_distance``, and turns each into a VFI row (eqs. 5–7):
   on the surfaces is tangential, i.e. ⊥ n̂), so the first-order row is exact;
 - second order, ``d̈ = J_d v̇ + J̇_d v``. Two drift estimates (``drift``):
 
-  * ``finite_difference`` (default): ``J̇_d v ≈ (J_d(q + h v) − J_d(q)) v / h`` with
+  * ``hybrid`` (default): the finite difference below, except for pairs whose witness points
+    (in their geometry frames) or normal move by more than ``jump_tolerance`` between the two
+    queries — a witness jump (flat faces, box edges), where ``J_d`` is discontinuous and the
+    quotient is O(1)/h — which get the fixed-normal estimate.
+  * ``finite_difference``: ``J̇_d v ≈ (J_d(q + h v) − J_d(q)) v / h`` with
     ``h = fd_step / ‖v‖`` (a second SceneGraph query at the shifted configuration). Because
     ``ḋ = J_d(q) v`` holds exactly, this captures everything — the witness points' bias
     accelerations, the rotation of the normal and the witness points sliding — to ``O(h)``.
@@ -22,7 +26,9 @@ closer than ``influence_distance``, and turns each into a VFI row (eqs. 5–7):
     conservative; for a face normal it is ``(ω × n̂)ᵀ v_rel`` of either sign, as large as the
     drift itself on the boxes of this model. It vanishes at rest and costs no second query.
 
-  ``tests/test_scene_collision.py`` checks both against finite differences of ``d``.
+  ``tests/test_scene_collision.py`` checks them against finite differences of ``d``.
+  ``eta1``/``eta2`` optionally give these rows their own second-order gains (a drift error ``e``
+  shifts the distance held by ``e / eta2``; docs/collisions.md).
 
 The model's collision filters hold (adjacent links, the torso group, bodies welded together)
 and ``exclude`` adds body pairs, applied with a ``CollisionFilterDeclaration`` through
@@ -50,7 +56,7 @@ from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder
 
 from vfi_drake.config import ConfigError, require, require_nonnegative, require_positive
-from vfi_drake.vfi import vfi_rows
+from vfi_drake.vfi import VfiGains, vfi_rows
 
 _INACTIVE_RHS = 1.0  # padded rows read 0·u ≤ 1: always satisfied, never active
 
@@ -65,8 +71,10 @@ class SceneCollisionConstraintConfig:
     ``max_closing_speed`` (m/s, the fastest two geometries are expected to approach) and
     ``tunnelling_check`` (``warn``, ``error`` or ``off``) set the build-time guard of
     :func:`tunnelling_margin`; :func:`max_closing_speed_bound` gives the kinematic worst case.
-    ``drift`` picks the second-order drift estimate and ``fd_step`` (m or rad of joint travel)
-    its finite-difference step (module docstring).
+    ``drift`` picks the second-order drift estimate, ``fd_step`` (m or rad of joint travel)
+    its finite-difference step and ``jump_tolerance`` (m, and rad for the normal) the witness
+    motion over that step beyond which ``hybrid`` calls the witness geometry discontinuous
+    (module docstring).
     """
 
     kind: Literal["scene_collision"] = "scene_collision"
@@ -76,8 +84,11 @@ class SceneCollisionConstraintConfig:
     exclude: list[tuple[str, str]] = field(default_factory=list)
     bodies: list[str] | None = None
     max_closing_speed: float = 0.5
-    drift: Literal["finite_difference", "fixed_normal"] = "finite_difference"
+    drift: Literal["hybrid", "finite_difference", "fixed_normal"] = "hybrid"
     fd_step: float = 1e-5
+    jump_tolerance: float = 1e-4
+    eta1: float | None = None
+    eta2: float | None = None
     tunnelling_check: Literal["warn", "error", "off"] = "warn"
 
     def __post_init__(self) -> None:
@@ -87,6 +98,11 @@ class SceneCollisionConstraintConfig:
                 f"must exceed d_safe = {self.d_safe}")
         require_positive("max_closing_speed", self.max_closing_speed)
         require_positive("fd_step", self.fd_step)
+        require_positive("jump_tolerance", self.jump_tolerance)
+        if (self.eta1 is None) != (self.eta2 is None):
+            raise ConfigError(f"{self.name}: give both eta1 and eta2 (second-order gains of these rows) or neither")
+        if self.eta1 is not None:
+            VfiGains(eta1=self.eta1, eta2=self.eta2)  # validates eta1² > 4·eta2
         self.exclude = [tuple(p) for p in self.exclude]
         for i, p in enumerate(self.exclude):
             require(len(p) == 2 and all(isinstance(s, str) for s in p), f"exclude[{i}]", list(p),
@@ -171,6 +187,7 @@ class SceneCollisionConstraint(Constraint):
             self.row_names.append(f"{self.name}[{a}|{b}]" + (f"#{k}" if k else ""))
         self._X_BG = {g: self._inspector.GetPoseInFrame(g) for r in rows for g in r[:2]}
         self.last_pairs: list = []
+        self.last_jumps: list[int] = []
         self._check_tunnelling(scenario)
 
     # ------------------------------------------------------------------ public helpers
@@ -219,8 +236,10 @@ class SceneCollisionConstraint(Constraint):
 
     # ------------------------------------------------------------------ rows
 
-    def _live_terms(self, q, v, max_distance=None) -> dict:
-        """Per row slot ``(d, J_d, fixed-normal drift)`` of the closest pair of that slot."""
+    def _live_terms(self, q, v, max_distance=None, witness: dict | None = None) -> dict:
+        """Per row slot ``(d, J_d, fixed-normal drift)`` of the closest pair of that slot.
+
+        ``witness``, if given, receives per slot ``(id_A, p_ACa, p_BCb, nhat_BA_W)``."""
         self.set_state(q, v)
         out: dict[int, tuple[float, np.ndarray, float]] = {}
         for p in self.query(max_distance):
@@ -228,18 +247,40 @@ class SceneCollisionConstraint(Constraint):
             if i in out and p.distance >= out[i][0]:
                 continue
             out[i] = self.witness_terms(p)
+            if witness is not None:
+                witness[i] = (p.id_A, np.asarray(p.p_ACa, float), np.asarray(p.p_BCb, float),
+                              np.asarray(p.nhat_BA_W, float))
         return out
 
-    def drift_finite_difference(self, q, v, live: dict) -> dict:
-        """``J̇_d v ≈ (J_d(q + h v) − J_d(q)) v / h`` per slot of ``live`` (module docstring)."""
+    def drift_finite_difference(self, q, v, live: dict, witness: dict | None = None) -> dict:
+        """``J̇_d v ≈ (J_d(q + h v) − J_d(q)) v / h`` per slot of ``live`` (module docstring).
+
+        With ``witness`` (the witness geometry at ``q``, from :meth:`_live_terms`), a slot whose
+        witness points (in their geometry frames) or normal move by more than
+        ``jump_tolerance`` over the step ``h v`` — a witness jump, where ``J_d`` is
+        discontinuous — gets its fixed-normal drift instead (``hybrid``); the slots so treated
+        are left in :attr:`last_jumps`."""
+        self.last_jumps = []
         speed = float(np.linalg.norm(v))
         if speed == 0.0:
             return {i: 0.0 for i in live}
         h = self.config.fd_step / speed
         # A pair may leave the influence zone over h: look a little further.
-        shifted = self._live_terms(q + h * v, v, self.config.influence_distance + 2 * self.config.fd_step + 1e-3)
-        return {i: (float(shifted[i][1] @ v) - float(J @ v)) / h if i in shifted else bias
-                for i, (_, J, bias) in live.items()}
+        shifted_witness: dict = {}
+        shifted = self._live_terms(q + h * v, v, self.config.influence_distance + 2 * self.config.fd_step + 1e-3,
+                                   shifted_witness if witness is not None else None)
+        out = {}
+        tol = self.config.jump_tolerance
+        for i, (_, J, bias) in live.items():
+            if i not in shifted:
+                out[i] = bias
+                continue
+            if witness is not None and _witness_jump(witness[i], shifted_witness[i], tol):
+                self.last_jumps.append(i)
+                out[i] = bias
+                continue
+            out[i] = (float(shifted[i][1] @ v) - float(J @ v)) / h
+        return out
 
     def rows(self, data: PairData, step: StepState) -> RowBlock:
         k, nv = self.num_rows, self.plant.num_velocities()
@@ -249,9 +290,10 @@ class SceneCollisionConstraint(Constraint):
         bias = np.zeros(k)
         live = np.zeros(k, bool)
         measure = np.full(k, np.nan)
-        terms = self._live_terms(step.q, step.v)
-        if step.order == 2 and cfg.drift == "finite_difference" and terms:
-            fd = self.drift_finite_difference(step.q, step.v, terms)
+        witness: dict = {}
+        terms = self._live_terms(step.q, step.v, witness=witness if cfg.drift == "hybrid" else None)
+        if step.order == 2 and cfg.drift != "fixed_normal" and terms:
+            fd = self.drift_finite_difference(step.q, step.v, terms, witness if cfg.drift == "hybrid" else None)
             terms = {i: (d, Jd, fd[i]) for i, (d, Jd, _) in terms.items()}
             self.set_state(step.q, step.v)
         for i, (d, Jd, drift) in terms.items():
@@ -261,7 +303,10 @@ class SceneCollisionConstraint(Constraint):
         rate = J @ step.v
         D_safe = np.full(k, cfg.d_safe)
         keep_in = np.zeros(k, bool)
-        A, b = vfi_rows(step.order, keep_in, D, D_safe, J, step.gains, rate=rate, bias=bias)
+        gains = step.gains
+        if cfg.eta1 is not None:
+            gains = VfiGains(eta=gains.eta, eta1=cfg.eta1, eta2=cfg.eta2)
+        A, b = vfi_rows(step.order, keep_in, D, D_safe, J, gains, rate=rate, bias=bias)
         A[~live] = 0.0
         b[~live] = _INACTIVE_RHS
         return RowBlock(A, b, list(self.row_names), measure, D_safe.copy(), keep_in, rate, D, D_safe)
@@ -282,6 +327,16 @@ class SceneCollisionConstraint(Constraint):
             if cfg.tunnelling_check == "error":
                 raise ConfigError(msg)
             warnings.warn(msg, stacklevel=3)
+
+
+def _witness_jump(w0, w1, tol: float) -> bool:
+    """Whether the witness geometry ``(id_A, p_ACa, p_BCb, n̂)`` changed by more than ``tol``
+    (either witness point in its geometry frame, or the unit normal) between two queries."""
+    id0, a0, b0, n0 = w0
+    id1, a1, b1, n1 = w1
+    if id1 != id0:  # the same pair reported the other way round
+        a1, b1, n1 = b1, a1, -n1
+    return bool(np.linalg.norm(a1 - a0) > tol or np.linalg.norm(b1 - b0) > tol or np.linalg.norm(n1 - n0) > tol)
 
 
 def _body(plant: MultibodyPlant, name: str):
