@@ -625,6 +625,9 @@ def _score(scenario, loop, info: dict, wall: float) -> dict:
         "max_penetration_m": max((p.depth for _, p in collisions), default=0.0),
         "status_counts": {str(k): v for k, v in sorted(status.items())},
         "fallback_steps": len(fb),
+        # Torque: steps where the VFI rows and eq. (3)'s box were infeasible together and the
+        # QP was solved again without the box (ControllerConfig.relax_eq3_on_infeasible).
+        "eq3_relaxed_steps": sum(1 for d in diags if getattr(d, "eq3_relaxed", False)),
         "first_fallback_s": float(fb[0].time) if fb else None,
         "fallback_max_abs_command": fb_cmd,
         "infeasible_steps": sum(1 for d in fb if d.unsatisfied),
@@ -721,7 +724,17 @@ def _machine() -> dict:
                 break
     except OSError:
         pass
-    return {"cpu": cpu, "cpus": os.cpu_count(), "python": platform.python_version(), "system": platform.system()}
+    out = {"cpu": cpu, "cpus": os.cpu_count(), "python": platform.python_version(), "system": platform.system()}
+    try:  # which code ran: the commit and the files modified on top of it (read-only git queries)
+        import subprocess
+
+        here = Path(__file__).resolve().parent
+        run = lambda *a: subprocess.run(["git", *a], cwd=here, capture_output=True, text=True, timeout=10).stdout  # noqa: E731
+        out["git_commit"] = run("rev-parse", "--short", "HEAD").strip() or None
+        out["git_modified"] = [ln[3:] for ln in run("status", "--porcelain", "--untracked-files=no").splitlines() if ln]
+    except (OSError, ValueError, subprocess.SubprocessError):
+        pass
+    return out
 
 
 def _group(rs: list[dict]) -> dict:
@@ -811,6 +824,8 @@ def _report(results: list[dict], params: dict, wall: float) -> dict:
                                                                    if r["within_guarantee"]), default=None)},
         "qp_failures": {
             "episodes_with_fallback": len(fb),
+            "eq3_relaxed_steps": sum(r["eq3_relaxed_steps"] for r in ok),
+            "episodes_with_eq3_relaxed": sum(1 for r in ok if r["eq3_relaxed_steps"]),
             "episodes_with_fallback_within_guarantee": sum(1 for r in fb if r["within_guarantee"]),
             "fallback_steps": sum(r["fallback_steps"] for r in ok),
             "infeasible_steps": sum(r["infeasible_steps"] for r in ok),
@@ -819,7 +834,9 @@ def _report(results: list[dict], params: dict, wall: float) -> dict:
             "velocity_fallback_max_abs_command": max((r["fallback_max_abs_command"] for r in fb if r["mode"] == "velocity"),
                                                      default=0.0),
             "what_the_fallback_does": {"velocity": "zero joint velocity (the robot stops where it is)",
-                                       "torque": "damping-only acceleration q̈ = −k q̇ through eq. (4)"},
+                                       "torque": "first the QP again without eq. (3)'s box (safety rows before the "
+                                                 "damping bounds); if that fails too, the damping-only acceleration "
+                                                 "q̈ = −k q̇ through eq. (4)"},
             "status_counts": dict(sum((Counter(r["status_counts"]) for r in ok), Counter())),
         },
         "lemma1_premise_violated_at_start": sum(1 for r in ok if not r["lemma1_premise"]),
@@ -854,7 +871,8 @@ def _summary_lines(report: dict) -> list[str]:
         f"moving spheres: {mv['episodes']} episodes, {mv['with_violations']} violated",
         f"QP fallback: {q['fallback_steps']} steps in {q['episodes_with_fallback']} episodes "
         f"({q['episodes_with_fallback_within_guarantee']} within the guarantee; {q['infeasible_steps']} steps infeasible), "
-        f"{q['fallback_episodes_safe']} of those episodes stayed safe",
+        f"{q['fallback_episodes_safe']} of those episodes stayed safe; eq. (3) box relaxed in {q['eq3_relaxed_steps']} "
+        f"steps of {q['episodes_with_eq3_relaxed']} episodes",
     ]
 
 
