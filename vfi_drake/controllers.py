@@ -56,10 +56,14 @@ class ControllerConfig:
 
     ``discrete_correction`` (velocity level) accounts for the command being held over a control
     period ``control_period`` (default: the scenario's ``time_step``), see
-    :func:`vfi_drake.vfi.vfi_rhs`. ``relax_eq3_on_infeasible`` (torque level): when the VFI rows
-    and eq. (3)'s acceleration box cannot hold together (the box nearly closes at rest, or when
-    a row asks for stronger braking than the box allows), solve again without the box — safety
-    rows come before the task-related damping bounds — before falling back.
+    :func:`vfi_drake.vfi.vfi_rhs`; the correction's curvature is evaluated at the last command,
+    and the constrained velocity QP keeps the new command within ``max_joint_acceleration·Δt``
+    of it and within ``max_joint_speed`` (rad/s; default the model's velocity limits), as the
+    servos do.
+    ``relax_eq3_on_infeasible`` (torque level): when the VFI rows and eq. (3)'s acceleration box
+    cannot hold together (the box nearly closes at rest, or a row asks for stronger braking than
+    the box allows), solve again with the box widened to ``±max_joint_acceleration`` (rad/s²) —
+    safety rows come before the task-related damping bounds — before falling back.
     """
 
     constrained: bool = True
@@ -75,7 +79,9 @@ class ControllerConfig:
     qp: QpConfig = field(default_factory=QpConfig)
     discrete_correction: bool = True
     control_period: float | None = None
+    max_joint_speed: float | None = None
     relax_eq3_on_infeasible: bool = True
+    max_joint_acceleration: float = 50.0
     task: TaskConfig = field(default_factory=PointToPlaneTaskConfig)
     constraints: list[ConstraintConfig] = field(default_factory=list)
 
@@ -91,6 +97,9 @@ class ControllerConfig:
         require_nonnegative("hold_kd", self.hold_kd)
         if self.control_period is not None:
             require_positive("control_period", self.control_period)
+        if self.max_joint_speed is not None:
+            require_positive("max_joint_speed", self.max_joint_speed)
+        require_positive("max_joint_acceleration", self.max_joint_acceleration)
         names = [c.name for c in self.constraints]
         dup = sorted({n for n in names if names.count(n) > 1})
         require(not dup, "constraints", dup, "constraint names must be unique")
@@ -164,6 +173,10 @@ class _VfiControllerBase(LeafSystem):
         require(len(set(cols)) == len(cols), "controlled_joints", controlled_joints, "has duplicates")
         require(len(cols) > 0, "controlled_joints", controlled_joints, "must name at least one joint")
         self._cols = np.array(cols, dtype=int)
+        speed = np.asarray(plant.GetVelocityUpperLimits(), float)[self._cols]
+        if config.max_joint_speed is not None:
+            speed = np.minimum(speed, config.max_joint_speed)
+        self._speed = speed
         self._unc = np.array([i for i in range(nv) if i not in set(cols)], dtype=int)
         self._task = config.task.build(plant)
         # Constraints that need more than the plant (e.g. its scene geometry) get the scenario.
@@ -408,7 +421,19 @@ class VfiVelocityController(_VfiControllerBase):
         if self._lemma1 is None:
             self._lemma1 = self._check_lemma1(blocks)
         diag = _new_diagnostics(t, x_err, ev.jacobians[ts] @ v, self._lemma1)
-        res = self._solve(diag, H, f, A, b, names)
+        lb = ub = None
+        if self.constrained:
+            # The servos' speed limit, and an acceleration limit that keeps each command close to
+            # the last one — which is also where the discrete-time correction's curvature term is
+            # evaluated (vfi.vfi_rhs).
+            step = cfg.max_joint_acceleration * self._dt if self._dt > 0.0 else np.inf
+            vc = v[self._cols]
+            ub = np.minimum(self._speed, vc + step)
+            lb = np.minimum(np.maximum(-self._speed, vc - step), ub)
+        res = self._solve(diag, H, f, A, b, names, lb, ub, name_unsatisfied=not self.constrained)
+        if not res.success and self.constrained:
+            # Safety rows before the acceleration limit: keep only the servos' speed limit.
+            res = self._solve(diag, H, f, A, b, names, -self._speed, self._speed)
         u = res.u if res.success else np.zeros(n)
         command = np.zeros(self._nv)
         command[self._cols] = u
@@ -497,7 +522,8 @@ class VfiTorqueController(VfiVelocityController):
         res = self._solve(diag, H, f, A, b, names, lb, ub, name_unsatisfied=not relax)
         if not res.success and relax:
             first = res.status
-            res = self._solve(diag, H, f, A, b, names)
+            a_max = np.full(n, cfg.max_joint_acceleration)
+            res = self._solve(diag, H, f, A, b, names, -a_max, a_max)
             diag.eq3_relaxed = res.success
             diag.solver_status = f"{res.status} (eq. 3 box relaxed after {first})"
         if res.success:

@@ -306,7 +306,7 @@ class SceneCollisionConstraint(Constraint):
         gains = step.gains
         if cfg.eta1 is not None:
             gains = VfiGains(eta=gains.eta, eta1=cfg.eta1, eta2=cfg.eta2)
-        A, b = vfi_rows(step.order, keep_in, D, D_safe, J, gains, rate=rate, bias=bias)
+        A, b = vfi_rows(step.order, keep_in, D, D_safe, J, gains, rate=rate, bias=bias, dt=step.dt)
         A[~live] = 0.0
         b[~live] = _INACTIVE_RHS
         return RowBlock(A, b, list(self.row_names), measure, D_safe.copy(), keep_in, rate, D, D_safe)
