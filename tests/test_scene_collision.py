@@ -246,7 +246,10 @@ def _wall_run(unit_mixed: bool) -> np.ndarray:
     sim.Initialize()
     sim.AdvanceTo(scenario.duration)
     log = _to_log(scenario, loop.logger.rows, 0.0, loop.controller)
-    assert not log.fallback.any()
+    if not unit_mixed:
+        assert not log.fallback.any()
+    # (The unit-mixed row, once through the wall, asks for a retreat faster than the servos'
+    # speed limit allows: it then also falls back — part of how that bug fails.)
     plant = make_controller_plant(scenario)
     ctx = plant.CreateDefaultContext()
     z = []
