@@ -48,6 +48,7 @@ an HTML recording).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import multiprocessing as mp
 import sys
@@ -549,38 +550,11 @@ def run_episode(seed: int, mode: str, duration: float | None = None, html: Path 
 
 
 def _run_episode(seed: int, mode: str, duration: float | None, html: Path | None) -> dict:
-    from pydrake.multibody.plant import MultibodyPlant
-    from pydrake.systems.analysis import Simulator
-
-    from vfi_drake.experiment import build_closed_loop
+    from vfi_drake.experiment import run_closed_loop
 
     scenario, extra = make_episode(seed, mode, duration)
     info = extra["info"]
-    meshcat = None
-    if html is not None:
-        from pydrake.geometry import Meshcat, MeshcatParams
-
-        meshcat = Meshcat(MeshcatParams(host="localhost", port=0))
-    loop = build_closed_loop(scenario, meshcat)
-    simulator = Simulator(loop.diagram)
-    root = simulator.get_mutable_context()
-    if np.any(extra["v0"]):
-        plant = next(s for s in loop.station.GetSystems() if isinstance(s, MultibodyPlant))
-        plant.SetVelocities(plant.GetMyMutableContextFromRoot(root), extra["v0"])
-    recording = html is not None and loop.station.visualizer is not None
-    if recording:
-        loop.station.visualizer.StartRecording()
-        for system in (loop.station.painter, loop.drawer):
-            if system is not None:
-                system.set_recording(True)
-    simulator.Initialize()
-    start = time.perf_counter()
-    simulator.AdvanceTo(scenario.duration)
-    wall = time.perf_counter() - start
-    if recording:
-        loop.station.visualizer.StopRecording()
-        loop.station.visualizer.PublishRecording()
-        Path(html).write_text(meshcat.StaticHtml())
+    loop, wall = run_closed_loop(scenario, html=html, initial_velocity=extra["v0"])
     return _score(scenario, loop, info, wall)
 
 
@@ -717,13 +691,11 @@ def _machine() -> dict:
     import platform
 
     cpu = platform.processor()
-    try:
+    with contextlib.suppress(OSError):
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
                 cpu = line.split(":", 1)[1].strip()
                 break
-    except OSError:
-        pass
     out = {"cpu": cpu, "cpus": os.cpu_count(), "python": platform.python_version(), "system": platform.system()}
     try:  # which code ran: the commit and the files modified on top of it (read-only git queries)
         import subprocess
@@ -733,7 +705,7 @@ def _machine() -> dict:
         out["git_commit"] = run("rev-parse", "--short", "HEAD").strip() or None
         out["git_modified"] = [ln[3:] for ln in run("status", "--porcelain", "--untracked-files=no").splitlines() if ln]
     except (OSError, ValueError, subprocess.SubprocessError):
-        pass
+        out["git_commit"] = None  # not a git checkout, or git missing
     return out
 
 

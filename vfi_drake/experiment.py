@@ -129,10 +129,14 @@ def build_closed_loop(scenario: Scenario, meshcat: Meshcat | None = None, hardwa
     return ClosedLoop(diagram, station, controller, logger, drawer, meshcat)
 
 
-def simulate(scenario: Scenario, *, meshcat: Meshcat | None = None, html: Path | None = None,
-             progress: Callable[[float], None] | None = None, realtime_rate: float = 0.0,
-             hardware: bool = False) -> RunLog:
-    """Run ``scenario`` for its duration; optionally record Meshcat to a standalone ``html``."""
+def run_closed_loop(scenario: Scenario, *, meshcat: Meshcat | None = None, html: Path | None = None,
+                    progress: Callable[[float], None] | None = None, realtime_rate: float = 0.0,
+                    hardware: bool = False, initial_velocity: np.ndarray | None = None) -> tuple[ClosedLoop, float]:
+    """Build and run ``scenario`` for its duration; return the loop and the wall time (s).
+
+    ``html`` records Meshcat to a standalone file; ``initial_velocity`` (15 joint velocities)
+    starts a torque-mode plant moving.
+    """
     if html is not None and meshcat is None:
         meshcat = Meshcat(MeshcatParams(host="localhost", port=0))
         # Frame the robot and the table (the default camera is set for much larger scenes).
@@ -141,6 +145,9 @@ def simulate(scenario: Scenario, *, meshcat: Meshcat | None = None, html: Path |
     loop = build_closed_loop(scenario, meshcat, hardware=hardware)
     simulator = Simulator(loop.diagram)
     simulator.set_target_realtime_rate(realtime_rate)
+    if initial_velocity is not None and np.any(initial_velocity):
+        plant = loop.station.GetSubsystemByName("plant")
+        plant.SetVelocities(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), initial_velocity)
     recording = html is not None and loop.station.visualizer is not None
     if recording:
         loop.station.visualizer.StartRecording()
@@ -163,6 +170,15 @@ def simulate(scenario: Scenario, *, meshcat: Meshcat | None = None, html: Path |
         loop.station.visualizer.StopRecording()
         loop.station.visualizer.PublishRecording()
         Path(html).write_text(meshcat.StaticHtml())
+    return loop, wall
+
+
+def simulate(scenario: Scenario, *, meshcat: Meshcat | None = None, html: Path | None = None,
+             progress: Callable[[float], None] | None = None, realtime_rate: float = 0.0,
+             hardware: bool = False) -> RunLog:
+    """Run ``scenario`` for its duration and return its log (see :func:`run_closed_loop`)."""
+    loop, wall = run_closed_loop(scenario, meshcat=meshcat, html=html, progress=progress,
+                                 realtime_rate=realtime_rate, hardware=hardware)
     return _to_log(scenario, loop.logger.rows, wall, loop.controller)
 
 
@@ -303,6 +319,7 @@ __all__ = [
     "ClosedLoop",
     "build_closed_loop",
     "simulate",
+    "run_closed_loop",
     "referee_trace",
     "summarize",
     "progress_printer",
