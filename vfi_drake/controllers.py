@@ -242,6 +242,15 @@ class _VfiControllerBase(LeafSystem):
     def _command_size(self) -> int:
         return self._nv
 
+    def _calc_command(self, context, output: BasicVector) -> None:
+        output.SetFromVector(self._cache.Eval(context).command)
+
+    def _calc_diagnostics(self, context, output) -> None:
+        output.set_value(self._cache.Eval(context).diagnostics)
+
+    def _calc_status(self, context, output) -> None:
+        output.SetFromVector([float(self._cache.Eval(context).diagnostics.status)])
+
     def _rebuild(self) -> None:
         pairs = list(self._task.pairs())
         # Segments in constraint order: a run of consecutive constraints with a vector_spec()
@@ -443,15 +452,6 @@ class VfiVelocityController(_VfiControllerBase):
         diag = VfiDiagnostics(time=t, status=STATUS_NONFINITE, solver_status="NonFiniteState", fallback=True,
                               command=np.zeros(self._nv), u=np.zeros(len(self._cols)))
         return _Step(np.zeros(self._nv), diag)
-
-    def _calc_command(self, context, output: BasicVector) -> None:
-        output.SetFromVector(self._cache.Eval(context).command)
-
-    def _calc_diagnostics(self, context, output) -> None:
-        output.set_value(self._cache.Eval(context).diagnostics)
-
-    def _calc_status(self, context, output) -> None:
-        output.SetFromVector([float(self._cache.Eval(context).diagnostics.status)])
 
 
 class VfiTorqueController(VfiVelocityController):
