@@ -41,6 +41,7 @@ import numpy as np
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from vfi_drake.config import ConfigError, require, require_nonnegative, require_positive
+from vfi_drake.mapping import JOINT_MAPS
 
 if TYPE_CHECKING:  # only for annotations: scenario.py imports this module
     from pydrake.multibody.plant import MultibodyPlant
@@ -74,22 +75,29 @@ class MotorSpec:
     angle_limit_deg: tuple[float, float]  # raw motor degrees (EEPROM CW/CCW limits)
 
 
+def _motor(name: str, dxl_id: int, model: str, angle_limit_deg: tuple[float, float]) -> MotorSpec:
+    # Orientation and offset come from the joint-angle mapping, the one place they are written,
+    # so the configuration sent to pypot and the angle conversion cannot disagree.
+    m = JOINT_MAPS[name]
+    return MotorSpec(dxl_id, model, "direct" if m.dir > 0 else "indirect", m.offset_deg, angle_limit_deg)
+
+
 POPPY_UPPER_BODY_MOTORS: dict[str, MotorSpec] = {
-    "abs_y": MotorSpec(31, "MX-64", "indirect", 0.0, (-50.0, 12.0)),
-    "abs_x": MotorSpec(32, "MX-64", "indirect", 0.0, (-45.0, 45.0)),
-    "abs_z": MotorSpec(33, "MX-28", "direct", 0.0, (-90.0, 90.0)),
-    "bust_y": MotorSpec(34, "MX-28", "indirect", 0.0, (-67.0, 27.0)),
-    "bust_x": MotorSpec(35, "MX-28", "indirect", 0.0, (-40.0, 40.0)),
-    "head_z": MotorSpec(36, "AX-12", "direct", 0.0, (-90.0, 90.0)),
-    "head_y": MotorSpec(37, "AX-12", "indirect", 20.0, (-45.0, 6.0)),
-    "l_shoulder_y": MotorSpec(41, "MX-28", "direct", 90.0, (-120.0, 155.0)),
-    "l_shoulder_x": MotorSpec(42, "MX-28", "indirect", -90.0, (-105.0, 110.0)),
-    "l_arm_z": MotorSpec(43, "MX-28", "indirect", 0.0, (-105.0, 105.0)),
-    "l_elbow_y": MotorSpec(44, "MX-28", "direct", 0.0, (-148.0, 1.0)),
-    "r_shoulder_y": MotorSpec(51, "MX-28", "indirect", 90.0, (-155.0, 120.0)),
-    "r_shoulder_x": MotorSpec(52, "MX-28", "indirect", 90.0, (-110.0, 105.0)),
-    "r_arm_z": MotorSpec(53, "MX-28", "indirect", 0.0, (-105.0, 105.0)),
-    "r_elbow_y": MotorSpec(54, "MX-28", "indirect", 0.0, (-1.0, 148.0)),
+    "abs_y": _motor("abs_y", 31, "MX-64", (-50.0, 12.0)),
+    "abs_x": _motor("abs_x", 32, "MX-64", (-45.0, 45.0)),
+    "abs_z": _motor("abs_z", 33, "MX-28", (-90.0, 90.0)),
+    "bust_y": _motor("bust_y", 34, "MX-28", (-67.0, 27.0)),
+    "bust_x": _motor("bust_x", 35, "MX-28", (-40.0, 40.0)),
+    "head_z": _motor("head_z", 36, "AX-12", (-90.0, 90.0)),
+    "head_y": _motor("head_y", 37, "AX-12", (-45.0, 6.0)),
+    "l_shoulder_y": _motor("l_shoulder_y", 41, "MX-28", (-120.0, 155.0)),
+    "l_shoulder_x": _motor("l_shoulder_x", 42, "MX-28", (-105.0, 110.0)),
+    "l_arm_z": _motor("l_arm_z", 43, "MX-28", (-105.0, 105.0)),
+    "l_elbow_y": _motor("l_elbow_y", 44, "MX-28", (-148.0, 1.0)),
+    "r_shoulder_y": _motor("r_shoulder_y", 51, "MX-28", (-155.0, 120.0)),
+    "r_shoulder_x": _motor("r_shoulder_x", 52, "MX-28", (-110.0, 105.0)),
+    "r_arm_z": _motor("r_arm_z", 53, "MX-28", (-105.0, 105.0)),
+    "r_elbow_y": _motor("r_elbow_y", 54, "MX-28", (-1.0, 148.0)),
 }
 
 # URDF <limit velocity> per servo model, rad/s (Poppy URDF; MX values = 14.8 V no-load speed, the
