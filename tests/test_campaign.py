@@ -124,8 +124,23 @@ def test_moving_sphere_episode_starts_at_rest_and_safe():
     assert ref.margins(scenario.initial_q(), t1)[0] < ref.margins(scenario.initial_q(), 0.0)[0]  # then closes in
 
 
-def test_broken_lemma1_premise_is_outside_the_guarantee():
-    # Torque episode 5 of master seed 0 starts moving fast enough to break Lemma 1's premise.
+def test_moving_start_is_scaled_into_lemma1_premise():
+    # Torque episode 5 of master seed 0 draws an initial velocity that breaks Lemma 1's premise;
+    # the campaign scales it down to PREMISE_SAFETY of the largest one the premise allows.
+    seed = episode_seed(0, 5)
+    scenario, extra = make_episode(seed, "torque")
+    info = extra["info"]
+    assert info["initial_speed_rad_s"] > 0 and info["initial_velocity_premise_scale"] < 1.0
+    assert campaign.lemma1_velocity_scale(scenario, scenario.initial_q(), extra["v0"]) == pytest.approx(
+        1.0 / campaign.PREMISE_SAFETY, rel=1e-6)
+    r = run_episode(seed, "torque", duration=0.1)
+    assert "crash" not in r, r.get("crash")
+    assert r["lemma1_premise"] and r["within_guarantee"]
+
+
+def test_broken_lemma1_premise_is_outside_the_guarantee(monkeypatch):
+    # Without the scaling the same start breaks the premise: reported apart, not hidden.
+    monkeypatch.setattr(campaign, "lemma1_velocity_scale", lambda *a: np.inf)
     seed = episode_seed(0, 5)
     r = run_episode(seed, "torque", duration=0.1)
     assert "crash" not in r, r.get("crash")

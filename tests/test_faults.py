@@ -62,7 +62,8 @@ def test_contradictory_constraints_added_mid_run_fall_back_to_zero_velocity(pape
 
 
 def test_solver_failure_max_iter_1_gives_fallback_not_exception(paper):
-    s = paper.with_controller(qp=QpConfig(max_iter=1)).replace(duration=0.5)
+    # Both the solver and its retry fail: one OSQP iteration, no second solver.
+    s = paper.with_controller(qp=QpConfig(max_iter=1, retry_solver="none")).replace(duration=0.5)
     loop = build_closed_loop(s)
     Simulator(loop.diagram).AdvanceTo(0.5)
     diags = [r[4] for r in loop.logger.rows]

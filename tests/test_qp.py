@@ -97,7 +97,7 @@ def test_resize_and_program_stays_in_sync(solver):
 
 def test_inaccurate_solution_is_reported():
     # A loose OSQP cannot meet an extreme verification tolerance on an active row.
-    qp = VfiQp(N, QpConfig(solver="osqp", eps=1e-3, max_iter=30, tolerance=1e-15))
+    qp = VfiQp(N, QpConfig(solver="osqp", eps=1e-3, max_iter=30, tolerance=1e-15, retry_solver="none"))
     rng = np.random.default_rng(0)
     for _ in range(10):
         H, f, A, b, _, _ = random_feasible_qp(rng, 15, False)
@@ -117,3 +117,25 @@ def test_missing_package_gives_clear_error(monkeypatch):
     monkeypatch.setattr(qpmod.importlib, "import_module", fail)
     with pytest.raises(ImportError, match=r"vfi-drake\[daqp\]"):
         VfiQp(N, QpConfig(solver="daqp"))
+
+
+def test_failed_first_solve_is_retried_with_clarabel():
+    rng = np.random.default_rng(5)
+    H, f, A, b, lb, ub = random_feasible_qp(rng, 15, True)
+    alone = VfiQp(N, QpConfig(max_iter=1, retry_solver="none")).solve(H, f, A, b, lb, ub)
+    assert not alone.success  # one OSQP iteration does not verify
+    r = VfiQp(N, QpConfig(max_iter=1)).solve(H, f, A, b, lb, ub)
+    assert r.success and r.max_violation <= 1e-6
+    assert r.status.startswith("SolutionFound (after osqp")
+    ref = VfiQp(N, QpConfig(solver="clarabel", eps=1e-9)).solve(H, f, A, b, lb, ub)
+    np.testing.assert_allclose(r.u, ref.u, atol=1e-5)
+    # Both failing (an infeasible QP): no candidate is handed out, both statuses are named.
+    A2 = np.zeros((2, N))
+    A2[0, 0], A2[1, 0] = 1.0, -1.0
+    bad = VfiQp(N, QpConfig()).solve(H, f, A2, np.array([-1.0, -1.0]))
+    assert not bad.success and not np.any(bad.u) and "after osqp" in bad.status
+
+
+def test_config_rejects_unknown_retry_solver():
+    with pytest.raises(ConfigError, match="retry_solver"):
+        QpConfig(retry_solver="gurobi")

@@ -191,7 +191,11 @@ def test_fixed_size_block_pads_inactive_rows(scenario, evaluator, plant):
             inactive = np.isnan(blk.measure)
             assert inactive.any() and (~inactive).any()
             assert np.all(blk.A[inactive] == 0.0) and np.all(blk.b[inactive] == 1.0)
-            assert blk.names == evaluator.row_names
+            # Pair rows keep their names; feature rows are named after the feature they hold.
+            k = evaluator._n_pair_rows
+            assert blk.names[:k] == evaluator.row_names[:k] and len(blk.names) == evaluator.num_rows
+            assert all(n == evaluator.row_names[k + j] or (n.startswith(f"{evaluator.name}[") and ": " in n)
+                       for j, n in enumerate(blk.names[k:]))
     assert sizes == {(evaluator.num_rows, plant.num_velocities())}
 
 
@@ -268,3 +272,78 @@ def test_rate_bound_does_not_tunnel_but_unit_mixed_bound_does():
     # overshoots through the wall.
     z_bug = _wall_run(True)
     assert z_bug.min() < -1e-3
+
+
+# --------------------------------------------------------------------------- feature rows
+
+
+def _feature_distances(evaluator, q, keys) -> dict:
+    evaluator.set_state(q)
+    return {f[6]: f[0] for f in evaluator._features({k[0] for k in keys}, np.inf)}
+
+
+def test_feature_rows_jacobian_and_drift_match_finite_differences(scenario, plant):
+    # A wide feature zone, so that many features of the random states are checked.
+    evaluator = SceneCollisionConstraintConfig(influence_distance=0.08, d_safe=0.01, feature_zone=0.07,
+                                               tunnelling_check="off").build(plant, scenario=scenario)
+    rate_err, drift_err, drift_scale, n = [], [], [], 0
+    for q, v, a in _random_states(scenario, 6, 4):
+        live = evaluator._live_terms(q, v)
+        slots = [i for i in live if i in evaluator._featured]
+        if not slots:
+            continue
+        pair_distance = {i: live[i][0] for i in slots}
+        d, J, drift, labels, fslots = evaluator.feature_terms(q, v, slots, 40, True, pair_distance)
+        evaluator.set_state(q, v)
+        keys = [f[6] for f in evaluator._features(slots, 0.08, 40, pair_distance)]
+        assert [k[0] for k in keys] == fslots and len(labels) == len(d)
+        h = 1e-5
+        # Along the path q(t) = q + v t + ½ a t²: ḋ = J v and d̈ = J a + drift.
+        F = [_feature_distances(evaluator, q + v * t + 0.5 * a * t * t, keys) for t in (-h, 0.0, h)]
+        for j, key in enumerate(keys):
+            if all(key in Fk for Fk in F):
+                n += 1
+                rate_err.append(abs((F[2][key] - F[0][key]) / (2 * h) - J[j] @ v))
+                ddot = (F[2][key] - 2 * F[1][key] + F[0][key]) / h**2
+                drift_err.append(abs(ddot - (J[j] @ a + drift[j])))
+                drift_scale.append(abs(ddot))
+    assert n > 30
+    assert max(rate_err) < 1e-7  # each feature is smooth: no witness switches
+    drift_err, drift_scale = np.array(drift_err), np.array(drift_scale)
+    assert np.median(drift_err) < 1e-3 and np.mean(drift_err <= 1e-3 + 0.02 * drift_scale) > 0.95
+
+
+def test_feature_rows_are_exact_distances_of_the_pair(scenario, evaluator):
+    # The smallest feature of a separated pair is the pair's distance (SceneGraph's value may be
+    # up to 1e-4 m larger: tests/test_shape_features.py).
+    checked = 0
+    for q, v, _ in _random_states(scenario, 6, 5):
+        live = evaluator._live_terms(q, v)
+        for i in [i for i in live if i in evaluator._featured and live[i][0] > 1e-4]:
+            feats = evaluator._features([i], np.inf)
+            assert feats[0][0] <= live[i][0] + 1e-9 and feats[0][0] >= live[i][0] - 1e-4
+            checked += 1
+    assert checked > 20
+
+
+def test_feature_rows_stop_the_box_on_box_creep():
+    # Campaign episode 460889627 (velocity): the left upper arm's box rocks on the chest box
+    # between a vertex–face and an edge–edge witness. With SceneGraph's single witness row per
+    # pair the distance crept 1.9 mm below d_safe = 5 mm; with the feature rows it holds.
+    import dataclasses
+
+    from vfi_drake.campaign import Referee, _world, make_episode
+    from vfi_drake.experiment import run_closed_loop
+
+    worst = {}
+    for k in (0, 16):
+        sc, extra = make_episode(460889627, "both")
+        sc.controller.constraints[:] = [dataclasses.replace(c, feature_rows=k) if c.kind == "scene_collision" else c
+                                        for c in sc.controller.constraints]
+        sc = sc.replace(duration=4.0)
+        loop, _ = run_closed_loop(sc, initial_velocity=extra["v0"])
+        ref = Referee(_world().plant, sc.controller.constraints, sc.controlled_joints)
+        j = ref.names.index("scene_collision")
+        worst[k] = min(ref.margins(r[1][:15], r[0])[j] for r in loop.logger.rows)
+    assert worst[0] < -1e-3
+    assert worst[16] > -1e-4

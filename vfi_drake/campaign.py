@@ -3,8 +3,10 @@
 Each *episode* is the cup-on-table scenario (:file:`diagrams/cup_on_table.yaml`, or its torque
 variant) with, drawn from the episode's own seed:
 
-- a random start inside the controlled joints' limits, perturbed from the paper's pose (torque
-  episodes may also start moving, which can break Lemma 1's premise on purpose);
+- a random start inside the controlled joints' limits, perturbed from the paper's pose; half
+  the torque episodes also start moving, with a random joint velocity scaled down, if need be,
+  to ``PREMISE_SAFETY`` times the largest one Lemma 1's premise allows
+  (:func:`lemma1_velocity_scale`);
 - random VFI obstacles — world planes, spheres and cylinders (constraint kinds ``plane``,
   ``sphere``, ``cylinder``) placed near a robot point (hand, cup base or elbow) at a random gap —
   and, often, the cup cone with a random ``phi_safe``; obstacles are placed *after* the start is
@@ -87,6 +89,9 @@ SCENE_START_CLEARANCE_M = 0.002
 SCENE_REFEREE_RANGE_M = 0.2
 #: Fraction of episodes that get a moving sphere (constraint kind ``moving_sphere``).
 MOVING_FRACTION = 0.35
+#: A moving torque start is scaled to at most this fraction of the largest initial velocity
+#: meeting Lemma 1's premise on every row (its bound ``η₁ D̃₀ ≥ 2|Ḋ₀|`` is then met with room).
+PREMISE_SAFETY = 0.9
 
 
 # --------------------------------------------------------------------------- seeds
@@ -487,6 +492,25 @@ def _task(rng: np.random.Generator, world: _World, base, q0: np.ndarray, obstacl
             "reachable")
 
 
+def lemma1_velocity_scale(scenario, q0: np.ndarray, v0: np.ndarray) -> float:
+    """The largest ``s`` for which the start ``(q0, s·v0)`` meets Lemma 1's premise
+    ``η₁ D̃₀ ≥ 2|Ḋ₀|`` on every row (``inf`` if ``v0`` moves no row). ``Ḋ₀`` is linear in the
+    velocity (obstacles start at rest), so ``s = min η₁ D̃₀ / (2|Ḋ₀(v0)|)``."""
+    from vfi_drake.controllers import make_controller
+    from vfi_drake.station import make_controller_plant
+
+    ctrl = make_controller("torque", make_controller_plant(scenario), scenario.controller,
+                           scenario.controlled_joints, scenario)
+    eta1 = scenario.controller.vfi.eta1
+    scale = np.inf
+    for blk in ctrl.rows_at(q0, v0):
+        D_tilde = np.where(blk.keep_in, blk.D_safe - blk.D, blk.D - blk.D_safe)
+        moving = np.abs(blk.rate) > 0.0
+        if np.any(moving):
+            scale = min(scale, float(np.min(eta1 * D_tilde[moving] / (2.0 * np.abs(blk.rate[moving])))))
+    return scale
+
+
 def make_episode(seed: int, mode: str, duration: float | None = None) -> tuple[Any, dict]:
     """The randomized scenario of episode ``seed`` and its description (JSON-able)."""
     from vfi_drake.config import to_dict
@@ -528,13 +552,19 @@ def make_episode(seed: int, mode: str, duration: float | None = None) -> tuple[A
     ctrl["constraints"] = cons + obstacles + moving
     scenario = scenario_from_dict(data, f"campaign[{seed}]")
     v0 = np.zeros(len(POPPY_JOINTS))
+    premise_scale = 1.0
     if mode == "torque" and rng.random() < 0.5:
         idx = [POPPY_JOINTS.index(j) for j in base.controlled_joints]
         v0[idx] = rng.uniform(-0.5, 0.5, len(idx))
+        premise_scale = lemma1_velocity_scale(scenario, q0, v0)
+        v0 *= min(1.0, PREMISE_SAFETY * premise_scale)
     info = {"seed": int(seed), "mode": mode, "task": task_label, "start_attempts": attempts,
             "obstacles": Counter(o["kind"] for o in obstacles + moving), "cone": phi is not None,
             "moving_obstacle": bool(moving),
-            "initial_speed_rad_s": float(np.linalg.norm(v0))}
+            "initial_speed_rad_s": float(np.linalg.norm(v0)),
+            # The drawn initial velocity over the largest one Lemma 1's premise allows (< 1:
+            # it was scaled down to PREMISE_SAFETY times that).
+            "initial_velocity_premise_scale": float(premise_scale)}
     return scenario, {"info": info, "v0": v0}
 
 
@@ -599,6 +629,8 @@ def _score(scenario, loop, info: dict, wall: float) -> dict:
         "max_penetration_m": max((p.depth for _, p in collisions), default=0.0),
         "status_counts": {str(k): v for k, v in sorted(status.items())},
         "fallback_steps": len(fb),
+        # Steps whose first QP solve failed and the retry solver (QpConfig.retry_solver) solved.
+        "qp_retry_steps": sum(1 for d in diags if "(after" in d.solver_status and not d.fallback),
         # Torque: steps where the VFI rows and eq. (3)'s box were infeasible together and the
         # QP was solved again without the box (ControllerConfig.relax_eq3_on_infeasible).
         "eq3_relaxed_steps": sum(1 for d in diags if getattr(d, "eq3_relaxed", False)),
@@ -627,6 +659,14 @@ def _run_spec(spec: tuple[int, str, float | None]) -> dict:
     return run_episode(*spec)
 
 
+def _quiet_drake() -> None:
+    """Drake's INFO lines (e.g. a Clarabel retry reporting a numerical error before the
+    controller falls back) would break the progress line; the report counts those steps."""
+    import logging
+
+    logging.getLogger("drake").setLevel(logging.WARNING)
+
+
 # --------------------------------------------------------------------------- campaign
 
 
@@ -648,11 +688,12 @@ def run_campaign(episodes: int, mode: str, seed: int, workers: int, out_dir: str
     start = time.perf_counter()
     results: list[dict] = []
     if workers == 1:
+        _quiet_drake()
         iterator = map(_run_spec, specs)
         pool = None
     else:
         # spawn: every worker imports Drake afresh and builds its own plants and diagrams.
-        pool = mp.get_context("spawn").Pool(workers)
+        pool = mp.get_context("spawn").Pool(workers, initializer=_quiet_drake)
         iterator = pool.imap_unordered(_run_spec, specs)
     try:
         for r in iterator:
@@ -797,6 +838,8 @@ def _report(results: list[dict], params: dict, wall: float) -> dict:
         "qp_failures": {
             "episodes_with_fallback": len(fb),
             "eq3_relaxed_steps": sum(r["eq3_relaxed_steps"] for r in ok),
+            "qp_retry_steps": sum(r.get("qp_retry_steps", 0) for r in ok),
+            "episodes_with_qp_retry": sum(1 for r in ok if r.get("qp_retry_steps", 0)),
             "episodes_with_eq3_relaxed": sum(1 for r in ok if r["eq3_relaxed_steps"]),
             "episodes_with_fallback_within_guarantee": sum(1 for r in fb if r["within_guarantee"]),
             "fallback_steps": sum(r["fallback_steps"] for r in ok),
@@ -844,7 +887,8 @@ def _summary_lines(report: dict) -> list[str]:
         f"QP fallback: {q['fallback_steps']} steps in {q['episodes_with_fallback']} episodes "
         f"({q['episodes_with_fallback_within_guarantee']} within the guarantee; {q['infeasible_steps']} steps infeasible), "
         f"{q['fallback_episodes_safe']} of those episodes stayed safe; eq. (3) box relaxed in {q['eq3_relaxed_steps']} "
-        f"steps of {q['episodes_with_eq3_relaxed']} episodes",
+        f"steps of {q['episodes_with_eq3_relaxed']} episodes; first solve failed and the retry solver succeeded in "
+        f"{q['qp_retry_steps']} steps of {q['episodes_with_qp_retry']} episodes",
     ]
 
 

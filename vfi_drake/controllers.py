@@ -329,6 +329,16 @@ class _VfiControllerBase(LeafSystem):
         limit = np.concatenate([blk.limit for blk in blocks])
         return A, b, names, measure, limit
 
+    def rows_at(self, q: np.ndarray, v: np.ndarray, t: float = 0.0) -> list[RowBlock]:
+        """Every constraint's rows at the state ``(q, v)`` and time ``t`` (for analysis, e.g.
+        Lemma 1's premise before a run; the controller's own steps do not use this)."""
+        q, v = np.asarray(q, float), np.asarray(v, float)
+        if q.shape != (self._nq,) or v.shape != (self._nv,):
+            raise ValueError(f"rows_at: q has shape {q.shape} and v {v.shape}; expected ({self._nq},) and ({self._nv},)")
+        if self._dirty:
+            self._rebuild()
+        return self._rows(self._evaluate(q, v), t, q, v)
+
     def _check_lemma1(self, blocks: list[RowBlock]) -> dict[str, bool]:
         out: dict[str, bool] = {}
         for blk in blocks:

@@ -9,6 +9,8 @@ inaccurate solve is reported as such, never passed on silently.
 
 from __future__ import annotations
 
+import dataclasses
+
 import ctypes
 import importlib
 import os
@@ -84,18 +86,29 @@ class QpConfig:
 
     Whatever the solver, every solution is checked against ``A u ≤ b`` and the bounds to
     ``tolerance`` (see :meth:`VfiQp.solve`).
+
+    ``retry_solver``: a second solver tried when the first fails or its solution does not
+    verify, before the controller falls back (``"none"``: no retry). OSQP (first-order ADMM)
+    can stall short of ``eps`` when several nearly parallel rows are nearly active — the
+    feature rows of ``scene_collision`` on a box resting against a box, for example: in one
+    campaign episode 103 of 251 steps hit ``max_iter`` — while Clarabel (interior point) solved
+    each of those QPs in under a millisecond. ``max_iter`` bounds what a stalled first attempt
+    costs.
     """
 
     solver: SolverName = "osqp"
     eps: float = 1e-7
     max_iter: int = 20000
     tolerance: float = 1e-6
+    retry_solver: Literal["clarabel", "none"] = "clarabel"
 
     def __post_init__(self) -> None:
         require(self.solver in SOLVERS, "solver", self.solver, f"must be one of {SOLVERS}")
         require_positive("eps", self.eps)
         require(isinstance(self.max_iter, int) and self.max_iter > 0, "max_iter", self.max_iter, "must be a positive integer")
         require_positive("tolerance", self.tolerance)
+        require(self.retry_solver in ("clarabel", "none"), "retry_solver", self.retry_solver,
+                "must be one of ['clarabel', 'none']")
 
 
 @dataclass
@@ -146,6 +159,9 @@ class VfiQp:
             self._module = _import_optional(name)
         if self._solver is not None and not self._solver.available():
             raise RuntimeError(f"solver {name!r} is not available in this Drake build")
+        retry = self.config.retry_solver
+        self._retry = (VfiQp(n, dataclasses.replace(self.config, solver=retry, retry_solver="none"))
+                       if retry != "none" and retry != name else None)
 
     # ------------------------------------------------------------ the formulation
 
@@ -198,7 +214,19 @@ class VfiQp:
 
     def solve(self, H: np.ndarray, f: np.ndarray, A: np.ndarray, b: np.ndarray,
               lb: np.ndarray | None = None, ub: np.ndarray | None = None, description: str = "VFI rows") -> QpResult:
-        """Solve ``min ½uᵀHu + fᵀu s.t. A u ≤ b (, lb ≤ u ≤ ub)`` and verify the solution."""
+        """Solve ``min ½uᵀHu + fᵀu s.t. A u ≤ b (, lb ≤ u ≤ ub)`` and verify the solution;
+        on failure try ``retry_solver`` (the status then reads ``"<retry status> (after <first
+        status>)"``)."""
+        first = self._solve_once(H, f, A, b, lb, ub, description)
+        if first.success or self._retry is None:
+            return first
+        second = self._retry.solve(H, f, A, b, lb, ub, description)
+        out = second if second.success else first
+        out.status = f"{second.status} (after {self.config.solver} {first.status})"
+        out.solve_time_s = first.solve_time_s + second.solve_time_s
+        return out
+
+    def _solve_once(self, H, f, A, b, lb, ub, description) -> QpResult:
         rows = A.shape[0]
         bounds = lb is not None
         if rows != self._rows or bounds != self._has_bounds:

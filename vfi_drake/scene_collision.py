@@ -56,9 +56,12 @@ from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder
 
 from vfi_drake.config import ConfigError, require, require_nonnegative, require_positive
+from vfi_drake.shape_features import ConvexCore, box_core, capsule_core, pair_features, sphere_core
 from vfi_drake.vfi import VfiGains, vfi_rows
 
 _INACTIVE_RHS = 1.0  # padded rows read 0·u ≤ 1: always satisfied, never active
+# SceneGraph's box/capsule distances can exceed the exact value by this much (tests/test_shape_features.py).
+_SCENEGRAPH_TOLERANCE = 1e-4
 
 
 @dataclass
@@ -74,7 +77,11 @@ class SceneCollisionConstraintConfig:
     ``drift`` picks the second-order drift estimate, ``fd_step`` (m or rad of joint travel)
     its finite-difference step and ``jump_tolerance`` (m, and rad for the normal) the witness
     motion over that step beyond which ``hybrid`` calls the witness geometry discontinuous
-    (module docstring).
+    (module docstring). ``feature_rows``: extra row slots for the feature distances of the
+    box/capsule pairs closer than ``d_safe + feature_zone`` (m) — vertex–solid and edge–edge
+    distances, ``shape_features`` — filled closest first each step; 0 leaves each pair with
+    SceneGraph's single witness row. The zone should cover what another feature can close in a
+    control period (``max_closing_speed · Δt``).
     """
 
     kind: Literal["scene_collision"] = "scene_collision"
@@ -90,9 +97,14 @@ class SceneCollisionConstraintConfig:
     eta1: float | None = None
     eta2: float | None = None
     tunnelling_check: Literal["warn", "error", "off"] = "warn"
+    feature_rows: int = 16
+    feature_zone: float = 0.01
 
     def __post_init__(self) -> None:
         require_nonnegative("d_safe", self.d_safe)
+        require(isinstance(self.feature_rows, int) and not isinstance(self.feature_rows, bool) and self.feature_rows >= 0,
+                "feature_rows", self.feature_rows, "must be an integer >= 0")
+        require_nonnegative("feature_zone", self.feature_zone)
         require_positive("influence_distance", self.influence_distance)
         require(self.influence_distance > self.d_safe, "influence_distance", self.influence_distance,
                 f"must exceed d_safe = {self.d_safe}")
@@ -186,8 +198,19 @@ class SceneCollisionConstraint(Constraint):
             counts[(a, b)] = k + 1
             self.row_names.append(f"{self.name}[{a}|{b}]" + (f"#{k}" if k else ""))
         self._X_BG = {g: self._inspector.GetPoseInFrame(g) for r in rows for g in r[:2]}
+        # Feature rows (shape_features): the slots whose two shapes are boxes or capsules, whose
+        # distance is a minimum over several smooth features; SceneGraph's witness row sees one.
+        cores = {g: _core(self._inspector.GetShape(g)) for r in rows for g in r[:2]}
+        self._featured = {i: (r[0], r[1]) for i, r in enumerate(rows)
+                          if all(cores[g] is not None and cores[g].kind != "point" for g in r[:2])}
+        self._cores = cores
+        self._X_BG_matrix = {g: X.GetAsMatrix4() for g, X in self._X_BG.items()}
+        self._n_pair_rows = len(self.row_names)
+        k_feat = config.feature_rows if self._featured else 0
+        self.row_names += [f"{self.name}[feature#{j}]" for j in range(k_feat)]
         self.last_pairs: list = []
         self.last_jumps: list[int] = []
+        self.last_features: list[str] = []
         self._check_tunnelling(scenario)
 
     # ------------------------------------------------------------------ public helpers
@@ -241,16 +264,40 @@ class SceneCollisionConstraint(Constraint):
 
         ``witness``, if given, receives per slot ``(id_A, p_ACa, p_BCb, nhat_BA_W)``."""
         self.set_state(q, v)
-        out: dict[int, tuple[float, np.ndarray, float]] = {}
+        best: dict[int, object] = {}
         for p in self.query(max_distance):
             i = self._slot[frozenset((p.id_A, p.id_B))]
-            if i in out and p.distance >= out[i][0]:
-                continue
-            out[i] = self.witness_terms(p)
-            if witness is not None:
+            if i not in best or p.distance < best[i].distance:
+                best[i] = p
+        if witness is not None:
+            for i, p in best.items():
                 witness[i] = (p.id_A, np.asarray(p.p_ACa, float), np.asarray(p.p_BCb, float),
                               np.asarray(p.nhat_BA_W, float))
-        return out
+        return self._batched_witness_terms(best)
+
+    def _batched_witness_terms(self, best: dict) -> dict:
+        """:meth:`witness_terms` of every slot's pair, with one Jacobian and one bias call per
+        body (the same numbers, fewer calls into Drake)."""
+        plant, ctx, W, jw = self.plant, self._plant_context, self._W, self._jw
+        per_body: dict = {}
+        normals = {}
+        for i, p in best.items():
+            n = np.asarray(p.nhat_BA_W, float)
+            normals[i] = n
+            for gid, p_G, sgn in ((p.id_A, p.p_ACa, 1.0), (p.id_B, p.p_BCb, -1.0)):
+                per_body.setdefault(self._gid_body[gid], []).append((i, self._X_BG[gid] @ np.asarray(p_G, float), sgn))
+        nv = plant.num_velocities()
+        J = {i: np.zeros(nv) for i in best}
+        drift = dict.fromkeys(best, 0.0)
+        for body, items in per_body.items():
+            P = np.array([p for _, p, _ in items]).T  # (3, m) in the body frame
+            Jp = plant.CalcJacobianTranslationalVelocity(ctx, jw, body.body_frame(), P, W, W)  # (3m, nv)
+            ap = plant.CalcBiasTranslationalAcceleration(ctx, jw, body.body_frame(), P, W, W)  # (3, m)
+            for m, (i, _, sgn) in enumerate(items):
+                n = sgn * normals[i]
+                J[i] += n @ Jp[3 * m:3 * m + 3]
+                drift[i] += float(n @ ap[:, m])
+        return {i: (float(p.distance), J[i], drift[i]) for i, p in best.items()}
 
     def drift_finite_difference(self, q, v, live: dict, witness: dict | None = None) -> dict:
         """``J̇_d v ≈ (J_d(q + h v) − J_d(q)) v / h`` per slot of ``live`` (module docstring).
@@ -282,6 +329,94 @@ class SceneCollisionConstraint(Constraint):
             out[i] = (float(shifted[i][1] @ v) - float(J @ v)) / h
         return out
 
+    # ------------------------------------------------------------------ feature rows
+
+    def _features(self, slots, max_distance: float, count: int | None = None,
+                  pair_distance: dict | None = None, ids: dict | None = None) -> list[tuple]:
+        """Feature distances of the featured ``slots`` at the current state, closest first:
+        ``(d, n, p_A, p_B, body_A, body_B, key)`` in world coordinates, ``key = (slot, id)``.
+
+        With ``count`` and ``pair_distance`` (SceneGraph's distance per slot, a lower bound of
+        its features up to SceneGraph's tolerance), pairs are visited closest first and the
+        search stops once ``count`` features are closer than every pair not yet visited. With
+        ``ids`` (per slot), only those features are evaluated."""
+        plant, ctx = self.plant, self._plant_context
+        order = sorted(slots, key=lambda i: pair_distance[i]) if pair_distance is not None else list(slots)
+        out: list[tuple] = []
+        for k, i in enumerate(order):
+            if count is not None and pair_distance is not None and len(out) >= count:
+                out.sort(key=lambda e: e[0])
+                if out[count - 1][0] < pair_distance[i] - _SCENEGRAPH_TOLERANCE:
+                    break
+            ga, gb = self._featured[i]
+            A, B = self._gid_body[ga], self._gid_body[gb]
+            X_WA = plant.EvalBodyPoseInWorld(ctx, A).GetAsMatrix4() @ self._X_BG_matrix[ga]
+            X_WB = plant.EvalBodyPoseInWorld(ctx, B).GetAsMatrix4() @ self._X_BG_matrix[gb]
+            f = pair_features(self._cores[ga], X_WA, self._cores[gb], X_WB, max_distance,
+                              None if ids is None else ids[i])
+            out.extend((float(f.d[j]), f.n[j], f.p_A[j], f.p_B[j], A, B, (i, int(f.ids[j])), f) for j in range(len(f)))
+        out.sort(key=lambda e: e[0])
+        return out if count is None else out[:count]
+
+    def _feature_rates(self, feats: list[tuple]) -> np.ndarray:
+        """``n̂ᵀ(v_pA − v_pB)`` of each feature from the bodies' spatial velocities."""
+        plant, ctx = self.plant, self._plant_context
+        twist = {}
+        rates = np.empty(len(feats))
+        for j, (_, n, pA, pB, A, B, *_rest) in enumerate(feats):
+            vel = []
+            for body, p in ((A, pA), (B, pB)):
+                if body not in twist:
+                    V = plant.EvalBodySpatialVelocityInWorld(ctx, body)
+                    twist[body] = (V.translational(), V.rotational(), plant.EvalBodyPoseInWorld(ctx, body).translation())
+                v_o, w, o = twist[body]
+                d = p - o
+                vel.append(v_o + np.array([w[1] * d[2] - w[2] * d[1], w[2] * d[0] - w[0] * d[2], w[0] * d[1] - w[1] * d[0]]))
+            rates[j] = float(n @ (vel[0] - vel[1]))
+        return rates
+
+    def feature_terms(self, q, v, slots, count: int, with_drift: bool, pair_distance: dict | None = None):
+        """``(d, J_d, drift, labels, slots)`` of the ``count`` closest features of the featured
+        ``slots`` at ``(q, v)``; the drift ``J̇_d v`` is the finite difference of the feature
+        rate along ``h v`` (each feature is C¹ with a Lipschitz gradient, so it is bounded)."""
+        plant, ctx, W, jw = self.plant, self._plant_context, self._W, self._jw
+        self.set_state(q, v)
+        feats = self._features(slots, self.config.d_safe + self.config.feature_zone, count, pair_distance)
+        k = len(feats)
+        d = np.array([f[0] for f in feats])
+        J = np.zeros((k, plant.num_velocities()))
+        # One Jacobian call per body, for all of its feature points.
+        per_body: dict = {}
+        for j, (_, n, pA, pB, A, B, *_rest) in enumerate(feats):
+            per_body.setdefault(A, []).append((j, pA, n))
+            per_body.setdefault(B, []).append((j, pB, -n))
+        for body, items in per_body.items():
+            X_BW = plant.EvalBodyPoseInWorld(ctx, body).inverse()
+            P_B = X_BW @ np.array([p for _, p, _ in items]).T  # (3, m)
+            Jp = plant.CalcJacobianTranslationalVelocity(ctx, jw, body.body_frame(), P_B, W, W)  # (3m, nv)
+            for m, (j, _, n) in enumerate(items):
+                J[j] += n @ Jp[3 * m:3 * m + 3]
+        drift = np.zeros(k)
+        speed = float(np.linalg.norm(v))
+        if with_drift and k and speed > 0.0:
+            rate0 = self._feature_rates(feats)
+            h = self.config.fd_step / speed
+            self.set_state(q + h * v, v)
+            wanted: dict = {}
+            for f in feats:
+                wanted.setdefault(f[6][0], []).append(f[6][1])
+            shifted = {f[6]: f for f in self._features(wanted, np.inf, ids={i: np.array(v) for i, v in wanted.items()})}
+            moved = [(j, shifted[f[6]]) for j, f in enumerate(feats) if f[6] in shifted]
+            # A feature that ends over h (an edge crossing reaching an edge's end, where the
+            # vertex features take over) keeps drift 0.
+            if moved:
+                rate1 = self._feature_rates([g for _, g in moved])
+                for (j, _), r1 in zip(moved, rate1):
+                    drift[j] = (r1 - rate0[j]) / h
+            self.set_state(q, v)
+        labels = [f"{f[4].name()}|{f[5].name()}: {f[7].label(int(np.flatnonzero(f[7].ids == f[6][1])[0]))}" for f in feats]
+        return d, J, drift, labels, [f[6][0] for f in feats]
+
     def rows(self, data: PairData, step: StepState) -> RowBlock:
         k, nv = self.num_rows, self.plant.num_velocities()
         cfg = self.config
@@ -300,6 +435,27 @@ class SceneCollisionConstraint(Constraint):
             D[i], J[i], bias[i] = d, Jd, drift
             live[i] = True
             measure[i] = d
+        names = self.row_names
+        n_feat = k - self._n_pair_rows
+        featured = [i for i in terms if i in self._featured and terms[i][0] < cfg.d_safe + cfg.feature_zone]
+        self.last_features = []
+        if n_feat and featured:
+            with_drift = step.order == 2 or step.dt > 0.0
+            fd, fJ, fdrift, labels, fslots = self.feature_terms(step.q, step.v, featured, n_feat, with_drift,
+                                                                {i: terms[i][0] for i in featured})
+            sl = slice(self._n_pair_rows, self._n_pair_rows + len(fd))
+            D[sl], J[sl], bias[sl], live[sl], measure[sl] = fd, fJ, fdrift, True, fd
+            # A separated pair whose closest feature has a row needs no witness row: the features
+            # are exact and complete there, and the duplicate row slows OSQP down. Overlapping
+            # pairs keep it (their features do not see the overlap).
+            for i in set(fslots):
+                if terms[i][0] > 0.0:
+                    live[i] = False
+                    measure[i] = np.nan
+            names = list(names)
+            for j, lab in enumerate(labels):
+                names[self._n_pair_rows + j] = f"{self.name}[{lab}]"
+            self.last_features = labels
         rate = J @ step.v
         D_safe = np.full(k, cfg.d_safe)
         keep_in = np.zeros(k, bool)
@@ -309,7 +465,7 @@ class SceneCollisionConstraint(Constraint):
         A, b = vfi_rows(step.order, keep_in, D, D_safe, J, gains, rate=rate, bias=bias, dt=step.dt)
         A[~live] = 0.0
         b[~live] = _INACTIVE_RHS
-        return RowBlock(A, b, list(self.row_names), measure, D_safe.copy(), keep_in, rate, D, D_safe)
+        return RowBlock(A, b, list(names), measure, D_safe.copy(), keep_in, rate, D, D_safe)
 
     # ------------------------------------------------------------------ guard
 
@@ -337,6 +493,17 @@ def _witness_jump(w0, w1, tol: float) -> bool:
     if id1 != id0:  # the same pair reported the other way round
         a1, b1, n1 = b1, a1, -n1
     return bool(np.linalg.norm(a1 - a0) > tol or np.linalg.norm(b1 - b0) > tol or np.linalg.norm(n1 - n0) > tol)
+
+
+def _core(shape) -> ConvexCore | None:
+    """The ``shape_features`` description of a box, capsule or sphere (None otherwise)."""
+    if isinstance(shape, Box):
+        return box_core([shape.width(), shape.depth(), shape.height()])
+    if isinstance(shape, Capsule):
+        return capsule_core(shape.radius(), shape.length())
+    if isinstance(shape, Sphere):
+        return sphere_core(shape.radius())
+    return None
 
 
 def _body(plant: MultibodyPlant, name: str):
