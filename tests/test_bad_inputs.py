@@ -258,3 +258,24 @@ def test_wrong_size_station_command(paper):
     ctx = station.CreateDefaultContext()
     with pytest.raises(RuntimeError, match=r"size=15 for input port 'command'.*size=9"):
         station.GetInputPort("command").FixValue(ctx, np.zeros(9))
+
+
+def test_qp_unknown_retry_solver():
+    rejected(lambda d: ctrl(d).__setitem__("qp", {"retry_solver": "gurobi"}),
+             "scenario.controller.qp.retry_solver = 'gurobi'")
+
+
+def _scene(**kw):
+    return {"kind": "scene_collision", "name": "scene", "influence_distance": 0.05, "d_safe": 0.005, **kw}
+
+
+def test_scene_feature_rows_negative():
+    rejected(lambda d: ctrl(d)["constraints"].append(_scene(feature_rows=-1)), "feature_rows = -1")
+
+
+def test_scene_feature_rows_not_integer():
+    rejected(lambda d: ctrl(d)["constraints"].append(_scene(feature_rows=2.5)), "feature_rows = 2.5")
+
+
+def test_scene_feature_zone_negative():
+    rejected(lambda d: ctrl(d)["constraints"].append(_scene(feature_zone=-0.01)), "feature_zone = -0.01")

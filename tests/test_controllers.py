@@ -221,3 +221,21 @@ def test_discrete_correction_keeps_the_cone_at_a_long_control_period():
     assert with_correction["max_cup_angle_rad"] <= 0.1 + 1e-3
     without = s.with_controller(discrete_correction=False)
     assert summarize(without, simulate(without))["max_cup_angle_rad"] > 0.1 + 5e-3
+
+
+def test_curvature_is_rechecked_at_the_new_command():
+    # Campaign episode 2912056582 (velocity): the arm is pinned by the cone, joint limits and
+    # scene rows, and l_arm_z chatters by a whole acceleration-box step (1 rad/s) every period,
+    # nearly tangent to the cone. The correction's curvature at the last command then missed
+    # up to 5e-3 of f = 2 − 2cos φ per step (3.7 mrad past φ_safe); re-checked at the new
+    # command (one SQP step) the cone holds.
+    from vfi_drake.campaign import Referee, _world, make_episode
+    from vfi_drake.experiment import run_closed_loop
+
+    sc, extra = make_episode(2912056582, "both")
+    loop, _ = run_closed_loop(sc, initial_velocity=extra["v0"])
+    ref = Referee(_world().plant, sc.controller.constraints, sc.controlled_joints)
+    margins = np.array([ref.margins(r[1][:15], r[0]) for r in loop.logger.rows])
+    cone = ref.names.index("cup_cone")
+    assert margins[:, cone].min() > -1e-4
+    assert margins.min() > -1e-3

@@ -73,6 +73,19 @@ def test_solver_failure_max_iter_1_gives_fallback_not_exception(paper):
     assert all(m >= 0 for m in margins(s, loop.logger.rows))
 
 
+def test_stalled_first_solver_is_retried_and_the_robot_moves_normally(paper):
+    # OSQP stopped after one iteration every step: the Clarabel retry solves each QP, so
+    # the run is the normal one — no fallback, the task progresses, constraints hold.
+    s = paper.with_controller(qp=QpConfig(max_iter=1)).replace(duration=0.5)
+    loop = build_closed_loop(s)
+    Simulator(loop.diagram).AdvanceTo(0.5)
+    diags = [r[4] for r in loop.logger.rows]
+    assert diags and not any(d.fallback for d in diags)
+    assert all(d.solver_status.startswith("SolutionFound (after osqp") for d in diags)
+    assert np.linalg.norm(loop.logger.rows[-1][1][:N] - s.initial_q()) > 1e-3  # it moved
+    assert all(m >= 0 for m in margins(s, loop.logger.rows))
+
+
 @pytest.mark.parametrize("mode", ["velocity", "torque"])
 @pytest.mark.parametrize("bad", [np.nan, np.inf])
 def test_non_finite_state_gives_status_2_and_finite_command(paper, mode, bad):

@@ -22,6 +22,7 @@ finite state for torques) and status 2, never an exception inside the simulator.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import Literal
@@ -59,7 +60,10 @@ class ControllerConfig:
     :func:`vfi_drake.vfi.vfi_rhs`; the correction's curvature is evaluated at the last command,
     and the constrained velocity QP keeps the new command within ``max_joint_acceleration·Δt``
     of it and within ``max_joint_speed`` (rad/s; default the model's velocity limits), as the
-    servos do.
+    servos do. The curvature is then checked at the new command itself: rows the command breaks
+    once linearised there get that linearisation as extra rows and the QP is solved once more
+    (one SQP step, ``VfiVelocityController._curvature_at_command``) — the command can differ
+    from the last one by a whole acceleration-box step, and the curvature with it.
     ``relax_eq3_on_infeasible`` (torque level): when the VFI rows and eq. (3)'s acceleration box
     cannot hold together (the box nearly closes at rest, or a row asks for stronger braking than
     the box allows), solve again with the box widened to ``±max_joint_acceleration`` (rad/s²) —
@@ -290,14 +294,21 @@ class _VfiControllerBase(LeafSystem):
         # First-order rows need bias terms only for the discrete-time correction.
         return self._batch.evaluate(ctx, bias=self.order != 1 or self._dt > 0.0)
 
-    def _rows(self, ev, t, q, v) -> list[RowBlock]:
-        step = StepState(t, q, v, self.order, self.config.vfi, self._batch.kinematics, self._dt)
+    def _rows(self, ev, t, q, v, dt: float | None = None, reuse: list[RowBlock] | None = None) -> list[RowBlock]:
+        """The rows of every constraint. ``dt`` overrides the discrete-time correction's period
+        (0 = none); with ``reuse`` (the blocks of a first pass at the same ``q``), constraints that
+        query SceneGraph (``reuse_rows_for_curvature``) keep those blocks."""
+        step = StepState(t, q, v, self.order, self.config.vfi, self._batch.kinematics,
+                         self._dt if dt is None else dt)
         blocks = []
-        for seg in self._segments:
+        for i, seg in enumerate(self._segments):
             if type(seg) is _FusedRows:
                 blocks.append(seg.rows(ev, step))
             else:
                 c, sl = seg
+                if reuse is not None and getattr(c, "reuse_rows_for_curvature", False):
+                    blocks.append(reuse[i])
+                    continue
                 data = PairData(ev.values[sl], ev.jacobians[sl], ev.biases[sl], ev.xa[sl], ev.xb[sl])
                 blocks.append(c.rows(data, step))
         return blocks
@@ -452,11 +463,65 @@ class VfiVelocityController(_VfiControllerBase):
         res = self._solve(diag, H, f, A, b, names, lb, ub, name_unsatisfied=not self.constrained)
         if not res.success and self.constrained:
             # Safety rows before the acceleration limit: keep only the servos' speed limit.
-            res = self._solve(diag, H, f, A, b, names, -self._speed, self._speed)
+            lb, ub = -self._speed, self._speed
+            res = self._solve(diag, H, f, A, b, names, lb, ub)
+        if res.success and self.constrained and self._dt > 0.0 and A.shape[0]:
+            res = self._curvature_at_command(diag, t, q, ev, blocks, names, H, f, A, b, lb, ub, res)
         u = res.u if res.success else np.zeros(n)
         command = np.zeros(self._nv)
         command[self._cols] = u
         return self._finish(diag, res.success, u, command, A, b, names, measure, limit, (t0, t1, t2))
+
+    #: Step (rad) of the finite difference that gives ``∇²D u`` from the rows' Jacobians.
+    CURVATURE_FD_STEP = 1e-6
+
+    def _curvature_at_command(self, diag, t, q, ev, blocks, names, H, f, A, b, lb, ub, res):
+        """The discrete-time correction (vfi.vfi_rhs) takes the curvature ``q̇ᵀ∇²D q̇`` of the
+        held command at the *last* command. Over one period D changes by
+        ``dt·J u + ½dt²·uᵀ∇²D u``; linearized at the new command ``u₁`` (exact up to
+        ``½dt²(u − u₁)ᵀ∇²D(u − u₁)``) the rows ``A u ≤ b`` (A = σJ) become
+        ``σ(J + dt·(∇²D u₁)ᵀ) u ≤ b₀ + ½dt·σ·u₁ᵀ∇²D u₁`` (b₀: no correction), with ``∇²D u₁`` a
+        finite difference of the Jacobians along ``u₁``. If ``u₁`` meets them it stands (it is
+        optimal for both row sets together); otherwise solve once more with both (one SQP step);
+        if that fails, keep ``u₁``. Scene-collision rows keep their first-pass form."""
+        n_rows = A.shape[0]
+        cmd = np.zeros(self._nv)
+        cmd[self._cols] = res.u
+        speed = float(np.linalg.norm(res.u))
+        if speed == 0.0:
+            return res
+        h = self.CURVATURE_FD_STEP / speed
+        _, b0, names0, _, _ = self._stack(self._rows(ev, t, q, cmd, dt=0.0, reuse=blocks))
+        plant, ctx = self._plant, self._plant_context
+        plant.SetPositions(ctx, q + h * cmd)
+        plant.SetVelocities(ctx, cmd)
+        ev_h = self._batch.evaluate(ctx, bias=False)
+        A_h, _, names_h, _, _ = self._stack(self._rows(ev_h, t, q + h * cmd, cmd, dt=0.0, reuse=blocks))
+        dA = (A_h[:, self._cols] - A) / h  # σ·(∇²D u₁)ᵀ
+        dA[[a != c for a, c in zip(names0, names_h)]] = 0.0  # a row that switched pairs (torso_arm)
+        A_t = A + self._dt * dA
+        b_t = b0 + 0.5 * self._dt * (dA @ res.u)
+        broken = A_t @ res.u - b_t > self.config.qp.tolerance * (1.0 + np.abs(b_t))
+        if not broken.any():
+            return res
+        # Only the rows u₁ breaks get their linearized twin (the others: inactive 0·u ≤ 1), so the
+        # second QP has no near-duplicate rows (slow ADMM convergence) and a fixed size.
+        A_t[~broken] = 0.0
+        b_t[~broken] = 1.0
+        if getattr(self, "_qp_curvature", None) is None or self._qp_curvature.n != len(self._cols):
+            # A row and its twin are nearly parallel where both bind: ADMM (OSQP) converges slowly
+            # there (it hits max_iter), an interior-point or active-set method does not.
+            qp = self.config.qp
+            if qp.solver in ("osqp", "osqp_persistent"):
+                qp = dataclasses.replace(qp, solver="clarabel")
+            self._qp_curvature = VfiQp(len(self._cols), qp)
+        res2 = self._qp_curvature.solve(H, f, np.vstack([A, A_t]), np.concatenate([b, b_t]), lb, ub,
+                                        description=f"{2 * n_rows} VFI rows (curvature at the command)")
+        diag.solve_time_s += res2.solve_time_s
+        if not res2.success:
+            return res
+        diag.solver_status, diag.max_violation = res2.status, res2.max_violation
+        return res2
 
     def _nonfinite_step(self, t, q, v) -> _Step:
         diag = VfiDiagnostics(time=t, status=STATUS_NONFINITE, solver_status="NonFiniteState", fallback=True,

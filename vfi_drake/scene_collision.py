@@ -417,6 +417,10 @@ class SceneCollisionConstraint(Constraint):
         labels = [f"{f[4].name()}|{f[5].name()}: {f[7].label(int(np.flatnonzero(f[7].ids == f[6][1])[0]))}" for f in feats]
         return d, J, drift, labels, [f[6][0] for f in feats]
 
+    #: The velocity controller's curvature pass (``_curvature_at_command``) reuses these rows
+    #: rather than query SceneGraph twice more.
+    reuse_rows_for_curvature = True
+
     def rows(self, data: PairData, step: StepState) -> RowBlock:
         k, nv = self.num_rows, self.plant.num_velocities()
         cfg = self.config

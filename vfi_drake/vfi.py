@@ -73,6 +73,8 @@ def vfi_rhs(
     cone). With ``bias = q̇ᵀ∇²D q̇`` at the current (last commanded) velocity, requiring
     ``D̃ₖ₊₁ ≥ (1 − η dt) D̃ₖ`` gives ``−J u ≤ η D̃ + ½dt·bias`` (keep out) and
     ``J u ≤ −η D̃ − ½dt·bias`` (keep in); the correction is applied only where it tightens.
+    (The velocity controller then re-checks the curvature at the new command, see
+    ``ControllerConfig.discrete_correction``.)
     """
     if order == 1:
         rhs = gains.eta * D_tilde + zeta
