@@ -207,3 +207,24 @@ def test_replay_writes_html(tmp_path):
     html = (tmp_path / f"episode_{seed}.html").read_text()
     assert len(html) > 10000 and "<html" in html.lower()
     assert json.loads((tmp_path / f"episode_{seed}.json").read_text())["seed"] == seed
+
+
+def test_moving_obstacle_violations_are_reported_apart():
+    # Moving obstacles are beyond Lemma 1: their violations go to "moving_obstacles", with the
+    # seed and replay command, and do not count among the guarantee's violations.
+    r = {"seed": 7, "mode": "torque", "within_guarantee": True, "violations": [], "penetrations": 0,
+         "moving_obstacle_violations": ["moving_sphere"], "moving_obstacle": True,
+         "worst_margin": {"moving_sphere": -0.02, "plane_0": 0.01},
+         "margin_by_kind": {"moving_sphere": -0.02, "plane": 0.01}, "first_violation_s": {"moving_sphere": 1.0},
+         "penetrating_bodies": [], "max_penetration_m": 0.0, "lemma1_failing_rows": [], "initial_speed_rad_s": 0.0,
+         "fallback_steps": 12, "unsatisfied_kinds": {"moving_sphere": 12}, "scene_min_distance_m": None,
+         "scene_closest_pair": "", "eq3_relaxed_steps": 0, "qp_retry_steps": 0, "infeasible_steps": 12,
+         "fallback_max_abs_command": 0.0, "status_counts": {}, "steps": 10, "sim_wall_s": 1.0,
+         "step_time_median_ms": 1.0, "lemma1_premise": True, "start_margin_min": 0.01, "task": "paper",
+         "obstacles": {"plane": 1}, "cone": False, "start_attempts": 1, "final_task_error": 0.1}
+    report = campaign._report([r], dict(episodes=1, mode="torque", seed=0, workers=1, duration=None), 1.0)
+    assert report["episodes_with_violations"] == 0 and report["violations"] == []
+    assert "moving_sphere" not in report["min_margin_by_constraint_kind"]
+    mv = report["moving_obstacles"]
+    assert mv["with_violations"] == 1 and mv["violations"][0]["seed"] == 7
+    assert "--replay 7" in mv["violations"][0]["replay"] and mv["violations"][0]["worst_margin_m"] == -0.02

@@ -89,6 +89,8 @@ SCENE_START_CLEARANCE_M = 0.002
 SCENE_REFEREE_RANGE_M = 0.2
 #: Fraction of episodes that get a moving sphere (constraint kind ``moving_sphere``).
 MOVING_FRACTION = 0.35
+#: Constraint kinds of moving obstacles: outside Lemma 1, judged and reported on their own.
+MOVING_KINDS = ("moving_sphere", "moving_plane")
 #: A moving torque start is scaled to at most this fraction of the largest initial velocity
 #: meeting Lemma 1's premise on every row (its bound ``η₁ D̃₀ ≥ 2|Ḋ₀|`` is then met with room).
 PREMISE_SAFETY = 0.9
@@ -597,7 +599,12 @@ def _score(scenario, loop, info: dict, wall: float) -> dict:
     margins = np.array([referee.margins(r[1][:n], r[0]) for r in rows])  # (steps, constraints)
     tol = referee.tolerance()
     worst = margins.min(axis=0)
-    violated = [referee.names[j] for j in np.flatnonzero(worst < -tol)]
+    # Moving obstacles are beyond Lemma 1 (a static-obstacle result: an obstacle that keeps
+    # coming can corner the arm, and the rows then have no solution); their violations are
+    # reported apart from those of the constraints the guarantee covers.
+    violated_all = [j for j in np.flatnonzero(worst < -tol)]
+    violated = [referee.names[j] for j in violated_all if referee.kinds[j] not in MOVING_KINDS]
+    moving_violated = [referee.names[j] for j in violated_all if referee.kinds[j] in MOVING_KINDS]
     first_bad = {referee.names[j]: float(rows[int(np.argmax(margins[:, j] < -tol[j]))][0])
                  for j in np.flatnonzero(worst < -tol)}
     collisions = [(r[0], p) for r in rows for p in r[3]]
@@ -618,6 +625,7 @@ def _score(scenario, loop, info: dict, wall: float) -> dict:
         "sim_wall_s": wall,
         "step_time_median_ms": float(np.median([d.step_time_s for d in diags]) * 1e3) if diags else None,
         "violations": violated,
+        "moving_obstacle_violations": moving_violated,
         "first_violation_s": first_bad,
         "worst_margin": {nm: float(m) for nm, m in zip(referee.names, worst)},
         "margin_by_kind": _by_kind(referee.kinds, worst),
@@ -721,9 +729,11 @@ def _show(results: list[dict], total: int, elapsed: float) -> None:
     viol = sum(1 for r in results if r.get("violations") and r.get("within_guarantee"))
     pen = sum(1 for r in results if r.get("penetrations") and r.get("within_guarantee"))
     out = sum(1 for r in results if "crash" not in r and not r.get("within_guarantee"))
+    moving = sum(1 for r in results if r.get("moving_obstacle_violations"))
     bar = "#" * int(30 * len(results) / total)
     sys.stderr.write(f"\rcampaign [{bar:30s}] {len(results)}/{total}  violations {viol}  penetrations {pen}  "
-                     f"outside guarantee {out}  crashes {crashes}  {elapsed:6.1f} s")
+                     f"outside guarantee {out}  moving-obstacle violations {moving}  crashes {crashes}  "
+                     f"{elapsed:6.1f} s")
     sys.stderr.flush()
 
 
@@ -755,7 +765,8 @@ def _group(rs: list[dict]) -> dict:
     margin: dict[str, float] = {}
     for r in rs:
         for k, m in r["margin_by_kind"].items():
-            margin[k] = min(margin.get(k, np.inf), m)
+            if k not in MOVING_KINDS:  # reported under "moving_obstacles"
+                margin[k] = min(margin.get(k, np.inf), m)
     scene = [r["scene_min_distance_m"] for r in rs if r.get("scene_min_distance_m") is not None]
     kinds = Counter()
     for r in rs:
@@ -831,7 +842,14 @@ def _report(results: list[dict], params: dict, wall: float) -> dict:
                                                           if r["scene_min_distance_m"] is not None
                                                           and r["scene_min_distance_m"] < SCENE_D_SAFE_M + 0.002))},
         "moving_obstacles": {"episodes": len(moving),
-                             "with_violations": sum(1 for r in moving if "moving_sphere" in r["violations"]),
+                             "note": "beyond Lemma 1 (static obstacles): an obstacle that keeps approaching can "
+                                     "leave the rows without a solution; judged at the same tolerance, reported here",
+                             "violations": [dict(seed=r["seed"], mode=r["mode"], replay=replay(r),
+                                                 worst_margin_m=r["worst_margin"][r["moving_obstacle_violations"][0]],
+                                                 fallback_steps=r["fallback_steps"],
+                                                 unsatisfied_kinds=r["unsatisfied_kinds"])
+                                            for r in moving if r["moving_obstacle_violations"]],
+                             "with_violations": sum(1 for r in moving if r["moving_obstacle_violations"]),
                              "min_margin_m": min((r["worst_margin"]["moving_sphere"] for r in moving), default=None),
                              "min_margin_m_within_guarantee": min((r["worst_margin"]["moving_sphere"] for r in moving
                                                                    if r["within_guarantee"]), default=None)},
@@ -883,7 +901,8 @@ def _summary_lines(report: dict) -> list[str]:
         f"outside the guarantee (Lemma 1's premise broken at start): {o['episodes']} {o['by_mode']}: "
         f"violations {o['with_violations']} {o['violated_kinds']}, penetrations {o['with_penetrations']}",
         "  min margin by kind: " + _fmt_margins(o["min_margin_by_constraint_kind"]),
-        f"moving spheres: {mv['episodes']} episodes, {mv['with_violations']} violated",
+        f"moving spheres (beyond Lemma 1, not counted above): {mv['episodes']} episodes, {mv['with_violations']} "
+        f"violated" + (f" (seeds {', '.join(str(v['seed']) for v in mv['violations'])})" if mv["violations"] else ""),
         f"QP fallback: {q['fallback_steps']} steps in {q['episodes_with_fallback']} episodes "
         f"({q['episodes_with_fallback_within_guarantee']} within the guarantee; {q['infeasible_steps']} steps infeasible), "
         f"{q['fallback_episodes_safe']} of those episodes stayed safe; eq. (3) box relaxed in {q['eq3_relaxed_steps']} "
