@@ -770,7 +770,8 @@ def _group(rs: list[dict]) -> dict:
     scene = [r["scene_min_distance_m"] for r in rs if r.get("scene_min_distance_m") is not None]
     kinds = Counter()
     for r in rs:
-        kinds.update({k for k, m in r["margin_by_kind"].items() if m < -(TOL_RAD if k in _ANGLE_KINDS else TOL_M)})
+        kinds.update({k for k, m in r["margin_by_kind"].items()
+                      if k not in MOVING_KINDS and m < -(TOL_RAD if k in _ANGLE_KINDS else TOL_M)})
     return {
         "episodes": len(rs),
         "by_mode": dict(Counter(r["mode"] for r in rs)),
@@ -863,7 +864,8 @@ def _report(results: list[dict], params: dict, wall: float) -> dict:
             "fallback_steps": sum(r["fallback_steps"] for r in ok),
             "infeasible_steps": sum(r["infeasible_steps"] for r in ok),
             "unsatisfied_kinds": dict(sum((Counter(r["unsatisfied_kinds"]) for r in ok), Counter())),
-            "fallback_episodes_safe": sum(1 for r in fb if not r["violations"] and not r["penetrations"]),
+            "fallback_episodes_safe": sum(1 for r in fb if not r["violations"] and not r["penetrations"]
+                                          and not r.get("moving_obstacle_violations")),
             "velocity_fallback_max_abs_command": max((r["fallback_max_abs_command"] for r in fb if r["mode"] == "velocity"),
                                                      default=0.0),
             "what_the_fallback_does": {"velocity": "zero joint velocity (the robot stops where it is)",

@@ -64,6 +64,7 @@ class ControllerConfig:
     once linearised there get that linearisation as extra rows and the QP is solved once more
     (one SQP step, ``VfiVelocityController._curvature_at_command``) — the command can differ
     from the last one by a whole acceleration-box step, and the curvature with it.
+    ``curvature_at_command: false`` skips that check (≈ 0.3 ms a step on the paper's workload).
     ``relax_eq3_on_infeasible`` (torque level): when the VFI rows and eq. (3)'s acceleration box
     cannot hold together (the box nearly closes at rest, or a row asks for stronger braking than
     the box allows), solve again with the box widened to ``±max_joint_acceleration`` (rad/s²) —
@@ -82,6 +83,7 @@ class ControllerConfig:
     hold_kd: float = 40.0
     qp: QpConfig = field(default_factory=QpConfig)
     discrete_correction: bool = True
+    curvature_at_command: bool = True
     control_period: float | None = None
     max_joint_speed: float | None = None
     relax_eq3_on_infeasible: bool = True
@@ -465,7 +467,7 @@ class VfiVelocityController(_VfiControllerBase):
             # Safety rows before the acceleration limit: keep only the servos' speed limit.
             lb, ub = -self._speed, self._speed
             res = self._solve(diag, H, f, A, b, names, lb, ub)
-        if res.success and self.constrained and self._dt > 0.0 and A.shape[0]:
+        if res.success and self.constrained and self._dt > 0.0 and A.shape[0] and self.config.curvature_at_command:
             res = self._curvature_at_command(diag, t, q, ev, blocks, names, H, f, A, b, lb, ub, res)
         u = res.u if res.success else np.zeros(n)
         command = np.zeros(self._nv)

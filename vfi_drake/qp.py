@@ -330,7 +330,9 @@ class VfiQp:
 def unsatisfiable_rows(A: np.ndarray, b: np.ndarray, lb=None, ub=None, tolerance: float = 1e-6) -> list[int]:
     """Rows that cannot be met together: those needing slack in ``min ‖s‖² s.t. A u ≤ b + s, s ≥ 0``.
 
-    Used only after a failed solve, to name the conflicting rows.
+    Used only after a failed solve, to name the conflicting rows. Empty if the slack QP itself
+    cannot be solved (then nothing is known about which rows conflict; naming all of them, as
+    this did before, made every fallback look like a conflict of every row).
     """
     rows, n = A.shape
     if rows == 0:
@@ -346,7 +348,7 @@ def unsatisfiable_rows(A: np.ndarray, b: np.ndarray, lb=None, ub=None, tolerance
         prog.AddBoundingBoxConstraint(lb, ub, u)
     result = ClarabelSolver().Solve(prog)
     if not result.is_success():
-        return list(range(rows))
+        return []
     slack = result.GetSolution(s)
     return [int(i) for i in np.flatnonzero(slack > max(tolerance, 1e-4 * float(np.max(slack))))]
 
