@@ -30,6 +30,13 @@ closer than ``influence_distance``, and turns each into a VFI row (eqs. 5–7):
   ``eta1``/``eta2`` optionally give these rows their own second-order gains (a drift error ``e``
   shifts the distance held by ``e / eta2``; docs/collisions.md).
 
+Box and capsule pairs closer than ``d_safe + feature_zone`` also get *feature rows*: their
+distance is the minimum of smooth vertex–solid and edge–edge feature distances
+(:mod:`vfi_drake.shape_features`), and one witness row per pair misses the kink where that
+minimum switches feature; the closest ``feature_rows`` features get rows of their own (Jacobian
+``n̂ᵀ(J_pA − J_pB)`` of the feature points, drift by a finite difference of the feature rate),
+and the pair's witness row is padded out while the pair is separated.
+
 The model's collision filters hold (adjacent links, the torso group, bodies welded together)
 and ``exclude`` adds body pairs, applied with a ``CollisionFilterDeclaration`` through
 ``scene_graph.collision_filter_manager(context)``.
@@ -343,7 +350,7 @@ class SceneCollisionConstraint(Constraint):
         plant, ctx = self.plant, self._plant_context
         order = sorted(slots, key=lambda i: pair_distance[i]) if pair_distance is not None else list(slots)
         out: list[tuple] = []
-        for k, i in enumerate(order):
+        for i in order:
             if count is not None and pair_distance is not None and len(out) >= count:
                 out.sort(key=lambda e: e[0])
                 if out[count - 1][0] < pair_distance[i] - _SCENEGRAPH_TOLERANCE:
@@ -405,7 +412,8 @@ class SceneCollisionConstraint(Constraint):
             wanted: dict = {}
             for f in feats:
                 wanted.setdefault(f[6][0], []).append(f[6][1])
-            shifted = {f[6]: f for f in self._features(wanted, np.inf, ids={i: np.array(v) for i, v in wanted.items()})}
+            ids = {i: np.array(feature_ids) for i, feature_ids in wanted.items()}
+            shifted = {f[6]: f for f in self._features(wanted, np.inf, ids=ids)}
             moved = [(j, shifted[f[6]]) for j, f in enumerate(feats) if f[6] in shifted]
             # A feature that ends over h (an edge crossing reaching an edge's end, where the
             # vertex features take over) keeps drift 0.
