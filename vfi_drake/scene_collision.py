@@ -251,18 +251,9 @@ class SceneCollisionConstraint(Constraint):
         return out
 
     def witness_terms(self, pair) -> tuple[float, np.ndarray, float]:
-        """``(d, J_d, drift)`` of one SceneGraph pair at the current state (module docstring)."""
-        plant, ctx, W, jw = self.plant, self._plant_context, self._W, self._jw
-        n = np.asarray(pair.nhat_BA_W, float)
-        terms = []
-        for gid, p_G in ((pair.id_A, pair.p_ACa), (pair.id_B, pair.p_BCb)):
-            frame = self._gid_body[gid].body_frame()
-            p_B = self._X_BG[gid] @ np.asarray(p_G, float)
-            J = plant.CalcJacobianTranslationalVelocity(ctx, jw, frame, p_B, W, W)
-            a = np.ravel(plant.CalcBiasTranslationalAcceleration(ctx, jw, frame, p_B, W, W))
-            terms.append((J, a))
-        (J_A, a_A), (J_B, a_B) = terms
-        return float(pair.distance), n @ (J_A - J_B), float(n @ (a_A - a_B))
+        """``(d, J_d, drift)`` of one SceneGraph pair at the current state (module docstring):
+        ``J_d = n̂ᵀ(J_A − J_B)`` and the fixed-normal drift ``n̂ᵀ(a_A − a_B)`` of the witness points."""
+        return self._batched_witness_terms({0: pair})[0]
 
     # ------------------------------------------------------------------ rows
 
@@ -284,27 +275,35 @@ class SceneCollisionConstraint(Constraint):
 
     def _batched_witness_terms(self, best: dict) -> dict:
         """:meth:`witness_terms` of every slot's pair, with one Jacobian and one bias call per
-        body (the same numbers, fewer calls into Drake)."""
+        body."""
+        slots = list(best)
+        entries = []
+        for j, i in enumerate(slots):
+            p = best[i]
+            n = np.asarray(p.nhat_BA_W, float)
+            for gid, p_G, sgn in ((p.id_A, p.p_ACa, 1.0), (p.id_B, p.p_BCb, -1.0)):
+                entries.append((j, self._gid_body[gid], self._X_BG[gid] @ np.asarray(p_G, float), sgn * n))
+        J, drift = self._normal_jacobians(entries, len(slots), with_bias=True)
+        return {i: (float(best[i].distance), J[j], float(drift[j])) for j, i in enumerate(slots)}
+
+    def _normal_jacobians(self, entries, k: int, with_bias: bool = False):
+        """Rows ``Σ n̂ᵀ J_p`` (and ``Σ n̂ᵀ a_p``, the bias accelerations) over ``entries`` =
+        ``(row, body, p in the body frame, n̂ in the world)``, one Drake call per body."""
         plant, ctx, W, jw = self.plant, self._plant_context, self._W, self._jw
         per_body: dict = {}
-        normals = {}
-        for i, p in best.items():
-            n = np.asarray(p.nhat_BA_W, float)
-            normals[i] = n
-            for gid, p_G, sgn in ((p.id_A, p.p_ACa, 1.0), (p.id_B, p.p_BCb, -1.0)):
-                per_body.setdefault(self._gid_body[gid], []).append((i, self._X_BG[gid] @ np.asarray(p_G, float), sgn))
-        nv = plant.num_velocities()
-        J = {i: np.zeros(nv) for i in best}
-        drift = dict.fromkeys(best, 0.0)
+        for j, body, p_B, n in entries:
+            per_body.setdefault(body, []).append((j, p_B, n))
+        J = np.zeros((k, plant.num_velocities()))
+        bias = np.zeros(k)
         for body, items in per_body.items():
-            P = np.array([p for _, p, _ in items]).T  # (3, m) in the body frame
+            P = np.array([p for _, p, _ in items]).T  # (3, m)
             Jp = plant.CalcJacobianTranslationalVelocity(ctx, jw, body.body_frame(), P, W, W)  # (3m, nv)
-            ap = plant.CalcBiasTranslationalAcceleration(ctx, jw, body.body_frame(), P, W, W)  # (3, m)
-            for m, (i, _, sgn) in enumerate(items):
-                n = sgn * normals[i]
-                J[i] += n @ Jp[3 * m:3 * m + 3]
-                drift[i] += float(n @ ap[:, m])
-        return {i: (float(p.distance), J[i], drift[i]) for i, p in best.items()}
+            ap = plant.CalcBiasTranslationalAcceleration(ctx, jw, body.body_frame(), P, W, W) if with_bias else None
+            for m, (j, _, n) in enumerate(items):
+                J[j] += n @ Jp[3 * m:3 * m + 3]
+                if with_bias:
+                    bias[j] += float(n @ ap[:, m])
+        return J, bias
 
     def drift_finite_difference(self, q, v, live: dict, witness: dict | None = None) -> dict:
         """``J̇_d v ≈ (J_d(q + h v) − J_d(q)) v / h`` per slot of ``live`` (module docstring).
@@ -386,23 +385,19 @@ class SceneCollisionConstraint(Constraint):
         """``(d, J_d, drift, labels, slots)`` of the ``count`` closest features of the featured
         ``slots`` at ``(q, v)``; the drift ``J̇_d v`` is the finite difference of the feature
         rate along ``h v`` (each feature is C¹ with a Lipschitz gradient, so it is bounded)."""
-        plant, ctx, W, jw = self.plant, self._plant_context, self._W, self._jw
+        plant, ctx = self.plant, self._plant_context
         self.set_state(q, v)
         feats = self._features(slots, self.config.d_safe + self.config.feature_zone, count, pair_distance)
         k = len(feats)
         d = np.array([f[0] for f in feats])
-        J = np.zeros((k, plant.num_velocities()))
-        # One Jacobian call per body, for all of its feature points.
-        per_body: dict = {}
+        X_BW = {}
+        entries = []
         for j, (_, n, pA, pB, A, B, *_rest) in enumerate(feats):
-            per_body.setdefault(A, []).append((j, pA, n))
-            per_body.setdefault(B, []).append((j, pB, -n))
-        for body, items in per_body.items():
-            X_BW = plant.EvalBodyPoseInWorld(ctx, body).inverse()
-            P_B = X_BW @ np.array([p for _, p, _ in items]).T  # (3, m)
-            Jp = plant.CalcJacobianTranslationalVelocity(ctx, jw, body.body_frame(), P_B, W, W)  # (3m, nv)
-            for m, (j, _, n) in enumerate(items):
-                J[j] += n @ Jp[3 * m:3 * m + 3]
+            for body, p, n_j in ((A, pA, n), (B, pB, -n)):
+                if body not in X_BW:
+                    X_BW[body] = plant.EvalBodyPoseInWorld(ctx, body).inverse()
+                entries.append((j, body, X_BW[body] @ p, n_j))
+        J, _ = self._normal_jacobians(entries, k)
         drift = np.zeros(k)
         speed = float(np.linalg.norm(v))
         if with_drift and k and speed > 0.0:
