@@ -279,3 +279,11 @@ def test_scene_feature_rows_not_integer():
 
 def test_scene_feature_zone_negative():
     rejected(lambda d: ctrl(d)["constraints"].append(_scene(feature_zone=-0.01)), "feature_zone = -0.01")
+
+
+def test_moving_slack_weight_not_positive():
+    rejected(lambda d: ctrl(d).__setitem__("moving_slack_weight", 0.0), "scenario.controller.moving_slack_weight = 0.0")
+
+
+def test_braking_not_a_bool():
+    rejected(lambda d: ctrl(d)["vfi"].__setitem__("braking", "yes"), "scenario.controller.vfi.braking = 'yes'")

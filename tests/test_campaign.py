@@ -124,6 +124,24 @@ def test_moving_sphere_episode_starts_at_rest_and_safe():
     assert ref.margins(scenario.initial_q(), t1)[0] < ref.margins(scenario.initial_q(), 0.0)[0]  # then closes in
 
 
+def test_moving_obstacle_episodes_draw_gains_with_a_slow_root_floor():
+    def slow_root(g):
+        e1, e2 = g["eta1"], g["eta2"]
+        assert e1**2 > 4 * e2
+        return 0.5 * (e1 - np.sqrt(e1**2 - 4 * e2))
+
+    static = [campaign._gains(np.random.default_rng(i), "torque")["vfi"] for i in range(400)]
+    moving = [campaign._gains(np.random.default_rng(i), "torque", moving=True)["vfi"] for i in range(400)]
+    assert min(slow_root(g) for g in static) < 0.1  # the full range, slow gains included
+    assert min(slow_root(g) for g in moving) >= campaign.MOVING_SLOW_ROOT - 1e-9
+    assert max(g["eta1"] for g in moving) <= 5.0 and max(g["eta2"] / (g["eta1"] ** 2 / 4) for g in moving) <= 0.95 + 1e-12
+    # Only η₁/η₂ change: the other gains are the same draws.
+    a = campaign._gains(np.random.default_rng(7), "torque")
+    b = campaign._gains(np.random.default_rng(7), "torque", moving=True)
+    assert {k: v for k, v in a.items() if k != "vfi"} == {k: v for k, v in b.items() if k != "vfi"}
+    assert a["vfi"]["eta"] == b["vfi"]["eta"]
+
+
 def test_moving_start_is_scaled_into_lemma1_premise():
     # Torque episode 5 of master seed 0 draws an initial velocity that breaks Lemma 1's premise;
     # the campaign scales it down to PREMISE_SAFETY of the largest one the premise allows.

@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import Simulator
 
+from scenes import hand_target, scenario
 from vfi_drake.config import ConfigError, from_dict
 from vfi_drake.constraints import StepState
-from vfi_drake.controllers import ControllerConfig
+from vfi_drake.controllers import STATUS_FALLBACK, ControllerConfig
 from vfi_drake.distances import DistanceBatch
-from vfi_drake.experiment import simulate
+from vfi_drake.experiment import build_closed_loop, simulate
 from vfi_drake.obstacles import (
     LinearTrajectoryConfig,
     MovingPlaneConstraintConfig,
@@ -129,3 +131,44 @@ def test_without_the_obstacle_velocity_term_the_sphere_hits_the_hand():
     d, _ = _sphere_run(False)
     assert d.min() < D_SAFE - 1e-3
     assert d.min() < 0.0  # not a near miss: the balls overlap
+
+
+def _first_step_against_a_fast_sphere(mode: str, soften: bool):
+    """Diagnostics of the first control step with a sphere already 4 cm from d_safe and coming at
+    2 m/s: no acceleration within the bounds keeps its row (the rows are infeasible)."""
+    s0 = scenario(mode)
+    plant = make_controller_plant(s0)
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, s0.initial_q())
+    hand = plant.GetFrameByName("l_hand").CalcPoseInWorld(ctx).translation()
+    traj = {"kind": "linear", "start": (hand + [0.0, -(R + POINT_R + D_SAFE + 0.04), 0.0]).tolist(),
+            "velocity": [0.0, 2.0, 0.0]}
+    cons = [{"kind": "joint_limits", "name": "joint_limits"},
+            {"kind": "moving_sphere", "name": "ball", "point": {"frame": "l_hand"}, "point_radius": POINT_R,
+             "radius": R, "d_safe": D_SAFE, "trajectory": traj}]
+    s = scenario(mode, constraints=cons, task=hand_target(hand.tolist()), duration=0.1,
+                 soften_moving_on_infeasible=soften, gains={"eta": 1.0, "eta1": 3.0, "eta2": 2.0})
+    loop = build_closed_loop(s)
+    sim = Simulator(loop.diagram)
+    sim.AdvanceTo(0.0)
+    c = loop.controller
+    return c.GetOutputPort("diagnostics").Eval(c.GetMyContextFromRoot(sim.get_context())), c
+
+
+@pytest.mark.parametrize("mode", ["velocity", "torque"])
+def test_infeasible_moving_row_is_softened_and_static_rows_stay_hard(mode):
+    hard, c = _first_step_against_a_fast_sphere(mode, soften=False)
+    assert hard.fallback and not hard.moving_softened
+    assert np.allclose(hard.u, 0.0)  # at rest: zero velocity / damping-only q̈ = −k q̇ = 0
+    soft, c = _first_step_against_a_fast_sphere(mode, soften=True)
+    assert soft.fallback and soft.status == STATUS_FALLBACK and soft.moving_softened
+    assert "moving rows softened" in soft.solver_status
+    assert soft.unsatisfied == ["ball"]  # the one row the command does not meet
+    static = np.array([not n.startswith("ball") for n in soft.row_names])
+    # Rows are A u ≤ b with slack b − A u: every static row holds, the sphere's row is violated
+    # by less than the fallback's (whose slack is b itself, u = 0), and the bounds hold.
+    assert np.all(soft.row_slack[static] >= -1e-6)
+    ball = soft.row_names.index("ball")
+    assert hard.row_slack[ball] < soft.row_slack[ball] < 0.0
+    bound = c.config.max_joint_acceleration if mode == "torque" else c._speed
+    assert np.all(np.abs(soft.u) <= bound + 1e-6)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from vfi_drake.config import ConfigError
-from vfi_drake.qp import SOLVERS, QpConfig, VfiQp
+from vfi_drake.qp import SOLVERS, QpConfig, VfiQp, solve_with_soft_rows
 
 AVAILABLE = [s for s in SOLVERS
              if s in ("osqp", "clarabel") or importlib.util.find_spec({"osqp_persistent": "osqp"}.get(s, s))]
@@ -139,3 +139,26 @@ def test_failed_first_solve_is_retried_with_clarabel():
 def test_config_rejects_unknown_retry_solver():
     with pytest.raises(ConfigError, match="retry_solver"):
         QpConfig(retry_solver="gurobi")
+
+
+def test_soft_rows_give_way_and_hard_rows_hold():
+    # u ≤ 1 (hard) and u ≥ 3 (soft, written −u ≤ −3, scaled ×2) cannot hold together; the task
+    # wants u = 0.5. The hard row and the bound hold exactly; the soft row takes the slack.
+    H, f = np.eye(1), np.array([-0.5])
+    A, b = np.array([[1.0], [-2.0]]), np.array([1.0, -6.0])
+    res = solve_with_soft_rows(H, f, A, b, np.array([False, True]), np.array([-5.0]), np.array([5.0]))
+    assert res.success and res.violated_rows == [1]
+    assert res.u[0] == pytest.approx(1.0, abs=1e-6)  # as close to the soft row as the hard row allows
+    # Nothing soft: the ordinary QP, infeasible hard rows are a failure, not a silent answer.
+    res = solve_with_soft_rows(H, f, A, b, np.array([False, False]))
+    assert not res.success
+    res = solve_with_soft_rows(H, f, A[:1], b[:1], np.array([False]))
+    assert res.success and res.u[0] == pytest.approx(0.5, abs=1e-6) and res.violated_rows == []
+    # The weight trades the task against the soft rows' violation (in the rows' own units).
+    loose = solve_with_soft_rows(H, f, A[1:], b[1:], np.array([True]), weight=1e-3)
+    tight = solve_with_soft_rows(H, f, A[1:], b[1:], np.array([True]), weight=1e6)
+    assert loose.u[0] < 1.0 and tight.u[0] == pytest.approx(3.0, abs=1e-4)
+    with pytest.raises(ConfigError, match="soft"):
+        solve_with_soft_rows(H, f, A, b, np.array([True]))
+    with pytest.raises(ConfigError, match="weight = 0"):
+        solve_with_soft_rows(H, f, A, b, np.array([False, True]), weight=0.0)

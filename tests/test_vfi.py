@@ -72,3 +72,53 @@ def test_lemma1_condition_flags_fast_approach():
     assert not lemma1_condition(np.array([-0.1]), np.array([0.0]), np.array([0.0]), 1.5)[0]
     # keep-in rows measure the error the other way
     assert lemma1_condition(np.array([0.1]), np.array([0.3]), np.array([0.0]), 1.5, keep_in=True)[0]
+
+
+def _lower_bound_on_ddot(order_side, g, D, Ds, rate, bias=0.0):
+    """The D̈ the row demands (keep out: D̈ ≥ value; keep in: D̈ ≤ value), J = 1."""
+    A, b = vfi_rows(2, order_side, np.array([D]), np.array([Ds]), np.array([[1.0]]), g,
+                    rate=np.array([rate]), bias=np.array([bias]))
+    # keep out: −u ≤ b → D̈ = u + bias ≥ bias − b; keep in: u ≤ b → D̈ ≤ b + bias
+    return float(bias - b[0]) if order_side == "keep_out" else float(b[0] + bias)
+
+
+def test_braking_bound_only_outside_the_fast_mode_region():
+    g = VfiGains(eta1=1.5, eta2=0.3)
+    paper = VfiGains(eta1=1.5, eta2=0.3, braking=False)
+    rf = g.fast_root
+    assert np.isclose(rf**2 + g.eta1 * rf + g.eta2, 0.0) and rf < -0.75
+    d = 0.2
+    # Inside {Ḋ ≥ r_f D̃} (which contains Lemma 1's premise) the rows are the paper's.
+    for rate in np.linspace(rf * d + 1e-9, 0.3, 25):
+        assert np.isclose(_lower_bound_on_ddot("keep_out", g, d, 0.0, rate),
+                          _lower_bound_on_ddot("keep_out", paper, d, 0.0, rate))
+    # At the edge, continuous (the braking bound is r_f² D̃/2, the VFI's r_f² D̃).
+    edge = rf * d
+    assert np.isclose(_lower_bound_on_ddot("keep_out", g, d, 0.0, edge - 1e-9),
+                      _lower_bound_on_ddot("keep_out", paper, d, 0.0, edge), atol=1e-6)
+    # Far outside: the stopping deceleration Ḋ²/(2D̃), stronger than eq. (6)'s.
+    rate = -2.0
+    assert np.isclose(_lower_bound_on_ddot("keep_out", g, d, 0.0, rate, bias=0.4), rate**2 / (2 * d))
+    assert _lower_bound_on_ddot("keep_out", paper, d, 0.0, rate) < rate**2 / (2 * d)
+    # Keep in: mirrored (D below D_safe, rising fast).
+    lim = _lower_bound_on_ddot("keep_in", g, 1.0, 1.2, 2.0, bias=-0.1)
+    assert np.isclose(lim, -(2.0**2) / (2 * 0.2))
+    # Already unsafe (D̃ ≤ 0): no braking term (the VFI pushes back as in the paper).
+    assert np.isclose(_lower_bound_on_ddot("keep_out", g, -0.1, 0.0, -2.0),
+                      _lower_bound_on_ddot("keep_out", paper, -0.1, 0.0, -2.0))
+
+
+@settings(max_examples=40, deadline=None)
+@given(d0=st.floats(0.01, 1.0), speed=st.floats(0.0, 20.0), eta1=st.floats(0.5, 5.0), frac=st.floats(0.05, 0.95))
+def test_braking_bound_stops_any_approach_before_the_boundary(d0, speed, eta1, frac):
+    """With the braking bound the worst case the row allows (equality) never crosses the boundary,
+    however fast the start — where eq. (6) alone does once |Ḋ₀| is beyond Lemma 1's premise."""
+    g = VfiGains(eta1=eta1, eta2=frac * eta1**2 / 4)
+    x, xd, dt = d0, -speed * d0, 1e-3
+    for _ in range(2000):
+        xdd = _lower_bound_on_ddot("keep_out", g, x, 0.0, xd)
+        # The bound held over a 1 ms step (exact for constant acceleration).
+        x_new = x + dt * xd + 0.5 * dt**2 * xdd
+        xd += dt * xdd
+        x = x_new
+        assert x > -1e-9 * d0

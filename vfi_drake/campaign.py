@@ -16,7 +16,8 @@ variant) with, drawn from the episode's own seed:
   the point's safe boundary (the point has to get out of the way);
 - a random task: the paper's cup-to-table distance, or a hand/cup position target that is
   reachable, unreachable (far away) or behind a sphere obstacle;
-- random but valid gains (η, η₁/η₂ with η₁² > 4η₂, kp/kd with kd² > 4kp, eq. 3's k).
+- random but valid gains (η, η₁/η₂ with η₁² > 4η₂, kp/kd with kd² > 4kp, eq. 3's k); with a
+  moving sphere, η₁/η₂ whose slow root is at least ``MOVING_SLOW_ROOT`` (:func:`_gains`).
 
 Every episode keeps a fixed *safety envelope* too: joint limits (Sec. V), the torso–forearm
 constraint (eq. 13), a "table guard" plane keeping the hand, elbow and cup above the table top,
@@ -94,6 +95,11 @@ MOVING_KINDS = ("moving_sphere", "moving_plane")
 #: A moving torque start is scaled to at most this fraction of the largest initial velocity
 #: meeting Lemma 1's premise on every row (its bound ``η₁ D̃₀ ≥ 2|Ḋ₀|`` is then met with room).
 PREMISE_SAFETY = 0.9
+#: Episodes with a moving obstacle draw second-order gains whose slow root (the slowest decay
+#: rate ``(η₁ − √(η₁² − 4η₂))/2`` eq. 6 allows) is at least this (1/s); see :func:`_gains`.
+MOVING_SLOW_ROOT = 1.0
+#: Largest ``η₂ / (η₁²/4)`` drawn (η₁² > 4η₂ with room).
+ETA2_MAX_FRACTION = 0.95
 
 
 # --------------------------------------------------------------------------- seeds
@@ -330,9 +336,27 @@ def segment_line_distance(a: np.ndarray, b: np.ndarray, o: np.ndarray, d: np.nda
 # --------------------------------------------------------------------------- episode sampling
 
 
-def _gains(rng: np.random.Generator, mode: str) -> dict[str, Any]:
+def _gains(rng: np.random.Generator, mode: str, moving: bool = False) -> dict[str, Any]:
+    """Random valid gains. η₁ ∈ [0.5, 5], η₂ = η₁²/4 · [0.1, 0.95].
+
+    With a moving obstacle (``moving``) the same draws are mapped onto the gains whose slow root
+    is at least ``MOVING_SLOW_ROOT``: η₁ ∈ [η₁_min, 5] and η₂/(η₁²/4) ∈ [f_min(η₁), 0.95], where
+    slow root ≥ r ⟺ η₂ ≥ r(η₁ − r). The slow root is how fast eq. (6) lets a distance close: at
+    0.1/s (η₁ = 0.5) a sphere coming at 0.2 m/s from 20 cm makes the robot flee at nearly the
+    sphere's speed from the start, into its other rows, until the rows have no solution and the
+    sphere closes in (docs/reliability.md). Such gains suit static obstacles (Lemma 1), not an
+    obstacle that keeps coming; choosing gains fast enough for the obstacles is the user's part.
+    """
+    frac_lo, frac_hi = 0.1, ETA2_MAX_FRACTION
     eta1 = float(rng.uniform(0.5, 5.0))
-    eta2 = float(eta1**2 / 4.0 * rng.uniform(0.1, 0.95))
+    frac = float(rng.uniform(frac_lo, frac_hi))
+    if moving:
+        r = MOVING_SLOW_ROOT
+        eta1_lo = r / (0.5 * (1.0 - np.sqrt(1.0 - frac_hi)))  # slow root r at η₂ = frac_hi·η₁²/4
+        eta1 = eta1_lo + (eta1 - 0.5) / 4.5 * (5.0 - eta1_lo)
+        f_lo = 4.0 * r * (eta1 - r) / eta1**2
+        frac = f_lo + (frac - frac_lo) / (frac_hi - frac_lo) * (frac_hi - f_lo)
+    eta2 = float(eta1**2 / 4.0 * frac)
     kp = float(rng.uniform(0.1, 2.0))
     kd = float(np.sqrt(4.0 * kp) * rng.uniform(1.05, 2.0))
     return dict(eta=float(rng.uniform(0.1, 1.5)), damping=float(rng.uniform(0.005, 0.1)),
@@ -549,7 +573,7 @@ def make_episode(seed: int, mode: str, duration: float | None = None) -> tuple[A
     if mode == "torque":
         data["time_step"] = TORQUE_TIME_STEP_S
     ctrl = data["controller"]
-    ctrl.update(_gains(rng, mode))
+    ctrl.update(_gains(rng, mode, moving=bool(moving)))
     ctrl["task"] = task
     ctrl["constraints"] = cons + obstacles + moving
     scenario = scenario_from_dict(data, f"campaign[{seed}]")

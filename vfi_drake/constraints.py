@@ -41,7 +41,10 @@ class RowBlock:
     """Rows ``A u ≤ b`` of one constraint, with a name and a human-readable measure per row.
 
     ``measure`` is the row's distance in metres or angle in radians; ``limit`` the safe value in
-    the same unit; ``A`` is (r, nv) over the plant's full velocity vector.
+    the same unit; ``A`` is (r, nv) over the plant's full velocity vector. ``moving``: the rows
+    keep the robot from an obstacle that moves on its own (``obstacles``), which Lemma 1 does not
+    cover; when the QP is infeasible the controllers may soften these rows, never the others
+    (``ControllerConfig.soften_moving_on_infeasible``).
     """
 
     A: np.ndarray
@@ -53,6 +56,7 @@ class RowBlock:
     rate: np.ndarray
     D: np.ndarray
     D_safe: np.ndarray
+    moving: bool = False
 
 
 @dataclass

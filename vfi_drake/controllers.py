@@ -16,8 +16,10 @@ active rows, solver status and timing, the fallback and the rows that could not 
 
 A solve that fails or is inaccurate never passes through: the velocity controller then commands
 zero velocity; the torque controller commands the damping-only acceleration ``q̈ = −k q̇``
-through eq. (4). A non-finite state yields the same fallback (gravity compensation at the last
-finite state for torques) and status 2, never an exception inside the simulator.
+through eq. (4) — unless rows of moving obstacles stand in the way, which are then softened
+(``ControllerConfig.soften_moving_on_infeasible``). A non-finite state yields the same fallback
+(gravity compensation at the last finite state for torques) and status 2, never an exception
+inside the simulator.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from vfi_drake.config import ConfigError, require, require_nonnegative, require_
 from vfi_drake.constraints import (MEASURE_ANGLE, MEASURE_SQRT, Constraint, ConstraintConfig, PairData, RowBlock,
                                    StepState)
 from vfi_drake.distances import DistanceBatch
-from vfi_drake.qp import QpConfig, VfiQp, unsatisfiable_rows
+from vfi_drake.qp import QpConfig, VfiQp, solve_with_soft_rows, unsatisfiable_rows
 from vfi_drake.tasks import PointToPlaneTaskConfig, TaskConfig
 from vfi_drake.vfi import VfiGains, lemma1_condition, vfi_rhs
 
@@ -69,6 +71,13 @@ class ControllerConfig:
     cannot hold together (the box nearly closes at rest, or a row asks for stronger braking than
     the box allows), solve again with the box widened to ``±max_joint_acceleration`` (rad/s²) —
     safety rows come before the task-related damping bounds — before falling back.
+    ``soften_moving_on_infeasible``: when the rows still have no solution and some of them keep
+    the robot from a moving obstacle (beyond Lemma 1: an obstacle that keeps coming can corner
+    the arm), solve once more with only those rows softened — every other row and the joint
+    bounds stay hard — at a cost of ``½·moving_slack_weight·Σ(s_i/‖A_i‖)²``
+    (:func:`vfi_drake.qp.solve_with_soft_rows`): the robot keeps as far from the obstacle as the
+    static rows allow, instead of stopping (velocity) or only damping (torque) while it closes in.
+    Such a step still counts as a fallback (``VfiDiagnostics.moving_softened``).
     """
 
     constrained: bool = True
@@ -88,6 +97,8 @@ class ControllerConfig:
     max_joint_speed: float | None = None
     relax_eq3_on_infeasible: bool = True
     max_joint_acceleration: float = 50.0
+    soften_moving_on_infeasible: bool = True
+    moving_slack_weight: float = 1e6
     task: TaskConfig = field(default_factory=PointToPlaneTaskConfig)
     constraints: list[ConstraintConfig] = field(default_factory=list)
 
@@ -106,6 +117,7 @@ class ControllerConfig:
         if self.max_joint_speed is not None:
             require_positive("max_joint_speed", self.max_joint_speed)
         require_positive("max_joint_acceleration", self.max_joint_acceleration)
+        require_positive("moving_slack_weight", self.moving_slack_weight)
         names = [c.name for c in self.constraints]
         dup = sorted({n for n in names if names.count(n) > 1})
         require(not dup, "constraints", dup, "constraint names must be unique")
@@ -135,6 +147,7 @@ class VfiDiagnostics:
     step_time_s: float = 0.0
     timings_s: dict[str, float] = field(default_factory=dict)
     eq3_relaxed: bool = False
+    moving_softened: bool = False
 
 
 _EMPTY = np.zeros(0)
@@ -371,6 +384,24 @@ class _VfiControllerBase(LeafSystem):
             diag.unsatisfied = [names[i] for i in bad if i < len(names)]
         return res
 
+    def _soften_moving(self, diag: VfiDiagnostics, blocks: list[RowBlock], H, f, A, b, lb, ub, failed):
+        """After an infeasible QP: the rows of moving obstacles softened, the rest hard (see
+        ``ControllerConfig.soften_moving_on_infeasible``). Returns ``failed`` unless that solves."""
+        if not (self.config.soften_moving_on_infeasible and any(blk.moving for blk in blocks)):
+            return failed
+        soft = np.concatenate([np.full(len(blk.names), blk.moving) for blk in blocks])
+        res = solve_with_soft_rows(H, f, A, b, soft, lb, ub, weight=self.config.moving_slack_weight,
+                                   config=self.config.qp)
+        diag.solve_time_s += res.solve_time_s
+        if not res.success:
+            return failed
+        diag.moving_softened = True
+        diag.solver_status = f"{res.status} (moving rows softened after {diag.solver_status})"
+        # The rows this command does not meet: only softened ones (the hard rows were verified).
+        names = [n for blk in blocks for n in blk.names]
+        diag.unsatisfied = [names[i] for i in res.violated_rows]
+        return res
+
     def _finish(self, diag, success, u, command, A, b, names, measure, limit, marks) -> "_Step":
         """Status, command, row diagnostics and the timing breakdown of one step."""
         t0, t1, t2 = marks
@@ -469,7 +500,13 @@ class VfiVelocityController(_VfiControllerBase):
             res = self._solve(diag, H, f, A, b, names, lb, ub)
         if res.success and self.constrained and self._dt > 0.0 and A.shape[0] and self.config.curvature_at_command:
             res = self._curvature_at_command(diag, t, q, ev, blocks, names, H, f, A, b, lb, ub, res)
-        u = res.u if res.success else np.zeros(n)
+        soft = None
+        if not res.success and self.constrained:
+            soft = self._soften_moving(diag, blocks, H, f, A, b, lb, ub, res)
+        if soft is not None and soft.success:
+            u = soft.u
+        else:
+            u = res.u if res.success else np.zeros(n)
         command = np.zeros(self._nv)
         command[self._cols] = u
         return self._finish(diag, res.success, u, command, A, b, names, measure, limit, (t0, t1, t2))
@@ -603,8 +640,14 @@ class VfiTorqueController(VfiVelocityController):
             res = self._solve(diag, H, f, A, b, names, -a_max, a_max)
             diag.eq3_relaxed = res.success
             diag.solver_status = f"{res.status} (eq. 3 box relaxed after {first})"
+        soft = None
+        if not res.success and self.constrained:
+            a_max = np.full(n, cfg.max_joint_acceleration)
+            soft = self._soften_moving(diag, blocks, H, f, A, b, -a_max, a_max, res)
         if res.success:
             u_a = res.u
+        elif soft is not None and soft.success:
+            u_a = soft.u
         else:
             u_a = -cfg.k * v[cols]  # damping-only fallback
         qdd = np.zeros(self._nv)

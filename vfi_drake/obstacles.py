@@ -213,7 +213,8 @@ class _MovingObstacle(Constraint):
         keep_in = np.array([False])
         A, b = vfi_rows(step.order, keep_in, D, D_safe, J, step.gains, rate=rate, bias=np.atleast_1d(bias),
                         zeta=zeta, zeta_dot=zeta_dot, dt=step.dt)
-        return RowBlock(A, b, [self.name], np.atleast_1d(measure), np.atleast_1d(limit), keep_in, rate, D, D_safe)
+        return RowBlock(A, b, [self.name], np.atleast_1d(measure), np.atleast_1d(limit), keep_in, rate, D, D_safe,
+                        moving=True)
 
 
 class MovingSphereConstraint(_MovingObstacle):

@@ -315,16 +315,71 @@ class VfiQp:
 
     def violation(self, u, A, b, lb=None, ub=None) -> tuple[float, list[int]]:
         """Largest constraint residual of ``u`` (scaled by ``1 + |b|``) and the rows beyond tolerance."""
-        worst = 0.0
-        violated: list[int] = []
-        if A.shape[0]:
-            res = (A @ u - b) / (1.0 + np.abs(b))
-            worst = float(res.max())
-            if worst > self.config.tolerance:
-                violated = [int(i) for i in np.flatnonzero(res > self.config.tolerance)]
-        if lb is not None:
-            worst = max(worst, float((lb - u).max()), float((u - ub).max()))
-        return worst, violated
+        return _violation(u, A, b, lb, ub, self.config.tolerance)
+
+
+def _violation(u, A, b, lb, ub, tolerance: float) -> tuple[float, list[int]]:
+    worst = 0.0
+    violated: list[int] = []
+    if A.shape[0]:
+        res = (A @ u - b) / (1.0 + np.abs(b))
+        worst = float(res.max())
+        if worst > tolerance:
+            violated = [int(i) for i in np.flatnonzero(res > tolerance)]
+    if lb is not None:
+        worst = max(worst, float((lb - u).max()), float((u - ub).max()))
+    return worst, violated
+
+
+def solve_with_soft_rows(H: np.ndarray, f: np.ndarray, A: np.ndarray, b: np.ndarray, soft: np.ndarray,
+                         lb: np.ndarray | None = None, ub: np.ndarray | None = None, *, weight: float = 1e6,
+                         config: QpConfig | None = None) -> QpResult:
+    """``min ½uᵀHu + fᵀu + ½·weight·Σ (s_i/‖A_i‖)²`` s.t. the hard rows ``A_i u ≤ b_i``, the soft
+    rows ``A_i u ≤ b_i + s_i`` (``s ≥ 0``) and ``lb ≤ u ≤ ub``: the command that keeps every hard
+    row and violates the ``soft`` ones least (their slack measured in the rows' own units, hence
+    the ``‖A_i‖`` scaling). Solved with Clarabel (used rarely, after an infeasible QP).
+
+    ``success`` means solved and the hard rows and bounds verified to ``config.tolerance``;
+    ``violated_rows`` lists the soft rows that needed slack.
+    """
+    config = config or QpConfig()
+    soft = np.asarray(soft, dtype=bool)
+    rows, n = A.shape
+    require(soft.shape == (rows,), "soft", soft.shape, f"must have one entry per row ({rows})")
+    require_positive("weight", weight)
+    start = time.perf_counter()
+    k = int(soft.sum())
+    norms = np.linalg.norm(A[soft], axis=1)
+    norms[norms < 1e-12] = 1.0
+    prog = MathematicalProgram()
+    u = prog.NewContinuousVariables(n, "u")
+    s = prog.NewContinuousVariables(k, "s")
+    prog.AddQuadraticCost(H, f, u, is_convex=True)
+    if k:
+        prog.AddQuadraticCost(weight * np.diag(1.0 / norms**2), np.zeros(k), s, is_convex=True)
+        prog.AddLinearConstraint(np.hstack([A[soft], -np.eye(k)]), np.full(k, -np.inf), b[soft],
+                                 np.concatenate([u, s])).evaluator().set_description("softened rows")
+        prog.AddBoundingBoxConstraint(0.0, np.inf, s)
+    hard = ~soft
+    if hard.any():
+        prog.AddLinearConstraint(A[hard], np.full(int(hard.sum()), -np.inf), b[hard], u).evaluator().set_description(
+            "hard rows")
+    if lb is not None:
+        prog.AddBoundingBoxConstraint(lb, ub, u)
+    options = SolverOptions()
+    for key in ("tol_gap_abs", "tol_gap_rel", "tol_feas"):
+        options.SetOption(ClarabelSolver.id(), key, float(config.eps))
+    result = ClarabelSolver().Solve(prog, None, options)
+    elapsed = time.perf_counter() - start
+    status = result.get_solution_result().name.removeprefix("k")
+    x = result.GetSolution(u)
+    if not result.is_success() or not np.all(np.isfinite(x)):
+        return QpResult(np.zeros(n), False, status, np.inf, elapsed)
+    worst, _ = _violation(x, A[hard], b[hard], lb, ub, config.tolerance)
+    ok = worst <= config.tolerance
+    slack_rows = np.flatnonzero(soft)[(A[soft] @ x - b[soft]) > config.tolerance * (1.0 + np.abs(b[soft]))]
+    return QpResult(x, ok, status if ok else f"Inaccurate({worst:.2e})", worst, elapsed,
+                    [int(i) for i in slack_rows])
 
 
 def unsatisfiable_rows(A: np.ndarray, b: np.ndarray, lb=None, ub=None, tolerance: float = 1e-6) -> list[int]:
@@ -353,4 +408,4 @@ def unsatisfiable_rows(A: np.ndarray, b: np.ndarray, lb=None, ub=None, tolerance
     return [int(i) for i in np.flatnonzero(slack > max(tolerance, 1e-4 * float(np.max(slack))))]
 
 
-__all__ = ["QpConfig", "QpResult", "VfiQp", "unsatisfiable_rows", "SolverName", "SOLVERS"]
+__all__ = ["QpConfig", "QpResult", "VfiQp", "unsatisfiable_rows", "solve_with_soft_rows", "SolverName", "SOLVERS"]

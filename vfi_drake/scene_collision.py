@@ -468,7 +468,7 @@ class SceneCollisionConstraint(Constraint):
         keep_in = np.zeros(k, bool)
         gains = step.gains
         if cfg.eta1 is not None:
-            gains = VfiGains(eta=gains.eta, eta1=cfg.eta1, eta2=cfg.eta2)
+            gains = VfiGains(eta=gains.eta, eta1=cfg.eta1, eta2=cfg.eta2, braking=gains.braking)
         A, b = vfi_rows(step.order, keep_in, D, D_safe, J, gains, rate=rate, bias=bias, dt=step.dt)
         A[~live] = 0.0
         b[~live] = _INACTIVE_RHS

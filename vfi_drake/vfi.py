@@ -16,6 +16,16 @@ with ``D̃ = D − D_safe``. ``ζ`` is the part of the distance rate caused by t
 obstacles not driven by ``u`` (Marinho et al.'s residual), ``ζ̇`` its acceleration counterpart.
 For a static obstacle the second-order right-hand side is the paper's
 ``β_d = (η₁ J_d + J̇_d) q̇ + η₂ d̃``.
+
+Braking bound (second order, an extension of the paper, ``VfiGains.braking``): a second-order
+row whose distance closes faster than the fast mode of ``D̃̈ + η₁ D̃̇ + η₂ D̃ = 0`` allows
+(``D̃̇ < r_f D̃``, ``r_f = −(η₁ + √(η₁² − 4η₂))/2``) would, even when met with equality,
+overshoot the boundary: Lemma 1's premise ``η₁ D̃ ≥ 2|D̃̇|`` excludes such states, but a moving
+obstacle, a fallback step or a start outside the premise produces them. There the row also
+asks for the constant deceleration that stops exactly at the boundary, ``D̃̈ ≥ D̃̇²/(2D̃)``
+(in the safe direction: keep-in rows mirrored). Inside ``{D̃̇ ≥ r_f D̃}`` — which contains Lemma 1's
+premise — the rows are the paper's; on its edge the braking bound is half the VFI's
+(``r_f² D̃/2`` vs ``r_f² D̃``), so the right-hand side is continuous.
 """
 
 from __future__ import annotations
@@ -35,12 +45,14 @@ class VfiGains:
     """Gains of the first-order (``eta``, eq. 5) and second-order (``eta1``, ``eta2``, eq. 6) VFIs.
 
     The second-order gains must satisfy ``eta1² − 4·eta2 > 0`` (a non-oscillatory, in the worst
-    case exponential, approach; required by Lemma 1).
+    case exponential, approach; required by Lemma 1). ``braking`` adds the second-order braking
+    bound of the module docstring (``false``: the paper's rows exactly).
     """
 
     eta: float = 0.36
     eta1: float = 1.5
     eta2: float = 0.3
+    braking: bool = True
 
     def __post_init__(self) -> None:
         require_nonnegative("eta", self.eta)
@@ -48,6 +60,11 @@ class VfiGains:
         require_positive("eta2", self.eta2)
         disc = self.eta1**2 - 4.0 * self.eta2
         require(disc > 0, "eta1", self.eta1, f"eta1² − 4·eta2 = {disc:.6g} must be > 0 (eta2 = {self.eta2})")
+
+    @property
+    def fast_root(self) -> float:
+        """The fast (most negative) root ``r_f`` of ``s² + η₁ s + η₂`` (eq. 6's closed loop)."""
+        return -0.5 * (self.eta1 + float(np.sqrt(self.eta1**2 - 4.0 * self.eta2)))
 
 
 def vfi_rhs(
@@ -84,10 +101,34 @@ def vfi_rhs(
     elif order == 2:
         if rate is None or bias is None:
             raise ValueError("second-order VFI rows need both `rate` and `bias`")
-        rhs = gains.eta1 * rate + gains.eta2 * D_tilde + bias + zeta_dot
+        drift = bias + zeta_dot
+        rhs = gains.eta1 * rate + gains.eta2 * D_tilde + drift
+        if gains.braking:
+            rhs = _braking(keep_in, D_tilde, rate, drift, rhs, gains.fast_root)
     else:
         raise ValueError(f"order = {order!r}: must be 1 or 2")
     return np.where(keep_in, -rhs, rhs)
+
+
+def _braking(keep_in, D_tilde, rate, drift, rhs, fast_root):
+    """``rhs`` lowered to the braking bound where it applies (module docstring).
+
+    ``drift = bias + ζ̇``, so ``D̈ = J u + drift``. Keep out, ``−J u ≤ rhs`` means
+    ``D̈ ≥ drift − rhs``: the bound ``D̈ ≥ Ḋ²/(2D̃)`` is ``rhs ≤ drift − Ḋ²/(2D̃)``. Keep in,
+    ``J u ≤ −rhs`` means ``−D̈ ≥ rhs − drift``: the bound is ``rhs ≥ drift + Ḋ²/(2|D̃|)``. With
+    ``σ = +1`` (keep out) / ``−1`` (keep in) both read ``σ rhs ≤ σ drift − need``.
+    """
+    sigma = np.where(keep_in, -1.0, 1.0)
+    gap = sigma * np.asarray(D_tilde, dtype=float)  # > 0: inside the safe set
+    closing = sigma * np.asarray(rate, dtype=float)  # < 0: towards the boundary
+    fast = (gap > 0.0) & (closing < fast_root * gap)
+    if not np.any(fast):
+        return rhs
+    with np.errstate(divide="ignore", invalid="ignore"):
+        need = np.where(fast, closing**2 / (2.0 * np.where(fast, gap, 1.0)), 0.0)
+    # Safe-direction rhs: σ·rhs ≤ σ·drift − need where braking applies.
+    limited = sigma * np.minimum(sigma * rhs, sigma * drift - need)
+    return np.where(fast, limited, rhs)
 
 
 def vfi_rows(
