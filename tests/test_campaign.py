@@ -188,7 +188,8 @@ def test_small_campaign_report(tmp_path):
                 "outside_guarantee", "scene_collision", "moving_obstacles", "machine", "timing",
                 "lemma1_premise_violated_at_start", "episode_details"):
         assert key in report
-    assert report["qp_failures"]["what_the_fallback_does"]["velocity"].startswith("zero joint velocity")
+    assert "zero joint velocity" in report["qp_failures"]["what_the_fallback_does"]["velocity"]
+    assert "moving_softened_steps" in report["qp_failures"]
     assert sorted(r["seed"] for r in report["episode_details"]) == sorted(episode_seed(5, i) for i in range(4))
     # With the whole-robot envelope this fixed-seed campaign is clean: every episode inside the
     # guarantee, nothing violated beyond 1 mm / 1 mrad, no SceneGraph penetration.

@@ -172,3 +172,34 @@ def test_infeasible_moving_row_is_softened_and_static_rows_stay_hard(mode):
     assert hard.row_slack[ball] < soft.row_slack[ball] < 0.0
     bound = c.config.max_joint_acceleration if mode == "torque" else c._speed
     assert np.all(np.abs(soft.u) <= bound + 1e-6)
+
+
+def test_sphere_that_jumps_to_speed_does_not_throw_the_hand_through_a_wall():
+    """A sphere that steps from rest to 0.6 m/s (a linear trajectory) makes the velocity QP throw
+    the hand at the servos' speed limit; the plane 5 mm behind the hand only holds if the command
+    is checked at its own curvature — before, a command whose curvature check had no solution was
+    kept, and the hand went 18.5 mm through the plane in one 20 ms step."""
+    s0 = scenario("velocity")
+    plant = make_controller_plant(s0)
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, s0.initial_q())
+    hand_frame = plant.GetFrameByName("l_hand")
+    hand = hand_frame.CalcPoseInWorld(ctx).translation()
+    traj = LinearTrajectoryConfig(start=tuple(hand + [0.0, -0.25, 0.02]), velocity=(0.0, 0.6, 0.0),
+                                  t_start=0.2, t_stop=0.6)
+    cons = [{"kind": "plane", "name": "wall", "point": {"frame": "l_hand"},
+             "plane": {"frame": "world", "normal": [0, -1, 0], "p": (hand + [0, 0.005, 0]).tolist()}, "d_safe": 0.0},
+            {"kind": "joint_limits", "name": "joint_limits"},
+            {"kind": "moving_sphere", "name": "ball", "point": {"frame": "l_hand"}, "point_radius": POINT_R,
+             "radius": R, "d_safe": D_SAFE,
+             "trajectory": {"kind": "linear", "start": list(traj.start), "velocity": list(traj.velocity),
+                            "t_start": traj.t_start, "t_stop": traj.t_stop}}]
+    log = simulate(scenario("velocity", constraints=cons, task=hand_target(hand.tolist()), duration=1.0))
+    wall, ball = [], []
+    for t, q in zip(log.t, log.q):
+        plant.SetPositions(ctx, q)
+        p = hand_frame.CalcPoseInWorld(ctx).translation()
+        wall.append(hand[1] + 0.005 - p[1])
+        ball.append(np.linalg.norm(p - traj.position(t)) - R - POINT_R)
+    assert min(wall) > -1e-3
+    assert min(ball) > D_SAFE - 1e-3

@@ -666,6 +666,8 @@ def _score(scenario, loop, info: dict, wall: float) -> dict:
         # Torque: steps where the VFI rows and eq. (3)'s box were infeasible together and the
         # QP was solved again without the box (ControllerConfig.relax_eq3_on_infeasible).
         "eq3_relaxed_steps": sum(1 for d in diags if getattr(d, "eq3_relaxed", False)),
+        # Fallback steps where only the moving obstacles' rows were softened (the rest held).
+        "moving_softened_steps": sum(1 for d in fb if getattr(d, "moving_softened", False)),
         "first_fallback_s": float(fb[0].time) if fb else None,
         "fallback_max_abs_command": fb_cmd,
         "infeasible_steps": sum(1 for d in fb if d.unsatisfied),
@@ -881,6 +883,8 @@ def _report(results: list[dict], params: dict, wall: float) -> dict:
         "qp_failures": {
             "episodes_with_fallback": len(fb),
             "eq3_relaxed_steps": sum(r["eq3_relaxed_steps"] for r in ok),
+            "moving_softened_steps": sum(r.get("moving_softened_steps", 0) for r in ok),
+            "episodes_with_moving_softened": sum(1 for r in ok if r.get("moving_softened_steps", 0)),
             "qp_retry_steps": sum(r.get("qp_retry_steps", 0) for r in ok),
             "episodes_with_qp_retry": sum(1 for r in ok if r.get("qp_retry_steps", 0)),
             "episodes_with_eq3_relaxed": sum(1 for r in ok if r["eq3_relaxed_steps"]),
@@ -892,10 +896,12 @@ def _report(results: list[dict], params: dict, wall: float) -> dict:
                                           and not r.get("moving_obstacle_violations")),
             "velocity_fallback_max_abs_command": max((r["fallback_max_abs_command"] for r in fb if r["mode"] == "velocity"),
                                                      default=0.0),
-            "what_the_fallback_does": {"velocity": "zero joint velocity (the robot stops where it is)",
+            "what_the_fallback_does": {"velocity": "the QP with only the moving obstacles' rows softened; if that "
+                                                   "fails, zero joint velocity (the robot stops where it is)",
                                        "torque": "first the QP again without eq. (3)'s box (safety rows before the "
-                                                 "damping bounds); if that fails too, the damping-only acceleration "
-                                                 "q̈ = −k q̇ through eq. (4)"},
+                                                 "damping bounds); if that fails too, the QP with only the moving "
+                                                 "obstacles' rows softened; if that fails too, the damping-only "
+                                                 "acceleration q̈ = −k q̇ through eq. (4)"},
             "status_counts": dict(sum((Counter(r["status_counts"]) for r in ok), Counter())),
         },
         "lemma1_premise_violated_at_start": sum(1 for r in ok if not r["lemma1_premise"]),
@@ -933,7 +939,8 @@ def _summary_lines(report: dict) -> list[str]:
         f"({q['episodes_with_fallback_within_guarantee']} within the guarantee; {q['infeasible_steps']} steps infeasible), "
         f"{q['fallback_episodes_safe']} of those episodes stayed safe; eq. (3) box relaxed in {q['eq3_relaxed_steps']} "
         f"steps of {q['episodes_with_eq3_relaxed']} episodes; first solve failed and the retry solver succeeded in "
-        f"{q['qp_retry_steps']} steps of {q['episodes_with_qp_retry']} episodes",
+        f"{q['qp_retry_steps']} steps of {q['episodes_with_qp_retry']} episodes; only the moving obstacles' rows "
+        f"softened in {q['moving_softened_steps']} fallback steps of {q['episodes_with_moving_softened']} episodes",
     ]
 
 

@@ -65,7 +65,8 @@ class ControllerConfig:
     servos do. The curvature is then checked at the new command itself: rows the command breaks
     once linearised there get that linearisation as extra rows and the QP is solved once more
     (one SQP step, ``VfiVelocityController._curvature_at_command``) — the command can differ
-    from the last one by a whole acceleration-box step, and the curvature with it.
+    from the last one by a whole acceleration-box step, and the curvature with it. When no
+    command meets both row sets, the step fails (a command known to overshoot is never sent).
     ``curvature_at_command: false`` skips that check (≈ 0.3 ms a step on the paper's workload).
     ``relax_eq3_on_infeasible`` (torque level): when the VFI rows and eq. (3)'s acceleration box
     cannot hold together (the box nearly closes at rest, or a row asks for stronger braking than
@@ -390,6 +391,7 @@ class _VfiControllerBase(LeafSystem):
         if not (self.config.soften_moving_on_infeasible and any(blk.moving for blk in blocks)):
             return failed
         soft = np.concatenate([np.full(len(blk.names), blk.moving) for blk in blocks])
+        soft = np.tile(soft, A.shape[0] // len(soft))  # the curvature twins follow their rows
         res = solve_with_soft_rows(H, f, A, b, soft, lb, ub, weight=self.config.moving_slack_weight,
                                    config=self.config.qp)
         diag.solve_time_s += res.solve_time_s
@@ -399,7 +401,7 @@ class _VfiControllerBase(LeafSystem):
         diag.solver_status = f"{res.status} (moving rows softened after {diag.solver_status})"
         # The rows this command does not meet: only softened ones (the hard rows were verified).
         names = [n for blk in blocks for n in blk.names]
-        diag.unsatisfied = [names[i] for i in res.violated_rows]
+        diag.unsatisfied = sorted({names[i % len(names)] for i in res.violated_rows}, key=names.index)
         return res
 
     def _finish(self, diag, success, u, command, A, b, names, measure, limit, marks) -> "_Step":
@@ -498,11 +500,12 @@ class VfiVelocityController(_VfiControllerBase):
             # Safety rows before the acceleration limit: keep only the servos' speed limit.
             lb, ub = -self._speed, self._speed
             res = self._solve(diag, H, f, A, b, names, lb, ub)
+        A_used, b_used = A, b
         if res.success and self.constrained and self._dt > 0.0 and A.shape[0] and self.config.curvature_at_command:
-            res = self._curvature_at_command(diag, t, q, ev, blocks, names, H, f, A, b, lb, ub, res)
+            res, A_used, b_used = self._curvature_at_command(diag, t, q, ev, blocks, names, H, f, A, b, lb, ub, res)
         soft = None
         if not res.success and self.constrained:
-            soft = self._soften_moving(diag, blocks, H, f, A, b, lb, ub, res)
+            soft = self._soften_moving(diag, blocks, H, f, A_used, b_used, lb, ub, res)
         if soft is not None and soft.success:
             u = soft.u
         else:
@@ -521,14 +524,17 @@ class VfiVelocityController(_VfiControllerBase):
         ``½dt²(u − u₁)ᵀ∇²D(u − u₁)``) the rows ``A u ≤ b`` (A = σJ) become
         ``σ(J + dt·(∇²D u₁)ᵀ) u ≤ b₀ + ½dt·σ·u₁ᵀ∇²D u₁`` (b₀: no correction), with ``∇²D u₁`` a
         finite difference of the Jacobians along ``u₁``. If ``u₁`` meets them it stands (it is
-        optimal for both row sets together); otherwise solve once more with both (one SQP step);
-        if that fails, keep ``u₁``. Scene-collision rows keep their first-pass form."""
+        optimal for both row sets together); otherwise solve once more with both (one SQP step).
+        If both cannot hold together, ``u₁`` is known to overshoot the rows it breaks (a big
+        command: the hand thrown at the servos' speed limit), so the step fails — the caller then
+        softens the rows of moving obstacles (twins included) or stops. Scene-collision rows keep
+        their first-pass form. Returns the result and the rows it was solved against."""
         n_rows = A.shape[0]
         cmd = np.zeros(self._nv)
         cmd[self._cols] = res.u
         speed = float(np.linalg.norm(res.u))
         if speed == 0.0:
-            return res
+            return res, A, b
         h = self.CURVATURE_FD_STEP / speed
         _, b0, names0, _, _ = self._stack(self._rows(ev, t, q, cmd, dt=0.0, reuse=blocks))
         plant, ctx = self._plant, self._plant_context
@@ -542,7 +548,7 @@ class VfiVelocityController(_VfiControllerBase):
         b_t = b0 + 0.5 * self._dt * (dA @ res.u)
         broken = A_t @ res.u - b_t > self.config.qp.tolerance * (1.0 + np.abs(b_t))
         if not broken.any():
-            return res
+            return res, A, b
         # Only the rows u₁ breaks get their linearized twin (the others: inactive 0·u ≤ 1), so the
         # second QP has no near-duplicate rows (slow ADMM convergence) and a fixed size.
         A_t[~broken] = 0.0
@@ -554,13 +560,15 @@ class VfiVelocityController(_VfiControllerBase):
             if qp.solver in ("osqp", "osqp_persistent"):
                 qp = dataclasses.replace(qp, solver="clarabel")
             self._qp_curvature = VfiQp(len(self._cols), qp)
-        res2 = self._qp_curvature.solve(H, f, np.vstack([A, A_t]), np.concatenate([b, b_t]), lb, ub,
+        A2, b2 = np.vstack([A, A_t]), np.concatenate([b, b_t])
+        res2 = self._qp_curvature.solve(H, f, A2, b2, lb, ub,
                                         description=f"{2 * n_rows} VFI rows (curvature at the command)")
         diag.solve_time_s += res2.solve_time_s
-        if not res2.success:
-            return res
         diag.solver_status, diag.max_violation = res2.status, res2.max_violation
-        return res2
+        if not res2.success:
+            diag.solver_status = f"{res2.status} (curvature at the command)"
+            diag.unsatisfied = [names[i] for i in np.flatnonzero(broken)]
+        return res2, A2, b2
 
     def _nonfinite_step(self, t, q, v) -> _Step:
         diag = VfiDiagnostics(time=t, status=STATUS_NONFINITE, solver_status="NonFiniteState", fallback=True,
