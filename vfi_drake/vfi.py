@@ -119,10 +119,10 @@ def _braking(keep_in, D_tilde, rate, drift, rhs, fast_root):
     ``σ = +1`` (keep out) / ``−1`` (keep in) both read ``σ rhs ≤ σ drift − need``.
     """
     sigma = np.where(keep_in, -1.0, 1.0)
-    gap = sigma * np.asarray(D_tilde, dtype=float)  # > 0: inside the safe set
-    closing = sigma * np.asarray(rate, dtype=float)  # < 0: towards the boundary
+    gap = sigma * D_tilde  # > 0: inside the safe set
+    closing = sigma * rate  # < 0: towards the boundary
     fast = (gap > 0.0) & (closing < fast_root * gap)
-    if not np.any(fast):
+    if not fast.any():  # the common case: ~3 µs for the check
         return rhs
     with np.errstate(divide="ignore", invalid="ignore"):
         need = np.where(fast, closing**2 / (2.0 * np.where(fast, gap, 1.0)), 0.0)
