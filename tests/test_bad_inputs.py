@@ -287,3 +287,8 @@ def test_moving_slack_weight_not_positive():
 
 def test_braking_not_a_bool():
     rejected(lambda d: ctrl(d)["vfi"].__setitem__("braking", "yes"), "scenario.controller.vfi.braking = 'yes'")
+
+
+def test_softened_static_gain_scale_below_one():
+    rejected(lambda d: ctrl(d).__setitem__("softened_static_gain_scale", 0.5),
+             "scenario.controller.softened_static_gain_scale = 0.5", "must be >= 1")

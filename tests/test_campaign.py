@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 
 import numpy as np
@@ -247,3 +248,26 @@ def test_moving_obstacle_violations_are_reported_apart():
     mv = report["moving_obstacles"]
     assert mv["with_violations"] == 1 and mv["violations"][0]["seed"] == 7
     assert "--replay 7" in mv["violations"][0]["replay"] and mv["violations"][0]["worst_margin_m"] == -0.02
+
+
+def test_cornered_elbow_escapes_a_moving_sphere_with_faster_static_rows(monkeypatch):
+    """Seed 2236465524 (torque): a sphere corners the elbow against eight static rows. With the
+    static rows at their own gains in the soft stage the sphere gets 32 mm past d_safe; at twice
+    their speed (``softened_static_gain_scale``, the default) the elbow escapes — every static
+    constraint holding in both runs."""
+    seed = 2236465524
+    fast = campaign.run_episode(seed, "both")
+    assert "crash" not in fast and fast["mode"] == "torque"
+    assert fast["worst_margin"]["moving_sphere"] > -campaign.TOL_M and not fast["moving_obstacle_violations"]
+    assert fast["moving_softened_steps"] > 0
+    make = campaign.make_episode
+
+    def same_gains(*a, **k):
+        sc, extra = make(*a, **k)
+        return sc.replace(controller=dataclasses.replace(sc.controller, softened_static_gain_scale=1.0)), extra
+
+    monkeypatch.setattr(campaign, "make_episode", same_gains)
+    slow = campaign.run_episode(seed, "both")
+    assert slow["worst_margin"]["moving_sphere"] < -0.01
+    for r in (fast, slow):
+        assert r["violations"] == [] and r["penetrations"] == 0

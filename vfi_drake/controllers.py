@@ -78,7 +78,13 @@ class ControllerConfig:
     bounds stay hard — at a cost of ``½·moving_slack_weight·Σ(s_i/‖A_i‖)²``
     (:func:`vfi_drake.qp.solve_with_soft_rows`): the robot keeps as far from the obstacle as the
     static rows allow, instead of stopping (velocity) or only damping (torque) while it closes in.
-    Such a step still counts as a fallback (``VfiDiagnostics.moving_softened``).
+    Such a step still counts as a fallback (``VfiDiagnostics.moving_softened``). At the torque
+    level the static rows of that QP run ``softened_static_gain_scale`` (c) times faster, with
+    gains ``(c·η₁, c²·η₂)``: the same VFIs (``η₁² > 4η₂`` is kept and Lemma 1's premise only gets
+    weaker), which let the arm accelerate away from the obstacle toward a static boundary at
+    c² times the rate a resting row allows (``η₂ D̃``) instead of being hemmed in. When the
+    normal gains return, a state outside their premise meets the braking bound
+    (``VfiGains.braking``). Scene-collision constraints with gains of their own keep them.
     """
 
     constrained: bool = True
@@ -100,6 +106,7 @@ class ControllerConfig:
     max_joint_acceleration: float = 50.0
     soften_moving_on_infeasible: bool = True
     moving_slack_weight: float = 1e6
+    softened_static_gain_scale: float = 2.0
     task: TaskConfig = field(default_factory=PointToPlaneTaskConfig)
     constraints: list[ConstraintConfig] = field(default_factory=list)
 
@@ -119,6 +126,8 @@ class ControllerConfig:
             require_positive("max_joint_speed", self.max_joint_speed)
         require_positive("max_joint_acceleration", self.max_joint_acceleration)
         require_positive("moving_slack_weight", self.moving_slack_weight)
+        require(self.softened_static_gain_scale >= 1.0, "softened_static_gain_scale", self.softened_static_gain_scale,
+                "must be >= 1 (1: the static rows keep their gains)")
         names = [c.name for c in self.constraints]
         dup = sorted({n for n in names if names.count(n) > 1})
         require(not dup, "constraints", dup, "constraint names must be unique")
@@ -310,11 +319,13 @@ class _VfiControllerBase(LeafSystem):
         # First-order rows need bias terms only for the discrete-time correction.
         return self._batch.evaluate(ctx, bias=self.order != 1 or self._dt > 0.0)
 
-    def _rows(self, ev, t, q, v, dt: float | None = None, reuse: list[RowBlock] | None = None) -> list[RowBlock]:
+    def _rows(self, ev, t, q, v, dt: float | None = None, reuse: list[RowBlock] | None = None,
+              gains: VfiGains | None = None) -> list[RowBlock]:
         """The rows of every constraint. ``dt`` overrides the discrete-time correction's period
         (0 = none); with ``reuse`` (the blocks of a first pass at the same ``q``), constraints that
-        query SceneGraph (``reuse_rows_for_curvature``) keep those blocks."""
-        step = StepState(t, q, v, self.order, self.config.vfi, self._batch.kinematics,
+        query SceneGraph (``reuse_rows_for_curvature``) keep those blocks; ``gains`` overrides
+        ``config.vfi``."""
+        step = StepState(t, q, v, self.order, self.config.vfi if gains is None else gains, self._batch.kinematics,
                          self._dt if dt is None else dt)
         blocks = []
         for i, seg in enumerate(self._segments):
@@ -649,9 +660,21 @@ class VfiTorqueController(VfiVelocityController):
             diag.eq3_relaxed = res.success
             diag.solver_status = f"{res.status} (eq. 3 box relaxed after {first})"
         soft = None
-        if not res.success and self.constrained:
+        if not res.success and self.constrained and cfg.soften_moving_on_infeasible and any(
+                blk.moving for blk in blocks):
             a_max = np.full(n, cfg.max_joint_acceleration)
-            soft = self._soften_moving(diag, blocks, H, f, A, b, -a_max, a_max, res)
+            c = cfg.softened_static_gain_scale
+            A_s, b_s = A, b
+            if c != 1.0:
+                # The static rows at c-times-faster gains, the moving rows as they were.
+                fast = dataclasses.replace(cfg.vfi, eta1=c * cfg.vfi.eta1, eta2=c * c * cfg.vfi.eta2)
+                blocks = [blk if blk.moving else fb for blk, fb in zip(blocks, self._rows(ev, t, q, v, gains=fast))]
+                A_full, b_s, *_ = self._stack(blocks)
+                A_s = A_full[:, cols]
+                b_s = b_s - A_full[:, unc] @ a_unc
+            soft = self._soften_moving(diag, blocks, H, f, A_s, b_s, -a_max, a_max, res)
+            if soft.success:
+                A, b = A_s, b_s  # the diagnostics report the rows the command was solved against
         if res.success:
             u_a = res.u
         elif soft is not None and soft.success:
