@@ -85,6 +85,8 @@ class ControllerConfig:
     c² times the rate a resting row allows (``η₂ D̃``) instead of being hemmed in. When the
     normal gains return, a state outside their premise meets the braking bound
     (``VfiGains.braking``). Scene-collision constraints with gains of their own keep them.
+    ``VfiDiagnostics.unsatisfied`` then lists the moving rows the command does not meet — none
+    when the faster static rows alone made room.
     """
 
     constrained: bool = True
