@@ -516,13 +516,11 @@ class VfiVelocityController(_VfiControllerBase):
         A_used, b_used = A, b
         if res.success and self.constrained and self._dt > 0.0 and A.shape[0] and self.config.curvature_at_command:
             res, A_used, b_used = self._curvature_at_command(diag, t, q, ev, blocks, names, H, f, A, b, lb, ub, res)
-        soft = None
+        u = res.u if res.success else np.zeros(n)
         if not res.success and self.constrained:
             soft = self._soften_moving(diag, blocks, H, f, A_used, b_used, lb, ub, res)
-        if soft is not None and soft.success:
-            u = soft.u
-        else:
-            u = res.u if res.success else np.zeros(n)
+            if soft.success:
+                u = soft.u
         command = np.zeros(self._nv)
         command[self._cols] = u
         return self._finish(diag, res.success, u, command, A, b, names, measure, limit, (t0, t1, t2))
@@ -661,7 +659,7 @@ class VfiTorqueController(VfiVelocityController):
             res = self._solve(diag, H, f, A, b, names, -a_max, a_max)
             diag.eq3_relaxed = res.success
             diag.solver_status = f"{res.status} (eq. 3 box relaxed after {first})"
-        soft = None
+        u_a = res.u if res.success else -cfg.k * v[cols]  # else: the damping-only fallback
         if not res.success and self.constrained and cfg.soften_moving_on_infeasible and any(
                 blk.moving for blk in blocks):
             a_max = np.full(n, cfg.max_joint_acceleration)
@@ -676,13 +674,8 @@ class VfiTorqueController(VfiVelocityController):
                 b_s = b_s - A_full[:, unc] @ a_unc
             soft = self._soften_moving(diag, blocks, H, f, A_s, b_s, -a_max, a_max, res)
             if soft.success:
+                u_a = soft.u
                 A, b = A_s, b_s  # the diagnostics report the rows the command was solved against
-        if res.success:
-            u_a = res.u
-        elif soft is not None and soft.success:
-            u_a = soft.u
-        else:
-            u_a = -cfg.k * v[cols]  # damping-only fallback
         qdd = np.zeros(self._nv)
         qdd[cols] = u_a
         qdd[unc] = a_unc
