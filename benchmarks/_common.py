@@ -8,8 +8,8 @@ import platform
 
 import numpy as np
 
-from vfi_drake.experiment import simulate
-from vfi_drake.scenario import Scenario
+from vfi_drake.runs.closed_loop import simulate
+from vfi_drake.robot.scenario import Scenario
 
 
 def machine() -> dict:

@@ -42,9 +42,9 @@ from dqrobotics import DQ, E_, conj, haminus8, translation, vec4  # noqa: E402
 from dqrobotics.robot_modeling import DQ_Kinematics, DQ_SerialManipulatorDH  # noqa: E402
 import quadprog  # noqa: E402
 
-from vfi_drake.constraints import (  # noqa: E402
+from vfi_drake.constraints.base import (  # noqa: E402
     ConeConstraint, JointLimitsConstraint, PlaneConstraint, TorsoArmConstraint)
-from vfi_drake.geometry import PARALLEL_EPS  # noqa: E402
+from vfi_drake.core.geometry import PARALLEL_EPS  # noqa: E402
 
 
 def _dq_from_matrix(X: np.ndarray) -> DQ:

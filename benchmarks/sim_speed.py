@@ -1,7 +1,7 @@
 """Real-time factor (simulated seconds / wall seconds) of the paper's experiments.
 
 Torque mode (cup_on_table_torque.yaml, 1 kHz control, discrete MultibodyPlant) and velocity
-mode (cup_on_table.yaml, 50 Hz, kinematic), both through vfi_drake.experiment.simulate, for
+mode (cup_on_table.yaml, 50 Hz, kinematic), both through vfi_drake.runs.closed_loop.simulate, for
 each requested QP backend.
 
     python benchmarks/sim_speed.py [--solvers osqp daqp] [--torque-duration 5]
@@ -18,8 +18,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import machine, with_solver  # noqa: E402
 from step_latency import available_solvers  # noqa: E402
 
-from vfi_drake.experiment import simulate  # noqa: E402
-from vfi_drake.scenario import load_scenario  # noqa: E402
+from vfi_drake.runs.closed_loop import simulate  # noqa: E402
+from vfi_drake.robot.scenario import load_scenario  # noqa: E402
 
 
 def main(argv=None) -> dict:

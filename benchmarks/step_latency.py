@@ -24,9 +24,9 @@ from pydrake.systems.analysis import Simulator
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import machine, stats_us, with_solver  # noqa: E402
 
-from vfi_drake.experiment import build_closed_loop  # noqa: E402
-from vfi_drake.qp import SOLVERS  # noqa: E402
-from vfi_drake.scenario import load_scenario  # noqa: E402
+from vfi_drake.runs.closed_loop import build_closed_loop  # noqa: E402
+from vfi_drake.control.qp import SOLVERS  # noqa: E402
+from vfi_drake.robot.scenario import load_scenario  # noqa: E402
 
 SCENARIOS = {"velocity": "cup_on_table", "torque": "cup_on_table_torque"}
 

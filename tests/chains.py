@@ -106,7 +106,7 @@ def autodiff_world_coordinates(plant_ad, context_ad, primitive) -> np.ndarray:
     Frame indices are preserved by ``ToAutoDiffXd``, so the primitive's (float) frame is
     looked up by index. Used to check analytic Jacobians against Drake's AutoDiff.
     """
-    from vfi_drake.primitives import Line, Plane
+    from vfi_drake.core.primitives import Line, Plane
 
     frame = plant_ad.get_frame(primitive.frame.index())
     X = frame.CalcPoseInWorld(context_ad)

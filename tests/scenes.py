@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import copy
 
-from vfi_drake.scenario import Scenario, load_scenario_data, scenario_from_dict
+from vfi_drake.robot.scenario import Scenario, load_scenario_data, scenario_from_dict
 
 # The cup-on-table start: left arm held forward, cup upright; the hand is at about
 # (0.105, -0.384, 0.222) m and the cup's base 0.05 m below it.

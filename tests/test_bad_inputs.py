@@ -12,13 +12,14 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from vfi_drake.config import ConfigError, from_dict
-from vfi_drake.controllers import ControllerConfig, make_controller
-from vfi_drake.primitives import Line, Plane, Point
-from vfi_drake.qp import QpConfig
-from vfi_drake.scenario import load_scenario, load_scenario_data, scenario_from_dict
-from vfi_drake.station import MakePoppyStation, make_controller_plant
-from vfi_drake.vfi import VfiGains
+from vfi_drake.core.config import ConfigError, from_dict
+from vfi_drake.control.controllers import ControllerConfig, make_controller
+from vfi_drake.core.primitives import Line, Plane, Point
+from vfi_drake.control.qp import QpConfig
+from vfi_drake.robot.scenario import load_scenario, load_scenario_data, scenario_from_dict
+from vfi_drake.robot.scene import make_controller_plant
+from vfi_drake.robot.station import MakePoppyStation
+from vfi_drake.core.vfi import VfiGains
 
 BASE = load_scenario_data("cup_on_table")
 CONE, LATERAL_1, JOINT_LIMITS, TORSO_ARM = 0, 1, 5, 6

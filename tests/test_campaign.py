@@ -1,4 +1,4 @@
-"""The randomized safety campaign (vfi_drake.campaign): seeds, sampling, referee, report, replay."""
+"""The randomized safety campaign (vfi_drake.runs.campaign): seeds, sampling, referee, report, replay."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import json
 import numpy as np
 import pytest
 
-from vfi_drake import campaign
-from vfi_drake.campaign import (
+from vfi_drake.runs import campaign
+from vfi_drake.runs.campaign import (
     Referee,
     episode_mode,
     episode_seed,
@@ -19,7 +19,7 @@ from vfi_drake.campaign import (
     run_episode,
     segment_line_distance,
 )
-from vfi_drake.station import make_controller_plant
+from vfi_drake.robot.scene import make_controller_plant
 
 
 def test_episode_seeds_are_stable_and_distinct():
@@ -63,8 +63,8 @@ def test_episode_is_reproducible_and_starts_safe():
 
 
 def test_referee_scene_and_moving_sphere():
-    from vfi_drake.config import _convert
-    from vfi_drake.constraints import ConstraintConfig
+    from vfi_drake.core.config import _convert
+    from vfi_drake.constraints.base import ConstraintConfig
 
     scenario, _ = make_episode(episode_seed(0, 3), "velocity")
     plant = make_controller_plant(scenario)
@@ -84,7 +84,7 @@ def test_referee_scene_and_moving_sphere():
     assert ref.margins(q)[1] == pytest.approx(float(np.min(oracle.distances(q, 0.2))) - scene.d_safe)
     assert ref.scene_closest["scene_collision"][1]
     # A colliding configuration (SceneGraph) gives a negative scene margin.
-    from vfi_drake.model import POPPY_JOINTS
+    from vfi_drake.robot.model import POPPY_JOINTS
 
     world, rng = campaign._world(), np.random.default_rng(0)
     idx = [POPPY_JOINTS.index(j) for j in scenario.controlled_joints]

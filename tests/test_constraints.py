@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vfi_drake.config import ConfigError, from_dict
-from vfi_drake.constraints import (
+from vfi_drake.core.config import ConfigError, from_dict
+from vfi_drake.constraints.base import (
     ConeConstraintConfig,
     CylinderConstraintConfig,
     JointBoundsConstraintConfig,
@@ -18,12 +18,12 @@ from vfi_drake.constraints import (
     StepState,
     TorsoArmConstraintConfig,
 )
-from vfi_drake.distances import DistanceBatch
-from vfi_drake.model import LEFT_ARM_JOINTS, POPPY_JOINTS, TORSO_JOINTS, joint_limits
-from vfi_drake.primitive_configs import LineConfig, PlaneConfig, PointConfig
-from vfi_drake.scenario import load_scenario
-from vfi_drake.station import make_controller_plant
-from vfi_drake.vfi import VfiGains
+from vfi_drake.core.distances import DistanceBatch
+from vfi_drake.robot.model import LEFT_ARM_JOINTS, POPPY_JOINTS, TORSO_JOINTS, joint_limits
+from vfi_drake.core.primitive_configs import LineConfig, PlaneConfig, PointConfig
+from vfi_drake.robot.scenario import load_scenario
+from vfi_drake.robot.scene import make_controller_plant
+from vfi_drake.core.vfi import VfiGains
 
 CONTROLLED = list(TORSO_JOINTS + LEFT_ARM_JOINTS)
 

@@ -12,11 +12,11 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from scenes import hand_target, plane, scenario
-from vfi_drake.controllers import STATUS_FALLBACK, STATUS_NONFINITE, STATUS_OK, VfiTorqueController, make_controller
-from vfi_drake.experiment import build_closed_loop, referee_trace, simulate, summarize, variant
-from vfi_drake.model import POPPY_JOINTS
-from vfi_drake.scenario import load_scenario
-from vfi_drake.station import make_controller_plant
+from vfi_drake.control.controllers import STATUS_FALLBACK, STATUS_NONFINITE, STATUS_OK, VfiTorqueController, make_controller
+from vfi_drake.runs.closed_loop import build_closed_loop, referee_trace, simulate, summarize, variant
+from vfi_drake.robot.model import POPPY_JOINTS
+from vfi_drake.robot.scenario import load_scenario
+from vfi_drake.robot.scene import make_controller_plant
 
 FAST = {"eta": 1.0, "eta1": 3.0, "eta2": 2.0}
 
@@ -176,7 +176,7 @@ def test_constraints_added_and_removed_without_rebuilding():
     assert len(names) == 14 and "cup_cone" not in names
     with pytest.raises(ValueError, match="cup_cone"):
         ctrl.remove_constraint("cup_cone")
-    from vfi_drake.constraints import ConeConstraintConfig
+    from vfi_drake.constraints.base import ConeConstraintConfig
 
     ctrl.add_constraint(ConeConstraintConfig(name="cup_cone", phi_safe=0.2))
     ctx3 = ctrl.CreateDefaultContext()
@@ -229,8 +229,8 @@ def test_curvature_is_rechecked_at_the_new_command():
     # nearly tangent to the cone. The correction's curvature at the last command then missed
     # up to 5e-3 of f = 2 − 2cos φ per step (3.7 mrad past φ_safe); re-checked at the new
     # command (one SQP step) the cone holds.
-    from vfi_drake.campaign import Referee, _world, make_episode
-    from vfi_drake.experiment import run_closed_loop
+    from vfi_drake.runs.campaign import Referee, _world, make_episode
+    from vfi_drake.runs.closed_loop import run_closed_loop
 
     sc, extra = make_episode(2912056582, "both")
     loop, _ = run_closed_loop(sc, initial_velocity=extra["v0"])

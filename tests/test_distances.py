@@ -1,4 +1,4 @@
-"""Tests for vfi_drake.distances: Jacobians vs AutoDiff, biases vs finite differences, batch."""
+"""Tests for vfi_drake.core.distances: Jacobians vs AutoDiff, biases vs finite differences, batch."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 
-from vfi_drake import distances as D
-from vfi_drake import geometry as G
-from vfi_drake.primitives import Line, Plane, Point
+from vfi_drake.core import distances as D
+from vfi_drake.core import geometry as G
+from vfi_drake.core.primitives import Line, Plane, Point
 
 
 def _chain_pairs(plant):
@@ -37,7 +37,7 @@ def _chain_pairs(plant):
 
 
 def _poppy():
-    model = pytest.importorskip("vfi_drake.model")
+    model = pytest.importorskip("vfi_drake.robot.model")
     try:
         plant = MultibodyPlant(0.0)
         model.add_poppy(plant)

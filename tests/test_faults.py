@@ -1,7 +1,7 @@
 """Fault injection (docs/reliability.md, "Faults"): each fault has a documented, asserted outcome.
 
 Controller faults run the paper's cup_on_table scenario (velocity, 50 Hz) in closed loop; the
-referee is vfi_drake.campaign.Referee (distances recomputed from logged joint positions)."""
+referee is vfi_drake.runs.campaign.Referee (distances recomputed from logged joint positions)."""
 
 from __future__ import annotations
 
@@ -11,15 +11,15 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from vfi_drake.campaign import Referee
-from vfi_drake.constraints import PlaneConstraintConfig
-from vfi_drake.controllers import STATUS_FALLBACK, STATUS_NONFINITE, STATUS_OK, make_controller
-from vfi_drake.experiment import build_closed_loop
-from vfi_drake.model import POPPY_JOINTS
-from vfi_drake.primitive_configs import PlaneConfig, PointConfig
-from vfi_drake.qp import QpConfig
-from vfi_drake.scenario import load_scenario
-from vfi_drake.station import make_controller_plant
+from vfi_drake.runs.campaign import Referee
+from vfi_drake.constraints.base import PlaneConstraintConfig
+from vfi_drake.control.controllers import STATUS_FALLBACK, STATUS_NONFINITE, STATUS_OK, make_controller
+from vfi_drake.runs.closed_loop import build_closed_loop
+from vfi_drake.robot.model import POPPY_JOINTS
+from vfi_drake.core.primitive_configs import PlaneConfig, PointConfig
+from vfi_drake.control.qp import QpConfig
+from vfi_drake.robot.scenario import load_scenario
+from vfi_drake.robot.scene import make_controller_plant
 
 N = len(POPPY_JOINTS)
 CUP_BASE = PointConfig("l_cup", (0.0, 0.0, -0.05))
@@ -170,8 +170,8 @@ def hardware():
     pytest.importorskip("pypot.robot", reason="pypot not installed (pip install 'vfi-drake[poppy]')")
     from pydrake.multibody.plant import MultibodyPlant
 
-    from vfi_drake import model
-    from vfi_drake.hardware import HardwareConfig, PoppyHardwareInterface, connect_poppy
+    from vfi_drake.robot import model
+    from vfi_drake.robot.hardware import HardwareConfig, PoppyHardwareInterface, connect_poppy
 
     plant = MultibodyPlant(0.0)
     model.add_poppy(plant)
@@ -206,7 +206,7 @@ def test_hardware_bus_stops_answering_holds_and_reports(hardware):
 
 
 def test_hardware_out_of_range_position_is_reported_and_goal_walks_back(hardware):
-    from vfi_drake.mapping import pypot_from_urdf
+    from vfi_drake.robot.mapping import pypot_from_urdf
 
     hw = hardware()
     sim = Simulator(hw)
@@ -252,7 +252,7 @@ def test_hardware_keyboard_interrupt_during_advance_leaves_motors_safe(hardware)
     with pytest.raises(KeyboardInterrupt):
         try:
             sim.AdvanceTo(1.0)
-        finally:  # what vfi_drake.experiment.simulate does around AdvanceTo
+        finally:  # what vfi_drake.runs.closed_loop.simulate does around AdvanceTo
             hw.shutdown()
     assert sim.get_context().get_time() < 0.2
     assert hw.closed and all(m.compliant for m in hw.robot.upper_body)  # on_shutdown="compliant"

@@ -1,4 +1,4 @@
-"""Tests for vfi_drake.geometry: pure pair functions of world coordinates."""
+"""Tests for vfi_drake.core.geometry: pure pair functions of world coordinates."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pydrake.autodiffutils import InitializeAutoDiff
 from pydrake.math import RotationMatrix
 from pydrake.common.eigen_geometry import Quaternion
 
-from vfi_drake import geometry as G
+from vfi_drake.core import geometry as G
 
 KINDS = G.PAIR_KINDS
 SYMMETRIC = ("point_to_point", "line_to_line", "line_to_line_angle")

@@ -1,4 +1,4 @@
-"""Tests of the Poppy hardware interface (vfi_drake.hardware) on pypot's dummy robot.
+"""Tests of the Poppy hardware interface (vfi_drake.robot.hardware) on pypot's dummy robot.
 
 The robot is real pypot code (``pypot.robot.from_config(..., use_dummy_io=True)``: pypot motor
 objects and its DummyController thread, which moves present_position toward goal_position at
@@ -25,9 +25,9 @@ from pydrake.systems.analysis import Simulator  # noqa: E402
 from pydrake.systems.framework import DiagramBuilder  # noqa: E402
 from pydrake.systems.primitives import ConstantVectorSource  # noqa: E402
 
-from vfi_drake import model  # noqa: E402
-from vfi_drake.config import ConfigError, from_dict  # noqa: E402
-from vfi_drake.hardware import (  # noqa: E402
+from vfi_drake.robot import model  # noqa: E402
+from vfi_drake.core.config import ConfigError, from_dict  # noqa: E402
+from vfi_drake.robot.hardware import (  # noqa: E402
     POPPY_UPPER_BODY_MOTORS,
     HardwareConfig,
     HardwareStatus,
@@ -44,7 +44,7 @@ from vfi_drake.hardware import (  # noqa: E402
     servo_speed_limits,
     watchdog_expired,
 )
-from vfi_drake.mapping import pypot_from_urdf, urdf_from_pypot  # noqa: E402
+from vfi_drake.robot.mapping import pypot_from_urdf, urdf_from_pypot  # noqa: E402
 
 JOINTS = model.POPPY_JOINTS
 N = len(JOINTS)
@@ -189,7 +189,7 @@ def test_config_validation_names_field_and_value():
         assert f"= {shown}:" in str(e.value), str(e.value)
     with pytest.raises(ConfigError, match="max_speed_rad_s"):
         HardwareConfig(max_speed_rad_s=(1.0, 2.0)).max_speed_vector(15)
-    # Loads strictly from plain dicts (YAML) through vfi_drake.config.
+    # Loads strictly from plain dicts (YAML) through vfi_drake.core.config.
     cfg = from_dict(HardwareConfig, {"control_rate_hz": 25, "on_watchdog": "compliant", "dry_run": True})
     assert cfg.period_s == pytest.approx(0.04) and cfg.on_watchdog == "compliant"
     with pytest.raises(ConfigError, match="watchdog_timout"):
@@ -295,7 +295,7 @@ def test_nan_command_rejected_and_holds(make_interface, caplog):
     bad = cmd.copy()
     bad[IDX["r_arm_z"]] = np.nan
     fix_command(hw, ctx, bad)
-    with caplog.at_level(logging.WARNING, logger="vfi_drake.hardware"):
+    with caplog.at_level(logging.WARNING, logger="vfi_drake.robot.hardware"):
         run_updates(hw, sim, 5)
     np.testing.assert_array_equal(goal_state(hw, ctx), held)  # nothing moved, not even head_z
     np.testing.assert_allclose(written_goal_rad(hw), held, atol=1e-9)

@@ -26,15 +26,16 @@ except ImportError as e:
 from pydrake.common.value import AbstractValue  # noqa: E402
 from pydrake.systems.framework import PortDataType  # noqa: E402
 
-from vfi_drake import hardware_run  # noqa: E402
-from vfi_drake.config import ConfigError  # noqa: E402
-from vfi_drake.constraints import ConeConstraintConfig, PlaneConstraintConfig  # noqa: E402
-from vfi_drake.experiment import referee_trace, simulate, summarize  # noqa: E402
-from vfi_drake.hardware import capture_backends, make_hardware_backend, new_contacts_along  # noqa: E402
-from vfi_drake.mapping import urdf_from_pypot  # noqa: E402
-from vfi_drake.model import POPPY_JOINTS  # noqa: E402
-from vfi_drake.scenario import load_scenario  # noqa: E402
-from vfi_drake.station import MakePoppyStation, make_controller_plant  # noqa: E402
+from vfi_drake.runs import hardware_run  # noqa: E402
+from vfi_drake.core.config import ConfigError  # noqa: E402
+from vfi_drake.constraints.base import ConeConstraintConfig, PlaneConstraintConfig  # noqa: E402
+from vfi_drake.runs.closed_loop import referee_trace, simulate, summarize  # noqa: E402
+from vfi_drake.robot.hardware import capture_backends, make_hardware_backend, new_contacts_along  # noqa: E402
+from vfi_drake.robot.mapping import urdf_from_pypot  # noqa: E402
+from vfi_drake.robot.model import POPPY_JOINTS  # noqa: E402
+from vfi_drake.robot.scenario import load_scenario  # noqa: E402
+from vfi_drake.robot.scene import make_controller_plant
+from vfi_drake.robot.station import MakePoppyStation  # noqa: E402
 
 SCENARIO = hardware_run.DEFAULT_SCENARIO
 # Test runs: no atexit hook, a quick shutdown, and a faster start-up move than the robot default.

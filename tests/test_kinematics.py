@@ -1,4 +1,4 @@
-"""Tests for vfi_drake.kinematics.FrameKinematics against Drake and AutoDiff."""
+"""Tests for vfi_drake.core.kinematics.FrameKinematics against Drake and AutoDiff."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ from pydrake.autodiffutils import ExtractValue, InitializeAutoDiff
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from vfi_drake.kinematics import FrameKinematics
-from vfi_drake.primitives import Line, Plane, Point
+from vfi_drake.core.kinematics import FrameKinematics
+from vfi_drake.core.primitives import Line, Plane, Point
 
 
 @pytest.fixture(scope="module")

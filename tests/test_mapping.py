@@ -1,4 +1,4 @@
-"""Tests of the pypot-degrees <-> model-radians joint-angle mapping (vfi_drake.mapping)."""
+"""Tests of the pypot-degrees <-> model-radians joint-angle mapping (vfi_drake.robot.mapping)."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from vfi_drake import mapping
-from vfi_drake.mapping import pypot_from_urdf, pypot_from_urdf_all, urdf_from_pypot, urdf_from_pypot_all
-from vfi_drake.model import POPPY_JOINTS, PYPOT_ZERO_Q
+from vfi_drake.robot import mapping
+from vfi_drake.robot.mapping import pypot_from_urdf, pypot_from_urdf_all, urdf_from_pypot, urdf_from_pypot_all
+from vfi_drake.robot.model import POPPY_JOINTS, PYPOT_ZERO_Q
 
 JSON_PATH = Path(__file__).resolve().parents[2] / "shared" / "poppy" / "poppy_upper_body.json"
 SAMPLE_DEG = (-180.0, -90.0, -37.5, -1e-9, 0.0, 12.25, 45.0, 90.0, 155.0, 210.0)

@@ -1,4 +1,4 @@
-"""Tests of the Poppy SDF model, the table and cup models, and vfi_drake.model.
+"""Tests of the Poppy SDF model, the table and cup models, and vfi_drake.robot.model.
 
 Checks against the extracted Poppy data (``shared/poppy/poppy_upper_body.json`` next to the
 repository) are skipped when that file is absent; everything else runs from models/ alone.
@@ -21,8 +21,8 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import RevoluteJoint, WeldJoint
 from pydrake.systems.framework import DiagramBuilder
 
-from vfi_drake import model as vm
-from vfi_drake.mapping import pypot_from_urdf
+from vfi_drake.robot import model as vm
+from vfi_drake.robot.mapping import pypot_from_urdf
 
 REPO = Path(__file__).resolve().parents[1]
 JSON_PATH = Path(__file__).resolve().parents[2] / "shared" / "poppy" / "poppy_upper_body.json"

@@ -8,22 +8,22 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from scenes import hand_target, scenario
-from vfi_drake.config import ConfigError, from_dict
-from vfi_drake.constraints import StepState
-from vfi_drake.controllers import STATUS_FALLBACK, ControllerConfig
-from vfi_drake.distances import DistanceBatch
-from vfi_drake.experiment import build_closed_loop, simulate
-from vfi_drake.obstacles import (
+from vfi_drake.core.config import ConfigError, from_dict
+from vfi_drake.constraints.base import StepState
+from vfi_drake.control.controllers import STATUS_FALLBACK, ControllerConfig
+from vfi_drake.core.distances import DistanceBatch
+from vfi_drake.runs.closed_loop import build_closed_loop, simulate
+from vfi_drake.constraints.obstacles import (
     LinearTrajectoryConfig,
     MovingPlaneConstraintConfig,
     MovingSphereConstraintConfig,
     PiecewiseTrajectoryConfig,
     SinusoidTrajectoryConfig,
 )
-from vfi_drake.primitive_configs import PointConfig
-from vfi_drake.scenario import load_scenario
-from vfi_drake.station import make_controller_plant
-from vfi_drake.vfi import VfiGains
+from vfi_drake.core.primitive_configs import PointConfig
+from vfi_drake.robot.scenario import load_scenario
+from vfi_drake.robot.scene import make_controller_plant
+from vfi_drake.core.vfi import VfiGains
 
 R, POINT_R, D_SAFE = 0.05, 0.03, 0.02
 

@@ -1,4 +1,4 @@
-"""Tests for vfi_drake.primitives: construction, normalisation and validation."""
+"""Tests for vfi_drake.core.primitives: construction, normalisation and validation."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from chains import chain_link_frame, make_chain_plant
 
-from vfi_drake.primitives import Line, Plane, Point
+from vfi_drake.core.primitives import Line, Plane, Point
 
 
 @pytest.fixture(scope="module")

@@ -7,8 +7,8 @@ import importlib.util
 import numpy as np
 import pytest
 
-from vfi_drake.config import ConfigError
-from vfi_drake.qp import SOLVERS, QpConfig, VfiQp, solve_with_soft_rows
+from vfi_drake.core.config import ConfigError
+from vfi_drake.control.qp import SOLVERS, QpConfig, VfiQp, solve_with_soft_rows
 
 AVAILABLE = [s for s in SOLVERS
              if s in ("osqp", "clarabel") or importlib.util.find_spec({"osqp_persistent": "osqp"}.get(s, s))]
@@ -109,7 +109,7 @@ def test_inaccurate_solution_is_reported():
 
 
 def test_missing_package_gives_clear_error(monkeypatch):
-    import vfi_drake.qp as qpmod
+    import vfi_drake.control.qp as qpmod
 
     def fail(name):
         raise ImportError(name)

@@ -6,7 +6,8 @@ import json
 import subprocess
 import sys
 
-from vfi_drake.reproduce import reproduce, summary_table
+from vfi_drake.robot.scenario import DIAGRAMS_DIR
+from vfi_drake.runs.reproduce import reproduce, summary_table
 
 KEYS = {"final_task_error_m", "max_cup_angle_rad", "min_plane_distance_m", "min_torso_arm_distance_m",
         "max_joint_limit_violation_rad", "scenegraph_collisions", "qp_failures", "steps", "control_period_s",
@@ -40,7 +41,7 @@ def test_cli_help_lists_subcommands():
 def test_cli_bad_scenario_is_a_clear_error(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("base: cup_on_table.yaml\ncontroller: {eta: -1}\n")
-    (tmp_path / "cup_on_table.yaml").write_text((__import__("vfi_drake.scenario").scenario.DIAGRAMS_DIR / "cup_on_table.yaml").read_text())
+    (tmp_path / "cup_on_table.yaml").write_text((DIAGRAMS_DIR / "cup_on_table.yaml").read_text())
     res = subprocess.run([sys.executable, "-m", "vfi_drake", "simulate", str(bad), "--no-html", "--out", str(tmp_path)],
                          capture_output=True, text=True)
     assert res.returncode == 2

@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 import yaml
 
-from vfi_drake.config import ConfigError, from_dict, to_dict
-from vfi_drake.controllers import ControllerConfig
-from vfi_drake.scenario import DIAGRAMS_DIR, Scenario, load_scenario, scenario_from_dict, scenario_to_yaml
+from vfi_drake.core.config import ConfigError, from_dict, to_dict
+from vfi_drake.control.controllers import ControllerConfig
+from vfi_drake.robot.scenario import DIAGRAMS_DIR, Scenario, load_scenario, scenario_from_dict, scenario_to_yaml
 
 
 @pytest.mark.parametrize("path", sorted(DIAGRAMS_DIR.glob("*.yaml")), ids=lambda p: p.name)

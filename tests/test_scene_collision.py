@@ -10,19 +10,19 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from vfi_drake.config import ConfigError, from_dict
-from vfi_drake.constraints import PlaneConstraint, StepState
-from vfi_drake.controllers import ControllerConfig
-from vfi_drake.experiment import _to_log, build_closed_loop
-from vfi_drake.model import POPPY_JOINTS
-from vfi_drake.scenario import load_scenario
-from vfi_drake.scene_collision import (
+from vfi_drake.core.config import ConfigError, from_dict
+from vfi_drake.constraints.base import PlaneConstraint, StepState
+from vfi_drake.control.controllers import ControllerConfig
+from vfi_drake.runs.closed_loop import _to_log, build_closed_loop
+from vfi_drake.robot.model import POPPY_JOINTS
+from vfi_drake.robot.scenario import load_scenario
+from vfi_drake.constraints.scene_collision import (
     SceneCollisionConstraintConfig,
     displacement_bound_rhs,
     tunnelling_margin,
 )
-from vfi_drake.station import make_controller_plant
-from vfi_drake.vfi import VfiGains
+from vfi_drake.robot.scene import make_controller_plant
+from vfi_drake.core.vfi import VfiGains
 
 
 @pytest.fixture(scope="module")
@@ -133,7 +133,7 @@ def test_witness_jump_test():
     """The hybrid drift's jump test: a witness point moving across a face (as on the cup's flat
     base over the table top) is a jump; motion of order fd_step, or the pair reported the other
     way round, is not."""
-    from vfi_drake.scene_collision import _witness_jump
+    from vfi_drake.constraints.scene_collision import _witness_jump
 
     w0 = (1, np.zeros(3), np.zeros(3), np.array([0.0, 0.0, 1.0]))
     assert not _witness_jump(w0, (1, np.full(3, 1e-6), np.zeros(3), np.array([0.0, 1e-6, 1.0])), 1e-4)
@@ -332,8 +332,8 @@ def test_feature_rows_stop_the_box_on_box_creep():
     # pair the distance crept 1.9 mm below d_safe = 5 mm; with the feature rows it holds.
     import dataclasses
 
-    from vfi_drake.campaign import Referee, _world, make_episode
-    from vfi_drake.experiment import run_closed_loop
+    from vfi_drake.runs.campaign import Referee, _world, make_episode
+    from vfi_drake.runs.closed_loop import run_closed_loop
 
     worst = {}
     for k in (0, 16):

@@ -1,4 +1,4 @@
-"""Feature distances (vfi_drake/shape_features.py) against SceneGraph and brute force."""
+"""Feature distances (vfi_drake/core/shape_features.py) against SceneGraph and brute force."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pydrake.geometry import (Box, Capsule, FramePoseVector, GeometryFrame, Geom
                               SceneGraph, Sphere)
 from pydrake.math import RigidTransform, RotationMatrix
 
-from vfi_drake.shape_features import (box_core, capsule_core, pair_features, point_core_distance, segment_segment,
+from vfi_drake.core.shape_features import (box_core, capsule_core, pair_features, point_core_distance, segment_segment,
                                       sphere_core)
 
 

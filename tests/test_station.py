@@ -10,9 +10,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from vfi_drake.model import POPPY_JOINTS, PYPOT_ZERO_Q
-from vfi_drake.scenario import load_scenario
-from vfi_drake.station import KinematicJointIntegrator, MakePoppyStation
+from vfi_drake.robot.model import POPPY_JOINTS, PYPOT_ZERO_Q
+from vfi_drake.robot.scenario import load_scenario
+from vfi_drake.robot.station import KinematicJointIntegrator, MakePoppyStation
 
 
 def port_signature(system):

@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vfi_drake.config import ConfigError
-from vfi_drake.vfi import VfiGains, lemma1_condition, vfi_rows
+from vfi_drake.core.config import ConfigError
+from vfi_drake.core.vfi import VfiGains, lemma1_condition, vfi_rows
 
 
 def test_gains_validation():

@@ -11,13 +11,13 @@ import json
 import numpy as np
 import pytest
 
-from vfi_drake.experiment import simulate
-from vfi_drake.model import POPPY_JOINTS
-from vfi_drake.multi_task import MultiTaskConfig
-from vfi_drake.scenario import load_scenario
-from vfi_drake.scene_collision import SceneCollisionConstraintConfig
-from vfi_drake.station import make_controller_plant
-from vfi_drake.whole_body import collision_trace, main, summarize_run
+from vfi_drake.runs.closed_loop import simulate
+from vfi_drake.robot.model import POPPY_JOINTS
+from vfi_drake.control.multi_task import MultiTaskConfig
+from vfi_drake.robot.scenario import load_scenario
+from vfi_drake.constraints.scene_collision import SceneCollisionConstraintConfig
+from vfi_drake.robot.scene import make_controller_plant
+from vfi_drake.runs.whole_body import collision_trace, main, summarize_run
 
 TOL = 1e-3
 TORSO = {"pelvis", "abs_motors", "abdomen", "spine", "bust_motors", "chest", "neck", "head"}

@@ -4,8 +4,8 @@ inequalities (Quiroz-Omaña & Adorno, RA-L 2019), on Drake.
 The public API is flat: everything below is importable from ``vfi_drake``.
 """
 
-from vfi_drake.config import ConfigError
-from vfi_drake.constraints import (
+from vfi_drake.core.config import ConfigError
+from vfi_drake.constraints.base import (
     ConeConstraintConfig,
     Constraint,
     CylinderConstraintConfig,
@@ -17,14 +17,14 @@ from vfi_drake.constraints import (
     StepState,
     TorsoArmConstraintConfig,
 )
-from vfi_drake.controllers import (
+from vfi_drake.control.controllers import (
     ControllerConfig,
     VfiDiagnostics,
     VfiTorqueController,
     VfiVelocityController,
     make_controller,
 )
-from vfi_drake.distances import (
+from vfi_drake.core.distances import (
     BatchEvaluation,
     DistanceBatch,
     DistanceEvaluation,
@@ -34,15 +34,16 @@ from vfi_drake.distances import (
     point_to_plane,
     point_to_point,
 )
-from vfi_drake.mapping import pypot_from_urdf, urdf_from_pypot
-from vfi_drake.model import POPPY_JOINTS, add_cup, add_poppy, add_table
-from vfi_drake.primitive_configs import LineConfig, PlaneConfig, PointConfig
-from vfi_drake.primitives import Line, Plane, Point
-from vfi_drake.qp import QpConfig, VfiQp
-from vfi_drake.scenario import Scenario, load_scenario, scenario_from_dict
-from vfi_drake.station import MakePoppyStation, make_controller_plant
-from vfi_drake.tasks import PointPositionTaskConfig, PointToPlaneTaskConfig
-from vfi_drake.vfi import VfiGains, vfi_rows
+from vfi_drake.robot.mapping import pypot_from_urdf, urdf_from_pypot
+from vfi_drake.robot.model import POPPY_JOINTS, add_cup, add_poppy, add_table
+from vfi_drake.core.primitive_configs import LineConfig, PlaneConfig, PointConfig
+from vfi_drake.core.primitives import Line, Plane, Point
+from vfi_drake.control.qp import QpConfig, VfiQp
+from vfi_drake.robot.scenario import Scenario, load_scenario, scenario_from_dict
+from vfi_drake.robot.scene import make_controller_plant
+from vfi_drake.robot.station import MakePoppyStation
+from vfi_drake.control.tasks import PointPositionTaskConfig, PointToPlaneTaskConfig
+from vfi_drake.core.vfi import VfiGains, vfi_rows
 
 __version__ = "0.1.0"
 

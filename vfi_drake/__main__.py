@@ -2,6 +2,6 @@
 
 import sys
 
-from vfi_drake.cli import main
+from vfi_drake.runs.cli import main
 
 sys.exit(main())

@@ -9,7 +9,7 @@ Data flow at every control period ``dt = 1 / control_rate_hz``::
                            (pypot degrees)   pypot Robot (Dynamixel bus, or pypot's dummy IO)
 
 The periodic discrete update reads the motors, converts pypot user degrees to model radians with
-:mod:`vfi_drake.mapping`, integrates the commanded velocity over one period, clamps the new goal to
+:mod:`vfi_drake.robot.mapping`, integrates the commanded velocity over one period, clamps the new goal to
 the joint limits (minus a margin) and to ``max_speed · dt`` per step, and writes ``goal_position``.
 It never uses pypot's ``goal_speed`` or ``minjerk`` (both broken on Python ≥ 3.10 / NumPy 2).
 
@@ -40,13 +40,13 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from pydrake.systems.framework import EventStatus, LeafSystem
 
-from vfi_drake.config import ConfigError, require, require_nonnegative, require_positive
-from vfi_drake.mapping import JOINT_MAPS
+from vfi_drake.core.config import ConfigError, require, require_nonnegative, require_positive
+from vfi_drake.robot.mapping import JOINT_MAPS
 
 if TYPE_CHECKING:  # only for annotations: scenario.py imports this module
     from pydrake.multibody.plant import MultibodyPlant
 
-    from vfi_drake.scenario import Scenario
+    from vfi_drake.robot.scenario import Scenario
 
 logger = logging.getLogger(__name__)
 
@@ -140,7 +140,7 @@ def pypot_config(
 
 
 def _default_joint_names() -> tuple[str, ...]:
-    from vfi_drake.model import POPPY_JOINTS
+    from vfi_drake.robot.model import POPPY_JOINTS
 
     return tuple(POPPY_JOINTS)
 
@@ -508,7 +508,7 @@ class PoppyHardwareInterface(LeafSystem):
 
     Args:
         robot: a pypot ``Robot`` (from :func:`connect_poppy`) holding motors named ``joint_names``.
-        joint_names: model joint names in port order (``vfi_drake.model.POPPY_JOINTS``).
+        joint_names: model joint names in port order (``vfi_drake.robot.model.POPPY_JOINTS``).
         lower, upper: model joint limits (rad).
         config: :class:`HardwareConfig`.
         clock: wall-clock source (seconds), ``time.monotonic`` by default (tests may inject one).
@@ -526,7 +526,7 @@ class PoppyHardwareInterface(LeafSystem):
         sleep: Callable[[float], None] = time.sleep,
     ) -> None:
         super().__init__()
-        from vfi_drake.mapping import pypot_from_urdf, urdf_from_pypot
+        from vfi_drake.robot.mapping import pypot_from_urdf, urdf_from_pypot
 
         self._to_model = urdf_from_pypot
         self._to_pypot = pypot_from_urdf
@@ -964,7 +964,7 @@ def new_contacts_along(scenario: Scenario, q_from: np.ndarray, q_to: np.ndarray,
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
     from pydrake.systems.framework import DiagramBuilder
 
-    from vfi_drake.station import add_scene  # lazy: station imports scenario, which imports us
+    from vfi_drake.robot.station import add_scene  # lazy: station imports scenario, which imports us
 
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
@@ -1004,7 +1004,7 @@ def make_hardware_backend(scenario: Scenario, plant: MultibodyPlant) -> PoppyHar
     ``scenario.time_step`` (:func:`check_rate`). Anything failing after the robot is opened shuts
     it down again (Ctrl-C during the move included) before the error propagates.
     """
-    from vfi_drake.model import POPPY_JOINTS, joint_limits
+    from vfi_drake.robot.model import POPPY_JOINTS, joint_limits
 
     config = scenario.hardware if scenario.hardware is not None else HardwareConfig()
     require(isinstance(config, HardwareConfig), "hardware", config, "must be a HardwareConfig")

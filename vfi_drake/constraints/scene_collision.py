@@ -32,7 +32,7 @@ closer than ``influence_distance``, and turns each into a VFI row (eqs. 5–7):
 
 Box and capsule pairs closer than ``d_safe + feature_zone`` also get *feature rows*: their
 distance is the minimum of smooth vertex–solid and edge–edge feature distances
-(:mod:`vfi_drake.shape_features`), and one witness row per pair misses the kink where that
+(:mod:`vfi_drake.core.shape_features`), and one witness row per pair misses the kink where that
 minimum switches feature; the closest ``feature_rows`` features get rows of their own (Jacobian
 ``n̂ᵀ(J_pA − J_pB)`` of the feature points, drift by a finite difference of the feature rate),
 and the pair's witness row is padded out while the pair is separated.
@@ -62,9 +62,9 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder
 
-from vfi_drake.config import ConfigError, require, require_nonnegative, require_positive
-from vfi_drake.shape_features import ConvexCore, box_core, capsule_core, pair_features, sphere_core
-from vfi_drake.vfi import VfiGains, vfi_rows
+from vfi_drake.core.config import ConfigError, require, require_nonnegative, require_positive
+from vfi_drake.core.shape_features import ConvexCore, box_core, capsule_core, pair_features, sphere_core
+from vfi_drake.core.vfi import VfiGains, vfi_rows
 
 _INACTIVE_RHS = 1.0  # padded rows read 0·u ≤ 1: always satisfied, never active
 # SceneGraph's box/capsule distances can exceed the exact value by this much (tests/test_shape_features.py).
@@ -134,14 +134,14 @@ class SceneCollisionConstraintConfig:
 
 
 # After the config: constraints.py imports it for its ConstraintConfig union.
-from vfi_drake.constraints import Constraint, PairData, RowBlock, StepState  # noqa: E402
+from vfi_drake.constraints.base import Constraint, PairData, RowBlock, StepState  # noqa: E402
 
 
 class SceneCollisionConstraint(Constraint):
     """The built constraint: owns a small Diagram (plant + SceneGraph of the same scene)."""
 
     def __init__(self, config: SceneCollisionConstraintConfig, controller_plant: MultibodyPlant, scenario) -> None:
-        from vfi_drake.station import add_scene  # station imports controllers → constraints
+        from vfi_drake.robot.station import add_scene  # station imports controllers → constraints
 
         self.name = config.name
         self.config = config

@@ -31,10 +31,10 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.trajectories import PiecewisePolynomial
 
-from vfi_drake.config import require, require_finite, require_nonnegative, require_positive
-from vfi_drake.primitive_configs import PointConfig, _vec3
-from vfi_drake.primitives import Plane, Point
-from vfi_drake.vfi import vfi_rows
+from vfi_drake.core.config import require, require_finite, require_nonnegative, require_positive
+from vfi_drake.core.primitive_configs import PointConfig, _vec3
+from vfi_drake.core.primitives import Plane, Point
+from vfi_drake.core.vfi import vfi_rows
 
 Vec3 = tuple[float, float, float]
 
@@ -186,7 +186,7 @@ class MovingPlaneConstraintConfig:
 
 
 # After the configs: constraints.py imports them for its ConstraintConfig union.
-from vfi_drake.constraints import Constraint, RowBlock  # noqa: E402
+from vfi_drake.constraints.base import Constraint, RowBlock  # noqa: E402
 
 
 class _MovingObstacle(Constraint):

@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from vfi_drake.constraints import ConeConstraintConfig
-from vfi_drake.experiment import RefereeTrace, RunLog, progress_printer, referee_trace, simulate, summarize, variant
-from vfi_drake.model import POPPY_JOINTS, joint_limits
-from vfi_drake.scenario import Scenario, load_scenario
-from vfi_drake.station import make_controller_plant
+from vfi_drake.constraints.base import ConeConstraintConfig
+from vfi_drake.runs.closed_loop import RefereeTrace, RunLog, progress_printer, referee_trace, simulate, summarize, variant
+from vfi_drake.robot.model import POPPY_JOINTS, joint_limits
+from vfi_drake.robot.scenario import Scenario, load_scenario
+from vfi_drake.robot.scene import make_controller_plant
 
 SCENARIOS = {"velocity": "cup_on_table", "torque": "cup_on_table_torque"}
 

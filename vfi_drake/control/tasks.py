@@ -17,9 +17,9 @@ from typing import Literal
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
-from vfi_drake.config import require_finite
-from vfi_drake.primitive_configs import PlaneConfig, PointConfig
-from vfi_drake.primitives import Plane
+from vfi_drake.core.config import require_finite
+from vfi_drake.core.primitive_configs import PlaneConfig, PointConfig
+from vfi_drake.core.primitives import Plane
 
 
 @dataclass
@@ -57,7 +57,7 @@ class PointPositionTaskConfig:
         return Task("point_position", pairs, np.zeros(3))
 
 
-from vfi_drake.multi_task import MultiTaskConfig  # noqa: E402 - stacks the two above
+from vfi_drake.control.multi_task import MultiTaskConfig  # noqa: E402 - stacks the two above
 TaskConfig = PointToPlaneTaskConfig | PointPositionTaskConfig | MultiTaskConfig
 
 

@@ -23,7 +23,7 @@ from typing import Literal
 import numpy as np
 from pydrake.solvers import ClarabelSolver, MathematicalProgram, OsqpSolver, SolverOptions
 
-from vfi_drake.config import require, require_positive
+from vfi_drake.core.config import require, require_positive
 
 SolverName = Literal["osqp", "clarabel", "osqp_persistent", "daqp"]
 SOLVERS: tuple[str, ...] = ("osqp", "clarabel", "osqp_persistent", "daqp")

@@ -35,7 +35,7 @@ from typing import Literal
 
 import numpy as np
 
-from vfi_drake.config import require, require_nonnegative, require_positive
+from vfi_drake.core.config import require, require_nonnegative, require_positive
 
 Side = Literal["keep_out", "keep_in"]
 

@@ -2,7 +2,7 @@
 
 A constraint declares the primitive pairs it needs (evaluated for all constraints at once by the
 controller's :class:`~vfi_drake.DistanceBatch`) and turns their values, Jacobians and drifts into
-rows with :func:`~vfi_drake.vfi.vfi_rows`. Rows are in terms of the plant's full velocity vector;
+rows with :func:`~vfi_drake.core.vfi.vfi_rows`. Rows are in terms of the plant's full velocity vector;
 the controller keeps the columns of the joints it controls.
 
 Constraint kinds (``kind`` key in scenario files):
@@ -27,11 +27,11 @@ from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import RevoluteJoint
 
-from vfi_drake.config import ConfigError, require, require_nonnegative, require_positive
-from vfi_drake.geometry import PARALLEL_EPS
-from vfi_drake.primitive_configs import LineConfig, PlaneConfig, PointConfig
-from vfi_drake.primitives import Line, Point
-from vfi_drake.vfi import Side, VfiGains, vfi_rhs
+from vfi_drake.core.config import ConfigError, require, require_nonnegative, require_positive
+from vfi_drake.core.geometry import PARALLEL_EPS
+from vfi_drake.core.primitive_configs import LineConfig, PlaneConfig, PointConfig
+from vfi_drake.core.primitives import Line, Point
+from vfi_drake.core.vfi import Side, VfiGains, vfi_rhs
 
 Pair = tuple[str, object, object]
 
@@ -313,8 +313,8 @@ class TorsoArmConstraintConfig:
                                   self.elbow.resolve(plant, f"{n}.elbow"), self.hand.resolve(plant, f"{n}.hand"), self.d_safe)
 
 
-from vfi_drake.scene_collision import SceneCollisionConstraintConfig  # noqa: E402 - needs the base classes above
-from vfi_drake.obstacles import MovingPlaneConstraintConfig, MovingSphereConstraintConfig  # noqa: E402
+from vfi_drake.constraints.scene_collision import SceneCollisionConstraintConfig  # noqa: E402 - needs the base classes above
+from vfi_drake.constraints.obstacles import MovingPlaneConstraintConfig, MovingSphereConstraintConfig  # noqa: E402
 
 ConstraintConfig = (
     PlaneConstraintConfig

@@ -14,8 +14,8 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import FrameIndex
 
-from vfi_drake.config import ConfigError, require
-from vfi_drake.primitives import Line, Plane, Point
+from vfi_drake.core.config import ConfigError, require
+from vfi_drake.core.primitives import Line, Plane, Point
 
 
 def _vec3(name: str, value) -> tuple[float, float, float]:

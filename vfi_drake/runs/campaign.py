@@ -128,9 +128,9 @@ class _World:
         from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
         from pydrake.systems.framework import DiagramBuilder
 
-        from vfi_drake.model import joint_limits
-        from vfi_drake.scenario import load_scenario
-        from vfi_drake.station import add_scene, make_controller_plant
+        from vfi_drake.robot.model import joint_limits
+        from vfi_drake.robot.scenario import load_scenario
+        from vfi_drake.robot.scene import add_scene, make_controller_plant
 
         self.base = {"velocity": load_scenario("cup_on_table"), "torque": load_scenario("cup_on_table_torque")}
         base = self.base["velocity"]
@@ -163,7 +163,7 @@ class _World:
         """Body pairs whose relative pose no controlled joint changes (e.g. the chest and the held
         right arm): their distance is constant, so their rows would be ``0·u ≤ η D̃`` — dropped
         from the controller's scene rows (the referee still measures them)."""
-        from vfi_drake.scene_collision import SceneCollisionConstraintConfig
+        from vfi_drake.constraints.scene_collision import SceneCollisionConstraintConfig
 
         plant = self.plant
         parent = list(range(plant.num_bodies()))
@@ -227,7 +227,7 @@ class Referee:
     to the obstacle at its trajectory's position at ``t`` (``trajectory.position(t)``)."""
 
     def __init__(self, plant, constraints: list, controlled_joints: list[str], scene_oracle=None) -> None:
-        from vfi_drake.model import POPPY_JOINTS, joint_limits
+        from vfi_drake.robot.model import POPPY_JOINTS, joint_limits
 
         self.plant = plant
         self.ctx = plant.CreateDefaultContext()
@@ -401,9 +401,9 @@ def _envelope(phi_cone: float | None) -> list[dict]:
 def _sample_start(rng: np.random.Generator, world: _World, base, phi_cone: float | None):
     """Controlled-joint start near the paper's pose, in limits, collision-free, inside the
     envelope; returns (q, attempts)."""
-    from vfi_drake.config import _convert
-    from vfi_drake.constraints import ConstraintConfig
-    from vfi_drake.model import POPPY_JOINTS
+    from vfi_drake.core.config import _convert
+    from vfi_drake.constraints.base import ConstraintConfig
+    from vfi_drake.robot.model import POPPY_JOINTS
 
     idx = np.array([POPPY_JOINTS.index(j) for j in base.controlled_joints])
     q_nom = base.initial_q()
@@ -492,7 +492,7 @@ def _moving_obstacles(rng: np.random.Generator, world: _World, q0: np.ndarray, d
 
 def _task(rng: np.random.Generator, world: _World, base, q0: np.ndarray, obstacles: list[dict]) -> tuple[dict, str]:
     """A task and its label: table (the paper's), reachable, unreachable or behind_obstacle."""
-    from vfi_drake.model import POPPY_JOINTS
+    from vfi_drake.robot.model import POPPY_JOINTS
 
     spheres = [o for o in obstacles if o["kind"] == "sphere"]
     r = rng.random()
@@ -522,8 +522,8 @@ def lemma1_velocity_scale(scenario, q0: np.ndarray, v0: np.ndarray) -> float:
     """The largest ``s`` for which the start ``(q0, s·v0)`` meets Lemma 1's premise
     ``η₁ D̃₀ ≥ 2|Ḋ₀|`` on every row (``inf`` if ``v0`` moves no row). ``Ḋ₀`` is linear in the
     velocity (obstacles start at rest), so ``s = min η₁ D̃₀ / (2|Ḋ₀(v0)|)``."""
-    from vfi_drake.controllers import make_controller
-    from vfi_drake.station import make_controller_plant
+    from vfi_drake.control.controllers import make_controller
+    from vfi_drake.robot.scene import make_controller_plant
 
     ctrl = make_controller("torque", make_controller_plant(scenario), scenario.controller,
                            scenario.controlled_joints, scenario)
@@ -539,9 +539,9 @@ def lemma1_velocity_scale(scenario, q0: np.ndarray, v0: np.ndarray) -> float:
 
 def make_episode(seed: int, mode: str, duration: float | None = None) -> tuple[Any, dict]:
     """The randomized scenario of episode ``seed`` and its description (JSON-able)."""
-    from vfi_drake.config import to_dict
-    from vfi_drake.model import POPPY_JOINTS
-    from vfi_drake.scenario import scenario_from_dict
+    from vfi_drake.core.config import to_dict
+    from vfi_drake.robot.model import POPPY_JOINTS
+    from vfi_drake.robot.scenario import scenario_from_dict
 
     world = _world()
     mode = episode_mode(seed, mode)
@@ -606,7 +606,7 @@ def run_episode(seed: int, mode: str, duration: float | None = None, html: Path 
 
 
 def _run_episode(seed: int, mode: str, duration: float | None, html: Path | None) -> dict:
-    from vfi_drake.experiment import run_closed_loop
+    from vfi_drake.runs.closed_loop import run_closed_loop
 
     scenario, extra = make_episode(seed, mode, duration)
     info = extra["info"]
@@ -615,7 +615,7 @@ def _run_episode(seed: int, mode: str, duration: float | None, html: Path | None
 
 
 def _score(scenario, loop, info: dict, wall: float) -> dict:
-    from vfi_drake.model import POPPY_JOINTS
+    from vfi_drake.robot.model import POPPY_JOINTS
 
     rows = loop.logger.rows
     n = len(POPPY_JOINTS)

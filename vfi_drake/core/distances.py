@@ -1,7 +1,7 @@
 """VFI distance functions with their Jacobians and drift (bias) terms (paper Sec. III-IV).
 
-For a pair of primitives with distance ``D = g(x_a, x_b)`` (:mod:`vfi_drake.geometry`) and
-primitive states ``ẋ = J_x v``, ``ẍ = J_x v̇ + a_x`` (:mod:`vfi_drake.kinematics`):
+For a pair of primitives with distance ``D = g(x_a, x_b)`` (:mod:`vfi_drake.core.geometry`) and
+primitive states ``ẋ = J_x v``, ``ẍ = J_x v̇ + a_x`` (:mod:`vfi_drake.core.kinematics`):
 
     Ḋ = J_D v,   J_D = ∇_a gᵀ J_a + ∇_b gᵀ J_b                      (paper eqs. 5, 10)
     D̈ = J_D v̇ + bias,   bias = ∇gᵀ a_x + ẋᵀ ∇²g ẋ  (= J̇_D v, the paper's J̇_d q̇ in eq. 6)
@@ -23,10 +23,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from vfi_drake import geometry
-from vfi_drake.geometry import PAIR_KERNELS, PAIR_KINDS, _vecdot
-from vfi_drake.kinematics import FrameKinematics, check_frame_in_plant
-from vfi_drake.primitives import Line, Plane, Point, Primitive
+from vfi_drake.core import geometry
+from vfi_drake.core.geometry import PAIR_KERNELS, PAIR_KINDS, _vecdot
+from vfi_drake.core.kinematics import FrameKinematics, check_frame_in_plant
+from vfi_drake.core.primitives import Line, Plane, Point, Primitive
 
 #: Pair kind -> required (type of a, type of b).
 PAIR_TYPES: dict[str, tuple[type, type]] = {
@@ -89,7 +89,7 @@ def _check_pair(plant: Any, i: int, pair: Any) -> tuple[str, Primitive, Primitiv
 class DistanceBatch:
     """A fixed list of primitive pairs evaluated together every control step.
 
-    ``pairs`` are ``(kind, a, b)`` with ``kind`` in :data:`~vfi_drake.geometry.PAIR_KINDS`
+    ``pairs`` are ``(kind, a, b)`` with ``kind`` in :data:`~vfi_drake.core.geometry.PAIR_KINDS`
     and primitive types per :data:`PAIR_TYPES`. Construction validates the pairs, registers
     every frame with one :class:`FrameKinematics` and compiles index arrays; evaluation then
     touches each frame once (pose, Jacobian, bias) regardless of how many primitives or pairs
@@ -222,7 +222,7 @@ def point_to_plane(plant: Any, context: Any, a: Point, b: Plane) -> DistanceEval
 
 def line_to_line(plant: Any, context: Any, a: Line, b: Line) -> DistanceEvaluation:
     """Squared distance between infinite lines ([17]; eq. 13). Discontinuous at parallelism:
-    see :func:`vfi_drake.geometry.line_to_line`."""
+    see :func:`vfi_drake.core.geometry.line_to_line`."""
     return _one_pair("line_to_line", plant, context, a, b)
 
 

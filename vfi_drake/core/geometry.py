@@ -115,7 +115,7 @@ def _velocities(
 # --------------------------------------------------------------------------- fused kernels
 #
 # One kernel per pair kind holds the formulas; the public pair functions below and the control
-# loop (:class:`vfi_drake.distances.DistanceBatch`) both call them. Kernels take the 12-column
+# loop (:class:`vfi_drake.core.distances.DistanceBatch`) both call them. Kernels take the 12-column
 # layout ``X = [a0, a1, b0, b1]`` (k, 12) of world 3-vectors — a point fills ``a0``/``b0`` and
 # leaves its second block zero, a line/plane is (point, direction/normal) — and the matching
 # velocities ``Xd``, and return ``(value (k,), gradient (k, 12), curvature (k,))`` with zero

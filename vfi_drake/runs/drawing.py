@@ -9,9 +9,9 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import LeafSystem
 
-from vfi_drake.constraints import ConeConstraintConfig, PlaneConstraintConfig, TorsoArmConstraintConfig
-from vfi_drake.primitive_configs import find_frame
-from vfi_drake.scenario import Scenario
+from vfi_drake.constraints.base import ConeConstraintConfig, PlaneConstraintConfig, TorsoArmConstraintConfig
+from vfi_drake.core.primitive_configs import find_frame
+from vfi_drake.robot.scenario import Scenario
 
 BLUE = Rgba(0.1, 0.3, 1.0, 1.0)
 CONE_RED = Rgba(1.0, 0.1, 0.1, 0.25)

@@ -4,7 +4,7 @@ A scenario names the model parts (table, cup), the initial joint positions, whic
 controller drives, the control mode (``velocity`` | ``torque``), the time step and duration,
 visualisation, the controller (task, constraints, gains, solver) and, for the real robot, the
 hardware interface. Unknown or misspelled keys, wrong types and out-of-range values are rejected
-with the full path of the field and the bad value (see :mod:`vfi_drake.config`).
+with the full path of the field and the bad value (see :mod:`vfi_drake.core.config`).
 """
 
 from __future__ import annotations
@@ -18,12 +18,12 @@ import numpy as np
 import yaml
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from vfi_drake.config import ConfigError, from_dict, require, require_positive, to_dict
-from vfi_drake.controllers import ControllerConfig
-from vfi_drake.hardware import HardwareConfig  # pypot itself is imported lazily there
-from vfi_drake.model import DEFAULT_TABLE_SIZE, LEFT_ARM_JOINTS, POPPY_JOINTS, TORSO_JOINTS
+from vfi_drake.core.config import ConfigError, from_dict, require, require_positive, to_dict
+from vfi_drake.control.controllers import ControllerConfig
+from vfi_drake.robot.hardware import HardwareConfig  # pypot itself is imported lazily there
+from vfi_drake.robot.model import DEFAULT_TABLE_SIZE, LEFT_ARM_JOINTS, POPPY_JOINTS, TORSO_JOINTS
 
-DIAGRAMS_DIR = Path(__file__).resolve().parent.parent / "diagrams"
+DIAGRAMS_DIR = Path(__file__).resolve().parents[2] / "diagrams"
 
 
 @dataclass

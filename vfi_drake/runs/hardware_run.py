@@ -1,7 +1,7 @@
 """``vfi-drake hardware``: the paper's velocity CQP on the real Poppy (Sec. VI-D), or on pypot's
 dummy robot with ``--dry-run``.
 
-The run goes through :func:`vfi_drake.experiment.simulate` with ``hardware=True`` and real-time
+The run goes through :func:`vfi_drake.runs.closed_loop.simulate` with ``hardware=True`` and real-time
 pacing, so the controller, the step logger and the SceneGraph referee are exactly those of the
 simulated runs; only the station's backend is the robot. Outputs in ``--out``:
 
@@ -28,13 +28,13 @@ from pathlib import Path
 from typing import Any
 
 
-from vfi_drake.config import to_dict
-from vfi_drake.constraints import ConeConstraintConfig
-from vfi_drake.experiment import RefereeTrace, RunLog, progress_printer, referee_trace, simulate, summarize
-from vfi_drake.hardware import HardwareConfig, HardwareStatus, PoppyHardwareInterface, capture_backends
-from vfi_drake.model import POPPY_JOINTS, joint_limits
-from vfi_drake.scenario import DIAGRAMS_DIR, Scenario, load_scenario
-from vfi_drake.station import make_controller_plant
+from vfi_drake.core.config import to_dict
+from vfi_drake.constraints.base import ConeConstraintConfig
+from vfi_drake.runs.closed_loop import RefereeTrace, RunLog, progress_printer, referee_trace, simulate, summarize
+from vfi_drake.robot.hardware import HardwareConfig, HardwareStatus, PoppyHardwareInterface, capture_backends
+from vfi_drake.robot.model import POPPY_JOINTS, joint_limits
+from vfi_drake.robot.scenario import DIAGRAMS_DIR, Scenario, load_scenario
+from vfi_drake.robot.scene import make_controller_plant
 
 DEFAULT_SCENARIO = DIAGRAMS_DIR / "cup_on_table_hardware.yaml"
 DEFAULT_OUT = Path("vfi-results/hardware")
@@ -115,7 +115,7 @@ def plot_run(path: Path, scenario: Scenario, log: RunLog, trace: RefereeTrace) -
 
 def run(scenario: Scenario, out: Path, stream=sys.stderr) -> tuple[int, dict]:
     """Run ``scenario`` on the robot, write the outputs, return (exit code, summary)."""
-    from vfi_drake.reproduce import summary_table, write_csv
+    from vfi_drake.runs.reproduce import summary_table, write_csv
 
     out.mkdir(parents=True, exist_ok=True)
     log: RunLog | None = None

@@ -22,7 +22,7 @@ from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from vfi_drake.constraints import (
+from vfi_drake.constraints.base import (
     ConeConstraint,
     ConeConstraintConfig,
     PairData,
@@ -30,11 +30,12 @@ from vfi_drake.constraints import (
     TorsoArmConstraint,
     TorsoArmConstraintConfig,
 )
-from vfi_drake.controllers import VfiDiagnostics, make_controller
-from vfi_drake.distances import DistanceBatch
-from vfi_drake.model import POPPY_JOINTS, joint_limits
-from vfi_drake.scenario import Scenario
-from vfi_drake.station import MakePoppyStation, make_controller_plant
+from vfi_drake.control.controllers import VfiDiagnostics, make_controller
+from vfi_drake.core.distances import DistanceBatch
+from vfi_drake.robot.model import POPPY_JOINTS, joint_limits
+from vfi_drake.robot.scenario import Scenario
+from vfi_drake.robot.scene import make_controller_plant
+from vfi_drake.robot.station import MakePoppyStation
 
 TOLERANCE_M = 1e-3
 TOLERANCE_RAD = 1e-3
@@ -121,7 +122,7 @@ def build_closed_loop(scenario: Scenario, meshcat: Meshcat | None = None, hardwa
     builder.Connect(controller.GetOutputPort("diagnostics"), logger.diagnostics)
     drawer = None
     if meshcat is not None and scenario.visualization.draw_primitives:
-        from vfi_drake.visualization import PrimitiveDrawer
+        from vfi_drake.runs.drawing import PrimitiveDrawer
 
         drawer = builder.AddSystem(PrimitiveDrawer(meshcat, station.visualizer, make_controller_plant(scenario), scenario))
         builder.Connect(station.GetOutputPort("state"), drawer.get_input_port(0))

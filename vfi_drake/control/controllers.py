@@ -34,13 +34,13 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
-from vfi_drake.config import ConfigError, require, require_nonnegative, require_positive
-from vfi_drake.constraints import (MEASURE_ANGLE, MEASURE_SQRT, Constraint, ConstraintConfig, PairData, RowBlock,
+from vfi_drake.core.config import ConfigError, require, require_nonnegative, require_positive
+from vfi_drake.constraints.base import (MEASURE_ANGLE, MEASURE_SQRT, Constraint, ConstraintConfig, PairData, RowBlock,
                                    StepState)
-from vfi_drake.distances import DistanceBatch
-from vfi_drake.qp import QpConfig, VfiQp, solve_with_soft_rows, unsatisfiable_rows
-from vfi_drake.tasks import PointToPlaneTaskConfig, TaskConfig
-from vfi_drake.vfi import VfiGains, lemma1_condition, vfi_rhs
+from vfi_drake.core.distances import DistanceBatch
+from vfi_drake.control.qp import QpConfig, VfiQp, solve_with_soft_rows, unsatisfiable_rows
+from vfi_drake.control.tasks import PointToPlaneTaskConfig, TaskConfig
+from vfi_drake.core.vfi import VfiGains, lemma1_condition, vfi_rhs
 
 STATUS_OK, STATUS_FALLBACK, STATUS_NONFINITE = 0, 1, 2
 
@@ -59,7 +59,7 @@ class ControllerConfig:
 
     ``discrete_correction`` (velocity level) accounts for the command being held over a control
     period ``control_period`` (default: the scenario's ``time_step``), see
-    :func:`vfi_drake.vfi.vfi_rhs`; the correction's curvature is evaluated at the last command,
+    :func:`vfi_drake.core.vfi.vfi_rhs`; the correction's curvature is evaluated at the last command,
     and the constrained velocity QP keeps the new command within ``max_joint_acceleration·Δt``
     of it and within ``max_joint_speed`` (rad/s; default the model's velocity limits), as the
     servos do. The curvature is then checked at the new command itself: rows the command breaks
@@ -76,7 +76,7 @@ class ControllerConfig:
     the robot from a moving obstacle (beyond Lemma 1: an obstacle that keeps coming can corner
     the arm), solve once more with only those rows softened — every other row and the joint
     bounds stay hard — at a cost of ``½·moving_slack_weight·Σ(s_i/‖A_i‖)²``
-    (:func:`vfi_drake.qp.solve_with_soft_rows`): the robot keeps as far from the obstacle as the
+    (:func:`vfi_drake.control.qp.solve_with_soft_rows`): the robot keeps as far from the obstacle as the
     static rows allow, instead of stopping (velocity) or only damping (torque) while it closes in.
     Such a step still counts as a fallback (``VfiDiagnostics.moving_softened``). At the torque
     level the static rows of that QP run ``softened_static_gain_scale`` (c) times faster, with
@@ -436,7 +436,7 @@ class _VfiControllerBase(LeafSystem):
 
 
 class _FusedRows:
-    """The rows of consecutive constraints that expose a :class:`~vfi_drake.constraints.VectorSpec`
+    """The rows of consecutive constraints that expose a :class:`~vfi_drake.constraints.base.VectorSpec`
     (plane, sphere, cylinder, cone, joint limits), built together: eqs. (5)–(7) with
     ``A = σ J``, ``b = −σ·rhs`` (σ = +1 keep in, −1 keep out) on the whole pair slice at once —
     the same arithmetic as ``constraints._block``, a handful of numpy calls for all rows."""

@@ -16,9 +16,9 @@ def _run(module: str):
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from vfi_drake.experiment import referee_trace, simulate, summarize, variant
-    from vfi_drake.reproduce import summary_table, write_csv
-    from vfi_drake.scenario import load_scenario
+    from vfi_drake.runs.closed_loop import referee_trace, simulate, summarize, variant
+    from vfi_drake.runs.reproduce import summary_table, write_csv
+    from vfi_drake.robot.scenario import load_scenario
     import json
 
     scenario = load_scenario(args.scenario)
@@ -28,7 +28,7 @@ def _simulate(args: argparse.Namespace) -> int:
         scenario = scenario.replace(duration=args.duration)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    from vfi_drake.experiment import progress_printer
+    from vfi_drake.runs.closed_loop import progress_printer
 
     log = simulate(scenario, html=None if args.no_html else out / f"{scenario.name}.html",
                    progress=progress_printer(scenario.name))
@@ -51,7 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--meshcat", action="store_true", help="(default) write standalone Meshcat recordings")
     p.add_argument("--no-html", action="store_true", help="skip the Meshcat recordings")
     p.add_argument("--duration-scale", type=float, default=1.0, help="scale every run's duration (e.g. 0.2 for a quick look)")
-    p.set_defaults(handler=_run("vfi_drake.reproduce"))
+    p.set_defaults(handler=_run("vfi_drake.runs.reproduce"))
 
     p = sub.add_parser("simulate", help="run any scenario file (CQP unless --qp) and score it")
     p.add_argument("scenario", help="a YAML file, or a name in diagrams/")
@@ -66,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default=None, help="scenario file (default: diagrams/cup_on_table_hardware.yaml)")
     p.add_argument("--out", default="vfi-results/hardware")
     p.add_argument("--duration", type=float, default=None)
-    p.set_defaults(handler=_run("vfi_drake.hardware_run"))
+    p.set_defaults(handler=_run("vfi_drake.runs.hardware_run"))
 
     p = sub.add_parser("campaign", help="randomized safety campaign with SceneGraph as the referee")
     p.add_argument("--episodes", type=int, default=50)
@@ -76,13 +76,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None, help="seconds per episode")
     p.add_argument("--out", default="vfi-results/campaign")
     p.add_argument("--replay", type=int, default=None, metavar="SEED", help="rerun one episode with Meshcat")
-    p.set_defaults(handler=_run("vfi_drake.campaign"))
+    p.set_defaults(handler=_run("vfi_drake.runs.campaign"))
 
     p = sub.add_parser("whole-body", help="15-DOF upper body, both arms, scene-driven self-collision avoidance")
     p.add_argument("--mode", choices=["velocity", "torque", "both"], default="both")
     p.add_argument("--out", default="vfi-results/whole-body")
     p.add_argument("--duration", type=float, default=None, help="seconds per run (default: the scenario's)")
-    p.set_defaults(handler=_run("vfi_drake.whole_body"))
+    p.set_defaults(handler=_run("vfi_drake.runs.whole_body"))
     return parser
 
 

@@ -3,7 +3,7 @@
 ``MakePoppyStation(scenario, meshcat=None, hardware=False)`` returns a Diagram with
 
 - input ``command``: joint velocities (``velocity`` mode, and the real robot) or joint torques
-  (``torque`` mode), 15 entries in :data:`~vfi_drake.model.POPPY_JOINTS` order;
+  (``torque`` mode), 15 entries in :data:`~vfi_drake.robot.model.POPPY_JOINTS` order;
 - output ``state``: ``[q, v]`` (30), the same order;
 - output ``query_object``: SceneGraph's QueryObject, for any geometric query;
 - output ``collisions``: the penetrating collision-geometry pairs (a list of
@@ -12,7 +12,7 @@
 Backends: ``velocity`` mode is kinematic (the commanded q̇ is integrated at ``time_step`` and
 positions drive SceneGraph, like a position-controlled servo); ``torque`` mode is a discrete
 MultibodyPlant with actuators; ``hardware=True`` replaces the backend with the pypot interface
-(:mod:`vfi_drake.hardware`) and SceneGraph follows the measured positions. Controllers own a
+(:mod:`vfi_drake.robot.hardware`) and SceneGraph follows the measured positions. Controllers own a
 separate plant (:func:`make_controller_plant`), so the station exposes no internals.
 """
 
@@ -34,8 +34,9 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, Multibody
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
-from vfi_drake.model import POPPY_JOINTS, add_cup, add_poppy, add_table, joint_position_indices, joint_velocity_indices
-from vfi_drake.scenario import Scenario
+from vfi_drake.robot.model import POPPY_JOINTS
+from vfi_drake.robot.scenario import Scenario
+from vfi_drake.robot.scene import add_scene, check_joint_order
 
 
 @dataclass(frozen=True)
@@ -45,41 +46,6 @@ class CollisionPair:
     body_a: str
     body_b: str
     depth: float
-
-
-def add_scene(plant: MultibodyPlant, scenario: Scenario, *, joint_limits: bool = True) -> None:
-    """Poppy, its cup and the table of ``scenario`` into an un-finalized ``plant``."""
-    poppy = add_poppy(plant)
-    if scenario.cup is not None:
-        add_cup(plant, poppy, scenario.cup.frame, scenario.cup.base_offset)
-    if scenario.table is not None:
-        add_table(plant, scenario.table.pose.transform(), scenario.table.size)
-    if not joint_limits:
-        for name in POPPY_JOINTS:
-            joint = plant.GetJointByName(name)
-            joint.set_position_limits([-np.inf], [np.inf])
-
-
-def make_controller_plant(scenario: Scenario) -> MultibodyPlant:
-    """A finalized continuous plant of the same model (cup and table included), for controllers."""
-    plant = MultibodyPlant(time_step=0.0)
-    add_scene(plant, scenario)
-    plant.Finalize()
-    _check_order(plant)
-    return plant
-
-
-def _check_order(plant: MultibodyPlant) -> None:
-    # The ports promise POPPY_JOINTS order; the SDF declares the joints in that order, and this
-    # keeps it that way should the model change.
-    expected = np.arange(len(POPPY_JOINTS))
-    if not (np.array_equal(joint_position_indices(plant, POPPY_JOINTS), expected)
-            and np.array_equal(joint_velocity_indices(plant, POPPY_JOINTS), expected)):
-        raise RuntimeError("the Poppy model's joint order no longer matches POPPY_JOINTS")
-    if plant.num_actuators():
-        acts = [plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices()]
-        if acts != list(POPPY_JOINTS):
-            raise RuntimeError(f"actuator order {acts} does not match POPPY_JOINTS")
 
 
 class KinematicJointIntegrator(LeafSystem):
@@ -197,7 +163,7 @@ class PoppyStation(Diagram):
             plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=scenario.time_step), builder)
             add_scene(plant, scenario, joint_limits=scenario.plant_joint_limits)
             plant.Finalize()
-            _check_order(plant)
+            check_joint_order(plant)
             plant.SetDefaultPositions(q0)
             builder.ExportInput(plant.get_actuation_input_port(), "command")
             builder.ExportOutput(plant.get_state_output_port(), "state")
@@ -207,9 +173,9 @@ class PoppyStation(Diagram):
             plant.RegisterAsSourceForSceneGraph(scene_graph)
             add_scene(plant, scenario)
             plant.Finalize()
-            _check_order(plant)
+            check_joint_order(plant)
             if hardware:
-                from vfi_drake.hardware import make_hardware_backend  # lazy: pypot is optional
+                from vfi_drake.robot.hardware import make_hardware_backend  # lazy: pypot is optional
 
                 backend = builder.AddSystem(make_hardware_backend(scenario, plant))
                 self.hardware_interface = backend
@@ -257,6 +223,4 @@ __all__ = [
     "CollisionReferee",
     "CollisionPainter",
     "KinematicJointIntegrator",
-    "make_controller_plant",
-    "add_scene",
 ]

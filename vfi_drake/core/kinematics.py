@@ -26,8 +26,8 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from vfi_drake.geometry import cross
-from vfi_drake.primitives import Line, Plane, Point, Primitive
+from vfi_drake.core.geometry import cross
+from vfi_drake.core.primitives import Line, Plane, Point, Primitive
 
 _ZERO3 = np.zeros(3)
 # r @ _NEG_SKEW_3x18 is the row-major flattening of the 3×6 block [−[r]× | 0].

@@ -2,7 +2,7 @@
 
 The controllers take one task (eqs. 1–2: ``min ‖J u + η x̃‖² + λ²‖u‖²``); stacking the subtasks'
 rows ``x̃ = [x̃₁; x̃₂; …]``, ``J = [J₁; J₂; …]`` makes that one least-squares objective over all
-of them with equal weights, without touching the controllers: a :class:`~vfi_drake.tasks.Task`
+of them with equal weights, without touching the controllers: a :class:`~vfi_drake.control.tasks.Task`
 is just a list of primitive pairs and their desired values.
 """
 
@@ -14,7 +14,7 @@ from typing import Literal
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
-from vfi_drake.config import require
+from vfi_drake.core.config import require
 
 
 @dataclass
@@ -28,7 +28,7 @@ class MultiTaskConfig:
         require(len(self.tasks) > 0, "tasks", self.tasks, "must hold at least one task")
 
     def build(self, plant: MultibodyPlant):
-        from vfi_drake.tasks import Task  # tasks.py imports this module for its TaskConfig union
+        from vfi_drake.control.tasks import Task  # tasks.py imports this module for its TaskConfig union
 
         built = [t.build(plant) for t in self.tasks]
         pairs = [p for t in built for p in t.pairs()]
@@ -45,6 +45,6 @@ class MultiTaskConfig:
 
 # After the class: tasks.py imports MultiTaskConfig for its TaskConfig union, and these two are
 # defined above that point (type hints are resolved lazily, by the strict config loader).
-from vfi_drake.tasks import PointPositionTaskConfig, PointToPlaneTaskConfig  # noqa: E402
+from vfi_drake.control.tasks import PointPositionTaskConfig, PointToPlaneTaskConfig  # noqa: E402
 
 __all__ = ["MultiTaskConfig"]

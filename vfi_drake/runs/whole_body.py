@@ -21,11 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-from vfi_drake.experiment import TOLERANCE_M, TOLERANCE_RAD, RunLog, simulate
-from vfi_drake.model import POPPY_JOINTS, joint_limits
-from vfi_drake.scenario import Scenario, load_scenario
-from vfi_drake.scene_collision import SceneCollisionConstraint, SceneCollisionConstraintConfig
-from vfi_drake.station import make_controller_plant
+from vfi_drake.runs.closed_loop import TOLERANCE_M, TOLERANCE_RAD, RunLog, simulate
+from vfi_drake.robot.model import POPPY_JOINTS, joint_limits
+from vfi_drake.robot.scenario import Scenario, load_scenario
+from vfi_drake.constraints.scene_collision import SceneCollisionConstraint, SceneCollisionConstraintConfig
+from vfi_drake.robot.scene import make_controller_plant
 
 SCENARIOS = {"velocity": "whole_body", "torque": "whole_body_torque"}
 

@@ -1,0 +1,91 @@
+"""The one scene builder: Poppy, its cup and the table of a scenario, into a plant or a small
+plant + SceneGraph diagram for geometric queries.
+
+Every model of the scene — the station's, the controllers' plants, the scene-collision
+constraint's SceneGraph model, the campaign's start checks and the hardware start-up check —
+is built here, so they cannot drift apart.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.systems.framework import DiagramBuilder
+
+from vfi_drake.robot.model import POPPY_JOINTS, add_cup, add_poppy, add_table, joint_position_indices, joint_velocity_indices
+from vfi_drake.robot.scenario import Scenario
+
+#: The model instance name of the robot in every scene (the constraints' ``robot_model``).
+ROBOT_MODEL = "poppy"
+
+
+def add_scene(plant: MultibodyPlant, scenario: Scenario, *, joint_limits: bool = True) -> None:
+    """Poppy, its cup and the table of ``scenario`` into an un-finalized ``plant``."""
+    poppy = add_poppy(plant)
+    if scenario.cup is not None:
+        add_cup(plant, poppy, scenario.cup.frame, scenario.cup.base_offset)
+    if scenario.table is not None:
+        add_table(plant, scenario.table.pose.transform(), scenario.table.size)
+    if not joint_limits:
+        for name in POPPY_JOINTS:
+            joint = plant.GetJointByName(name)
+            joint.set_position_limits([-np.inf], [np.inf])
+
+
+def check_joint_order(plant: MultibodyPlant) -> None:
+    """The ports promise POPPY_JOINTS order; the SDF declares the joints in that order, and this
+    keeps it that way should the model change."""
+    expected = np.arange(len(POPPY_JOINTS))
+    if not (np.array_equal(joint_position_indices(plant, POPPY_JOINTS), expected)
+            and np.array_equal(joint_velocity_indices(plant, POPPY_JOINTS), expected)):
+        raise RuntimeError("the Poppy model's joint order no longer matches POPPY_JOINTS")
+    if plant.num_actuators():
+        acts = [plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices()]
+        if acts != list(POPPY_JOINTS):
+            raise RuntimeError(f"actuator order {acts} does not match POPPY_JOINTS")
+
+
+def make_controller_plant(scenario: Scenario) -> MultibodyPlant:
+    """A finalized continuous plant of the same model (cup and table included), for controllers."""
+    plant = MultibodyPlant(time_step=0.0)
+    add_scene(plant, scenario)
+    plant.Finalize()
+    check_joint_order(plant)
+    return plant
+
+
+@dataclass
+class SceneModel:
+    """A finalized continuous plant of the scene registered with its own SceneGraph, in a small
+    diagram with one context: set positions on ``plant_context``, query through ``query_object()``."""
+
+    diagram: object
+    plant: MultibodyPlant
+    scene_graph: object
+    context: object
+    plant_context: object
+    scene_graph_context: object
+
+    def set_positions(self, q: np.ndarray) -> None:
+        self.plant.SetPositions(self.plant_context, q)
+
+    def query_object(self):
+        return self.scene_graph.get_query_output_port().Eval(self.scene_graph_context)
+
+
+def build_scene_model(scenario: Scenario) -> SceneModel:
+    """The scene of ``scenario`` as a :class:`SceneModel`."""
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    add_scene(plant, scenario)
+    plant.Finalize()
+    check_joint_order(plant)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    return SceneModel(diagram, plant, scene_graph, context, plant.GetMyMutableContextFromRoot(context),
+                      scene_graph.GetMyMutableContextFromRoot(context))
+
+
+__all__ = ["ROBOT_MODEL", "SceneModel", "add_scene", "build_scene_model", "check_joint_order", "make_controller_plant"]
