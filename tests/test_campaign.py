@@ -63,14 +63,14 @@ def test_episode_is_reproducible_and_starts_safe():
 
 
 def test_referee_scene_and_moving_sphere():
-    from vfi_drake.core.config import _convert
+    from vfi_drake.core.config import convert
     from vfi_drake.constraints.base import ConstraintConfig
 
     scenario, _ = make_episode(episode_seed(0, 3), "velocity")
     plant = make_controller_plant(scenario)
     q = scenario.initial_q()
     x0 = campaign._world().frame_point(q, "l_hand")
-    moving = _convert(ConstraintConfig, {
+    moving = convert(ConstraintConfig, {
         "kind": "moving_sphere", "name": "mv", "point": {"frame": "l_hand"}, "radius": 0.05, "point_radius": 0.01,
         "d_safe": 0.02, "trajectory": {"kind": "linear", "start": (x0 + [0.2, 0, 0]).tolist(), "velocity": [-0.1, 0, 0],
                                        "t_start": 0.0, "t_stop": 10.0}}, "mv")

@@ -37,13 +37,11 @@ def _chain_pairs(plant):
 
 
 def _poppy():
-    model = pytest.importorskip("vfi_drake.robot.model")
-    try:
-        plant = MultibodyPlant(0.0)
-        model.add_poppy(plant)
-        plant.Finalize()
-    except FileNotFoundError as exc:  # model files not generated yet
-        pytest.skip(str(exc))
+    from vfi_drake.robot import model
+
+    plant = MultibodyPlant(0.0)
+    model.add_poppy(plant)
+    plant.Finalize()
     return plant
 
 

@@ -14,15 +14,14 @@ from vfi_drake.robot import mapping
 from vfi_drake.robot.mapping import pypot_from_urdf, pypot_from_urdf_all, urdf_from_pypot, urdf_from_pypot_all
 from vfi_drake.robot.model import POPPY_JOINTS, PYPOT_ZERO_Q
 
-JSON_PATH = Path(__file__).resolve().parents[2] / "shared" / "poppy" / "poppy_upper_body.json"
+# Extracted Poppy data (provenance and CC BY-SA 4.0 attribution in tests/data/README.md).
+JSON_PATH = Path(__file__).resolve().parent / "data" / "poppy_upper_body.json"
 SAMPLE_DEG = (-180.0, -90.0, -37.5, -1e-9, 0.0, 12.25, 45.0, 90.0, 155.0, 210.0)
 SAMPLE_RAD = (-3.0, -math.pi / 2, -0.3, 0.0, 1e-12, 0.7, math.pi / 2, 2.5)
 
 
 @pytest.fixture(scope="module")
 def data() -> dict:
-    if not JSON_PATH.is_file():
-        pytest.skip(f"{JSON_PATH} not present")
     return json.loads(JSON_PATH.read_text())
 
 

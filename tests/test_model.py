@@ -1,7 +1,7 @@
 """Tests of the Poppy SDF model, the table and cup models, and vfi_drake.robot.model.
 
-Checks against the extracted Poppy data (``shared/poppy/poppy_upper_body.json`` next to the
-repository) are skipped when that file is absent; everything else runs from models/ alone.
+The reference numbers are the extracted Poppy data in ``tests/data/poppy_upper_body.json``
+(provenance and CC BY-SA 4.0 attribution in ``tests/data/README.md``).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from vfi_drake.robot import model as vm
 from vfi_drake.robot.mapping import pypot_from_urdf
 
 REPO = Path(__file__).resolve().parents[1]
-JSON_PATH = Path(__file__).resolve().parents[2] / "shared" / "poppy" / "poppy_upper_body.json"
+JSON_PATH = Path(__file__).resolve().parent / "data" / "poppy_upper_body.json"
 TORSO_BODIES = {"pelvis", "abs_motors", "abdomen", "spine", "bust_motors", "chest"}
 PUBLIC_FRAMES = ("l_hand", "l_elbow", "l_forearm_line", "l_cup", "r_hand", "r_elbow", "r_forearm_line", "r_cup", "torso_line")
 # A pose within the joint limits that swings the left forearm horizontally through the abdomen:
@@ -37,8 +37,6 @@ X_WT = RigidTransform([0.0, -0.30, 0.0])
 
 @pytest.fixture(scope="module")
 def data() -> dict:
-    if not JSON_PATH.is_file():
-        pytest.skip(f"{JSON_PATH} not present")
     return json.loads(JSON_PATH.read_text())
 
 

@@ -32,7 +32,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.trajectories import PiecewisePolynomial
 
 from vfi_drake.core.config import require, require_finite, require_nonnegative, require_positive
-from vfi_drake.core.primitive_configs import PointConfig, _vec3
+from vfi_drake.core.primitive_configs import PointConfig, finite_vec3
 from vfi_drake.core.primitives import Plane, Point
 from vfi_drake.core.vfi import vfi_rows
 
@@ -50,7 +50,7 @@ class LinearTrajectoryConfig:
     t_stop: float = math.inf
 
     def __post_init__(self) -> None:
-        self.start, self.velocity = _vec3("start", self.start), _vec3("velocity", self.velocity)
+        self.start, self.velocity = finite_vec3("start", self.start), finite_vec3("velocity", self.velocity)
         require_finite("t_start", self.t_start)
         require(self.t_stop > self.t_start, "t_stop", self.t_stop, f"must exceed t_start = {self.t_start}")
 
@@ -78,7 +78,7 @@ class SinusoidTrajectoryConfig:
     t_start: float = 0.0
 
     def __post_init__(self) -> None:
-        self.start, self.amplitude = _vec3("start", self.start), _vec3("amplitude", self.amplitude)
+        self.start, self.amplitude = finite_vec3("start", self.start), finite_vec3("amplitude", self.amplitude)
         require_positive("omega", self.omega)
         require_finite("phase", self.phase)
         require_finite("t_start", self.t_start)
@@ -113,7 +113,7 @@ class PiecewiseTrajectoryConfig:
         require(len(self.times) >= 2 and len(self.times) == len(self.positions), "times", self.times,
                 f"needs ≥ 2 entries, one per position ({len(self.positions)} positions)")
         require(bool(np.all(np.diff(self.times) > 0)), "times", self.times, "must increase strictly")
-        self.positions = [_vec3(f"positions[{i}]", p) for i, p in enumerate(self.positions)]
+        self.positions = [finite_vec3(f"positions[{i}]", p) for i, p in enumerate(self.positions)]
         t = np.asarray(self.times, float)
         P = np.asarray(self.positions, float).T
         if self.interpolation == "linear":
@@ -177,7 +177,7 @@ class MovingPlaneConstraintConfig:
     obstacle_velocity: bool = True
 
     def __post_init__(self) -> None:
-        self.normal = _vec3("normal", self.normal)
+        self.normal = finite_vec3("normal", self.normal)
         require(float(np.linalg.norm(self.normal)) > 1e-9, "normal", self.normal, "must not be zero-length")
         require_nonnegative("d_safe", self.d_safe)
 

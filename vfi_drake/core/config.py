@@ -45,8 +45,12 @@ def _type_name(tp: Any) -> str:
     return getattr(tp, "__name__", None) or str(tp).replace("typing.", "")
 
 
-def _convert(tp: Any, value: Any, path: str) -> Any:
-    """Convert ``value`` to type ``tp``; raise ConfigError naming ``path`` when it cannot."""
+def convert(tp: Any, value: Any, path: str) -> Any:
+    """Convert ``value`` to type ``tp``; raise ConfigError naming ``path`` when it cannot.
+
+    The per-field step of :func:`from_dict`, usable on its own for a value whose type is a
+    union of config dataclasses (e.g. one constraint config picked by its ``kind``).
+    """
     origin = get_origin(tp)
     if tp is Any:
         return value
@@ -63,7 +67,7 @@ def _convert(tp: Any, value: Any, path: str) -> Any:
             if arg is type(None):
                 continue
             try:
-                return _convert(arg, value, path)
+                return convert(arg, value, path)
             except ConfigError as e:
                 errors.append(str(e))
         raise ConfigError(errors[0] if len(errors) == 1 else f"{path} = {value!r}: matches none of {_type_name(tp)}")
@@ -80,15 +84,15 @@ def _convert(tp: Any, value: Any, path: str) -> Any:
         args = get_args(tp)
         if origin is tuple and args and args[-1] is not Ellipsis:
             require(len(value) == len(args), path, value, f"must have {len(args)} entries")
-            items = [_convert(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value))]
+            items = [convert(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value))]
         else:
             item_tp = args[0] if args else Any
-            items = [_convert(item_tp, v, f"{path}[{i}]") for i, v in enumerate(value)]
+            items = [convert(item_tp, v, f"{path}[{i}]") for i, v in enumerate(value)]
         return tuple(items) if origin is tuple or tp is tuple else items
     if origin in (dict, Mapping) or tp is dict:
         require(isinstance(value, Mapping), path, value, "must be a mapping")
         kt, vt = get_args(tp) or (Any, Any)
-        return {_convert(kt, k, f"{path} key"): _convert(vt, v, f"{path}[{k!r}]") for k, v in value.items()}
+        return {convert(kt, k, f"{path} key"): convert(vt, v, f"{path}[{k!r}]") for k, v in value.items()}
     if tp is float:
         require(isinstance(value, (int, float)) and not isinstance(value, bool), path, value, "must be a number")
         return float(value)
@@ -141,7 +145,7 @@ def from_dict(cls: type[T], data: Any, path: str = "config") -> T:
     kwargs = {}
     for name, f in fields.items():
         if name in data:
-            kwargs[name] = _convert(hints[name], data[name], f"{path}.{name}")
+            kwargs[name] = convert(hints[name], data[name], f"{path}.{name}")
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             raise ConfigError(f"{path}.{name}: missing required key for {cls.__name__}")
     try:
@@ -181,6 +185,7 @@ def _similar(a: str, b: str) -> bool:
 
 __all__ = [
     "ConfigError",
+    "convert",
     "from_dict",
     "to_dict",
     "require",

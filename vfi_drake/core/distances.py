@@ -23,8 +23,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from vfi_drake.core import geometry
-from vfi_drake.core.geometry import PAIR_KERNELS, PAIR_KINDS, _vecdot
+from vfi_drake.core.geometry import PAIR_KERNELS, PAIR_KINDS, vecdot
 from vfi_drake.core.kinematics import FrameKinematics, check_frame_in_plant
 from vfi_drake.core.primitives import Line, Plane, Point, Primitive
 
@@ -184,7 +183,7 @@ class DistanceBatch:
         # before touching the wide (6 × nv) body Jacobians.
         w = (grad.reshape(-1, 1, 3) @ G).reshape(k, 1, 24)
         jacobians = (w @ kin.J[self._slots].reshape(k, 24, nv))[:, 0]
-        biases = _vecdot(grad, a.reshape(k, 12)) + curv if bias else np.zeros(k)
+        biases = vecdot(grad, a.reshape(k, 12)) + curv if bias else np.zeros(k)
         u = self._unsort
         if u is not None:
             values, jacobians, biases, X, grad = values[u], jacobians[u], biases[u], X[u], grad[u]

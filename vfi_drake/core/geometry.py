@@ -1,7 +1,7 @@
 """Pair distance functions of world coordinates (paper Sec. IV; Marinho et al. T-RO 2019 [17]).
 
 Every VFI distance is written as ``D = g(x)`` of the stacked world coordinates
-``x = [x_a, x_b]`` of two primitives (``vfi_math.md`` §2):
+``x = [x_a, x_b]`` of two primitives:
 
 * Point: ``x = p`` (3,)
 * Line:  ``x = (o, l)`` (6,), ``o`` a point on the line, ``l`` its unit direction; the Plücker
@@ -75,15 +75,16 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return (a[:, :, None] * b[:, None, :]).reshape(-1, 9) @ _LEVI_CIVITA_9x3
 
 
-# np.vecdot (numpy ≥ 2) is a single ufunc call, ~3× cheaper than einsum on tiny arrays.
-_vecdot = getattr(np, "vecdot", None) or (lambda a, b: np.einsum("...i,...i->...", a, b))
+#: Row-wise dot product over the last axis (float arrays). ``np.vecdot`` (numpy ≥ 2) is a single
+#: ufunc call, ~3× cheaper than einsum on tiny arrays; older numpy gets the einsum.
+vecdot = getattr(np, "vecdot", None) or (lambda a, b: np.einsum("...i,...i->...", a, b))
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     if a.dtype == object or b.dtype == object:
         # Elementwise-only so the same code runs on AutoDiffXd object arrays.
         return (a * b).sum(axis=-1)
-    return _vecdot(a, b)
+    return vecdot(a, b)
 
 
 def _check(kind: str, xa: np.ndarray, xb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -134,9 +135,9 @@ def _k_point_to_point(X: np.ndarray, Xd: np.ndarray | None):
     z = np.zeros_like(d)
     grad = np.concatenate((g, z, -g, z), axis=1)
     if Xd is None:
-        return _vecdot(d, d), grad, None
+        return vecdot(d, d), grad, None
     dd = Xd[:, 0:3] - Xd[:, 6:9]
-    return _vecdot(d, d), grad, 2.0 * _vecdot(dd, dd)
+    return vecdot(d, d), grad, 2.0 * vecdot(dd, dd)
 
 
 def _k_point_to_plane(X: np.ndarray, Xd: np.ndarray | None):
@@ -144,8 +145,8 @@ def _k_point_to_plane(X: np.ndarray, Xd: np.ndarray | None):
     r = X[:, 0:3] - X[:, 6:9]
     grad = np.concatenate((n, np.zeros_like(n), -n, r), axis=1)
     if Xd is None:
-        return _vecdot(n, r), grad, None
-    return _vecdot(n, r), grad, 2.0 * _vecdot(Xd[:, 9:12], Xd[:, 0:3] - Xd[:, 6:9])
+        return vecdot(n, r), grad, None
+    return vecdot(n, r), grad, 2.0 * vecdot(Xd[:, 9:12], Xd[:, 0:3] - Xd[:, 6:9])
 
 
 def _k_line_to_line_angle(X: np.ndarray, Xd: np.ndarray | None):
@@ -154,9 +155,9 @@ def _k_line_to_line_angle(X: np.ndarray, Xd: np.ndarray | None):
     z = np.zeros_like(e)
     grad = np.concatenate((z, g, z, -g), axis=1)
     if Xd is None:
-        return _vecdot(e, e), grad, None
+        return vecdot(e, e), grad, None
     ed = Xd[:, 3:6] - Xd[:, 9:12]
-    return _vecdot(e, e), grad, 2.0 * _vecdot(ed, ed)
+    return vecdot(e, e), grad, 2.0 * vecdot(ed, ed)
 
 
 def _cross_norm2(r: np.ndarray, l: np.ndarray, r_dot: np.ndarray, l_dot: np.ndarray):
@@ -166,11 +167,11 @@ def _cross_norm2(r: np.ndarray, l: np.ndarray, r_dot: np.ndarray, l_dot: np.ndar
     u = cross(r, l)
     if r_dot is None:  # no velocities: value and gradient only
         c = cross(np.concatenate((l, u)), np.concatenate((u, r)))
-        return _vecdot(u, u), 2.0 * c[:k], 2.0 * c[k:], None
+        return vecdot(u, u), 2.0 * c[:k], 2.0 * c[k:], None
     c = cross(np.concatenate((l, u, r_dot, r, r_dot)), np.concatenate((u, r, l, l_dot, l_dot)))
     u_dot = c[2 * k:3 * k] + c[3 * k:4 * k]
-    curv = 2.0 * _vecdot(u_dot, u_dot) + 4.0 * _vecdot(u, c[4 * k:])
-    return _vecdot(u, u), 2.0 * c[:k], 2.0 * c[k:2 * k], curv
+    curv = 2.0 * vecdot(u_dot, u_dot) + 4.0 * vecdot(u, c[4 * k:])
+    return vecdot(u, u), 2.0 * c[:k], 2.0 * c[k:2 * k], curv
 
 
 def _k_point_to_line(X: np.ndarray, Xd: np.ndarray | None):
@@ -187,7 +188,7 @@ def _k_line_to_line_general(X: np.ndarray, Xd: np.ndarray | None, c: np.ndarray,
     k = X.shape[0]
     la, lb = X[:, 3:6], X[:, 9:12]
     d = X[:, 6:9] - X[:, 0:3]
-    s = _vecdot(d, c)
+    s = vecdot(d, c)
     inv_M = 1.0 / M
     w = 2.0 * s * inv_M
     g_d = w[:, None] * c
@@ -202,11 +203,11 @@ def _k_line_to_line_general(X: np.ndarray, Xd: np.ndarray | None, c: np.ndarray,
     grad = np.concatenate((-g_d, x[:k], g_d, x[k:2 * k]), axis=1)
     c_dot = x[2 * k:3 * k] + x[3 * k:4 * k]
     c_ddot = 2.0 * x[4 * k:]  # d̈ = 0 along a straight line in x
-    s_dot = _vecdot(d_dot, c) + _vecdot(d, c_dot)
-    s_ddot = 2.0 * _vecdot(d_dot, c_dot) + _vecdot(d, c_ddot)
+    s_dot = vecdot(d_dot, c) + vecdot(d, c_dot)
+    s_ddot = 2.0 * vecdot(d_dot, c_dot) + vecdot(d, c_ddot)
     N, N_dot, N_ddot = s * s, 2.0 * s * s_dot, 2.0 * s_dot * s_dot + 2.0 * s * s_ddot
-    M_dot = 2.0 * _vecdot(c, c_dot)
-    M_ddot = 2.0 * _vecdot(c_dot, c_dot) + 2.0 * _vecdot(c, c_ddot)
+    M_dot = 2.0 * vecdot(c, c_dot)
+    M_ddot = 2.0 * vecdot(c_dot, c_dot) + 2.0 * vecdot(c, c_ddot)
     # Second derivative of the quotient N/M.
     curv = inv_M * (N_ddot - inv_M * (2.0 * N_dot * M_dot + N * M_ddot) + 2.0 * N * M_dot**2 * inv_M**2)
     return N * inv_M, grad, curv
@@ -215,7 +216,7 @@ def _k_line_to_line_general(X: np.ndarray, Xd: np.ndarray | None, c: np.ndarray,
 def _k_line_to_line_parallel(X: np.ndarray, Xd: np.ndarray | None):
     """``g = ‖(o_b − o_a) × l̄‖²``, ``l̄ = (l_a + σ l_b)/2``, ``σ = sign(l_aᵀl_b)``."""
     la, lb = X[:, 3:6], X[:, 9:12]
-    sigma = np.where(_vecdot(la, lb) >= 0.0, 1.0, -1.0)[:, None]
+    sigma = np.where(vecdot(la, lb) >= 0.0, 1.0, -1.0)[:, None]
     l_bar = 0.5 * (la + sigma * lb)
     if Xd is None:
         h, g_r, g_l, curv = _cross_norm2(X[:, 6:9] - X[:, 0:3], l_bar, None, None)
@@ -227,7 +228,7 @@ def _k_line_to_line_parallel(X: np.ndarray, Xd: np.ndarray | None):
 
 def _k_line_to_line(X: np.ndarray, Xd: np.ndarray | None):
     c = cross(X[:, 3:6], X[:, 9:12])
-    M = _vecdot(c, c)
+    M = vecdot(c, c)
     parallel = M < PARALLEL_EPS**2
     # Whole-batch fast paths: boolean-mask gathers/scatters cost more than the math here.
     if not parallel.any():
@@ -449,6 +450,7 @@ __all__ = [
     "PAIR_KINDS",
     "PARALLEL_EPS",
     "PairDerivatives",
+    "cross",
     "hessian",
     "line_to_line",
     "line_to_line_angle",
@@ -457,4 +459,5 @@ __all__ = [
     "point_to_plane",
     "point_to_point",
     "value",
+    "vecdot",
 ]

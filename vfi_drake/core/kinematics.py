@@ -2,7 +2,7 @@
 
 For every primitive the robot side provides its world coordinates ``x``, the Jacobian ``J_x``
 (w.r.t. ``v``, ``JacobianWrtVariable.kV``) and the bias acceleration ``a_x`` with
-``ẋ = J_x v`` and ``ẍ = J_x v̇ + a_x`` (``vfi_math.md`` §1; the line Jacobian is paper eq. 8).
+``ẋ = J_x v`` and ``ẍ = J_x v̇ + a_x`` (the line Jacobian is paper eq. 8).
 They all derive from per-body quantities (every plant frame F is fixed in a body B, and
 primitive coordinates are mapped to B once with ``X_BF``), computed once per
 :meth:`FrameKinematics.update` because the Drake calls dominate the per-step cost:
@@ -21,7 +21,7 @@ A world-frame primitive has ``J = 0`` and ``a = 0`` and triggers no Drake calls.
 
 from __future__ import annotations
 
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable
 
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
@@ -278,9 +278,4 @@ class VectorPlan:
         self.pt_eye = self.pt[:, :, None] * _ZERO_EYE_3x6
 
 
-def frames_of(primitives: Sequence[Primitive]) -> list[Any]:
-    """The frames of ``primitives`` (with repeats), for :class:`FrameKinematics`."""
-    return [prim.frame for prim in primitives]
-
-
-__all__ = ["FrameKinematics", "VectorPlan", "check_frame_in_plant", "frames_of"]
+__all__ = ["FrameKinematics", "VectorPlan", "check_frame_in_plant"]

@@ -18,7 +18,8 @@ from vfi_drake.core.config import ConfigError, require
 from vfi_drake.core.primitives import Line, Plane, Point
 
 
-def _vec3(name: str, value) -> tuple[float, float, float]:
+def finite_vec3(name: str, value) -> tuple[float, float, float]:
+    """``value`` as a tuple of 3 floats; ``ConfigError`` naming ``name`` unless it is 3 finite numbers."""
     arr = np.asarray(value, dtype=float)
     require(arr.shape == (3,) and bool(np.all(np.isfinite(arr))), name, value, "must be 3 finite numbers")
     return tuple(float(x) for x in arr)
@@ -48,7 +49,7 @@ class PointConfig:
     p: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
-        self.p = _vec3("p", self.p)
+        self.p = finite_vec3("p", self.p)
 
     def resolve(self, plant: MultibodyPlant, field_name: str = "point") -> Point:
         return Point(find_frame(plant, self.frame, f"{field_name}.frame"), self.p)
@@ -63,8 +64,8 @@ class LineConfig:
     p: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
-        self.direction = _vec3("direction", self.direction)
-        self.p = _vec3("p", self.p)
+        self.direction = finite_vec3("direction", self.direction)
+        self.p = finite_vec3("p", self.p)
         require(float(np.linalg.norm(self.direction)) > 1e-9, "direction", self.direction, "must not be zero-length")
 
     def resolve(self, plant: MultibodyPlant, field_name: str = "line") -> Line:
@@ -80,12 +81,12 @@ class PlaneConfig:
     p: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
-        self.normal = _vec3("normal", self.normal)
-        self.p = _vec3("p", self.p)
+        self.normal = finite_vec3("normal", self.normal)
+        self.p = finite_vec3("p", self.p)
         require(float(np.linalg.norm(self.normal)) > 1e-9, "normal", self.normal, "must not be zero-length")
 
     def resolve(self, plant: MultibodyPlant, field_name: str = "plane") -> Plane:
         return Plane(find_frame(plant, self.frame, f"{field_name}.frame"), self.normal, self.p)
 
 
-__all__ = ["PointConfig", "LineConfig", "PlaneConfig", "find_frame"]
+__all__ = ["PointConfig", "LineConfig", "PlaneConfig", "find_frame", "finite_vec3"]

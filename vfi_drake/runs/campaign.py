@@ -401,7 +401,7 @@ def _envelope(phi_cone: float | None) -> list[dict]:
 def _sample_start(rng: np.random.Generator, world: _World, base, phi_cone: float | None):
     """Controlled-joint start near the paper's pose, in limits, collision-free, inside the
     envelope; returns (q, attempts)."""
-    from vfi_drake.core.config import _convert
+    from vfi_drake.core.config import convert
     from vfi_drake.constraints.base import ConstraintConfig
     from vfi_drake.robot.model import POPPY_JOINTS
 
@@ -409,7 +409,7 @@ def _sample_start(rng: np.random.Generator, world: _World, base, phi_cone: float
     q_nom = base.initial_q()
     # The torso moves the whole upper body (and the held right arm): perturb it less.
     scale = rng.uniform(0.05, 0.6) * np.where(np.isin(np.array(base.controlled_joints), TORSO), 0.3, 1.0)
-    env = [_convert(ConstraintConfig, c, "envelope") for c in _envelope(phi_cone)]
+    env = [convert(ConstraintConfig, c, "envelope") for c in _envelope(phi_cone)]
     referee = Referee(world.plant, env, base.controlled_joints)
     scene = np.array([k == "scene_collision" for k in referee.kinds])
     margin = 0.02
