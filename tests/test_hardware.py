@@ -1,8 +1,11 @@
-"""Tests of the Poppy hardware interface (vfi_drake.robot.hardware) on pypot's dummy robot.
+"""Tests of the pypot link and the Poppy hardware interface (vfi_drake.robot.hardware.link and
+.interface) on pypot's dummy robot.
 
 The robot is real pypot code (``pypot.robot.from_config(..., use_dummy_io=True)``: pypot motor
 objects and its DummyController thread, which moves present_position toward goal_position at
-360 deg/s, 50 Hz); nothing of pypot is mocked. The safety logic is also tested as plain functions.
+360 deg/s, 50 Hz); nothing of pypot is mocked. The safety logic, the configuration and the motor
+table are tested without pypot in test_hardware_safety.py, test_hardware_config.py and
+test_hardware_motors.py.
 """
 
 from __future__ import annotations
@@ -26,24 +29,9 @@ from pydrake.systems.framework import DiagramBuilder  # noqa: E402
 from pydrake.systems.primitives import ConstantVectorSource  # noqa: E402
 
 from vfi_drake.robot import model  # noqa: E402
-from vfi_drake.core.config import ConfigError, from_dict  # noqa: E402
-from vfi_drake.robot.hardware import (  # noqa: E402
-    POPPY_UPPER_BODY_MOTORS,
-    HardwareConfig,
-    HardwareStatus,
-    PoppyHardwareInterface,
-    clamp_goal,
-    command_is_finite,
-    connect_poppy,
-    deadline_missed,
-    finite_difference_velocity,
-    integration_base,
-    pypot_config,
-    robot_uses_dummy_io,
-    safe_limits,
-    servo_speed_limits,
-    watchdog_expired,
-)
+from vfi_drake.robot.hardware.config import HardwareConfig, HardwareStatus  # noqa: E402
+from vfi_drake.robot.hardware.interface import PoppyHardwareInterface  # noqa: E402
+from vfi_drake.robot.hardware.link import connect_poppy, robot_uses_dummy_io  # noqa: E402
 from vfi_drake.robot.mapping import pypot_from_urdf, urdf_from_pypot  # noqa: E402
 
 JOINTS = model.POPPY_JOINTS
@@ -116,115 +104,6 @@ def written_goal_rad(hw) -> np.ndarray:
     return np.array([urdf_from_pypot(n, getattr(hw.robot, n).goal_position) for n in JOINTS])
 
 
-# ------------------------------------------------------------------ plain safety functions
-
-
-def test_clamp_goal_speed_and_limits():
-    lower, upper = np.array([-1.0, -1.0, -1.0]), np.array([1.0, 1.0, 1.0])
-    base = np.array([0.0, 0.99, 0.5])
-    cmd = np.array([10.0, 1.0, -0.5])
-    goal, clamped = clamp_goal(base, cmd, 0.02, lower, upper, max_step=0.02)
-    np.testing.assert_allclose(goal, [0.02, 1.0, 0.49])  # speed cap, joint limit, untouched
-    assert clamped.tolist() == [True, True, False]
-    # Per-joint step caps.
-    goal, _ = clamp_goal(np.zeros(3), np.full(3, 100.0), 0.1, lower, upper, max_step=np.array([0.1, 0.2, 0.3]))
-    np.testing.assert_allclose(goal, [0.1, 0.2, 0.3])
-
-
-def test_clamp_goal_base_outside_limits_moves_back_at_capped_speed():
-    goal, clamped = clamp_goal(np.array([1.5]), np.array([1.0]), 0.02, np.array([-1.0]), np.array([1.0]), 0.02)
-    np.testing.assert_allclose(goal, [1.48])  # toward the limit, but no faster than max_step
-    assert clamped.all()
-
-
-def test_integration_base_modes():
-    q = np.array([0.0, 1.0])
-    goal_prev = np.array([0.05, 0.0])
-    np.testing.assert_allclose(integration_base(q, goal_prev, "measured", 0.1), q)
-    np.testing.assert_allclose(integration_base(q, goal_prev, "goal", 0.1), [0.05, 0.9])  # re-anchored
-    with pytest.raises(ValueError, match="integrate_from"):
-        integration_base(q, goal_prev, "bogus", 0.1)
-
-
-def test_small_predicates():
-    assert command_is_finite(np.zeros(3))
-    assert not command_is_finite(np.array([0.0, np.nan]))
-    assert not command_is_finite(np.array([np.inf]))
-    assert not watchdog_expired(1.0, 0.9, 0.2)
-    assert watchdog_expired(1.3, 1.0, 0.2)
-    assert not watchdog_expired(100.0, 0.0, None)
-    assert not deadline_missed(1.0, None, 0.02)
-    assert not deadline_missed(1.029, 1.0, 0.02)
-    assert deadline_missed(1.031, 1.0, 0.02)
-    np.testing.assert_allclose(finite_difference_velocity(np.array([1.0]), np.array([0.5]), 0.5), [1.0])
-    np.testing.assert_allclose(finite_difference_velocity(np.array([1.0]), np.array([0.5]), 0.0), [0.0])
-
-
-def test_safe_limits_margin_too_large():
-    lo, hi = safe_limits(np.array([-1.0, 0.0]), np.array([1.0, 0.1]), 0.05)
-    np.testing.assert_allclose(lo, [-0.95, 0.05])
-    np.testing.assert_allclose(hi, [0.95, 0.05])
-    with pytest.raises(ConfigError, match="limit_margin_rad"):
-        safe_limits(np.array([0.0]), np.array([0.1]), 0.06)
-
-
-def test_config_validation_names_field_and_value():
-    cfg = HardwareConfig()
-    assert (cfg.control_rate_hz, cfg.watchdog_timeout_s, cfg.on_watchdog, cfg.max_speed_rad_s) == (50.0, 0.2, "hold", 1.0)
-    for kw, field, shown in [
-        ({"control_rate_hz": 0.0}, "control_rate_hz", "0.0"),
-        ({"control_rate_hz": float("nan")}, "control_rate_hz", "nan"),
-        ({"watchdog_timeout_s": -1.0}, "watchdog_timeout_s", "-1.0"),
-        ({"on_watchdog": "explode"}, "on_watchdog", "'explode'"),
-        ({"on_shutdown": "limp"}, "on_shutdown", "'limp'"),
-        ({"max_speed_rad_s": 0.0}, "max_speed_rad_s", "0.0"),
-        ({"max_speed_rad_s": (1.0, -1.0)}, r"max_speed_rad_s\[1\]", "-1.0"),
-        ({"limit_margin_rad": -0.1}, "limit_margin_rad", "-0.1"),
-        ({"velocity_source": "psychic"}, "velocity_source", "'psychic'"),
-        ({"serial_port": ""}, "serial_port", "''"),
-        ({"deadline_factor": 1.0}, "deadline_factor", "1.0"),
-    ]:
-        with pytest.raises(ConfigError, match=field) as e:
-            HardwareConfig(**kw)
-        assert f"= {shown}:" in str(e.value), str(e.value)
-    with pytest.raises(ConfigError, match="max_speed_rad_s"):
-        HardwareConfig(max_speed_rad_s=(1.0, 2.0)).max_speed_vector(15)
-    # Loads strictly from plain dicts (YAML) through vfi_drake.core.config.
-    cfg = from_dict(HardwareConfig, {"control_rate_hz": 25, "on_watchdog": "compliant", "dry_run": True})
-    assert cfg.period_s == pytest.approx(0.04) and cfg.on_watchdog == "compliant"
-    with pytest.raises(ConfigError, match="watchdog_timout"):
-        from_dict(HardwareConfig, {"watchdog_timout_s": 1.0})
-
-
-def test_status_vector_roundtrip():
-    s = HardwareStatus(nan_commands=1, clamped=2, watchdog_trips=3, missed_deadlines=4, bus_errors=5,
-                       watchdog_active=True, bus_ok=False)
-    assert s.to_vector().shape == (HardwareStatus.SIZE,)
-    assert HardwareStatus.from_vector(s.to_vector()) == s
-
-
-# ------------------------------------------------------------------ pypot dummy robot
-
-
-def test_pypot_config_table_matches_model():
-    cfg = pypot_config(JOINTS)
-    assert list(cfg["motors"]) == list(JOINTS)
-    ids = [m["id"] for m in cfg["motors"].values()]
-    assert len(set(ids)) == N
-    # URDF limits are deg2rad(raw angle limits) (except the sign-flipped r_shoulder_x frame).
-    plant = MultibodyPlant(0.0)
-    model.add_poppy(plant)
-    plant.Finalize()
-    lower, upper = model.joint_limits(plant, JOINTS)
-    for name in JOINTS:
-        raw = np.radians(POPPY_UPPER_BODY_MOTORS[name].angle_limit_deg)
-        expect = sorted(-raw) if name == "r_shoulder_x" else raw
-        np.testing.assert_allclose([lower[IDX[name]], upper[IDX[name]]], expect, atol=1e-9)
-    assert servo_speed_limits(JOINTS).shape == (N,)
-    with pytest.raises(ConfigError, match="l_knee_y"):
-        pypot_config(["l_knee_y"])
-
-
 def test_dummy_robot_follows_goal_position():
     robot = connect_poppy(HardwareConfig(dry_run=True))
     try:
@@ -295,7 +174,7 @@ def test_nan_command_rejected_and_holds(make_interface, caplog):
     bad = cmd.copy()
     bad[IDX["r_arm_z"]] = np.nan
     fix_command(hw, ctx, bad)
-    with caplog.at_level(logging.WARNING, logger="vfi_drake.robot.hardware"):
+    with caplog.at_level(logging.WARNING, logger="vfi_drake.robot.hardware.interface"):
         run_updates(hw, sim, 5)
     np.testing.assert_array_equal(goal_state(hw, ctx), held)  # nothing moved, not even head_z
     np.testing.assert_allclose(written_goal_rad(hw), held, atol=1e-9)

@@ -1,4 +1,4 @@
-"""The hardware station and ``vfi-drake hardware`` on pypot's dummy robot (issue 6).
+"""The hardware station and ``vfi-drake hardware`` on pypot's dummy robot.
 
 Everything runs real pypot code (``from_config(..., use_dummy_io=True)``: pypot motor objects and
 its 50 Hz DummyController thread moving present_position toward goal_position at 360 deg/s);
@@ -30,7 +30,7 @@ from vfi_drake.runs import hardware_run  # noqa: E402
 from vfi_drake.core.config import ConfigError  # noqa: E402
 from vfi_drake.constraints.base import ConeConstraintConfig, PlaneConstraintConfig  # noqa: E402
 from vfi_drake.runs.closed_loop import referee_trace, simulate, summarize  # noqa: E402
-from vfi_drake.robot.hardware import capture_backends, make_hardware_backend, new_contacts_along  # noqa: E402
+from vfi_drake.robot.hardware.startup import capture_backends, make_hardware_backend, new_contacts_along  # noqa: E402
 from vfi_drake.robot.mapping import urdf_from_pypot  # noqa: E402
 from vfi_drake.robot.model import POPPY_JOINTS  # noqa: E402
 from vfi_drake.robot.scenario import load_scenario  # noqa: E402

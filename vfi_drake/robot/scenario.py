@@ -20,7 +20,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from vfi_drake.core.config import ConfigError, from_dict, require, require_positive, to_dict
 from vfi_drake.control.controllers import ControllerConfig
-from vfi_drake.robot.hardware import HardwareConfig  # pypot itself is imported lazily there
+from vfi_drake.robot.hardware.config import HardwareConfig
 from vfi_drake.robot.model import DEFAULT_TABLE_SIZE, LEFT_ARM_JOINTS, POPPY_JOINTS, TORSO_JOINTS
 
 DIAGRAMS_DIR = Path(__file__).resolve().parents[2] / "diagrams"

@@ -175,7 +175,9 @@ class PoppyStation(Diagram):
             plant.Finalize()
             check_joint_order(plant)
             if hardware:
-                from vfi_drake.robot.hardware import make_hardware_backend  # lazy: pypot is optional
+                # Here rather than at the top so that importing the station (and vfi_drake) never
+                # loads the hardware path; pypot itself is imported only when the robot is opened.
+                from vfi_drake.robot.hardware.startup import make_hardware_backend
 
                 backend = builder.AddSystem(make_hardware_backend(scenario, plant))
                 self.hardware_interface = backend

@@ -31,7 +31,9 @@ from typing import Any
 from vfi_drake.core.config import to_dict
 from vfi_drake.constraints.base import ConeConstraintConfig
 from vfi_drake.runs.closed_loop import RefereeTrace, RunLog, progress_printer, referee_trace, simulate, summarize
-from vfi_drake.robot.hardware import HardwareConfig, HardwareStatus, PoppyHardwareInterface, capture_backends
+from vfi_drake.robot.hardware.config import HardwareConfig, HardwareStatus
+from vfi_drake.robot.hardware.interface import PoppyHardwareInterface
+from vfi_drake.robot.hardware.startup import capture_backends
 from vfi_drake.robot.model import POPPY_JOINTS, joint_limits
 from vfi_drake.robot.scenario import DIAGRAMS_DIR, Scenario, load_scenario
 from vfi_drake.robot.scene import make_controller_plant
