@@ -9,17 +9,25 @@ import json
 import numpy as np
 import pytest
 
+from vfi_drake.constraints.base import ConstraintConfig
+from vfi_drake.core.config import convert
+from vfi_drake.robot.model import POPPY_JOINTS
+from vfi_drake.robot.scene import make_controller_plant
 from vfi_drake.runs import campaign
 from vfi_drake.runs.campaign import (
     Referee,
+    build_report,
     episode_mode,
     episode_seed,
+    get_world,
+    lemma1_velocity_scale,
     make_episode,
     run_campaign,
     run_episode,
     segment_line_distance,
 )
-from vfi_drake.robot.scene import make_controller_plant
+from vfi_drake.runs.campaign import params, sampling, scoring
+from vfi_drake.runs.campaign.sampling import sample_gains
 
 
 def test_episode_seeds_are_stable_and_distinct():
@@ -57,19 +65,16 @@ def test_episode_is_reproducible_and_starts_safe():
     # The whole robot is protected: one scene_collision constraint over all candidate pairs except
     # those no controlled joint moves (constant distance), which the referee still measures.
     scene = next(c for c in s1.controller.constraints if c.kind == "scene_collision")
-    assert (scene.influence_distance, scene.d_safe) == (campaign.SCENE_INFLUENCE_M, campaign.SCENE_D_SAFE_M)
+    assert (scene.influence_distance, scene.d_safe) == (params.SCENE_INFLUENCE_M, params.SCENE_D_SAFE_M)
     assert ("chest", "r_upper_arm") in scene.exclude and ("chest", "l_upper_arm") not in scene.exclude
-    assert ref.margins(s1.initial_q())[ref.kinds.index("scene_collision")] > campaign.SCENE_START_CLEARANCE_M
+    assert ref.margins(s1.initial_q())[ref.kinds.index("scene_collision")] > params.SCENE_START_CLEARANCE_M
 
 
 def test_referee_scene_and_moving_sphere():
-    from vfi_drake.core.config import convert
-    from vfi_drake.constraints.base import ConstraintConfig
-
     scenario, _ = make_episode(episode_seed(0, 3), "velocity")
     plant = make_controller_plant(scenario)
     q = scenario.initial_q()
-    x0 = campaign._world().frame_point(q, "l_hand")
+    x0 = get_world().frame_point(q, "l_hand")
     moving = convert(ConstraintConfig, {
         "kind": "moving_sphere", "name": "mv", "point": {"frame": "l_hand"}, "radius": 0.05, "point_radius": 0.01,
         "d_safe": 0.02, "trajectory": {"kind": "linear", "start": (x0 + [0.2, 0, 0]).tolist(), "velocity": [-0.1, 0, 0],
@@ -80,13 +85,11 @@ def test_referee_scene_and_moving_sphere():
     assert ref.margins(q, 0.0)[0] == pytest.approx(0.2 - 0.08)
     assert ref.margins(q, 1.0)[0] == pytest.approx(0.1 - 0.08)
     # Scene: SceneGraph's closest pair over every candidate pair, excluded ones included.
-    oracle = campaign._world().scene(scene)
+    oracle = get_world().scene(scene)
     assert ref.margins(q)[1] == pytest.approx(float(np.min(oracle.distances(q, 0.2))) - scene.d_safe)
     assert ref.scene_closest["scene_collision"][1]
     # A colliding configuration (SceneGraph) gives a negative scene margin.
-    from vfi_drake.robot.model import POPPY_JOINTS
-
-    world, rng = campaign._world(), np.random.default_rng(0)
+    world, rng = get_world(), np.random.default_rng(0)
     idx = [POPPY_JOINTS.index(j) for j in scenario.controlled_joints]
     for _ in range(500):
         q_bad = q.copy()
@@ -99,8 +102,8 @@ def test_referee_scene_and_moving_sphere():
 
 def test_torque_episode_uses_campaign_time_step():
     scenario, _ = make_episode(episode_seed(1, 0), "torque")
-    assert scenario.mode == "torque" and scenario.time_step == campaign.TORQUE_TIME_STEP_S
-    assert scenario.duration == campaign.TORQUE_DURATION_S
+    assert scenario.mode == "torque" and scenario.time_step == params.TORQUE_TIME_STEP_S
+    assert scenario.duration == params.TORQUE_DURATION_S
 
 
 def test_run_episode_scores_with_referees():
@@ -109,7 +112,7 @@ def test_run_episode_scores_with_referees():
     assert r["steps"] == 51 and r["mode"] == "velocity"
     assert set(r["margin_by_kind"]) >= {"joint_limits", "torso_arm", "plane", "scene_collision"}
     assert r["violations"] == [] and r["penetrations"] == 0
-    assert r["within_guarantee"] and r["scene_min_distance_m"] > campaign.SCENE_D_SAFE_M - campaign.TOL_M
+    assert r["within_guarantee"] and r["scene_min_distance_m"] > params.SCENE_D_SAFE_M - params.TOL_M
 
 
 def test_moving_sphere_episode_starts_at_rest_and_safe():
@@ -131,14 +134,14 @@ def test_moving_obstacle_episodes_draw_gains_with_a_slow_root_floor():
         assert e1**2 > 4 * e2
         return 0.5 * (e1 - np.sqrt(e1**2 - 4 * e2))
 
-    static = [campaign._gains(np.random.default_rng(i), "torque")["vfi"] for i in range(400)]
-    moving = [campaign._gains(np.random.default_rng(i), "torque", moving=True)["vfi"] for i in range(400)]
+    static = [sample_gains(np.random.default_rng(i), "torque")["vfi"] for i in range(400)]
+    moving = [sample_gains(np.random.default_rng(i), "torque", moving=True)["vfi"] for i in range(400)]
     assert min(slow_root(g) for g in static) < 0.1  # the full range, slow gains included
-    assert min(slow_root(g) for g in moving) >= campaign.MOVING_SLOW_ROOT - 1e-9
+    assert min(slow_root(g) for g in moving) >= params.MOVING_SLOW_ROOT - 1e-9
     assert max(g["eta1"] for g in moving) <= 5.0 and max(g["eta2"] / (g["eta1"] ** 2 / 4) for g in moving) <= 0.95 + 1e-12
     # Only η₁/η₂ change: the other gains are the same draws.
-    a = campaign._gains(np.random.default_rng(7), "torque")
-    b = campaign._gains(np.random.default_rng(7), "torque", moving=True)
+    a = sample_gains(np.random.default_rng(7), "torque")
+    b = sample_gains(np.random.default_rng(7), "torque", moving=True)
     assert {k: v for k, v in a.items() if k != "vfi"} == {k: v for k, v in b.items() if k != "vfi"}
     assert a["vfi"]["eta"] == b["vfi"]["eta"]
 
@@ -150,8 +153,8 @@ def test_moving_start_is_scaled_into_lemma1_premise():
     scenario, extra = make_episode(seed, "torque")
     info = extra["info"]
     assert info["initial_speed_rad_s"] > 0 and info["initial_velocity_premise_scale"] < 1.0
-    assert campaign.lemma1_velocity_scale(scenario, scenario.initial_q(), extra["v0"]) == pytest.approx(
-        1.0 / campaign.PREMISE_SAFETY, rel=1e-6)
+    assert lemma1_velocity_scale(scenario, scenario.initial_q(), extra["v0"]) == pytest.approx(
+        1.0 / params.PREMISE_SAFETY, rel=1e-6)
     r = run_episode(seed, "torque", duration=0.1)
     assert "crash" not in r, r.get("crash")
     assert r["lemma1_premise"] and r["within_guarantee"]
@@ -159,13 +162,13 @@ def test_moving_start_is_scaled_into_lemma1_premise():
 
 def test_broken_lemma1_premise_is_outside_the_guarantee(monkeypatch):
     # Without the scaling the same start breaks the premise: reported apart, not hidden.
-    monkeypatch.setattr(campaign, "lemma1_velocity_scale", lambda *a: np.inf)
+    monkeypatch.setattr(sampling, "lemma1_velocity_scale", lambda *a: np.inf)
     seed = episode_seed(0, 5)
     r = run_episode(seed, "torque", duration=0.1)
     assert "crash" not in r, r.get("crash")
     assert r["initial_speed_rad_s"] > 0 and r["lemma1_failing_rows"] and not r["within_guarantee"]
-    report = campaign._report([r, run_episode(episode_seed(0, 4), "torque", duration=0.1)],
-                              dict(episodes=2, mode="torque", seed=0, workers=1, duration=0.1), 1.0)
+    report = build_report([r, run_episode(episode_seed(0, 4), "torque", duration=0.1)],
+                          dict(episodes=2, mode="torque", seed=0, workers=1, duration=0.1), 1.0)
     assert report["outside_guarantee"]["episodes"] == 1 and report["within_guarantee"]["episodes"] == 1
     assert report["outside_guarantee"]["outcomes"][0]["seed"] == seed  # reported, not hidden
     assert all(v["seed"] != seed for v in report["violations"])
@@ -175,7 +178,7 @@ def test_exception_in_episode_is_reported_as_crash(monkeypatch):
     def boom(*a, **k):
         raise RuntimeError("injected failure")
 
-    monkeypatch.setattr(campaign, "make_episode", boom)
+    monkeypatch.setattr(scoring, "make_episode", boom)
     r = run_episode(123, "velocity")
     assert r["seed"] == 123 and "injected failure" in r["crash"] and "Traceback" in r["crash"]
 
@@ -196,7 +199,7 @@ def test_small_campaign_report(tmp_path):
     # guarantee, nothing violated beyond 1 mm / 1 mrad, no SceneGraph penetration.
     assert report["within_guarantee"]["episodes"] == 4
     assert report["episodes_with_violations"] == 0 and report["episodes_with_penetrations"] == 0
-    assert report["scene_collision"]["min_distance_m_within_guarantee"] > campaign.SCENE_D_SAFE_M - campaign.TOL_M
+    assert report["scene_collision"]["min_distance_m_within_guarantee"] > params.SCENE_D_SAFE_M - params.TOL_M
     assert "scene_collision" in report["min_margin_by_constraint_kind"]
     # Reproducible from the seed: a second run gives the same margins.
     again = run_campaign(4, "velocity", seed=5, workers=1, out_dir=tmp_path / "again", progress=False, duration=1.0)
@@ -242,7 +245,7 @@ def test_moving_obstacle_violations_are_reported_apart():
          "fallback_max_abs_command": 0.0, "status_counts": {}, "steps": 10, "sim_wall_s": 1.0,
          "step_time_median_ms": 1.0, "lemma1_premise": True, "start_margin_min": 0.01, "task": "paper",
          "obstacles": {"plane": 1}, "cone": False, "start_attempts": 1, "final_task_error": 0.1}
-    report = campaign._report([r], dict(episodes=1, mode="torque", seed=0, workers=1, duration=None), 1.0)
+    report = build_report([r], dict(episodes=1, mode="torque", seed=0, workers=1, duration=None), 1.0)
     assert report["episodes_with_violations"] == 0 and report["violations"] == []
     assert "moving_sphere" not in report["min_margin_by_constraint_kind"]
     mv = report["moving_obstacles"]
@@ -256,18 +259,17 @@ def test_cornered_elbow_escapes_a_moving_sphere_with_faster_static_rows(monkeypa
     their speed (``softened_static_gain_scale``, the default) the elbow escapes — every static
     constraint holding in both runs."""
     seed = 2236465524
-    fast = campaign.run_episode(seed, "both")
+    fast = run_episode(seed, "both")
     assert "crash" not in fast and fast["mode"] == "torque"
-    assert fast["worst_margin"]["moving_sphere"] > -campaign.TOL_M and not fast["moving_obstacle_violations"]
+    assert fast["worst_margin"]["moving_sphere"] > -params.TOL_M and not fast["moving_obstacle_violations"]
     assert fast["moving_softened_steps"] > 0
-    make = campaign.make_episode
 
     def same_gains(*a, **k):
-        sc, extra = make(*a, **k)
+        sc, extra = make_episode(*a, **k)
         return sc.replace(controller=dataclasses.replace(sc.controller, softened_static_gain_scale=1.0)), extra
 
-    monkeypatch.setattr(campaign, "make_episode", same_gains)
-    slow = campaign.run_episode(seed, "both")
+    monkeypatch.setattr(scoring, "make_episode", same_gains)
+    slow = run_episode(seed, "both")
     assert slow["worst_margin"]["moving_sphere"] < -0.01
     for r in (fast, slow):
         assert r["violations"] == [] and r["penetrations"] == 0

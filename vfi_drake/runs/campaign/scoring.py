@@ -1,0 +1,107 @@
+"""Running one campaign episode and scoring it with the referee."""
+
+from __future__ import annotations
+
+import traceback
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from vfi_drake.robot.model import POPPY_JOINTS
+from vfi_drake.runs.campaign.params import MOVING_KINDS
+from vfi_drake.runs.campaign.referee import Referee
+from vfi_drake.runs.campaign.sampling import episode_mode, make_episode
+from vfi_drake.runs.campaign.world import get_world
+from vfi_drake.runs.closed_loop import run_closed_loop
+
+
+def run_episode(seed: int, mode: str, duration: float | None = None, html: Path | None = None) -> dict:
+    """Simulate episode ``seed`` and score it; never raises (a crash is reported as such)."""
+    try:
+        return _run_episode(seed, mode, duration, html)
+    except Exception:  # noqa: BLE001 - the campaign's job is to report crashes, not to stop
+        return {"seed": int(seed), "mode": episode_mode(seed, mode), "crash": traceback.format_exc()}
+
+
+def _run_episode(seed: int, mode: str, duration: float | None, html: Path | None) -> dict:
+    scenario, extra = make_episode(seed, mode, duration)
+    info = extra["info"]
+    loop, wall = run_closed_loop(scenario, html=html, initial_velocity=extra["v0"])
+    return _score(scenario, loop, info, wall)
+
+
+def _score(scenario, loop, info: dict, wall: float) -> dict:
+    rows = loop.logger.rows
+    n = len(POPPY_JOINTS)
+    referee = Referee(get_world().plant, scenario.controller.constraints, scenario.controlled_joints)
+    margins = np.array([referee.margins(r[1][:n], r[0]) for r in rows])  # (steps, constraints)
+    tol = referee.tolerance()
+    worst = margins.min(axis=0)
+    # Moving obstacles are beyond Lemma 1 (a static-obstacle result: an obstacle that keeps
+    # coming can corner the arm, and the rows then have no solution); their violations are
+    # reported apart from those of the constraints the guarantee covers.
+    violated_all = [j for j in np.flatnonzero(worst < -tol)]
+    violated = [referee.names[j] for j in violated_all if referee.kinds[j] not in MOVING_KINDS]
+    moving_violated = [referee.names[j] for j in violated_all if referee.kinds[j] in MOVING_KINDS]
+    first_bad = {referee.names[j]: float(rows[int(np.argmax(margins[:, j] < -tol[j]))][0])
+                 for j in np.flatnonzero(worst < -tol)}
+    collisions = [(r[0], p) for r in rows for p in r[3]]
+    diags = [r[4] for r in rows]
+    status = Counter(int(d.status) for d in diags)
+    fb = [d for d in diags if d.fallback]
+    unsat = Counter(u.split("[")[0].split(":")[0] for d in fb for u in d.unsatisfied)
+    lemma1 = diags[0].lemma1 if diags else {}
+    first_margin = margins[0] if len(margins) else np.zeros(len(referee.names))
+    fb_cmd = max((float(np.max(np.abs(d.command))) for d in fb), default=0.0)
+    failing = sorted(k for k, v in lemma1.items() if not v)
+    start_ok = bool(np.all(first_margin > 0.0))
+    scene = referee.scene_closest.get("scene_collision", (None, ""))
+    out = dict(info)
+    out.update({
+        "obstacles": dict(info["obstacles"]),
+        "steps": len(rows),
+        "sim_wall_s": wall,
+        "step_time_median_ms": float(np.median([d.step_time_s for d in diags]) * 1e3) if diags else None,
+        "violations": violated,
+        "moving_obstacle_violations": moving_violated,
+        "first_violation_s": first_bad,
+        "worst_margin": {nm: float(m) for nm, m in zip(referee.names, worst)},
+        "margin_by_kind": _by_kind(referee.kinds, worst),
+        "start_margin_min": float(np.min(first_margin)) if len(first_margin) else None,
+        "scene_min_distance_m": scene[0],
+        "scene_closest_pair": scene[1],
+        "penetrations": len(collisions),
+        "penetrating_bodies": sorted({f"{p.body_a}–{p.body_b}" for _, p in collisions}),
+        "max_penetration_m": max((p.depth for _, p in collisions), default=0.0),
+        "status_counts": {str(k): v for k, v in sorted(status.items())},
+        "fallback_steps": len(fb),
+        # Steps whose first QP solve failed and the retry solver (QpConfig.retry_solver) solved.
+        "qp_retry_steps": sum(1 for d in diags if "(after" in d.solver_status and not d.fallback),
+        # Torque: steps where the VFI rows and eq. (3)'s box were infeasible together and the
+        # QP was solved again without the box (ControllerConfig.relax_eq3_on_infeasible).
+        "eq3_relaxed_steps": sum(1 for d in diags if getattr(d, "eq3_relaxed", False)),
+        # Fallback steps where only the moving obstacles' rows were softened (the rest held).
+        "moving_softened_steps": sum(1 for d in fb if getattr(d, "moving_softened", False)),
+        "first_fallback_s": float(fb[0].time) if fb else None,
+        "fallback_max_abs_command": fb_cmd,
+        "infeasible_steps": sum(1 for d in fb if d.unsatisfied),
+        "unsatisfied_kinds": dict(unsat),
+        "lemma1_premise": bool(not failing),
+        "lemma1_failing_rows": failing,
+        # Inside the guarantee: every row starts strictly safe (referee and controller agree) and
+        # Lemma 1's premise η₁ D̃₀ ≥ 2|Ḋ₀| holds for every row (velocity episodes start at rest).
+        "within_guarantee": bool(not failing and start_ok),
+        "final_task_error": float(np.linalg.norm(diags[-1].task_error)) if diags else None,
+    })
+    return out
+
+
+def _by_kind(kinds: list[str], worst: np.ndarray) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for k, m in zip(kinds, worst):
+        out[k] = min(out.get(k, np.inf), float(m))
+    return out
+
+
+__all__ = ["run_episode"]

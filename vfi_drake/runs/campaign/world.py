@@ -1,0 +1,83 @@
+"""The per-process Drake objects of the campaign, built once per process (each spawned worker
+builds its own)."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from vfi_drake.constraints.scene_collision import SceneCollisionConstraintConfig
+from vfi_drake.robot.model import joint_limits
+from vfi_drake.robot.scenario import load_scenario
+from vfi_drake.robot.scene import build_scene_model, make_controller_plant
+
+
+class World:
+    """The base scenarios, a controller plant for sampling and the referee, and a SceneGraph
+    model of the scene (``scene_model``) to reject colliding starts."""
+
+    def __init__(self) -> None:
+        self.base = {"velocity": load_scenario("cup_on_table"), "torque": load_scenario("cup_on_table_torque")}
+        base = self.base["velocity"]
+        self.plant = make_controller_plant(base)
+        self.ctx = self.plant.CreateDefaultContext()
+        self.lo, self.hi = joint_limits(self.plant, base.controlled_joints)
+        self.scene_model = build_scene_model(base)
+        self._scene: dict[tuple, Any] = {}
+
+        self.rigid_pairs = self._rigid_pairs(base.controlled_joints)
+
+    def scene(self, cfg):
+        """The referee's distance oracle for a ``scene_collision`` config (cached): a built
+        constraint over *every* candidate geometry pair — ``exclude`` and ``bodies`` dropped."""
+        key = (cfg.influence_distance, cfg.d_safe)
+        if key not in self._scene:
+            full = dataclasses.replace(cfg, exclude=[], bodies=None, tunnelling_check="off")
+            self._scene[key] = full.build(self.plant, scenario=self.base["velocity"])
+        return self._scene[key]
+
+    def _rigid_pairs(self, controlled_joints: list[str]) -> list[list[str]]:
+        """Body pairs whose relative pose no controlled joint changes (e.g. the chest and the held
+        right arm): their distance is constant, so their rows would be ``0·u ≤ η D̃`` — dropped
+        from the controller's scene rows (the referee still measures them)."""
+        plant = self.plant
+        parent = list(range(plant.num_bodies()))
+
+        def find(i: int) -> int:
+            while parent[i] != i:
+                i = parent[i]
+            return i
+
+        for ji in plant.GetJointIndices():
+            j = plant.get_joint(ji)
+            if j.name() not in controlled_joints:
+                parent[find(int(j.parent_body().index()))] = find(int(j.child_body().index()))
+        oracle = SceneCollisionConstraintConfig(tunnelling_check="off").build(plant, scenario=self.base["velocity"])
+        index = {plant.get_body(i).name(): int(i) for i in (plant.GetBodyByName(a).index() for p in oracle.body_pairs
+                                                             for a in p)}
+        return sorted([a, b] for a, b in set(oracle.body_pairs) if find(index[a]) == find(index[b]))
+
+    def collides(self, q: np.ndarray) -> bool:
+        self.scene_model.set_positions(q)
+        return bool(self.scene_model.query_object().HasCollisions())
+
+    def frame_point(self, q: np.ndarray, frame: str, p=(0.0, 0.0, 0.0)) -> np.ndarray:
+        self.plant.SetPositions(self.ctx, q)
+        X = self.plant.GetFrameByName(frame).CalcPoseInWorld(self.ctx) if frame != "world" else None
+        return np.asarray(p, float) if X is None else X.multiply(np.asarray(p, float))
+
+
+_WORLD: World | None = None
+
+
+def get_world() -> World:
+    """This process's :class:`World`, built on first use."""
+    global _WORLD
+    if _WORLD is None:
+        _WORLD = World()
+    return _WORLD
+
+
+__all__ = ["World", "get_world"]
