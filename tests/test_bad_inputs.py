@@ -13,7 +13,8 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from vfi_drake.core.config import ConfigError, from_dict
-from vfi_drake.control.controllers import ControllerConfig, make_controller
+from vfi_drake.control.config import ControllerConfig
+from vfi_drake.robot.scene import make_controller
 from vfi_drake.core.primitives import Line, Plane, Point
 from vfi_drake.control.qp import QpConfig
 from vfi_drake.robot.scenario import load_scenario, load_scenario_data, scenario_from_dict

@@ -12,8 +12,12 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from scenes import hand_target, plane, scenario
-from vfi_drake.control.controllers import STATUS_FALLBACK, STATUS_NONFINITE, STATUS_OK, VfiTorqueController, make_controller
-from vfi_drake.runs.closed_loop import build_closed_loop, referee_trace, simulate, summarize, variant
+from vfi_drake.control.diagnostics import STATUS_FALLBACK, STATUS_NONFINITE, STATUS_OK
+from vfi_drake.control.torque import VfiTorqueController
+from vfi_drake.robot.scene import make_controller
+from vfi_drake.runs.closed_loop import build_closed_loop, simulate, variant
+from vfi_drake.runs.referee import referee_log
+from vfi_drake.runs.reports import summarize
 from vfi_drake.robot.model import POPPY_JOINTS
 from vfi_drake.robot.scenario import load_scenario
 from vfi_drake.robot.scene import make_controller_plant
@@ -82,11 +86,12 @@ def test_torso_arm_distance_stays_above_d_safe(mode, time_step):
     kw = dict(constraints=cons, task=hand_target((-0.05, -0.05, 0.1)), duration=6.0, time_step=time_step,
               gains=FAST, eta=1.0, kd=3.0, kp=2.0)
     s = scenario(mode, **kw)
-    cqp = referee_trace(s, simulate(s))
-    assert cqp.torso_arm_distance.min() >= d_safe - 1e-3
+    # The referee's torso_arm margin is the segment–line distance minus d_safe.
+    cqp = referee_log(simulate(s)).margins_of("torso_arm") + d_safe
+    assert cqp.min() >= d_safe - 1e-3
     s_qp = scenario(mode, constrained=False, **kw)
-    qp = referee_trace(s_qp, simulate(s_qp))
-    assert qp.torso_arm_distance.min() < d_safe - 0.02
+    qp = referee_log(simulate(s_qp)).margins_of("torso_arm") + d_safe
+    assert qp.min() < d_safe - 0.02
 
 
 def _run_with_initial_velocity(constrained: bool, v0: float = 0.3, duration: float = 1.5):
@@ -176,7 +181,7 @@ def test_constraints_added_and_removed_without_rebuilding():
     assert len(names) == 14 and "cup_cone" not in names
     with pytest.raises(ValueError, match="cup_cone"):
         ctrl.remove_constraint("cup_cone")
-    from vfi_drake.constraints.base import ConeConstraintConfig
+    from vfi_drake.constraints.cone import ConeConstraintConfig
 
     ctrl.add_constraint(ConeConstraintConfig(name="cup_cone", phi_safe=0.2))
     ctx3 = ctrl.CreateDefaultContext()
@@ -197,7 +202,7 @@ def test_lemma1_report_and_solver_accuracy():
 def test_qp_only_mode_drops_every_row():
     s = variant(load_scenario("cup_on_table"), False).replace(duration=0.1)
     log = simulate(s)
-    assert log.row_names == []
+    assert log.rows.names == []
 
 
 def test_torque_relaxes_eq3_box_before_falling_back():
@@ -229,13 +234,15 @@ def test_curvature_is_rechecked_at_the_new_command():
     # nearly tangent to the cone. The correction's curvature at the last command then missed
     # up to 5e-3 of f = 2 − 2cos φ per step (3.7 mrad past φ_safe); re-checked at the new
     # command (one SQP step) the cone holds.
-    from vfi_drake.runs.campaign import Referee, _world, make_episode
+    from vfi_drake.runs.campaign import make_episode
     from vfi_drake.runs.closed_loop import run_closed_loop
+    from vfi_drake.runs.referee import Referee
 
     sc, extra = make_episode(2912056582, "both")
     loop, _ = run_closed_loop(sc, initial_velocity=extra["v0"])
-    ref = Referee(_world().plant, sc.controller.constraints, sc.controlled_joints)
-    margins = np.array([ref.margins(r[1][:15], r[0]) for r in loop.logger.rows])
-    cone = ref.names.index("cup_cone")
+    rows = loop.logger.rows
+    scores = Referee(sc).score(np.array([r[0] for r in rows]), np.array([r[1][:15] for r in rows]))
+    margins = scores.constraint_margins()  # (steps, constraints)
+    cone = scores.names.index("cup_cone")
     assert margins[:, cone].min() > -1e-4
     assert margins.min() > -1e-3

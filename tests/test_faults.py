@@ -1,7 +1,7 @@
 """Fault injection (docs/reliability.md, "Faults"): each fault has a documented, asserted outcome.
 
 Controller faults run the paper's cup_on_table scenario (velocity, 50 Hz) in closed loop; the
-referee is vfi_drake.runs.campaign.Referee (distances recomputed from logged joint positions)."""
+referee is vfi_drake.runs.referee.Referee (distances recomputed from logged joint positions)."""
 
 from __future__ import annotations
 
@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from vfi_drake.runs.campaign import Referee
-from vfi_drake.constraints.base import PlaneConstraintConfig
-from vfi_drake.control.controllers import STATUS_FALLBACK, STATUS_NONFINITE, STATUS_OK, make_controller
+from vfi_drake.constraints.plane import PlaneConstraintConfig
+from vfi_drake.control.diagnostics import STATUS_FALLBACK, STATUS_NONFINITE, STATUS_OK
+from vfi_drake.robot.scene import make_controller
 from vfi_drake.runs.closed_loop import build_closed_loop
+from vfi_drake.runs.referee import Referee, Verdict
 from vfi_drake.robot.model import POPPY_JOINTS
 from vfi_drake.core.primitive_configs import PlaneConfig, PointConfig
 from vfi_drake.control.qp import QpConfig
@@ -30,10 +31,15 @@ def paper():
     return load_scenario("cup_on_table")
 
 
+def verdict(scenario, rows, since: float = -1.0) -> Verdict:
+    """The referee's verdict on the logged steps at t ≥ since."""
+    kept = [r for r in rows if r[0] >= since]
+    return Referee(scenario).score(np.array([r[0] for r in kept]), np.array([r[1][:N] for r in kept]))
+
+
 def margins(scenario, rows, since: float = -1.0) -> np.ndarray:
     """Worst referee margin of each constraint over the logged steps at t ≥ since (m or rad)."""
-    ref = Referee(make_controller_plant(scenario), scenario.controller.constraints, scenario.controlled_joints)
-    return np.array([ref.margins(r[1][:N]) for r in rows if r[0] >= since]).min(axis=0)
+    return np.array(list(verdict(scenario, rows, since).worst.values()))
 
 
 def test_contradictory_constraints_added_mid_run_fall_back_to_zero_velocity(paper):
@@ -124,9 +130,9 @@ def test_state_jump_sensor_glitch_is_followed_and_constraints_recover(paper):
     rows = [r for r in loop.logger.rows if r[0] > 1.0]
     # The controller is memoryless: it acts on the jumped state at once, without a fallback.
     assert all(r[4].status == STATUS_OK for r in rows)
-    ref = Referee(make_controller_plant(s), s.controller.constraints, s.controlled_joints)
-    m = np.array([ref.margins(r[1][:N]) for r in rows])
-    cone = [c.name for c in s.controller.constraints].index("cup_cone")
+    scores = verdict(s, rows)
+    m = scores.constraint_margins()  # (steps, constraints)
+    cone = scores.names.index("cup_cone")
     # The jump tilts the cup outside its cone; the VFI (D̃ < 0 ⇒ Ḋ ≥ η|D̃|) brings it back
     # without ever getting worse, then keeps it inside, while every other constraint holds.
     assert m[0, cone] < -0.05
@@ -171,7 +177,9 @@ def hardware():
     from pydrake.multibody.plant import MultibodyPlant
 
     from vfi_drake.robot import model
-    from vfi_drake.robot.hardware import HardwareConfig, PoppyHardwareInterface, connect_poppy
+    from vfi_drake.robot.hardware.config import HardwareConfig
+    from vfi_drake.robot.hardware.interface import PoppyHardwareInterface
+    from vfi_drake.robot.hardware.link import connect_poppy
 
     plant = MultibodyPlant(0.0)
     model.add_poppy(plant)

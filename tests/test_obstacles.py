@@ -10,7 +10,8 @@ from pydrake.systems.analysis import Simulator
 from scenes import hand_target, scenario
 from vfi_drake.core.config import ConfigError, from_dict
 from vfi_drake.constraints.base import StepState
-from vfi_drake.control.controllers import STATUS_FALLBACK, ControllerConfig
+from vfi_drake.control.config import ControllerConfig
+from vfi_drake.control.diagnostics import STATUS_FALLBACK
 from vfi_drake.core.distances import DistanceBatch
 from vfi_drake.runs.closed_loop import build_closed_loop, simulate
 from vfi_drake.constraints.obstacles import (

@@ -6,7 +6,7 @@ import pytest
 import yaml
 
 from vfi_drake.core.config import ConfigError, from_dict, to_dict
-from vfi_drake.control.controllers import ControllerConfig
+from vfi_drake.control.config import ControllerConfig
 from vfi_drake.robot.scenario import DIAGRAMS_DIR, Scenario, load_scenario, scenario_from_dict, scenario_to_yaml
 
 

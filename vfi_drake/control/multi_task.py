@@ -14,6 +14,7 @@ from typing import Literal
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
+from vfi_drake.control.tasks import PointPositionTaskConfig, PointToPlaneTaskConfig, Task
 from vfi_drake.core.config import require
 
 
@@ -28,8 +29,6 @@ class MultiTaskConfig:
         require(len(self.tasks) > 0, "tasks", self.tasks, "must hold at least one task")
 
     def build(self, plant: MultibodyPlant):
-        from vfi_drake.control.tasks import Task  # tasks.py imports this module for its TaskConfig union
-
         built = [t.build(plant) for t in self.tasks]
         pairs = [p for t in built for p in t.pairs()]
         x_d = np.concatenate([t.x_d for t in built])
@@ -42,9 +41,5 @@ class MultiTaskConfig:
             start += t.size
         return task
 
-
-# After the class: tasks.py imports MultiTaskConfig for its TaskConfig union, and these two are
-# defined above that point (type hints are resolved lazily, by the strict config loader).
-from vfi_drake.control.tasks import PointPositionTaskConfig, PointToPlaneTaskConfig  # noqa: E402
 
 __all__ = ["MultiTaskConfig"]

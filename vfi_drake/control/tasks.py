@@ -7,6 +7,8 @@ kinematics pass as the constraints:
   signed distance between the hand and the table, ``J`` its point–plane Jacobian.
 - ``point_position`` — ``x̃ = p − p_d`` (3 rows), written as three point–plane distances to the
   world planes through ``p_d`` with normals e_x, e_y, e_z.
+
+Several of them stack into one with ``kind: multi`` (:mod:`vfi_drake.control.multi_task`).
 """
 
 from __future__ import annotations
@@ -57,10 +59,6 @@ class PointPositionTaskConfig:
         return Task("point_position", pairs, np.zeros(3))
 
 
-from vfi_drake.control.multi_task import MultiTaskConfig  # noqa: E402 - stacks the two above
-TaskConfig = PointToPlaneTaskConfig | PointPositionTaskConfig | MultiTaskConfig
-
-
 class Task:
     """A task as m primitive pairs: ``x = values``, ``x̃ = x − x_d``, ``J``, ``J̇ v = biases``."""
 
@@ -80,4 +78,4 @@ class Task:
         return np.asarray(values) - self.x_d
 
 
-__all__ = ["PointToPlaneTaskConfig", "PointPositionTaskConfig", "TaskConfig", "Task"]
+__all__ = ["PointToPlaneTaskConfig", "PointPositionTaskConfig", "Task"]

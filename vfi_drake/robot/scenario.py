@@ -19,7 +19,7 @@ import yaml
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from vfi_drake.core.config import ConfigError, from_dict, require, require_positive, to_dict
-from vfi_drake.control.controllers import ControllerConfig
+from vfi_drake.control.config import ControllerConfig
 from vfi_drake.robot.hardware.config import HardwareConfig
 from vfi_drake.robot.model import DEFAULT_TABLE_SIZE, LEFT_ARM_JOINTS, POPPY_JOINTS, TORSO_JOINTS
 

@@ -1,0 +1,119 @@
+"""The acceleration/torque-level controller, eqs. (2)–(4): ``min ‖J q̈ + β‖² + λ²‖q̈‖²`` with
+``β = (k_d J + J̇) q̇ + k_p x̃``, the damping bounds of eq. (3) and second-order VFIs (eqs. 6, 7,
+12); ``command`` = actuator torques by computed torque, eq. (4): ``τ = n + M u_a``.
+
+A step that cannot be solved follows :data:`vfi_drake.control.fallback.TORQUE_STAGES` and ends
+in the damping-only acceleration ``q̈ = −k q̇``, through eq. (4) like any other; a non-finite
+state commands gravity compensation at the last finite state with status 2.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+
+from vfi_drake.constraints.base import BuildContext
+from vfi_drake.control.base import ControlStep, VfiControllerBase
+from vfi_drake.control.config import ControllerConfig
+from vfi_drake.control.diagnostics import STATUS_NONFINITE, VfiDiagnostics, new_diagnostics
+from vfi_drake.control.fallback import TORQUE_STAGES, StepQp, run_stages
+from vfi_drake.core.vfi import VfiGains
+
+
+class VfiTorqueController(VfiControllerBase):
+    """Eq. (2)–(4) with second-order VFIs; ``command`` = actuator torques (actuator order).
+    ``hold_positions``: where the uncontrolled joints are held (default: where the first step
+    finds them)."""
+
+    order = 2
+
+    def __init__(self, plant: MultibodyPlant, config: ControllerConfig, controlled_joints: list[str],
+                 context: BuildContext | None = None, hold_positions: np.ndarray | None = None) -> None:
+        if plant.num_actuators() == 0:
+            raise ValueError("plant: the torque controller needs an actuated controller plant")
+        super().__init__(plant, config, controlled_joints, context)
+        # Actuation u maps to generalized forces by B (nv × nu); for one actuator per joint B is a
+        # permutation, so u = Bᵀ τ.
+        self._B = plant.MakeActuationMatrix()
+        self._hold_q = None if hold_positions is None else np.asarray(hold_positions, float).copy()
+
+    def _command_size(self) -> int:
+        return self._plant.num_actuators()
+
+    def _dynamics(self, q, v):
+        """Mass matrix and ``n = C(q,v)v − τ_g`` of eq. (4) (Drake: ``M v̇ + C v = τ_g + τ``)."""
+        ctx = self._plant_context
+        M = self._plant.CalcMassMatrix(ctx)
+        n = self._plant.CalcBiasTerm(ctx) - self._plant.CalcGravityGeneralizedForces(ctx)
+        return M, n
+
+    def _hold_acceleration(self, q, v) -> np.ndarray:
+        if self._hold_q is None:
+            self._hold_q = q.copy()
+        unc = self._unc
+        # Position and velocity indices coincide for the revolute-only robot the station builds.
+        return -self.config.hold_kp * (q[unc] - self._hold_q[unc]) - self.config.hold_kd * v[unc]
+
+    def _step(self, t, q, v) -> ControlStep:
+        cfg = self.config
+        t0 = time.perf_counter()
+        ev = self._evaluate(q, v)
+        M, n_bias = self._dynamics(q, v)
+        t1 = time.perf_counter()
+        ts = self._task_slice
+        cols, unc = self._cols, self._unc
+        a_unc = self._hold_acceleration(q, v)
+        x_err = self._task.error(ev.values[ts])
+        J_full = ev.jacobians[ts]
+        x_rate = J_full @ v
+        J_task = J_full[:, cols]
+        # β = (k_d J + J̇) q̇ + k_p x̃, plus the held joints' known acceleration (eq. 2).
+        beta = cfg.kd * x_rate + ev.biases[ts] + cfg.kp * x_err + J_full[:, unc] @ a_unc
+        blocks = self._rows(ev, t, q, v)
+        A_full, b, names, measure, limit = self._stack(blocks)
+        A = A_full[:, cols]
+        b = b - A_full[:, unc] @ a_unc if A_full.shape[0] else b
+        lb = ub = None
+        if self.constrained:
+            # Eq. (3): γ = k(±1·g − q̇), g = ‖x̃̇‖ (+ g_error_gain·‖x̃‖, see ControllerConfig).
+            g = float(np.linalg.norm(x_rate)) + cfg.g_error_gain * float(np.linalg.norm(x_err))
+            lb = cfg.k * (-g - v[cols])
+            ub = cfg.k * (g - v[cols])
+        t2 = time.perf_counter()
+        H = 2.0 * (J_task.T @ J_task + cfg.damping**2 * self._eye)
+        f = 2.0 * J_task.T @ beta
+        if self._lemma1 is None:
+            self._lemma1 = self._check_lemma1(blocks)
+        diag = new_diagnostics(t, x_err, x_rate, self._lemma1)
+
+        def static_rows_at(gains: VfiGains) -> tuple[np.ndarray, np.ndarray]:
+            # The static rows at ``gains``, the moving rows as they were.
+            mixed = [blk if blk.moving else fb for blk, fb in zip(blocks, self._rows(ev, t, q, v, gains=gains))]
+            A_mixed, b_mixed, *_ = self._stack(mixed)
+            return A_mixed[:, cols], b_mixed - A_mixed[:, unc] @ a_unc
+
+        qp = StepQp(H, f, A, b, names, self._moving_mask(blocks), lb, ub, cfg, self._solvers, diag,
+                    constrained=self.constrained, qd=v[cols], static_rows_at=static_rows_at)
+        attempt = run_stages(TORQUE_STAGES, qp)
+        qdd = np.zeros(self._nv)
+        qdd[cols] = attempt.command
+        qdd[unc] = a_unc
+        tau = n_bias + M @ qdd  # eq. (4)
+        command = self._B.T @ tau
+        return self._finish(diag, attempt, command, A, b, names, measure, limit, (t0, t1, t2))
+
+    def _nonfinite_step(self, t, q, v) -> ControlStep:
+        # Gravity compensation at the last finite configuration: a defined, finite command.
+        command = np.zeros(self._command_size())
+        if self._last_finite_q is not None:
+            self._plant.SetPositions(self._plant_context, self._last_finite_q)
+            self._plant.SetVelocities(self._plant_context, np.zeros(self._nv))
+            command = self._B.T @ (-self._plant.CalcGravityGeneralizedForces(self._plant_context))
+        diag = VfiDiagnostics(time=t, status=STATUS_NONFINITE, solver_status="NonFiniteState", fallback=True,
+                              command=command, u=np.zeros(len(self._cols)))
+        return ControlStep(command, diag)
+
+
+__all__ = ["VfiTorqueController"]

@@ -1,0 +1,83 @@
+"""The velocity-level controller, eq. (1): ``min ‖J q̇ + η x̃‖² + λ²‖q̇‖²`` s.t. first-order VFIs
+(eqs. 5, 7, 11, 13, 14); ``command`` = joint velocities (plant velocity order).
+
+A step that cannot be solved follows :data:`vfi_drake.control.fallback.VELOCITY_STAGES` and
+ends in zero velocity; a non-finite state commands zero velocity with status 2.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from vfi_drake.control.base import ControlStep, VfiControllerBase
+from vfi_drake.control.diagnostics import STATUS_NONFINITE, VfiDiagnostics, new_diagnostics
+from vfi_drake.control.fallback import VELOCITY_STAGES, CurvatureRows, StepQp, run_stages
+
+
+class VfiVelocityController(VfiControllerBase):
+    """Eq. (1) with first-order VFIs; ``command`` = joint velocities (plant velocity order)."""
+
+    order = 1
+
+    def _step(self, t, q, v) -> ControlStep:
+        cfg = self.config
+        t0 = time.perf_counter()
+        ev = self._evaluate(q, v)
+        t1 = time.perf_counter()
+        ts = self._task_slice
+        x_err = self._task.error(ev.values[ts])
+        J_task = ev.jacobians[ts][:, self._cols]
+        blocks = self._rows(ev, t, q, v)
+        A_full, b, names, measure, limit = self._stack(blocks)
+        # Held joints have q̇ = 0, so only the controlled columns remain.
+        A = A_full[:, self._cols]
+        t2 = time.perf_counter()
+        H = 2.0 * (J_task.T @ J_task + cfg.damping**2 * self._eye)
+        f = 2.0 * cfg.eta * J_task.T @ x_err
+        if self._lemma1 is None:
+            self._lemma1 = self._check_lemma1(blocks)
+        diag = new_diagnostics(t, x_err, ev.jacobians[ts] @ v, self._lemma1)
+        lb = ub = None
+        if self.constrained:
+            # The servos' speed limit, and an acceleration limit that keeps each command close to
+            # the last one — which is also where the discrete-time correction's curvature term is
+            # evaluated (vfi.vfi_rhs).
+            step = cfg.max_joint_acceleration * self._dt if self._dt > 0.0 else np.inf
+            vc = v[self._cols]
+            ub = np.minimum(self._speed, vc + step)
+            lb = np.minimum(np.maximum(-self._speed, vc - step), ub)
+
+        def rows_at_command(u1: np.ndarray, h: float) -> CurvatureRows:
+            return self._rows_at_command(ev, t, q, blocks, u1, h)
+
+        qp = StepQp(H, f, A, b, names, self._moving_mask(blocks), lb, ub, cfg, self._solvers, diag,
+                    constrained=self.constrained, speed_limit=self._speed, dt=self._dt,
+                    rows_at_command=rows_at_command)
+        attempt = run_stages(VELOCITY_STAGES, qp)
+        command = np.zeros(self._nv)
+        command[self._cols] = attempt.command
+        return self._finish(diag, attempt, command, A, b, names, measure, limit, (t0, t1, t2))
+
+    def _rows_at_command(self, ev, t, q, blocks, u1, h) -> CurvatureRows:
+        """The rows :func:`~vfi_drake.control.fallback.curvature_at_command` needs: at ``q``
+        with velocity ``u₁`` and no correction, and at ``q + h·u₁`` (Jacobians only), the rows
+        of constraints that query SceneGraph kept from the first pass."""
+        cmd = np.zeros(self._nv)
+        cmd[self._cols] = u1
+        _, b0, names0, _, _ = self._stack(self._rows(ev, t, q, cmd, dt=0.0, reuse=blocks))
+        plant, ctx = self._plant, self._plant_context
+        plant.SetPositions(ctx, q + h * cmd)
+        plant.SetVelocities(ctx, cmd)
+        ev_h = self._batch.evaluate(ctx, bias=False)
+        A_h, _, names_h, _, _ = self._stack(self._rows(ev_h, t, q + h * cmd, cmd, dt=0.0, reuse=blocks))
+        return CurvatureRows(b0, names0, A_h[:, self._cols], names_h)
+
+    def _nonfinite_step(self, t, q, v) -> ControlStep:
+        diag = VfiDiagnostics(time=t, status=STATUS_NONFINITE, solver_status="NonFiniteState", fallback=True,
+                              command=np.zeros(self._nv), u=np.zeros(len(self._cols)))
+        return ControlStep(np.zeros(self._nv), diag)
+
+
+__all__ = ["VfiVelocityController"]
