@@ -2,7 +2,8 @@
 
 Everything runs real pypot code (``from_config(..., use_dummy_io=True)``: pypot motor objects and
 its 50 Hz DummyController thread moving present_position toward goal_position at 360 deg/s);
-nothing is mocked. The closed-loop runs are real time (50 Hz), so this file takes ~25 s.
+nothing is mocked. The closed-loop runs are real time (50 Hz), so this file takes ~20 s. The
+same runs on an emulated serial bus, faults included, are in test_hardware_bus.py.
 """
 
 from __future__ import annotations
@@ -11,7 +12,6 @@ import dataclasses
 import json
 import os
 import signal
-import threading
 from argparse import Namespace
 
 import numpy as np
@@ -28,8 +28,11 @@ from pydrake.systems.framework import PortDataType  # noqa: E402
 
 from vfi_drake.runs import hardware_run  # noqa: E402
 from vfi_drake.core.config import ConfigError  # noqa: E402
-from vfi_drake.constraints.base import ConeConstraintConfig, PlaneConstraintConfig  # noqa: E402
-from vfi_drake.runs.closed_loop import referee_trace, simulate, summarize  # noqa: E402
+from vfi_drake.constraints.cone import ConeConstraintConfig  # noqa: E402
+from vfi_drake.constraints.plane import PlaneConstraintConfig  # noqa: E402
+from vfi_drake.runs.closed_loop import simulate  # noqa: E402
+from vfi_drake.runs.referee import referee_log  # noqa: E402
+from vfi_drake.runs.reports import summarize  # noqa: E402
 from vfi_drake.robot.hardware.startup import capture_backends, make_hardware_backend, new_contacts_along  # noqa: E402
 from vfi_drake.robot.mapping import urdf_from_pypot  # noqa: E402
 from vfi_drake.robot.model import POPPY_JOINTS  # noqa: E402
@@ -134,8 +137,7 @@ def test_closed_loop_dry_run_matches_simulation_and_respects_constraints():
     np.testing.assert_array_equal(np.sign(dq_hw[moving]), np.sign(dq_sim[moving]))
     assert np.all(np.abs(dq_hw[moving]) > 0.5 * np.abs(dq_sim[moving]))
     # Every constraint holds on the measured positions (SceneGraph referee included).
-    trace = referee_trace(scenario, hw_log)
-    summary = summarize(scenario, hw_log, trace)
+    summary = summarize(scenario, hw_log, referee_log(hw_log))
     cons = scenario.controller.constraints
     phi_safe = next(c.phi_safe for c in cons if isinstance(c, ConeConstraintConfig))
     d_safe = min(c.d_safe for c in cons if isinstance(c, PlaneConstraintConfig))
@@ -161,7 +163,7 @@ def test_main_dry_run_writes_summary_csv_and_png(tmp_path):
     assert summary["hardware"]["dry_run"] and summary["hardware"]["bus_errors"] == 0
     assert {"missed_deadlines", "clamped", "watchdog_trips", "update_interval_ms_median"} <= set(summary["hardware"])
     header = (out / f"{name}.csv").read_text().splitlines()[0].split(",")
-    assert header[:3] == ["t", "task_error_m", "cup_angle_rad"] and "q_l_elbow_y" in header
+    assert header[:3] == ["t", "task_error_m", "margin_cup_cone_rad"] and "q_l_elbow_y" in header
     assert len((out / f"{name}.csv").read_text().splitlines()) == 52
     assert (out / f"{name}_hardware.csv").read_text().startswith("t,wall_s,nan_commands")
     assert (out / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -169,19 +171,20 @@ def test_main_dry_run_writes_summary_csv_and_png(tmp_path):
 
 def test_main_ctrl_c_shuts_the_robot_down_and_still_reports(tmp_path):
     out = tmp_path / "hw"
-    timer = threading.Timer(2.5, os.kill, (os.getpid(), signal.SIGINT))  # mid-run (start move ~1.6 s)
-    with capture_backends() as made:
-        timer.start()
-        try:
-            code = hardware_run.main(Namespace(dry_run=True, scenario=str(_fast_scenario_file(tmp_path)),
-                                               out=str(out), duration=6.0))
-        finally:
-            timer.cancel()
+
+    def on_event(event, hw):
+        if event == "update" and hw.updates == 30:  # mid-run, whatever the wall clock says
+            os.kill(os.getpid(), signal.SIGINT)
+
+    with capture_backends(on_event) as made:
+        code = hardware_run.main(Namespace(dry_run=True, scenario=str(_fast_scenario_file(tmp_path)),
+                                           out=str(out), duration=6.0))
     assert code == 130
     summary = json.loads((out / "summary.json").read_text())["cup_on_table_hardware"]
     assert summary["outcome"] == "interrupted" and summary["hardware"]["connected"]
+    assert summary["hardware"]["updates"] == 30
     assert made[0].closed and all(m.compliant for m in made[0].robot.upper_body)
-    assert len((out / "cup_on_table_hardware_hardware.csv").read_text().splitlines()) > 1
+    assert len((out / "cup_on_table_hardware_hardware.csv").read_text().splitlines()) == 31
 
 
 def _fast_scenario_file(tmp_path):
