@@ -42,8 +42,10 @@ from dqrobotics import DQ, E_, conj, haminus8, translation, vec4  # noqa: E402
 from dqrobotics.robot_modeling import DQ_Kinematics, DQ_SerialManipulatorDH  # noqa: E402
 import quadprog  # noqa: E402
 
-from vfi_drake.constraints.base import (  # noqa: E402
-    ConeConstraint, JointLimitsConstraint, PlaneConstraint, TorsoArmConstraint)
+from vfi_drake.constraints.cone import ConeConstraint  # noqa: E402
+from vfi_drake.constraints.joint_limits import JointLimitsConstraint  # noqa: E402
+from vfi_drake.constraints.plane import PlaneConstraint  # noqa: E402
+from vfi_drake.constraints.torso_arm import TorsoArmConstraint  # noqa: E402
 from vfi_drake.core.geometry import PARALLEL_EPS  # noqa: E402
 
 
@@ -172,7 +174,7 @@ class DqWorkload:
         self.cup = attach(line.frame, line.p_F)
         self.cup_dir = DQ([0.0, *line.direction_F])
         self.cone_ref = self._world_line(ref)
-        self.cone_safe = float(cone._f_safe[0])
+        self.cone_safe = float(cone.row_spec().D_safe[0])
         self.planes = []
         for name in ("lateral_1", "lateral_2", "lateral_3", "lateral_4"):
             pc: PlaneConstraint = cons[name]
@@ -182,7 +184,7 @@ class DqWorkload:
         self.plane_of_task = self._world_plane(self.task_plane)
         jl: JointLimitsConstraint = cons["joint_limits"]
         self.limits = []
-        for (kind, child, parent), f_safe in zip(jl.pairs(), jl._f_safe):
+        for (kind, child, parent), f_safe in zip(jl.pairs(), jl.row_spec().D_safe):
             self.limits.append((attach(child.frame, child.p_F), DQ([0.0, *child.direction_F]),
                                 attach(parent.frame, parent.p_F), DQ([0.0, *parent.direction_F]), float(f_safe)))
         ta: TorsoArmConstraint = cons["torso_arm"]

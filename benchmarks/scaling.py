@@ -22,7 +22,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import machine, stats_us, with_solver  # noqa: E402
 
-from vfi_drake.control.controllers import make_controller  # noqa: E402
+from vfi_drake.robot.scene import make_controller  # noqa: E402
 from vfi_drake.robot.model import POPPY_JOINTS  # noqa: E402
 from vfi_drake.robot.scenario import load_scenario_data, scenario_from_dict  # noqa: E402
 from vfi_drake.robot.scene import make_controller_plant  # noqa: E402

@@ -5,7 +5,7 @@ Usage (from the repository root)::
 
     python models/build_poppy_model.py [path/to/poppy_upper_body.json] [-o models/poppy_upper_body.sdf]
 
-The json (default ``../shared/poppy/poppy_upper_body.json``) holds numbers read out of the
+The json (default ``tests/data/poppy_upper_body.json``, a copy of the Poppy data with its attribution) holds numbers read out of the
 Poppy Humanoid URDF, its STL meshes and the pypot motor configuration. This script turns those
 numbers into an SDFormat 1.9 model with primitive geometry only, so that the project never needs
 the meshes or the json at run time. See ``models/README.md`` for how every number is derived and
@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_JSON = REPO_ROOT / ".." / "shared" / "poppy" / "poppy_upper_body.json"
+DEFAULT_JSON = REPO_ROOT / "tests" / "data" / "poppy_upper_body.json"
 DEFAULT_OUT = REPO_ROOT / "models" / "poppy_upper_body.sdf"
 
 MODEL_NAME = "poppy"

@@ -9,13 +9,14 @@ import json
 import numpy as np
 import pytest
 
-from vfi_drake.constraints.base import ConstraintConfig
+from vfi_drake.constraints.registry import ConstraintConfig
 from vfi_drake.core.config import convert
 from vfi_drake.robot.model import POPPY_JOINTS
 from vfi_drake.robot.scene import make_controller_plant
 from vfi_drake.runs import campaign
+from vfi_drake.constraints.torso_arm import segment_line_distance
+from vfi_drake.runs.referee import Referee
 from vfi_drake.runs.campaign import (
-    Referee,
     build_report,
     episode_mode,
     episode_seed,
@@ -24,7 +25,6 @@ from vfi_drake.runs.campaign import (
     make_episode,
     run_campaign,
     run_episode,
-    segment_line_distance,
 )
 from vfi_drake.runs.campaign import params, sampling, scoring
 from vfi_drake.runs.campaign.sampling import sample_gains
@@ -55,8 +55,8 @@ def test_episode_is_reproducible_and_starts_safe():
     np.testing.assert_array_equal(s1.initial_q(), s2.initial_q())
     assert s1.controller == s2.controller
     # Every constraint starts on its admissible side (independent referee), and the gains are valid.
-    ref = Referee(make_controller_plant(s1), s1.controller.constraints, s1.controlled_joints)
-    assert np.all(ref.margins(s1.initial_q()) > 0)
+    ref = Referee(s1)
+    assert np.all(ref.constraint_margins(s1.initial_q()) > 0)
     assert s1.controller.vfi.eta1**2 > 4 * s1.controller.vfi.eta2
     kinds = {c.kind for c in s1.controller.constraints}
     assert {"joint_limits", "torso_arm", "plane", "scene_collision"} <= kinds
@@ -67,7 +67,7 @@ def test_episode_is_reproducible_and_starts_safe():
     scene = next(c for c in s1.controller.constraints if c.kind == "scene_collision")
     assert (scene.influence_distance, scene.d_safe) == (params.SCENE_INFLUENCE_M, params.SCENE_D_SAFE_M)
     assert ("chest", "r_upper_arm") in scene.exclude and ("chest", "l_upper_arm") not in scene.exclude
-    assert ref.margins(s1.initial_q())[ref.kinds.index("scene_collision")] > params.SCENE_START_CLEARANCE_M
+    assert ref.constraint_margins(s1.initial_q())[ref.kinds.index("scene_collision")] > params.SCENE_START_CLEARANCE_M
 
 
 def test_referee_scene_and_moving_sphere():
@@ -80,14 +80,16 @@ def test_referee_scene_and_moving_sphere():
         "d_safe": 0.02, "trajectory": {"kind": "linear", "start": (x0 + [0.2, 0, 0]).tolist(), "velocity": [-0.1, 0, 0],
                                        "t_start": 0.0, "t_stop": 10.0}}, "mv")
     scene = next(c for c in scenario.controller.constraints if c.kind == "scene_collision")
-    ref = Referee(plant, [moving, scene], scenario.controlled_joints)
+    ref = Referee(scenario.with_controller(constraints=[moving, scene]))
     # Moving sphere: from the trajectory's position at the given time.
-    assert ref.margins(q, 0.0)[0] == pytest.approx(0.2 - 0.08)
-    assert ref.margins(q, 1.0)[0] == pytest.approx(0.1 - 0.08)
-    # Scene: SceneGraph's closest pair over every candidate pair, excluded ones included.
-    oracle = get_world().scene(scene)
-    assert ref.margins(q)[1] == pytest.approx(float(np.min(oracle.distances(q, 0.2))) - scene.d_safe)
-    assert ref.scene_closest["scene_collision"][1]
+    assert ref.constraint_margins(q, 0.0)[0] == pytest.approx(0.2 - 0.08)
+    assert ref.constraint_margins(q, 1.0)[0] == pytest.approx(0.1 - 0.08)
+    # Scene: SceneGraph's closest pair over the constraint's pairs (its exclusions are constant
+    # distances no controlled joint changes), on a SceneGraph model of the referee's own.
+    oracle = ref.constraints[1]
+    assert oracle.plant is not plant
+    assert ref.constraint_margins(q)[1] == pytest.approx(float(np.min(oracle.distances(q, 0.2))) - scene.d_safe)
+    assert ref.constraints[1].closest()
     # A colliding configuration (SceneGraph) gives a negative scene margin.
     world, rng = get_world(), np.random.default_rng(0)
     idx = [POPPY_JOINTS.index(j) for j in scenario.controlled_joints]
@@ -97,7 +99,7 @@ def test_referee_scene_and_moving_sphere():
         if world.collides(q_bad):
             break
     assert world.collides(q_bad)
-    assert ref.margins(q_bad)[1] < -scene.d_safe
+    assert ref.constraint_margins(q_bad)[1] < -scene.d_safe
 
 
 def test_torque_episode_uses_campaign_time_step():
@@ -123,9 +125,9 @@ def test_moving_sphere_episode_starts_at_rest_and_safe():
     mv = next(c for c in scenario.controller.constraints if c.kind == "moving_sphere")
     t0, t1 = mv.trajectory.times
     assert 0 < t0 < t1 and np.allclose(mv.trajectory.velocity_at(0.0), 0)
-    ref = Referee(make_controller_plant(scenario), [mv], scenario.controlled_joints)
-    assert ref.margins(scenario.initial_q(), 0.0)[0] > 0  # starts safe
-    assert ref.margins(scenario.initial_q(), t1)[0] < ref.margins(scenario.initial_q(), 0.0)[0]  # then closes in
+    ref = Referee(scenario.with_controller(constraints=[mv]))
+    assert ref.constraint_margins(scenario.initial_q(), 0.0)[0] > 0  # starts safe
+    assert ref.constraint_margins(scenario.initial_q(), t1)[0] < ref.constraint_margins(scenario.initial_q(), 0.0)[0]
 
 
 def test_moving_obstacle_episodes_draw_gains_with_a_slow_root_floor():

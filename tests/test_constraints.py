@@ -7,17 +7,14 @@ import numpy as np
 import pytest
 
 from vfi_drake.core.config import ConfigError, from_dict
-from vfi_drake.constraints.base import (
-    ConeConstraintConfig,
-    CylinderConstraintConfig,
-    JointBoundsConstraintConfig,
-    JointLimitsConstraintConfig,
-    PairData,
-    PlaneConstraintConfig,
-    SphereConstraintConfig,
-    StepState,
-    TorsoArmConstraintConfig,
-)
+from vfi_drake.constraints.base import BuildContext, PairData, StepState
+from vfi_drake.constraints.cone import ConeConstraintConfig
+from vfi_drake.constraints.cylinder import CylinderConstraintConfig
+from vfi_drake.constraints.joint_bounds import JointBoundsConstraintConfig
+from vfi_drake.constraints.joint_limits import JointLimitsConstraintConfig
+from vfi_drake.constraints.plane import PlaneConstraintConfig
+from vfi_drake.constraints.sphere import SphereConstraintConfig
+from vfi_drake.constraints.torso_arm import TorsoArmConstraintConfig
 from vfi_drake.core.distances import DistanceBatch
 from vfi_drake.robot.model import LEFT_ARM_JOINTS, POPPY_JOINTS, TORSO_JOINTS, joint_limits
 from vfi_drake.core.primitive_configs import LineConfig, PlaneConfig, PointConfig
@@ -70,7 +67,7 @@ def random_q(plant, rng):
 @pytest.mark.parametrize("index", range(len(all_configs())))
 def test_row_jacobian_matches_finite_differences_of_its_distance(plant, index):
     cfg = all_configs()[index]
-    constraint = cfg.build(plant, controlled_joints=CONTROLLED)
+    constraint = cfg.build(plant, BuildContext(controlled_joints=tuple(CONTROLLED)))
     rng = np.random.default_rng(index)
     h = 1e-6
     for _ in range(5):
@@ -107,7 +104,7 @@ def test_first_and_second_order_right_hand_sides(plant):
 
 
 def test_joint_limit_rows_measure_the_distance_to_the_middle_of_the_range(plant):
-    c = JointLimitsConstraintConfig().build(plant, controlled_joints=CONTROLLED)
+    c = JointLimitsConstraintConfig().build(plant, BuildContext(controlled_joints=tuple(CONTROLLED)))
     lo, hi = joint_limits(plant, CONTROLLED)
     rng = np.random.default_rng(3)
     for _ in range(10):
@@ -127,9 +124,9 @@ def test_joint_limit_rows_measure_the_distance_to_the_middle_of_the_range(plant)
 
 def test_joint_limit_margin_validation(plant):
     with pytest.raises(ConfigError, match="margin"):
-        JointLimitsConstraintConfig(margin=2.0).build(plant, controlled_joints=CONTROLLED)
+        JointLimitsConstraintConfig(margin=2.0).build(plant, BuildContext(controlled_joints=tuple(CONTROLLED)))
     with pytest.raises(ConfigError, match="nope"):
-        JointLimitsConstraintConfig(joints=["nope"]).build(plant, controlled_joints=CONTROLLED)
+        JointLimitsConstraintConfig(joints=["nope"]).build(plant, BuildContext(controlled_joints=tuple(CONTROLLED)))
 
 
 def test_torso_arm_switch_is_continuous(plant):

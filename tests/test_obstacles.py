@@ -14,13 +14,9 @@ from vfi_drake.control.config import ControllerConfig
 from vfi_drake.control.diagnostics import STATUS_FALLBACK
 from vfi_drake.core.distances import DistanceBatch
 from vfi_drake.runs.closed_loop import build_closed_loop, simulate
-from vfi_drake.constraints.obstacles import (
-    LinearTrajectoryConfig,
-    MovingPlaneConstraintConfig,
-    MovingSphereConstraintConfig,
-    PiecewiseTrajectoryConfig,
-    SinusoidTrajectoryConfig,
-)
+from vfi_drake.constraints.moving_plane import MovingPlaneConstraintConfig
+from vfi_drake.constraints.moving_sphere import MovingSphereConstraintConfig
+from vfi_drake.core.trajectories import LinearTrajectoryConfig, PiecewiseTrajectoryConfig, SinusoidTrajectoryConfig
 from vfi_drake.core.primitive_configs import PointConfig
 from vfi_drake.robot.scenario import load_scenario
 from vfi_drake.robot.scene import make_controller_plant

@@ -11,17 +11,15 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from vfi_drake.core.config import ConfigError, from_dict
-from vfi_drake.constraints.base import PlaneConstraint, StepState
-from vfi_drake.control.controllers import ControllerConfig
-from vfi_drake.runs.closed_loop import _to_log, build_closed_loop
+from vfi_drake.constraints.base import StepState
+from vfi_drake.constraints.plane import PlaneConstraint
+from vfi_drake.control.config import ControllerConfig
+from vfi_drake.runs.closed_loop import build_closed_loop, to_log
 from vfi_drake.robot.model import POPPY_JOINTS
 from vfi_drake.robot.scenario import load_scenario
-from vfi_drake.constraints.scene_collision import (
-    SceneCollisionConstraintConfig,
-    displacement_bound_rhs,
-    tunnelling_margin,
-)
-from vfi_drake.robot.scene import make_controller_plant
+from vfi_drake.constraints.scene_collision import SceneCollisionConstraintConfig
+from vfi_drake.constraints.scene_geometry import displacement_bound_rhs, tunnelling_margin
+from vfi_drake.robot.scene import build_context, make_controller_plant
 from vfi_drake.core.vfi import VfiGains
 
 
@@ -38,7 +36,7 @@ def plant(scenario):
 @pytest.fixture(scope="module")
 def evaluator(scenario, plant):
     cfg = SceneCollisionConstraintConfig(influence_distance=0.08, d_safe=0.01, tunnelling_check="off")
-    return cfg.build(plant, scenario=scenario)
+    return cfg.build(plant, build_context(scenario))
 
 
 def test_scene_model_has_the_controller_plant_indexing(evaluator, plant):
@@ -133,13 +131,13 @@ def test_witness_jump_test():
     """The hybrid drift's jump test: a witness point moving across a face (as on the cup's flat
     base over the table top) is a jump; motion of order fd_step, or the pair reported the other
     way round, is not."""
-    from vfi_drake.constraints.scene_collision import _witness_jump
+    from vfi_drake.constraints.scene_geometry import witness_jump
 
     w0 = (1, np.zeros(3), np.zeros(3), np.array([0.0, 0.0, 1.0]))
-    assert not _witness_jump(w0, (1, np.full(3, 1e-6), np.zeros(3), np.array([0.0, 1e-6, 1.0])), 1e-4)
-    assert _witness_jump(w0, (1, np.array([0.02, 0.0, 0.0]), np.zeros(3), w0[3]), 1e-4)
+    assert not witness_jump(w0, (1, np.full(3, 1e-6), np.zeros(3), np.array([0.0, 1e-6, 1.0])), 1e-4)
+    assert witness_jump(w0, (1, np.array([0.02, 0.0, 0.0]), np.zeros(3), w0[3]), 1e-4)
     # The same pair reported the other way round: points swap, the normal flips.
-    assert not _witness_jump(w0, (2, np.zeros(3), np.zeros(3), -w0[3]), 1e-4)
+    assert not witness_jump(w0, (2, np.zeros(3), np.zeros(3), -w0[3]), 1e-4)
 
 
 def test_scene_rows_take_their_own_second_order_gains(scenario, plant):
@@ -148,8 +146,8 @@ def test_scene_rows_take_their_own_second_order_gains(scenario, plant):
     stiff = SceneCollisionConstraintConfig(influence_distance=0.08, tunnelling_check="off", drift="fixed_normal",
                                            eta1=20.0, eta2=80.0)
     gains = VfiGains(eta=0.36, eta1=1.5, eta2=0.3)
-    b0 = base.build(plant, scenario=scenario).rows(None, StepState(0.0, q, v, 2, gains))
-    b1 = stiff.build(plant, scenario=scenario).rows(None, StepState(0.0, q, v, 2, gains))
+    b0 = base.build(plant, build_context(scenario)).rows(None, StepState(0.0, q, v, 2, gains))
+    b1 = stiff.build(plant, build_context(scenario)).rows(None, StepState(0.0, q, v, 2, gains))
     live = ~np.isnan(b0.measure)
     expected = 20.0 * b0.rate + 80.0 * (b0.D - b0.D_safe) + (b0.b - 1.5 * b0.rate - 0.3 * (b0.D - b0.D_safe))
     np.testing.assert_allclose(b1.b[live], expected[live], rtol=1e-9, atol=1e-12)
@@ -161,7 +159,7 @@ def test_scene_rows_take_their_own_second_order_gains(scenario, plant):
 
 def test_filters_and_exclusions(scenario, plant):
     cfg = SceneCollisionConstraintConfig(exclude=[("chest", "l_upper_arm")], tunnelling_check="off")
-    c = cfg.build(plant, scenario=scenario)
+    c = cfg.build(plant, build_context(scenario))
     names = set(c.row_names)
     assert not any("chest|l_upper_arm" in n or "l_upper_arm|chest" in n for n in names)
     assert any("chest|r_upper_arm" in n for n in names)
@@ -177,7 +175,7 @@ def test_filters_and_exclusions(scenario, plant):
            for p in qo.ComputeSignedDistancePairwiseClosestPoints(0.5)}
     assert frozenset(("chest", "l_upper_arm")) not in raw
     with pytest.raises(ConfigError, match="no_such_body"):
-        SceneCollisionConstraintConfig(exclude=[("chest", "no_such_body")]).build(plant, scenario=scenario)
+        SceneCollisionConstraintConfig(exclude=[("chest", "no_such_body")]).build(plant, build_context(scenario))
     with pytest.raises(ConfigError, match="influence_distance"):
         from_dict(SceneCollisionConstraintConfig, {"influence_distance": 0.01, "d_safe": 0.02})
 
@@ -206,13 +204,13 @@ def test_tunnelling_guard():
     plant = make_controller_plant(scenario)
     cfg = SceneCollisionConstraintConfig(influence_distance=0.03, d_safe=0.01, max_closing_speed=0.5)
     with pytest.warns(UserWarning, match="influence_distance"):
-        cfg.build(plant, scenario=scenario)
+        cfg.build(plant, build_context(scenario))
     with pytest.raises(ConfigError, match="influence_distance"):
         SceneCollisionConstraintConfig(influence_distance=0.03, d_safe=0.01, tunnelling_check="error").build(
-            plant, scenario=scenario)
+            plant, build_context(scenario))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        SceneCollisionConstraintConfig(influence_distance=0.08, d_safe=0.01).build(plant, scenario=scenario)
+        SceneCollisionConstraintConfig(influence_distance=0.08, d_safe=0.01).build(plant, build_context(scenario))
     # The displacement bound with Δt gives the VFI row; without it the gain grows by 1/Δt.
     assert displacement_bound_rhs(np.array([0.1]), 2.0, 0.01)[0] == pytest.approx(0.2)
     assert displacement_bound_rhs(np.array([0.1]), 2.0, 0.01, scale_by_period=False)[0] == pytest.approx(20.0)
@@ -249,7 +247,7 @@ def _wall_run(unit_mixed: bool) -> np.ndarray:
     sim = Simulator(loop.diagram)
     sim.Initialize()
     sim.AdvanceTo(scenario.duration)
-    log = _to_log(scenario, loop.logger.rows, 0.0, loop.controller)
+    log = to_log(scenario, loop.logger.rows, 0.0, loop.controller)
     if not unit_mixed:
         assert not log.fallback.any()
     # (The unit-mixed row, once through the wall, asks for a retreat faster than the servos'
@@ -285,7 +283,7 @@ def _feature_distances(evaluator, q, keys) -> dict:
 def test_feature_rows_jacobian_and_drift_match_finite_differences(scenario, plant):
     # A wide feature zone, so that many features of the random states are checked.
     evaluator = SceneCollisionConstraintConfig(influence_distance=0.08, d_safe=0.01, feature_zone=0.07,
-                                               tunnelling_check="off").build(plant, scenario=scenario)
+                                               tunnelling_check="off").build(plant, build_context(scenario))
     rate_err, drift_err, drift_scale, n = [], [], [], 0
     for q, v, a in _random_states(scenario, 6, 4):
         live = evaluator._live_terms(q, v)
@@ -332,8 +330,9 @@ def test_feature_rows_stop_the_box_on_box_creep():
     # pair the distance crept 1.9 mm below d_safe = 5 mm; with the feature rows it holds.
     import dataclasses
 
-    from vfi_drake.runs.campaign import Referee, _world, make_episode
+    from vfi_drake.runs.campaign import make_episode
     from vfi_drake.runs.closed_loop import run_closed_loop
+    from vfi_drake.runs.referee import Referee
 
     worst = {}
     for k in (0, 16):
@@ -342,8 +341,8 @@ def test_feature_rows_stop_the_box_on_box_creep():
                                         for c in sc.controller.constraints]
         sc = sc.replace(duration=4.0)
         loop, _ = run_closed_loop(sc, initial_velocity=extra["v0"])
-        ref = Referee(_world().plant, sc.controller.constraints, sc.controlled_joints)
-        j = ref.names.index("scene_collision")
-        worst[k] = min(ref.margins(r[1][:15], r[0])[j] for r in loop.logger.rows)
+        rows = loop.logger.rows
+        verdict = Referee(sc).score(np.array([r[0] for r in rows]), np.array([r[1][:15] for r in rows]))
+        worst[k] = verdict.worst["scene_collision"]
     assert worst[0] < -1e-3
     assert worst[16] > -1e-4

@@ -17,10 +17,16 @@ from vfi_drake.control.multi_task import MultiTaskConfig
 from vfi_drake.robot.scenario import load_scenario
 from vfi_drake.constraints.scene_collision import SceneCollisionConstraintConfig
 from vfi_drake.robot.scene import make_controller_plant
-from vfi_drake.runs.whole_body import collision_trace, main, summarize_run
+from vfi_drake.runs.referee import referee_log
+from vfi_drake.runs.reports import summarize
+from vfi_drake.runs.whole_body import main
 
 TOL = 1e-3
 TORSO = {"pelvis", "abs_motors", "abdomen", "spine", "bust_motors", "chest", "neck", "head"}
+
+
+def _scene_name(scenario) -> str:
+    return next(c.name for c in scenario.controller.constraints if isinstance(c, SceneCollisionConstraintConfig))
 
 
 def _d_safe(scenario) -> float:
@@ -34,7 +40,7 @@ def velocity_runs():
     for constrained in (True, False):
         s = scenario.with_controller(constrained=constrained)
         log = simulate(s)
-        out[constrained] = (s, log, collision_trace(s, log))
+        out[constrained] = (s, log, referee_log(log))
     return out
 
 
@@ -52,21 +58,23 @@ def test_scenario_controls_all_joints_with_a_two_hand_task():
 
 
 def test_velocity_cqp_keeps_every_pair_at_d_safe(velocity_runs):
-    scenario, log, trace = velocity_runs[True]
+    scenario, log, verdict = velocity_runs[True]
     d_safe = _d_safe(scenario)
-    assert trace.penetrations.sum() == 0
-    assert trace.min_distance.min() >= d_safe - TOL
+    assert verdict.penetration_steps == 0
+    assert verdict.worst[_scene_name(scenario)] >= -TOL
     assert not log.fallback.any()
-    s = summarize_run(scenario, log, trace)
+    s = summarize(scenario, log, verdict)
+    assert s["min_protected_distance_m"] >= d_safe - TOL
     assert s["constraints_respected"] and s["max_cup_angle_rad"] <= 0.1 + TOL
     # Both hands get (close to) their targets despite the detour.
     assert log.task_error[-1] < 0.02
 
 
 def test_without_the_rows_the_arms_hit_each_other_and_the_torso(velocity_runs):
-    _, log, trace = velocity_runs[False]
+    _, log, verdict = velocity_runs[False]
     pairs = {frozenset((p.body_a, p.body_b)) for c in log.collisions for p in c}
-    assert trace.penetrations.sum() > 0
+    assert verdict.penetration_steps > 0
+    assert "collision" in verdict.violated
     assert any(all(b.startswith(("l_", "cup")) or b.startswith("r_") for b in p) and
                any(b.startswith("l_") for b in p) and any(b.startswith("r_") for b in p) for p in pairs)
     assert any(p & TORSO and any(b.startswith("r_") for b in p) for p in pairs)
@@ -80,11 +88,12 @@ def test_torque_cqp_keeps_every_pair_at_d_safe():
     cfg = next(c for c in scenario.controller.constraints if isinstance(c, SceneCollisionConstraintConfig))
     assert cfg.drift == "hybrid"
     log = simulate(scenario)
-    trace = collision_trace(scenario, log, stride=5)
+    verdict = referee_log(log)
     assert not log.fallback.any()
-    assert trace.penetrations.sum() == 0
+    assert verdict.penetration_steps == 0
     assert all(len(c) == 0 for c in log.collisions)
-    assert trace.min_distance.min() >= _d_safe(scenario) - TOL
+    assert verdict.worst[_scene_name(scenario)] >= -TOL
+    assert verdict.respected
     assert np.isfinite(log.q).all()
 
 
@@ -92,9 +101,9 @@ def test_main_writes_summary_csv_and_figure(tmp_path):
     rc = main(argparse.Namespace(mode="velocity", out=str(tmp_path), duration=1.0))
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert set(summary) == {"velocity_qp", "velocity_cqp"}
-    assert summary["velocity_cqp"]["scenegraph_penetration_steps"] == 0
-    assert summary["velocity_cqp"]["min_protected_distance_m"] >= summary["velocity_cqp"]["d_safe_m"] - TOL
+    assert summary["velocity_cqp"]["scenegraph_collisions"] == 0
+    assert summary["velocity_cqp"]["min_protected_distance_m"] >= _d_safe(load_scenario("whole_body")) - TOL
     assert rc == 0
     header = (tmp_path / "velocity_cqp.csv").read_text().splitlines()[0]
-    assert "min_protected_distance_m" in header
+    assert "margin_collision_m" in header
     assert (tmp_path / "whole_body.png").stat().st_size > 10_000

@@ -5,25 +5,22 @@ The public API is flat: everything below is importable from ``vfi_drake``.
 """
 
 from vfi_drake.core.config import ConfigError
-from vfi_drake.constraints.base import (
-    ConeConstraintConfig,
-    Constraint,
-    CylinderConstraintConfig,
-    JointBoundsConstraintConfig,
-    JointLimitsConstraintConfig,
-    PlaneConstraintConfig,
-    RowBlock,
-    SphereConstraintConfig,
-    StepState,
-    TorsoArmConstraintConfig,
-)
-from vfi_drake.control.controllers import (
-    ControllerConfig,
-    VfiDiagnostics,
-    VfiTorqueController,
-    VfiVelocityController,
-    make_controller,
-)
+from vfi_drake.constraints.base import BuildContext, Constraint, RowBlock, RowSpec, StepState
+from vfi_drake.constraints.cone import ConeConstraintConfig
+from vfi_drake.constraints.cylinder import CylinderConstraintConfig
+from vfi_drake.constraints.joint_bounds import JointBoundsConstraintConfig
+from vfi_drake.constraints.joint_limits import JointLimitsConstraintConfig
+from vfi_drake.constraints.moving_plane import MovingPlaneConstraintConfig
+from vfi_drake.constraints.moving_sphere import MovingSphereConstraintConfig
+from vfi_drake.constraints.plane import PlaneConstraintConfig
+from vfi_drake.constraints.registry import KINDS as CONSTRAINT_KINDS
+from vfi_drake.constraints.scene_collision import SceneCollisionConstraintConfig
+from vfi_drake.constraints.sphere import SphereConstraintConfig
+from vfi_drake.constraints.torso_arm import TorsoArmConstraintConfig
+from vfi_drake.control.config import ControllerConfig
+from vfi_drake.control.diagnostics import VfiDiagnostics
+from vfi_drake.control.torque import VfiTorqueController
+from vfi_drake.control.velocity import VfiVelocityController
 from vfi_drake.core.distances import (
     BatchEvaluation,
     DistanceBatch,
@@ -41,6 +38,7 @@ from vfi_drake.core.primitives import Line, Plane, Point
 from vfi_drake.control.qp import QpConfig, VfiQp
 from vfi_drake.robot.scenario import Scenario, load_scenario, scenario_from_dict
 from vfi_drake.robot.scene import make_controller_plant
+from vfi_drake.robot.scene import make_controller
 from vfi_drake.robot.station import MakePoppyStation
 from vfi_drake.control.tasks import PointPositionTaskConfig, PointToPlaneTaskConfig
 from vfi_drake.core.vfi import VfiGains, vfi_rows
@@ -67,7 +65,10 @@ __all__ = [
     "vfi_rows",
     "Constraint",
     "RowBlock",
+    "RowSpec",
     "StepState",
+    "BuildContext",
+    "CONSTRAINT_KINDS",
     "PlaneConstraintConfig",
     "SphereConstraintConfig",
     "CylinderConstraintConfig",
@@ -75,6 +76,9 @@ __all__ = [
     "JointLimitsConstraintConfig",
     "JointBoundsConstraintConfig",
     "TorsoArmConstraintConfig",
+    "SceneCollisionConstraintConfig",
+    "MovingSphereConstraintConfig",
+    "MovingPlaneConstraintConfig",
     "PointToPlaneTaskConfig",
     "PointPositionTaskConfig",
     "QpConfig",

@@ -20,11 +20,9 @@ closer than ``influence_distance``, and turns each into a VFI row (eqs. 5–7):
     ``h = fd_step / ‖v‖`` (a second SceneGraph query at the shifted configuration). Because
     ``ḋ = J_d(q) v`` holds exactly, this captures everything — the witness points' bias
     accelerations, the rotation of the normal and the witness points sliding — to ``O(h)``.
-  * ``fixed_normal``: ``n̂ᵀ(a_A − a_B)`` with ``a`` the bias accelerations of the witness points,
-    normal and witness points held fixed. It drops ``ṅ̂ᵀ(v_Ca − v_Cb)``: for two spheres that is
-    ``‖v_rel,⊥‖² / ‖c_A − c_B‖ ≥ 0`` (sideways motion opens the gap), so dropping it is
-    conservative; for a face normal it is ``(ω × n̂)ᵀ v_rel`` of either sign, as large as the
-    drift itself on the boxes of this model. It vanishes at rest and costs no second query.
+  * ``fixed_normal``: ``n̂ᵀ(a_A − a_B)`` (bias accelerations of the witness points, normal and
+    witness points held fixed). It drops ``ṅ̂ᵀ(v_Ca − v_Cb)``: ``≥ 0`` for two spheres (so
+    conservative), of either sign and as large as the drift itself for a face normal.
 
   ``tests/test_scene_collision.py`` checks them against finite differences of ``d``.
   ``eta1``/``eta2`` optionally give these rows their own second-order gains (a drift error ``e``
@@ -41,9 +39,8 @@ The model's collision filters hold (adjacent links, the torso group, bodies weld
 and ``exclude`` adds body pairs, applied with a ``CollisionFilterDeclaration`` through
 ``scene_graph.collision_filter_manager(context)``.
 
-The row block has a fixed size — one row per candidate geometry pair, named by body pair — and
-pairs beyond ``influence_distance`` are padded inactive rows ``0·u ≤ 1``, so the QP is not
-rebuilt whenever a pair enters or leaves the influence zone.
+The row block has a fixed size (one row per candidate pair, named by body pair; pairs beyond
+``influence_distance`` padded as ``0·u ≤ 1``), so the QP is not rebuilt as pairs come and go.
 
 Tunnelling guard: only pairs within ``influence_distance`` get a row, so a pair just outside it
 may close ``v_max Δt`` in one control period before it is seen; ``influence_distance − d_safe``
@@ -54,17 +51,18 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
-from pydrake.geometry import Box, Capsule, CollisionFilterDeclaration, Cylinder, GeometrySet, Role, SceneGraph, Sphere
-from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
-from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, Role, SceneGraph
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
 
+from vfi_drake.constraints.base import BuildContext, Constraint, PairData, RowBlock, StepState, assemble_rows
+from vfi_drake.constraints.scene_geometry import convex_core, robot_body, tunnelling_margin, witness_jump
 from vfi_drake.core.config import ConfigError, require, require_nonnegative, require_positive
-from vfi_drake.core.shape_features import ConvexCore, box_core, capsule_core, pair_features, sphere_core
-from vfi_drake.core.vfi import VfiGains, vfi_rows
+from vfi_drake.core.shape_features import pair_features
+from vfi_drake.core.vfi import VfiGains
 
 _INACTIVE_RHS = 1.0  # padded rows read 0·u ≤ 1: always satisfied, never active
 # SceneGraph's box/capsule distances can exceed the exact value by this much (tests/test_shape_features.py).
@@ -127,34 +125,31 @@ class SceneCollisionConstraintConfig:
             require(len(p) == 2 and all(isinstance(s, str) for s in p), f"exclude[{i}]", list(p),
                     "must be a pair of body names")
 
-    def build(self, plant: MultibodyPlant, *, scenario=None, **_) -> "SceneCollisionConstraint":
-        if scenario is None:
-            raise ConfigError(f"{self.name}: a scene_collision constraint needs the scenario (its scene geometry)")
-        return SceneCollisionConstraint(self, plant, scenario)
-
-
-# After the config: constraints.py imports it for its ConstraintConfig union.
-from vfi_drake.constraints.base import Constraint, PairData, RowBlock, StepState  # noqa: E402
+    def build(self, plant: MultibodyPlant, context: BuildContext | None = None) -> SceneCollisionConstraint:
+        if context is None or context.scene_model is None:
+            raise ConfigError(f"{self.name}: a scene_collision constraint needs the scene's SceneGraph model "
+                              "(build it with a BuildContext that has scene_model)")
+        return SceneCollisionConstraint(self, plant, context)
 
 
 class SceneCollisionConstraint(Constraint):
     """The built constraint: owns a small Diagram (plant + SceneGraph of the same scene)."""
 
-    def __init__(self, config: SceneCollisionConstraintConfig, controller_plant: MultibodyPlant, scenario) -> None:
-        from vfi_drake.robot.station import add_scene  # station imports controllers → constraints
+    kind: ClassVar[str] = "scene_collision"
+    queries_scene: ClassVar[bool] = True
 
+    def __init__(self, config: SceneCollisionConstraintConfig, controller_plant: MultibodyPlant,
+                 context: BuildContext) -> None:
         self.name = config.name
         self.config = config
-        builder = DiagramBuilder()
-        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-        add_scene(plant, scenario)
-        plant.Finalize()
-        self._diagram = builder.Build()
-        self._context = self._diagram.CreateDefaultContext()
+        self._robot_model = context.robot_model
+        scene = context.scene_model()
+        plant, scene_graph = scene.plant, scene.scene_graph
+        self._scene = scene  # owns the diagram the contexts below belong to
         self.plant: MultibodyPlant = plant
         self.scene_graph: SceneGraph = scene_graph
-        self._plant_context = plant.GetMyMutableContextFromRoot(self._context)
-        self._sg_context = scene_graph.GetMyMutableContextFromRoot(self._context)
+        self._plant_context = scene.plant_context
+        self._sg_context = scene.scene_graph_context
         if (plant.num_positions(), plant.num_velocities()) != (controller_plant.num_positions(), controller_plant.num_velocities()):
             raise ValueError(f"{self.name}: the scene model ({plant.num_positions()} q) differs from the controller plant "
                              f"({controller_plant.num_positions()} q)")
@@ -165,7 +160,7 @@ class SceneCollisionConstraint(Constraint):
         def body_of(gid):
             return plant.GetBodyFromFrameId(self._inspector.GetFrameId(gid))
 
-        known = {plant.get_body(i).name() for i in plant.GetBodyIndices(plant.GetModelInstanceByName("poppy"))}
+        known = {plant.get_body(i).name() for i in plant.GetBodyIndices(plant.GetModelInstanceByName(context.robot_model))}
         known |= {body_of(g).name() for g in self._inspector.GetAllGeometryIds(Role.kProximity)}
         for i, (a, b) in enumerate(config.exclude):
             for s in (a, b):
@@ -179,8 +174,8 @@ class SceneCollisionConstraint(Constraint):
         if config.exclude:
             decl = CollisionFilterDeclaration()
             for a, b in config.exclude:
-                ga = GeometrySet(plant.GetCollisionGeometriesForBody(_body(plant, a)))
-                gb = GeometrySet(plant.GetCollisionGeometriesForBody(_body(plant, b)))
+                ga = GeometrySet(plant.GetCollisionGeometriesForBody(robot_body(plant, a, context.robot_model)))
+                gb = GeometrySet(plant.GetCollisionGeometriesForBody(robot_body(plant, b, context.robot_model)))
                 decl.ExcludeBetween(ga, gb)
             scene_graph.collision_filter_manager(self._sg_context).Apply(decl)
 
@@ -207,7 +202,7 @@ class SceneCollisionConstraint(Constraint):
         self._X_BG = {g: self._inspector.GetPoseInFrame(g) for r in rows for g in r[:2]}
         # Feature rows (shape_features): the slots whose two shapes are boxes or capsules, whose
         # distance is a minimum over several smooth features; SceneGraph's witness row sees one.
-        cores = {g: _core(self._inspector.GetShape(g)) for r in rows for g in r[:2]}
+        cores = {g: convex_core(self._inspector.GetShape(g)) for r in rows for g in r[:2]}
         self._featured = {i: (r[0], r[1]) for i, r in enumerate(rows)
                           if all(cores[g] is not None and cores[g].kind != "point" for g in r[:2])}
         self._cores = cores
@@ -215,10 +210,8 @@ class SceneCollisionConstraint(Constraint):
         self._n_pair_rows = len(self.row_names)
         k_feat = config.feature_rows if self._featured else 0
         self.row_names += [f"{self.name}[feature#{j}]" for j in range(k_feat)]
-        self.last_pairs: list = []
         self.last_jumps: list[int] = []
-        self.last_features: list[str] = []
-        self._check_tunnelling(scenario)
+        self._check_tunnelling(context.time_step)
 
     # ------------------------------------------------------------------ public helpers
 
@@ -250,11 +243,6 @@ class SceneCollisionConstraint(Constraint):
             out[i] = min(out[i], p.distance)
         return out
 
-    def witness_terms(self, pair) -> tuple[float, np.ndarray, float]:
-        """``(d, J_d, drift)`` of one SceneGraph pair at the current state (module docstring):
-        ``J_d = n̂ᵀ(J_A − J_B)`` and the fixed-normal drift ``n̂ᵀ(a_A − a_B)`` of the witness points."""
-        return self._batched_witness_terms({0: pair})[0]
-
     # ------------------------------------------------------------------ rows
 
     def _live_terms(self, q, v, max_distance=None, witness: dict | None = None) -> dict:
@@ -274,7 +262,8 @@ class SceneCollisionConstraint(Constraint):
         return self._batched_witness_terms(best)
 
     def _batched_witness_terms(self, best: dict) -> dict:
-        """:meth:`witness_terms` of every slot's pair, with one Jacobian and one bias call per
+        """``(d, J_d, drift)`` of every slot's pair (``J_d = n̂ᵀ(J_A − J_B)`` and the fixed-normal drift
+        ``n̂ᵀ(a_A − a_B)`` of the witness points), with one Jacobian and one bias call per
         body."""
         slots = list(best)
         entries = []
@@ -328,7 +317,7 @@ class SceneCollisionConstraint(Constraint):
             if i not in shifted:
                 out[i] = bias
                 continue
-            if witness is not None and _witness_jump(witness[i], shifted_witness[i], tol):
+            if witness is not None and witness_jump(witness[i], shifted_witness[i], tol):
                 self.last_jumps.append(i)
                 out[i] = bias
                 continue
@@ -420,10 +409,6 @@ class SceneCollisionConstraint(Constraint):
         labels = [f"{f[4].name()}|{f[5].name()}: {f[7].label(int(np.flatnonzero(f[7].ids == f[6][1])[0]))}" for f in feats]
         return d, J, drift, labels, [f[6][0] for f in feats]
 
-    #: The velocity controller's curvature pass (``_curvature_at_command``) reuses these rows
-    #: rather than query SceneGraph twice more.
-    reuse_rows_for_curvature = True
-
     def rows(self, data: PairData, step: StepState) -> RowBlock:
         k, nv = self.num_rows, self.plant.num_velocities()
         cfg = self.config
@@ -445,7 +430,6 @@ class SceneCollisionConstraint(Constraint):
         names = self.row_names
         n_feat = k - self._n_pair_rows
         featured = [i for i in terms if i in self._featured and terms[i][0] < cfg.d_safe + cfg.feature_zone]
-        self.last_features = []
         if n_feat and featured:
             with_drift = step.order == 2 or step.dt > 0.0
             fd, fJ, fdrift, labels, fslots = self.feature_terms(step.q, step.v, featured, n_feat, with_drift,
@@ -462,135 +446,49 @@ class SceneCollisionConstraint(Constraint):
             names = list(names)
             for j, lab in enumerate(labels):
                 names[self._n_pair_rows + j] = f"{self.name}[{lab}]"
-            self.last_features = labels
-        rate = J @ step.v
         D_safe = np.full(k, cfg.d_safe)
-        keep_in = np.zeros(k, bool)
-        gains = step.gains
+        gains = None
         if cfg.eta1 is not None:
-            gains = VfiGains(eta=gains.eta, eta1=cfg.eta1, eta2=cfg.eta2, braking=gains.braking)
-        A, b = vfi_rows(step.order, keep_in, D, D_safe, J, gains, rate=rate, bias=bias, dt=step.dt)
-        A[~live] = 0.0
-        b[~live] = _INACTIVE_RHS
-        return RowBlock(A, b, list(names), measure, D_safe.copy(), keep_in, rate, D, D_safe)
+            g = step.gains
+            gains = VfiGains(eta=g.eta, eta1=cfg.eta1, eta2=cfg.eta2, braking=g.braking)
+        block = assemble_rows(D, J, bias, step, names=list(names), D_safe=D_safe, keep_in=np.zeros(k, bool),
+                              limit=D_safe.copy(), measure=measure, gains=gains)
+        block.A[~live] = 0.0
+        block.b[~live] = _INACTIVE_RHS
+        return block
+
+    # ------------------------------------------------------------------ referee
+
+    #: How far the margin's SceneGraph query looks (m); farther pairs count as this far.
+    MARGIN_RANGE = 0.2
+
+    def margin(self, plant, context) -> np.ndarray:
+        """SceneGraph's signed distance of the closest of this constraint's pairs (its own
+        filters and exclusions), minus ``d_safe``, at the positions of ``context``."""
+        d = self.distances(plant.GetPositions(context), self.MARGIN_RANGE)
+        i = int(np.argmin(d))
+        self._closest = "|".join(self.body_pairs[i]) if np.isfinite(d[i]) else ""
+        return np.array([min(float(d[i]), self.MARGIN_RANGE) - self.config.d_safe])
+
+    def closest(self) -> str:
+        return getattr(self, "_closest", "")
 
     # ------------------------------------------------------------------ guard
 
-    def _check_tunnelling(self, scenario) -> None:
+    def _check_tunnelling(self, period: float) -> None:
         cfg = self.config
         if cfg.tunnelling_check == "off":
             return
         v_max = cfg.max_closing_speed
-        margin = tunnelling_margin(cfg.influence_distance, cfg.d_safe, scenario.time_step, v_max)
+        margin = tunnelling_margin(cfg.influence_distance, cfg.d_safe, period, v_max)
         if margin < 0:
             msg = (f"{self.name}.influence_distance = {cfg.influence_distance}: a pair outside it can close "
-                   f"{v_max * scenario.time_step:.4g} m in one control period ({scenario.time_step} s at "
+                   f"{v_max * period:.4g} m in one control period ({period} s at "
                    f"max_closing_speed = {v_max:.3g} m/s), more than "
                    f"influence_distance − d_safe = {cfg.influence_distance - cfg.d_safe:.4g} m (docs/collisions.md)")
             if cfg.tunnelling_check == "error":
                 raise ConfigError(msg)
             warnings.warn(msg, stacklevel=3)
-
-
-def _witness_jump(w0, w1, tol: float) -> bool:
-    """Whether the witness geometry ``(id_A, p_ACa, p_BCb, n̂)`` changed by more than ``tol``
-    (either witness point in its geometry frame, or the unit normal) between two queries."""
-    id0, a0, b0, n0 = w0
-    id1, a1, b1, n1 = w1
-    if id1 != id0:  # the same pair reported the other way round
-        a1, b1, n1 = b1, a1, -n1
-    return bool(np.linalg.norm(a1 - a0) > tol or np.linalg.norm(b1 - b0) > tol or np.linalg.norm(n1 - n0) > tol)
-
-
-def _core(shape) -> ConvexCore | None:
-    """The ``shape_features`` description of a box, capsule or sphere (None otherwise)."""
-    if isinstance(shape, Box):
-        return box_core([shape.width(), shape.depth(), shape.height()])
-    if isinstance(shape, Capsule):
-        return capsule_core(shape.radius(), shape.length())
-    if isinstance(shape, Sphere):
-        return sphere_core(shape.radius())
-    return None
-
-
-def _body(plant: MultibodyPlant, name: str):
-    for i in plant.GetBodyIndices(plant.GetModelInstanceByName("poppy")):
-        if plant.get_body(i).name() == name:
-            return plant.get_body(i)
-    return plant.GetBodyByName(name)
-
-
-def tunnelling_margin(influence_distance: float, d_safe: float, period: float, max_closing_speed: float,
-                      max_closing_acceleration: float = 0.0) -> float:
-    """``(influence_distance − d_safe) − (v Δt + ½ a Δt²)``: ≥ 0 means no pair can jump from
-    outside the influence zone to below ``d_safe`` within one control period unseen."""
-    return (influence_distance - d_safe) - (max_closing_speed * period + 0.5 * max_closing_acceleration * period**2)
-
-
-def displacement_bound_rhs(D_tilde: np.ndarray, eta: float, period: float, *, scale_by_period: bool = True) -> np.ndarray:
-    """Right-hand side, in velocity units, of a keep-out bound written per control step.
-
-    Per step the displacement ``Δd = J_d Δq`` with ``Δq = q̇ Δt`` must satisfy
-    ``−Δd ≤ (η Δt) d̃`` — the rate bound ``ḋ ≥ −η d̃`` integrated over one period. Divided by
-    ``Δt`` this is the VFI row ``−J_d q̇ ≤ η d̃``. Forgetting the ``Δt`` on the right
-    (``scale_by_period=False``: ``−Δd ≤ η d̃``) mixes a rate gain with a displacement and gives
-    ``−J_d q̇ ≤ η d̃ / Δt``: the distance may then drop by ``η d̃`` per step, which overshoots
-    ``d_safe`` once ``η ≥ 1`` (docs/collisions.md). Kept for the test that catches that bug.
-    """
-    D_tilde = np.asarray(D_tilde, float)
-    return eta * D_tilde if scale_by_period else eta * D_tilde / period
-
-
-def max_closing_speed_bound(plant: MultibodyPlant, inspector, joints: list[str], joint_speed: float) -> float:
-    """An upper bound (m/s) on how fast two collision geometries can approach each other.
-
-    A point of a body moves at most ``Σ_j |q̇_j| R_j`` over the controlled joints ``j`` between
-    the body and the world, where ``R_j`` bounds the point's distance to joint ``j``: the sum,
-    along the kinematic path, of the configuration-independent distances between successive
-    joint origins plus the body's collision bounding radius (triangle inequality). Two
-    geometries approach at most at the sum of the two largest such speeds.
-    """
-    context = plant.CreateDefaultContext()
-    controlled = {plant.GetJointByName(n).index() for n in joints}
-    inboard = {plant.get_joint(ji).child_body().index(): plant.get_joint(ji) for ji in plant.GetJointIndices()}
-    speeds = []
-    for bi in range(plant.num_bodies()):
-        body = plant.get_body(BodyIndex(bi))
-        gids = plant.GetCollisionGeometriesForBody(body)
-        if not gids:
-            continue
-        reach = max(_bounding_radius(inspector, g) for g in gids)
-        speed = 0.0
-        p_here = body.EvalPoseInWorld(context).translation()
-        b = body
-        while b.index() in inboard:
-            j = inboard[b.index()]
-            p_joint = j.frame_on_child().CalcPoseInWorld(context).translation()
-            reach += float(np.linalg.norm(p_here - p_joint))
-            p_here = p_joint
-            if j.index() in controlled:
-                speed += joint_speed * reach
-            b = j.parent_body()
-        speeds.append(speed)
-    speeds.sort(reverse=True)
-    return float(sum(speeds[:2]))
-
-
-def _bounding_radius(inspector, gid) -> float:
-    """Radius of a ball about the body origin containing geometry ``gid``."""
-    shape = inspector.GetShape(gid)
-    X_BG = inspector.GetPoseInFrame(gid)
-    if isinstance(shape, Box):
-        r = 0.5 * float(np.linalg.norm([shape.width(), shape.depth(), shape.height()]))
-    elif isinstance(shape, Sphere):
-        r = shape.radius()
-    elif isinstance(shape, Capsule):
-        r = shape.radius() + 0.5 * shape.length()
-    elif isinstance(shape, Cylinder):
-        r = float(np.hypot(shape.radius(), 0.5 * shape.length()))
-    else:
-        r = 0.5
-    return r + float(np.linalg.norm(X_BG.translation()))
 
 
 __all__ = [

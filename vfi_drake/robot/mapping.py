@@ -14,7 +14,7 @@ and the arms are not mirror images). The signs of ``abs_x`` and ``bust_x`` are N
 against hardware (poppy-humanoid flips them in its V-REP setup); check them on the robot.
 
 The table below is data taken from ``joints[*].urdf_from_pypot`` of the extracted Poppy data
-file (``shared/poppy/poppy_upper_body.json``, field ``joint_angle_mapping.formula``); the numbers
+file (``tests/data/poppy_upper_body.json``, field ``joint_angle_mapping.formula``); the numbers
 come from the Poppy Humanoid motor configuration (CC BY-SA / see models/README.md).
 """
 

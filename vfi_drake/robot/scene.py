@@ -14,6 +14,9 @@ import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
+from vfi_drake.constraints.base import BuildContext
+from vfi_drake.control.config import ControllerConfig
+from vfi_drake.control.factory import controller_for_level
 from vfi_drake.robot.model import POPPY_JOINTS, add_cup, add_poppy, add_table, joint_position_indices, joint_velocity_indices
 from vfi_drake.robot.scenario import Scenario
 
@@ -88,4 +91,20 @@ def build_scene_model(scenario: Scenario) -> SceneModel:
                       scene_graph.GetMyMutableContextFromRoot(context))
 
 
-__all__ = ["ROBOT_MODEL", "SceneModel", "add_scene", "build_scene_model", "check_joint_order", "make_controller_plant"]
+def build_context(scenario: Scenario, controlled_joints: list[str] | None = None) -> BuildContext:
+    """What the constraints of ``scenario`` need besides the plant: the controlled joints, the
+    control period and a factory of the scene's SceneGraph model."""
+    joints = scenario.controlled_joints if controlled_joints is None else controlled_joints
+    return BuildContext(controlled_joints=tuple(joints), time_step=float(scenario.time_step),
+                        scene_model=lambda: build_scene_model(scenario), robot_model=ROBOT_MODEL)
+
+
+def make_controller(level: str, plant: MultibodyPlant, config: ControllerConfig, controlled_joints: list[str],
+                    scenario: Scenario | None = None):
+    """The velocity (eq. 1) or torque (eqs. 2–4) controller for ``level`` on ``plant``; the
+    scenario gives the control period and the scene geometry its constraints may need."""
+    context = build_context(scenario, controlled_joints) if scenario is not None else None
+    return controller_for_level(level, plant, config, controlled_joints, context)
+
+
+__all__ = ["build_context", "make_controller", "ROBOT_MODEL", "SceneModel", "add_scene", "build_scene_model", "check_joint_order", "make_controller_plant"]

@@ -16,10 +16,12 @@ def _run(module: str):
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from vfi_drake.runs.closed_loop import referee_trace, simulate, summarize, variant
-    from vfi_drake.runs.reproduce import summary_table, write_csv
-    from vfi_drake.robot.scenario import load_scenario
     import json
+
+    from vfi_drake.robot.scenario import load_scenario
+    from vfi_drake.runs.closed_loop import progress_printer, simulate, variant
+    from vfi_drake.runs.referee import referee_log
+    from vfi_drake.runs.reports import margins_table, summarize, summary_table, write_csv, write_rows_csv
 
     scenario = load_scenario(args.scenario)
     if args.qp:
@@ -28,15 +30,18 @@ def _simulate(args: argparse.Namespace) -> int:
         scenario = scenario.replace(duration=args.duration)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    from vfi_drake.runs.closed_loop import progress_printer
-
     log = simulate(scenario, html=None if args.no_html else out / f"{scenario.name}.html",
                    progress=progress_printer(scenario.name))
-    trace = referee_trace(scenario, log)
-    summary = {scenario.name: summarize(scenario, log, trace)}
-    write_csv(out / f"{scenario.name}.csv", log, trace)
+    verdict = referee_log(log)
+    summary = {scenario.name: summarize(scenario, log, verdict)}
+    write_csv(out / f"{scenario.name}.csv", log, verdict)
+    write_rows_csv(out / f"{scenario.name}_rows.csv", log)
     (out / f"{scenario.name}_summary.json").write_text(json.dumps(summary, indent=2, ensure_ascii=False))
     print(summary_table(summary))
+    print()
+    print(margins_table(summary[scenario.name]))
+    if verdict.penetration_steps:
+        print(f"SceneGraph penetrations on {verdict.penetration_steps} steps: {', '.join(verdict.penetrating_bodies)}")
     return 0 if summary[scenario.name]["constraints_respected"] else 1
 
 

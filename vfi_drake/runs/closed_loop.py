@@ -1,10 +1,9 @@
-"""Closed-loop runs of a scenario and the referee that scores them (paper Sec. VI).
+"""The one closed loop: a scenario's station, its controller on its own controller plant, a step
+logger and (optionally) Meshcat drawings, run for the scenario's duration (paper Sec. VI).
 
-:func:`build_closed_loop` wires the station, a controller on its own controller plant, a step
-logger and (optionally) Meshcat. :func:`simulate` runs it and returns a :class:`RunLog`;
-:func:`referee` scores a log *independently of what the controller enforced*: the primitive
-distances of the scenario's constraints are recomputed from the logged joint positions, and
-SceneGraph's penetration query, evaluated at every step, counts collisions.
+:func:`build_closed_loop` wires it, :func:`run_closed_loop` runs it (recording Meshcat if asked)
+and :func:`simulate` returns the :class:`RunLog`; :mod:`vfi_drake.runs.referee` scores a log
+independently of what the controller enforced.
 """
 
 from __future__ import annotations
@@ -22,24 +21,12 @@ from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from vfi_drake.constraints.base import (
-    ConeConstraint,
-    ConeConstraintConfig,
-    PairData,
-    PlaneConstraintConfig,
-    TorsoArmConstraint,
-    TorsoArmConstraintConfig,
-)
-from vfi_drake.control.controllers import VfiDiagnostics, make_controller
-from vfi_drake.core.distances import DistanceBatch
-from vfi_drake.robot.model import POPPY_JOINTS, joint_limits
+from vfi_drake.control.diagnostics import VfiDiagnostics
+from vfi_drake.robot.model import POPPY_JOINTS
 from vfi_drake.robot.scenario import Scenario
-from vfi_drake.robot.scene import make_controller_plant
+from vfi_drake.robot.scene import make_controller, make_controller_plant
 from vfi_drake.robot.station import MakePoppyStation
-
-TOLERANCE_M = 1e-3
-TOLERANCE_RAD = 1e-3
-TASK_TOLERANCE_M = 5e-3
+from vfi_drake.runs.drawing import ConstraintDrawer
 
 
 class StepLogger(LeafSystem):
@@ -66,8 +53,29 @@ class StepLogger(LeafSystem):
 
 
 @dataclass
+class RowLog:
+    """The controller's rows over a run in long format: one entry per (step, row)."""
+
+    step: np.ndarray
+    name: list[str]
+    measure: np.ndarray
+    limit: np.ndarray
+    slack: np.ndarray
+
+    def of(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """The steps at which row ``name`` existed and its measure there."""
+        sel = np.array([n == name for n in self.name], dtype=bool)
+        return self.step[sel], self.measure[sel]
+
+    @property
+    def names(self) -> list[str]:
+        """Every row name that occurred, in order of first appearance."""
+        return list(dict.fromkeys(self.name))
+
+
+@dataclass
 class RunLog:
-    """Per-step arrays of one run (N steps)."""
+    """Per-step arrays of one run (N steps); ``rows`` holds every row of every step."""
 
     scenario: Scenario
     t: np.ndarray
@@ -81,8 +89,7 @@ class RunLog:
     solve_time_s: np.ndarray
     step_time_s: np.ndarray
     collisions: list[list]
-    row_names: list[str]
-    row_measure: np.ndarray
+    rows: RowLog
     wall_time_s: float
     lemma1: dict[str, bool] = field(default_factory=dict)
 
@@ -122,9 +129,7 @@ def build_closed_loop(scenario: Scenario, meshcat: Meshcat | None = None, hardwa
     builder.Connect(controller.GetOutputPort("diagnostics"), logger.diagnostics)
     drawer = None
     if meshcat is not None and scenario.visualization.draw_primitives:
-        from vfi_drake.runs.drawing import PrimitiveDrawer
-
-        drawer = builder.AddSystem(PrimitiveDrawer(meshcat, station.visualizer, make_controller_plant(scenario), scenario))
+        drawer = builder.AddSystem(ConstraintDrawer(meshcat, station.visualizer, scenario))
         builder.Connect(station.GetOutputPort("state"), drawer.get_input_port(0))
     diagram = builder.Build()
     return ClosedLoop(diagram, station, controller, logger, drawer, meshcat)
@@ -180,19 +185,24 @@ def simulate(scenario: Scenario, *, meshcat: Meshcat | None = None, html: Path |
     """Run ``scenario`` for its duration and return its log (see :func:`run_closed_loop`)."""
     loop, wall = run_closed_loop(scenario, meshcat=meshcat, html=html, progress=progress,
                                  realtime_rate=realtime_rate, hardware=hardware)
-    return _to_log(scenario, loop.logger.rows, wall, loop.controller)
+    return to_log(scenario, loop.logger.rows, wall, loop.controller)
 
 
-def _to_log(scenario: Scenario, rows: list[tuple], wall: float, controller) -> RunLog:
+def to_log(scenario: Scenario, rows: list[tuple], wall: float, controller) -> RunLog:
     n = len(POPPY_JOINTS)
     t = np.array([r[0] for r in rows])
     x = np.array([r[1] for r in rows])
     diags: list[VfiDiagnostics] = [r[4] for r in rows]
-    names = next((d.row_names for d in diags if d.row_names), [])
-    measure = np.full((len(rows), len(names)), np.nan)
+    steps, names, measure, limit, slack = [], [], [], [], []
     for i, d in enumerate(diags):
-        if d.row_names == names and len(d.row_measure) == len(names):
-            measure[i] = d.row_measure
+        k = len(d.row_names)
+        if k and len(d.row_measure) == k:
+            steps.append(np.full(k, i))
+            names += list(d.row_names)
+            measure.append(np.asarray(d.row_measure, float))
+            limit.append(np.asarray(d.row_limit, float) if len(d.row_limit) == k else np.full(k, np.nan))
+            slack.append(np.asarray(d.row_slack, float) if len(d.row_slack) == k else np.full(k, np.nan))
+    cat = (lambda xs, dtype=float: np.concatenate(xs).astype(dtype) if xs else np.zeros(0, dtype))
     return RunLog(
         scenario=scenario,
         t=t,
@@ -206,92 +216,10 @@ def _to_log(scenario: Scenario, rows: list[tuple], wall: float, controller) -> R
         solve_time_s=np.array([d.solve_time_s for d in diags]),
         step_time_s=np.array([d.step_time_s for d in diags]),
         collisions=[r[3] for r in rows],
-        row_names=names,
-        row_measure=measure,
+        rows=RowLog(cat(steps, int), names, cat(measure), cat(limit), cat(slack)),
         wall_time_s=wall,
-        lemma1=dict(getattr(controller, "_lemma1", None) or {}),
+        lemma1=dict(controller.lemma1_at_start or {}),
     )
-
-
-@dataclass
-class RefereeTrace:
-    """Per-step referee measurements (metres / radians)."""
-
-    cup_angle: np.ndarray
-    plane_distance: np.ndarray  # (N, planes)
-    torso_arm_distance: np.ndarray
-    joint_violation: np.ndarray  # (N, joints) ≥ 0
-    collisions: np.ndarray  # penetrating pairs per step
-
-
-def referee_trace(scenario: Scenario, log: RunLog) -> RefereeTrace:
-    """Recompute every constraint's distance from the logged positions, whatever was enforced."""
-    plant = make_controller_plant(scenario)
-    ctx = plant.CreateDefaultContext()
-    cons = scenario.controller.constraints
-    cone_cfg = next((c for c in cons if isinstance(c, ConeConstraintConfig)), ConeConstraintConfig())
-    cone = cone_cfg.build(plant)
-    planes = [c.build(plant) for c in cons if isinstance(c, PlaneConstraintConfig)]
-    ta_cfg = next((c for c in cons if isinstance(c, TorsoArmConstraintConfig)), TorsoArmConstraintConfig())
-    torso_arm: TorsoArmConstraint = ta_cfg.build(plant)
-    pairs = list(cone.pairs()) + [p for pl in planes for p in pl.pairs()] + list(torso_arm.pairs())
-    batch = DistanceBatch(plant, pairs)
-    N = len(log.t)
-    cup = np.zeros(N)
-    plane_d = np.zeros((N, len(planes)))
-    ta = np.zeros(N)
-    nplanes = len(planes)
-    for i in range(N):
-        plant.SetPositions(ctx, log.q[i])
-        ev = batch.evaluate(ctx)
-        cup[i] = float(np.arccos(np.clip(1.0 - ev.values[0] / 2.0, -1.0, 1.0)))
-        plane_d[i] = ev.values[1:1 + nplanes]
-        sl = slice(1 + nplanes, 4 + nplanes)
-        data = PairData(ev.values[sl], ev.jacobians[sl], ev.biases[sl], ev.xa[sl], ev.xb[sl])
-        ta[i] = np.sqrt(max(float(data.values[torso_arm.select(data)]), 0.0))
-    lo, hi = joint_limits(plant, scenario.controlled_joints)
-    idx = [POPPY_JOINTS.index(j) for j in scenario.controlled_joints]
-    qj = log.q[:, idx]
-    violation = np.maximum(0.0, np.maximum(qj - hi, lo - qj))
-    collisions = np.array([len(c) for c in log.collisions])
-    return RefereeTrace(cup, plane_d, ta, violation, collisions)
-
-
-def summarize(scenario: Scenario, log: RunLog, trace: RefereeTrace | None = None) -> dict:
-    """The ``summary.json`` entry of one run (issue #5's keys)."""
-    trace = trace or referee_trace(scenario, log)
-    cons = scenario.controller.constraints
-    cone = next((c for c in cons if isinstance(c, ConeConstraintConfig)), ConeConstraintConfig())
-    planes = [c for c in cons if isinstance(c, PlaneConstraintConfig)]
-    ta = next((c for c in cons if isinstance(c, TorsoArmConstraintConfig)), TorsoArmConstraintConfig())
-    d_pi_safe = min((p.d_safe for p in planes), default=0.0)
-    out = {
-        "final_task_error_m": float(log.task_error[-1]),
-        "max_cup_angle_rad": float(np.max(trace.cup_angle)),
-        "min_plane_distance_m": float(np.min(trace.plane_distance)) if planes else None,
-        "min_torso_arm_distance_m": float(np.min(trace.torso_arm_distance)),
-        "max_joint_limit_violation_rad": float(np.max(trace.joint_violation)),
-        "scenegraph_collisions": int(np.count_nonzero(trace.collisions)),
-        "colliding_bodies": sorted({f"{p.body_a}–{p.body_b}" for c in log.collisions for p in c}),
-        "qp_failures": int(np.count_nonzero(log.fallback)),
-        "steps": int(len(log.t)),
-        "control_period_s": float(scenario.time_step),
-        "step_time_us_median": float(np.median(log.step_time_s) * 1e6),
-        "solve_time_us_median": float(np.median(log.solve_time_s) * 1e6),
-        "wall_time_s": float(log.wall_time_s),
-        "realtime_factor": float(scenario.duration / log.wall_time_s) if log.wall_time_s > 0 else None,
-        "final_joint_speed_rad_s": float(np.linalg.norm(log.v[-1])),
-        "lemma1_holds_at_start": all(log.lemma1.values()) if log.lemma1 else None,
-    }
-    out["constraints_respected"] = bool(
-        out["max_cup_angle_rad"] <= cone.phi_safe + TOLERANCE_RAD
-        and (not planes or out["min_plane_distance_m"] >= d_pi_safe - TOLERANCE_M)
-        and out["min_torso_arm_distance_m"] >= ta.d_safe - TOLERANCE_M
-        and out["max_joint_limit_violation_rad"] <= TOLERANCE_RAD
-        and out["scenegraph_collisions"] == 0
-    )
-    out["task_reached"] = bool(out["final_task_error_m"] <= TASK_TOLERANCE_M)
-    return out
 
 
 def progress_printer(label: str, stream=sys.stderr) -> Callable[[float], None]:
@@ -315,14 +243,13 @@ def variant(scenario: Scenario, constrained: bool) -> Scenario:
 
 __all__ = [
     "StepLogger",
+    "RowLog",
     "RunLog",
-    "RefereeTrace",
     "ClosedLoop",
     "build_closed_loop",
     "simulate",
     "run_closed_loop",
-    "referee_trace",
-    "summarize",
+    "to_log",
     "progress_printer",
     "variant",
 ]

@@ -7,61 +7,47 @@ redrawn: QP dashed, CQP solid) and standalone Meshcat recordings.
 
 from __future__ import annotations
 
-import csv
 import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from vfi_drake.constraints.base import ConeConstraintConfig
-from vfi_drake.runs.closed_loop import RefereeTrace, RunLog, progress_printer, referee_trace, simulate, summarize, variant
 from vfi_drake.robot.model import POPPY_JOINTS, joint_limits
 from vfi_drake.robot.scenario import Scenario, load_scenario
 from vfi_drake.robot.scene import make_controller_plant
+from vfi_drake.runs.closed_loop import RunLog, progress_printer, simulate, variant
+from vfi_drake.runs.referee import Verdict, referee_log
+from vfi_drake.runs.reports import summarize, summary_table, write_csv, write_rows_csv
 
 SCENARIOS = {"velocity": "cup_on_table", "torque": "cup_on_table_torque"}
 
 
-def write_csv(path: Path, log: RunLog, trace: RefereeTrace) -> None:
-    """Per-step log: time, task error, referee distances, command/velocity norms, joints."""
-    joints = log.scenario.controlled_joints
-    idx = [POPPY_JOINTS.index(j) for j in joints]
-    header = (["t", "task_error_m", "cup_angle_rad", "torso_arm_m"]
-              + [f"plane_{i + 1}_m" for i in range(trace.plane_distance.shape[1])]
-              + ["u_norm", "qdot_norm", "qddot_norm", "status", "collisions", "step_time_us"]
-              + [f"q_{j}" for j in joints])
-    qdd = log.qdd
-    with path.open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(header)
-        for i in range(len(log.t)):
-            w.writerow([f"{log.t[i]:.4f}", f"{log.task_error[i]:.6e}", f"{trace.cup_angle[i]:.6e}",
-                        f"{trace.torso_arm_distance[i]:.6e}"]
-                       + [f"{d:.6e}" for d in trace.plane_distance[i]]
-                       + [f"{np.linalg.norm(log.command[i]):.6e}", f"{np.linalg.norm(log.v[i, idx]):.6e}",
-                          f"{np.linalg.norm(qdd[i, idx]):.6e}", int(log.status[i]), int(trace.collisions[i]),
-                          f"{log.step_time_s[i] * 1e6:.1f}"]
-                       + [f"{log.q[i, k]:.6e}" for k in idx])
+def cup_angle(scenario: Scenario, verdict: Verdict) -> np.ndarray:
+    """(N,) the largest cone angle per step (rad), from the referee's cone margins."""
+    cones = [c for c in scenario.controller.constraints if c.kind == "cone"]
+    if not cones:
+        return np.zeros(len(verdict.t))
+    return np.max([c.phi_safe - verdict.margins_of(c.name) for c in cones], axis=0)
 
 
-def plot_mode(out: Path, mode: str, runs: dict[str, tuple[RunLog, RefereeTrace]], scenario: Scenario) -> list[Path]:
+def plot_mode(out: Path, mode: str, runs: dict[str, tuple[RunLog, Verdict]], scenario: Scenario) -> list[Path]:
     """Figs. 3–4 redrawn from the logs: QP dashed black, CQP solid blue, limits red dashed."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    cone = next((c for c in scenario.controller.constraints if isinstance(c, ConeConstraintConfig)), None)
+    cone = next((c for c in scenario.controller.constraints if c.kind == "cone"), None)
     style = {"qp": dict(color="k", ls="--", lw=1.2, label="QP"), "cqp": dict(color="tab:blue", ls="-", lw=1.6, label="CQP")}
     panels = ["u", "err", "cup"] + (["qdd", "qd"] if mode == "torque" else [])
     fig, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 3.2))
-    for key, (log, trace) in runs.items():
+    for key, (log, verdict) in runs.items():
         idx = [POPPY_JOINTS.index(j) for j in scenario.controlled_joints]
         series = {
             "u": np.linalg.norm(log.command, axis=1),
             "err": log.task_error,
-            "cup": trace.cup_angle,
+            "cup": cup_angle(scenario, verdict),
             "qdd": np.linalg.norm(log.qdd[:, idx], axis=1),
             "qd": np.linalg.norm(log.v[:, idx], axis=1),
         }
@@ -112,19 +98,6 @@ def plot_mode(out: Path, mode: str, runs: dict[str, tuple[RunLog, RefereeTrace]]
     return paths
 
 
-def summary_table(summary: dict) -> str:
-    """A one-screen table of the summary."""
-    cols = [("final_task_error_m", "task err m", "{:.2e}"), ("max_cup_angle_rad", "max cup rad", "{:.4f}"),
-            ("min_plane_distance_m", "min plane m", "{:.4f}"), ("min_torso_arm_distance_m", "torso-arm m", "{:.4f}"),
-            ("max_joint_limit_violation_rad", "joint viol rad", "{:.4f}"), ("scenegraph_collisions", "SG coll", "{}"),
-            ("qp_failures", "QP fail", "{}"), ("step_time_us_median", "step µs", "{:.0f}"),
-            ("constraints_respected", "respected", "{}")]
-    lines = [f"{'run':13s} " + " ".join(f"{h:>14s}" for _, h, _ in cols)]
-    for run, s in summary.items():
-        lines.append(f"{run:13s} " + " ".join(f"{(fmt.format(s[k]) if s[k] is not None else '-'):>14s}" for k, _, fmt in cols))
-    return "\n".join(lines)
-
-
 def reproduce(out: Path, modes: list[str], meshcat_html: bool = True, duration_scale: float = 1.0,
               stream=sys.stderr) -> tuple[dict, bool]:
     """Run the experiment; return the summary and whether the paper's claims held."""
@@ -139,10 +112,11 @@ def reproduce(out: Path, modes: list[str], meshcat_html: bool = True, duration_s
             run = variant(scenario, key == "cqp")
             html = out / f"{mode}_{key}.html" if meshcat_html else None
             log = simulate(run, html=html, progress=progress_printer(f"{mode}/{key}", stream))
-            trace = referee_trace(run, log)
-            summary[f"{mode}/{key}"] = summarize(run, log, trace)
-            write_csv(out / f"{mode}_{key}.csv", log, trace)
-            runs[key] = (log, trace)
+            verdict = referee_log(log)
+            summary[f"{mode}/{key}"] = summarize(run, log, verdict)
+            write_csv(out / f"{mode}_{key}.csv", log, verdict)
+            write_rows_csv(out / f"{mode}_{key}_rows.csv", log)
+            runs[key] = (log, verdict)
         plot_mode(out, mode, runs, scenario)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, ensure_ascii=False))
     ok = all(summary[f"{m}/cqp"]["constraints_respected"] and summary[f"{m}/cqp"]["task_reached"] for m in modes)
@@ -159,4 +133,4 @@ def main(args) -> int:
     return 0 if ok else 1
 
 
-__all__ = ["reproduce", "main", "summary_table", "plot_mode", "write_csv", "SCENARIOS"]
+__all__ = ["reproduce", "main", "plot_mode", "cup_angle", "SCENARIOS"]

@@ -26,14 +26,10 @@ collision-geometry pair, robot–robot and robot–table, within ``SCENE_INFLUEN
 ``SCENE_D_SAFE_M``). Pairs no controlled joint moves relative to each other (the held right arm
 vs the chest or head) have a constant distance and are left out of the controller's rows.
 
-Referees, independent of what the controller computed:
-
-1. SceneGraph penetration (the station's ``collisions`` port) at every control step;
-2. each constraint's distance recomputed from the logged joint positions (and time): numpy from
-   the plant's frame poses (segment–line distance for the torso–forearm pair, the plain joint
-   positions for limits, the trajectory's position at the logged time for moving spheres) and,
-   for ``scene_collision``, SceneGraph's signed distance of *every* candidate pair (a separate
-   model). A violation is a margin below −1 mm (−1e-3 rad for angles).
+The project's one referee (:mod:`vfi_drake.runs.referee`) scores every episode, independently
+of what the controller computed: SceneGraph penetration (the station's ``collisions`` port) at
+every control step, and each constraint's margin recomputed from the logged joint positions
+and time with its own geometry. A violation is a margin below −1 mm (−1e-3 rad for angles).
 
 Episodes whose initial state breaks Lemma 1's premise (``η₁ D̃₀ ≥ 2|Ḋ₀|`` false for some row,
 or ``D̃₀ ≤ 0``) are *outside the guarantee*: they are run and reported with their outcome, but
@@ -50,7 +46,6 @@ an HTML recording).
 The package, one module per job: :mod:`~vfi_drake.runs.campaign.params` (the fixed parameters),
 :mod:`~vfi_drake.runs.campaign.world` (the per-process Drake objects),
 :mod:`~vfi_drake.runs.campaign.sampling` (seeds, modes and the random episode),
-:mod:`~vfi_drake.runs.campaign.referee` (distances recomputed from joint positions),
 :mod:`~vfi_drake.runs.campaign.scoring` (running and scoring one episode),
 :mod:`~vfi_drake.runs.campaign.report` (the JSON report and its summary) and
 :mod:`~vfi_drake.runs.campaign.runner` (the process pool, ``main`` and ``--replay``).
@@ -58,16 +53,11 @@ The package, one module per job: :mod:`~vfi_drake.runs.campaign.params` (the fix
 
 from __future__ import annotations
 
-from vfi_drake.runs.campaign.referee import Referee, segment_line_distance
 from vfi_drake.runs.campaign.report import build_report, summary_lines
 from vfi_drake.runs.campaign.runner import main, run_campaign
 from vfi_drake.runs.campaign.sampling import episode_mode, episode_seed, lemma1_velocity_scale, make_episode
 from vfi_drake.runs.campaign.scoring import run_episode
 from vfi_drake.runs.campaign.world import World, get_world
 
-# tests/test_controllers.py and tests/test_scene_collision.py import this name; it can go once
-# they import get_world.
-_world = get_world
-
-__all__ = ["Referee", "World", "build_report", "episode_mode", "episode_seed", "get_world", "lemma1_velocity_scale",
-           "main", "make_episode", "run_campaign", "run_episode", "segment_line_distance", "summary_lines"]
+__all__ = ["World", "build_report", "episode_mode", "episode_seed", "get_world", "lemma1_velocity_scale",
+           "main", "make_episode", "run_campaign", "run_episode", "summary_lines"]

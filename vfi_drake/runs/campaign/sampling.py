@@ -8,12 +8,11 @@ from typing import Any
 
 import numpy as np
 
-from vfi_drake.constraints.base import ConstraintConfig
-from vfi_drake.control.controllers import make_controller
+from vfi_drake.constraints.registry import ConstraintConfig
 from vfi_drake.core.config import convert, to_dict
 from vfi_drake.robot.model import POPPY_JOINTS
 from vfi_drake.robot.scenario import scenario_from_dict
-from vfi_drake.robot.scene import make_controller_plant
+from vfi_drake.robot.scene import make_controller, make_controller_plant
 from vfi_drake.runs.campaign.params import (
     CUP_RADIUS,
     CUP_TOP,
@@ -31,8 +30,8 @@ from vfi_drake.runs.campaign.params import (
     TORSO,
     VELOCITY_DURATION_S,
 )
-from vfi_drake.runs.campaign.referee import Referee
 from vfi_drake.runs.campaign.world import World, get_world
+from vfi_drake.runs.referee import Referee
 
 
 def episode_seed(master: int, index: int) -> int:
@@ -117,13 +116,13 @@ def _sample_start(rng: np.random.Generator, world: World, base, phi_cone: float 
     # The torso moves the whole upper body (and the held right arm): perturb it less.
     scale = rng.uniform(0.05, 0.6) * np.where(np.isin(np.array(base.controlled_joints), TORSO), 0.3, 1.0)
     env = [convert(ConstraintConfig, c, "envelope") for c in _envelope(phi_cone)]
-    referee = Referee(world.plant, env, base.controlled_joints)
+    referee = Referee(base.with_controller(constraints=env))
     scene = np.array([k == "scene_collision" for k in referee.kinds])
     margin = 0.02
     for attempt in range(1, MAX_START_ATTEMPTS + 1):
         q = q_nom.copy()
         q[idx] = np.clip(q_nom[idx] + rng.uniform(-1.0, 1.0, len(idx)) * scale, world.lo + margin, world.hi - margin)
-        m = referee.margins(q)
+        m = referee.constraint_margins(q)
         if np.any(m <= np.where(scene, SCENE_START_CLEARANCE_M, 0.0)) or world.collides(q):
             continue
         return q, attempt

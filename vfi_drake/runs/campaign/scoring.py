@@ -9,11 +9,9 @@ from pathlib import Path
 import numpy as np
 
 from vfi_drake.robot.model import POPPY_JOINTS
-from vfi_drake.runs.campaign.params import MOVING_KINDS
-from vfi_drake.runs.campaign.referee import Referee
 from vfi_drake.runs.campaign.sampling import episode_mode, make_episode
-from vfi_drake.runs.campaign.world import get_world
 from vfi_drake.runs.closed_loop import run_closed_loop
+from vfi_drake.runs.referee import Referee
 
 
 def run_episode(seed: int, mode: str, duration: float | None = None, html: Path | None = None) -> dict:
@@ -34,40 +32,37 @@ def _run_episode(seed: int, mode: str, duration: float | None, html: Path | None
 def _score(scenario, loop, info: dict, wall: float) -> dict:
     rows = loop.logger.rows
     n = len(POPPY_JOINTS)
-    referee = Referee(get_world().plant, scenario.controller.constraints, scenario.controlled_joints)
-    margins = np.array([referee.margins(r[1][:n], r[0]) for r in rows])  # (steps, constraints)
-    tol = referee.tolerance()
-    worst = margins.min(axis=0)
     # Moving obstacles are beyond Lemma 1 (a static-obstacle result: an obstacle that keeps
-    # coming can corner the arm, and the rows then have no solution); their violations are
-    # reported apart from those of the constraints the guarantee covers.
-    violated_all = [j for j in np.flatnonzero(worst < -tol)]
-    violated = [referee.names[j] for j in violated_all if referee.kinds[j] not in MOVING_KINDS]
-    moving_violated = [referee.names[j] for j in violated_all if referee.kinds[j] in MOVING_KINDS]
-    first_bad = {referee.names[j]: float(rows[int(np.argmax(margins[:, j] < -tol[j]))][0])
-                 for j in np.flatnonzero(worst < -tol)}
+    # coming can corner the arm, and the rows then have no solution): the verdict reports their
+    # violations apart from those of the constraints the guarantee covers.
+    verdict = Referee(scenario).score(np.array([r[0] for r in rows]), np.array([r[1][:n] for r in rows]),
+                                      [r[3] for r in rows])
+    margins = verdict.constraint_margins()  # (steps, constraints)
+    worst = verdict.worst
     collisions = [(r[0], p) for r in rows for p in r[3]]
     diags = [r[4] for r in rows]
     status = Counter(int(d.status) for d in diags)
     fb = [d for d in diags if d.fallback]
     unsat = Counter(u.split("[")[0].split(":")[0] for d in fb for u in d.unsatisfied)
     lemma1 = diags[0].lemma1 if diags else {}
-    first_margin = margins[0] if len(margins) else np.zeros(len(referee.names))
+    first_margin = margins[0] if len(margins) else np.zeros(len(verdict.names))
     fb_cmd = max((float(np.max(np.abs(d.command))) for d in fb), default=0.0)
     failing = sorted(k for k, v in lemma1.items() if not v)
     start_ok = bool(np.all(first_margin > 0.0))
-    scene = referee.scene_closest.get("scene_collision", (None, ""))
+    scene_cfg = next((c for c in scenario.controller.constraints if c.kind == "scene_collision"), None)
+    scene = ((worst[scene_cfg.name] + scene_cfg.d_safe, verdict.closest.get(scene_cfg.name, ""))
+             if scene_cfg is not None else (None, ""))
     out = dict(info)
     out.update({
         "obstacles": dict(info["obstacles"]),
         "steps": len(rows),
         "sim_wall_s": wall,
         "step_time_median_ms": float(np.median([d.step_time_s for d in diags]) * 1e3) if diags else None,
-        "violations": violated,
-        "moving_obstacle_violations": moving_violated,
-        "first_violation_s": first_bad,
-        "worst_margin": {nm: float(m) for nm, m in zip(referee.names, worst)},
-        "margin_by_kind": _by_kind(referee.kinds, worst),
+        "violations": verdict.violated,
+        "moving_obstacle_violations": verdict.moving_violated,
+        "first_violation_s": verdict.first_violation_s(),
+        "worst_margin": worst,
+        "margin_by_kind": verdict.worst_by_kind(),
         "start_margin_min": float(np.min(first_margin)) if len(first_margin) else None,
         "scene_min_distance_m": scene[0],
         "scene_closest_pair": scene[1],
@@ -94,13 +89,6 @@ def _score(scenario, loop, info: dict, wall: float) -> dict:
         "within_guarantee": bool(not failing and start_ok),
         "final_task_error": float(np.linalg.norm(diags[-1].task_error)) if diags else None,
     })
-    return out
-
-
-def _by_kind(kinds: list[str], worst: np.ndarray) -> dict[str, float]:
-    out: dict[str, float] = {}
-    for k, m in zip(kinds, worst):
-        out[k] = min(out.get(k, np.inf), float(m))
     return out
 
 

@@ -3,15 +3,12 @@ builds its own)."""
 
 from __future__ import annotations
 
-import dataclasses
-from typing import Any
-
 import numpy as np
 
 from vfi_drake.constraints.scene_collision import SceneCollisionConstraintConfig
 from vfi_drake.robot.model import joint_limits
 from vfi_drake.robot.scenario import load_scenario
-from vfi_drake.robot.scene import build_scene_model, make_controller_plant
+from vfi_drake.robot.scene import build_context, build_scene_model, make_controller_plant
 
 
 class World:
@@ -25,23 +22,13 @@ class World:
         self.ctx = self.plant.CreateDefaultContext()
         self.lo, self.hi = joint_limits(self.plant, base.controlled_joints)
         self.scene_model = build_scene_model(base)
-        self._scene: dict[tuple, Any] = {}
 
         self.rigid_pairs = self._rigid_pairs(base.controlled_joints)
-
-    def scene(self, cfg):
-        """The referee's distance oracle for a ``scene_collision`` config (cached): a built
-        constraint over *every* candidate geometry pair — ``exclude`` and ``bodies`` dropped."""
-        key = (cfg.influence_distance, cfg.d_safe)
-        if key not in self._scene:
-            full = dataclasses.replace(cfg, exclude=[], bodies=None, tunnelling_check="off")
-            self._scene[key] = full.build(self.plant, scenario=self.base["velocity"])
-        return self._scene[key]
 
     def _rigid_pairs(self, controlled_joints: list[str]) -> list[list[str]]:
         """Body pairs whose relative pose no controlled joint changes (e.g. the chest and the held
         right arm): their distance is constant, so their rows would be ``0·u ≤ η D̃`` — dropped
-        from the controller's scene rows (the referee still measures them)."""
+        from the controller's scene rows."""
         plant = self.plant
         parent = list(range(plant.num_bodies()))
 
@@ -54,7 +41,7 @@ class World:
             j = plant.get_joint(ji)
             if j.name() not in controlled_joints:
                 parent[find(int(j.parent_body().index()))] = find(int(j.child_body().index()))
-        oracle = SceneCollisionConstraintConfig(tunnelling_check="off").build(plant, scenario=self.base["velocity"])
+        oracle = SceneCollisionConstraintConfig(tunnelling_check="off").build(plant, build_context(self.base["velocity"]))
         index = {plant.get_body(i).name(): int(i) for i in (plant.GetBodyByName(a).index() for p in oracle.body_pairs
                                                              for a in p)}
         return sorted([a, b] for a, b in set(oracle.body_pairs) if find(index[a]) == find(index[b]))

@@ -1,0 +1,117 @@
+"""Geometry helpers of the scene-collision kind: shape descriptions for the feature rows, witness
+jumps, body look-up and the tunnelling guard's bounds (see :mod:`vfi_drake.constraints.scene_collision`)."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.geometry import Box, Capsule, Cylinder, Sphere
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import BodyIndex
+
+from vfi_drake.core.shape_features import ConvexCore, box_core, capsule_core, sphere_core
+
+
+def witness_jump(w0, w1, tol: float) -> bool:
+    """Whether the witness geometry ``(id_A, p_ACa, p_BCb, n̂)`` changed by more than ``tol``
+    (either witness point in its geometry frame, or the unit normal) between two queries."""
+    id0, a0, b0, n0 = w0
+    id1, a1, b1, n1 = w1
+    if id1 != id0:  # the same pair reported the other way round
+        a1, b1, n1 = b1, a1, -n1
+    return bool(np.linalg.norm(a1 - a0) > tol or np.linalg.norm(b1 - b0) > tol or np.linalg.norm(n1 - n0) > tol)
+
+
+def convex_core(shape) -> ConvexCore | None:
+    """The ``shape_features`` description of a box, capsule or sphere (None otherwise)."""
+    if isinstance(shape, Box):
+        return box_core([shape.width(), shape.depth(), shape.height()])
+    if isinstance(shape, Capsule):
+        return capsule_core(shape.radius(), shape.length())
+    if isinstance(shape, Sphere):
+        return sphere_core(shape.radius())
+    return None
+
+
+def robot_body(plant: MultibodyPlant, name: str, robot_model: str):
+    """The body called ``name``, preferring the robot's model instance (the scene may repeat names)."""
+    for i in plant.GetBodyIndices(plant.GetModelInstanceByName(robot_model)):
+        if plant.get_body(i).name() == name:
+            return plant.get_body(i)
+    return plant.GetBodyByName(name)
+
+
+def tunnelling_margin(influence_distance: float, d_safe: float, period: float, max_closing_speed: float,
+                      max_closing_acceleration: float = 0.0) -> float:
+    """``(influence_distance − d_safe) − (v Δt + ½ a Δt²)``: ≥ 0 means no pair can jump from
+    outside the influence zone to below ``d_safe`` within one control period unseen."""
+    return (influence_distance - d_safe) - (max_closing_speed * period + 0.5 * max_closing_acceleration * period**2)
+
+
+def displacement_bound_rhs(D_tilde: np.ndarray, eta: float, period: float, *, scale_by_period: bool = True) -> np.ndarray:
+    """Right-hand side, in velocity units, of a keep-out bound written per control step.
+
+    Per step the displacement ``Δd = J_d Δq`` with ``Δq = q̇ Δt`` must satisfy
+    ``−Δd ≤ (η Δt) d̃`` — the rate bound ``ḋ ≥ −η d̃`` integrated over one period. Divided by
+    ``Δt`` this is the VFI row ``−J_d q̇ ≤ η d̃``. Forgetting the ``Δt`` on the right
+    (``scale_by_period=False``: ``−Δd ≤ η d̃``) mixes a rate gain with a displacement and gives
+    ``−J_d q̇ ≤ η d̃ / Δt``: the distance may then drop by ``η d̃`` per step, which overshoots
+    ``d_safe`` once ``η ≥ 1`` (docs/collisions.md). Kept for the test that catches that bug.
+    """
+    D_tilde = np.asarray(D_tilde, float)
+    return eta * D_tilde if scale_by_period else eta * D_tilde / period
+
+
+def max_closing_speed_bound(plant: MultibodyPlant, inspector, joints: list[str], joint_speed: float) -> float:
+    """An upper bound (m/s) on how fast two collision geometries can approach each other.
+
+    A point of a body moves at most ``Σ_j |q̇_j| R_j`` over the controlled joints ``j`` between
+    the body and the world, where ``R_j`` bounds the point's distance to joint ``j``: the sum,
+    along the kinematic path, of the configuration-independent distances between successive
+    joint origins plus the body's collision bounding radius (triangle inequality). Two
+    geometries approach at most at the sum of the two largest such speeds.
+    """
+    context = plant.CreateDefaultContext()
+    controlled = {plant.GetJointByName(n).index() for n in joints}
+    inboard = {plant.get_joint(ji).child_body().index(): plant.get_joint(ji) for ji in plant.GetJointIndices()}
+    speeds = []
+    for bi in range(plant.num_bodies()):
+        body = plant.get_body(BodyIndex(bi))
+        gids = plant.GetCollisionGeometriesForBody(body)
+        if not gids:
+            continue
+        reach = max(bounding_radius(inspector, g) for g in gids)
+        speed = 0.0
+        p_here = body.EvalPoseInWorld(context).translation()
+        b = body
+        while b.index() in inboard:
+            j = inboard[b.index()]
+            p_joint = j.frame_on_child().CalcPoseInWorld(context).translation()
+            reach += float(np.linalg.norm(p_here - p_joint))
+            p_here = p_joint
+            if j.index() in controlled:
+                speed += joint_speed * reach
+            b = j.parent_body()
+        speeds.append(speed)
+    speeds.sort(reverse=True)
+    return float(sum(speeds[:2]))
+
+
+def bounding_radius(inspector, gid) -> float:
+    """Radius of a ball about the body origin containing geometry ``gid``."""
+    shape = inspector.GetShape(gid)
+    X_BG = inspector.GetPoseInFrame(gid)
+    if isinstance(shape, Box):
+        r = 0.5 * float(np.linalg.norm([shape.width(), shape.depth(), shape.height()]))
+    elif isinstance(shape, Sphere):
+        r = shape.radius()
+    elif isinstance(shape, Capsule):
+        r = shape.radius() + 0.5 * shape.length()
+    elif isinstance(shape, Cylinder):
+        r = float(np.hypot(shape.radius(), 0.5 * shape.length()))
+    else:
+        r = 0.5
+    return r + float(np.linalg.norm(X_BG.translation()))
+
+
+__all__ = ["witness_jump", "convex_core", "robot_body", "tunnelling_margin", "displacement_bound_rhs",
+           "max_closing_speed_bound", "bounding_radius"]

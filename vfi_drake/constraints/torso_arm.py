@@ -1,0 +1,136 @@
+"""``kind: torso_arm`` — torso–forearm self-collision (eq. 13) with both lines moving.
+
+The primary row is the squared line–line distance ``≥ d_safe²``. The lines are infinite, so
+when their common perpendicular meets the forearm line outside the segment [elbow, hand] (or
+the lines are parallel), the row switches to the squared point–line distance of whichever of
+hand or elbow is closer to the torso line. At the segment ends the two distances and their
+gradients coincide (the point–line distance bounds the line–line one from above and touches it
+there), so the switch itself does not make the command jump.
+
+Its margin is the distance from the forearm *segment* [elbow, hand] to the torso line, minus
+``d_safe``, computed directly from the frame poses (not by the switch above).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import ClassVar, Literal
+
+import numpy as np
+from pydrake.geometry import Cylinder, Rgba
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+
+from vfi_drake.constraints.base import (MEASURE_SQRT, BuildContext, Constraint, Drawing, RowSpec, world_line,
+                                        world_point)
+from vfi_drake.constraints.plane import z_to
+from vfi_drake.core.config import require_positive
+from vfi_drake.core.geometry import PARALLEL_EPS
+from vfi_drake.core.primitive_configs import LineConfig, PointConfig
+from vfi_drake.core.primitives import Line, Point
+
+LINE_RGBA = Rgba(0.95, 0.6, 0.1, 0.6)
+MODES = ("line_to_line", "point_to_line[hand]", "point_to_line[elbow]")
+
+
+@dataclass
+class TorsoArmConstraintConfig:
+    """Torso line vs forearm line with ``d_safe`` (eq. 13), falling back to point–line with the
+    hand or elbow (whichever is closer) when the lines' closest point lies off the forearm."""
+
+    kind: Literal["torso_arm"] = "torso_arm"
+    name: str = "torso_arm"
+    torso_line: LineConfig = field(default_factory=lambda: LineConfig("torso_line"))
+    forearm_line: LineConfig = field(default_factory=lambda: LineConfig("l_forearm_line"))
+    elbow: PointConfig = field(default_factory=lambda: PointConfig("l_elbow"))
+    hand: PointConfig = field(default_factory=lambda: PointConfig("l_hand"))
+    d_safe: float = 0.07
+
+    def __post_init__(self) -> None:
+        require_positive("d_safe", self.d_safe)
+
+    def build(self, plant: MultibodyPlant, context: BuildContext | None = None) -> TorsoArmConstraint:
+        n = self.name
+        return TorsoArmConstraint(n, self.torso_line.resolve(plant, f"{n}.torso_line"),
+                                  self.forearm_line.resolve(plant, f"{n}.forearm_line"),
+                                  self.elbow.resolve(plant, f"{n}.elbow"), self.hand.resolve(plant, f"{n}.hand"), self.d_safe)
+
+
+def segment_line_distance(a: np.ndarray, b: np.ndarray, o: np.ndarray, d: np.ndarray) -> float:
+    """Distance from the segment [a, b] to the infinite line through ``o`` along unit ``d``."""
+    P = np.eye(3) - np.outer(d, d)
+    wa, wab = P @ (a - o), P @ (b - a)
+    den = float(wab @ wab)
+    s = 0.0 if den < 1e-15 else float(np.clip(-(wa @ wab) / den, 0.0, 1.0))
+    return float(np.linalg.norm(wa + s * wab))
+
+
+class TorsoArmConstraint(Constraint):
+    """Torso–forearm self-collision VFI (module docstring)."""
+
+    kind: ClassVar[str] = "torso_arm"
+
+    def __init__(self, name: str, torso: Line, forearm: Line, elbow: Point, hand: Point, d_safe: float) -> None:
+        self.name = name
+        self.d_safe = d_safe
+        self.torso, self.forearm, self.elbow, self.hand = torso, forearm, elbow, hand
+        self._pairs = [
+            ("line_to_line", forearm, torso),
+            ("point_to_line", hand, torso),
+            ("point_to_line", elbow, torso),
+        ]
+        safe = np.array([float(d_safe)])
+        self._specs = [RowSpec([f"{name}:{m}"], safe**2, np.array([False]), safe, np.array([MEASURE_SQRT]))
+                       for m in MODES]
+        self.mode = MODES[0]
+
+    def pairs(self):
+        return self._pairs
+
+    def select(self, data) -> int:
+        """Index of the pair that defines the row now (0 line–line, 1 hand, 2 elbow)."""
+        # Plain-float arithmetic on 3-vectors: ~10× cheaper than numpy at this size, and this
+        # runs every control step. Same rules as line_to_line_closest_parameters.
+        oa = data.xa[0, :3].tolist()
+        la = data.xa[0, 3:6].tolist()
+        ob = data.xb[0, :3].tolist()
+        lb = data.xb[0, 3:6].tolist()
+        c = (la[1] * lb[2] - la[2] * lb[1], la[2] * lb[0] - la[0] * lb[2], la[0] * lb[1] - la[1] * lb[0])
+        cc = c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
+        parallel = cc < PARALLEL_EPS**2
+        if not parallel:
+            w = [oa[i] - ob[i] for i in range(3)]
+            b = sum(la[i] * lb[i] for i in range(3))
+            delta = sum(la[i] * w[i] for i in range(3))
+            eps_ = sum(lb[i] * w[i] for i in range(3))
+            A = sum(x * x for x in la)
+            C = sum(x * x for x in lb)
+            s_forearm = (b * eps_ - C * delta) / (A * C - b * b)
+            hand, elbow = data.xa[1, :3].tolist(), data.xa[2, :3].tolist()
+            s_hand = sum(la[i] * (hand[i] - oa[i]) for i in range(3))
+            s_elbow = sum(la[i] * (elbow[i] - oa[i]) for i in range(3))
+            if min(s_hand, s_elbow) <= s_forearm <= max(s_hand, s_elbow):
+                return 0
+        return 1 if data.values[1] <= data.values[2] else 2
+
+    def rows(self, data, step):
+        i = self.select(data)
+        self.mode = MODES[i]
+        sl = slice(i, i + 1)
+        return self._specs[i].rows(data.values[sl], data.jacobians[sl], data.biases[sl], step)
+
+    def margin(self, plant, context) -> np.ndarray:
+        o, d = world_line(plant, context, self.torso)
+        dist = segment_line_distance(world_point(plant, context, self.elbow), world_point(plant, context, self.hand), o, d)
+        return np.array([dist - self.d_safe])
+
+    def drawings(self, plant, context) -> list[Drawing]:
+        out = []
+        for key, line, length, offset in (("torso", self.torso, 0.5, 0.0), ("forearm", self.forearm, 0.21, 0.105)):
+            d = np.asarray(line.direction_F, float)
+            out.append(Drawing(key, Cylinder(0.004, length), LINE_RGBA, line.frame,
+                               RigidTransform(z_to(d), np.asarray(line.p_F, float) + offset * d)))
+        return out
+
+
+__all__ = ["TorsoArmConstraintConfig", "TorsoArmConstraint", "segment_line_distance"]
