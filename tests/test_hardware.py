@@ -252,7 +252,7 @@ def test_updates_that_come_too_soon_wait(make_interface):
     assert np.all(np.diff(wall) >= 0.9 * hw.dt - 1e-9)
 
 
-def test_bus_error_holds_and_reports(make_interface):
+def test_stale_reading_holds_and_reports(make_interface, caplog):
     hw, sim, ctx = make_interface(watchdog_timeout_s=None)
     cmd = np.zeros(N)
     cmd[IDX["bust_y"]] = 0.3
@@ -261,27 +261,33 @@ def test_bus_error_holds_and_reports(make_interface):
     run_updates(hw, sim, 3)
     q_before = hw.get_state_output_port().Eval(ctx)[:N].copy()
     goal_before = goal_state(hw, ctx).copy()
-    # Inject a non-finite reading into a real pypot motor object (pypot stores registers in __dict__).
+    # A non-finite reading in a real pypot motor object (pypot stores registers in __dict__) is
+    # stale: nothing is commanded, and the warning names the motor and its id.
     hw.robot.r_elbow_y.__dict__["present_position"] = float("nan")
-    run_updates(hw, sim, 2)
+    with caplog.at_level(logging.WARNING, logger="vfi_drake.robot.hardware.interface"):
+        run_updates(hw, sim, 2)
     status = hw.get_status(ctx)
     assert status.bus_errors == 2 and not status.bus_ok
+    assert any("r_elbow_y (id 54)" in r.getMessage() and "holding" in r.getMessage() for r in caplog.records)
     np.testing.assert_array_equal(goal_state(hw, ctx), goal_before)
-    np.testing.assert_array_equal(hw.get_state_output_port().Eval(ctx)[:N], q_before)
-    # pypot's sync loop only logs bus timeouts (and keeps the old values): such a warning from
-    # pypot's logger is counted as a bus error too. (Emitted here the way pypot's error handler does.)
+    fresh = np.arange(N) != IDX["r_elbow_y"]
+    np.testing.assert_array_equal(hw.get_state_output_port().Eval(ctx)[N:], 0.0)
+    assert hw.get_state_output_port().Eval(ctx)[IDX["r_elbow_y"]] == q_before[IDX["r_elbow_y"]]  # its last good value
+    assert np.all(np.isfinite(hw.get_state_output_port().Eval(ctx)[:N][fresh]))
     hw.robot.r_elbow_y.__dict__["present_position"] = 0.0
     run_updates(hw, sim, 1)
     assert hw.get_status(ctx).bus_ok and hw.get_status(ctx).bus_errors == 2
+    assert hw.stale_episodes == 1 and list(hw.update_log()["stale"]) == [False] * 4 + [True] * 2 + [False]
+    # pypot's sync loop only logs bus timeouts and keeps the old values: after such a warning
+    # the readings are not stamped again (they age until pypot reads cleanly).
+    stamp = hw.bus.read().stamp.copy()
     logging.getLogger("pypot.dynamixel.error").warning("Timeout after sending <packet> to motors [54]")
-    run_updates(hw, sim, 1)
-    assert hw.get_status(ctx).bus_errors == 3
-    run_updates(hw, sim, 1)
-    assert hw.get_status(ctx).bus_ok  # recovers on the next clean read
-    # A stopped pypot sync loop is a bus error as well.
+    np.testing.assert_array_equal(hw.bus.read().stamp, stamp)
+    assert np.all(hw.bus.read().stamp > stamp)  # the next clean look stamps them again
+    # A stopped pypot sync loop is a bus fault: every joint is stale.
     hw.robot.close()
     run_updates(hw, sim, 1)
-    assert hw.get_status(ctx).bus_errors == 4 and not hw.get_status(ctx).bus_ok
+    assert hw.get_status(ctx).bus_errors == 3 and not hw.get_status(ctx).bus_ok
 
 
 @pytest.mark.parametrize("on_shutdown", ["compliant", "hold"])
@@ -302,9 +308,13 @@ def test_shutdown_leaves_motors_in_configured_state(make_interface, on_shutdown)
         for m in motors:
             assert m.goal_position == pytest.approx(m.present_position)
     assert not hw.robot._syncing  # pypot robot closed
-    # Updates after shutdown do not touch the robot; they report a bus error and hold.
-    run_updates(hw, sim, 1)
-    assert hw.get_status(ctx).bus_errors == 1
+    # After a shutdown the update ends the simulation (Drake's ReachedTermination) and does not
+    # touch the robot.
+    t = sim.get_context().get_time()
+    goals = [m.goal_position for m in motors]
+    status = sim.AdvanceTo(t + 0.1)
+    assert status.reason() == status.ReturnReason.kReachedTerminationCondition
+    assert [m.goal_position for m in motors] == goals
 
 
 def test_shutdown_on_exception_path(limits):

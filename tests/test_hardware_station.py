@@ -2,7 +2,8 @@
 
 Everything runs real pypot code (``from_config(..., use_dummy_io=True)``: pypot motor objects and
 its 50 Hz DummyController thread moving present_position toward goal_position at 360 deg/s);
-nothing is mocked. The closed-loop runs are real time (50 Hz), so this file takes ~25 s.
+nothing is mocked. The closed-loop runs are real time (50 Hz), so this file takes ~20 s. The
+same runs on an emulated serial bus, faults included, are in test_hardware_bus.py.
 """
 
 from __future__ import annotations
@@ -11,7 +12,6 @@ import dataclasses
 import json
 import os
 import signal
-import threading
 from argparse import Namespace
 
 import numpy as np
@@ -171,19 +171,20 @@ def test_main_dry_run_writes_summary_csv_and_png(tmp_path):
 
 def test_main_ctrl_c_shuts_the_robot_down_and_still_reports(tmp_path):
     out = tmp_path / "hw"
-    timer = threading.Timer(2.5, os.kill, (os.getpid(), signal.SIGINT))  # mid-run (start move ~1.6 s)
-    with capture_backends() as made:
-        timer.start()
-        try:
-            code = hardware_run.main(Namespace(dry_run=True, scenario=str(_fast_scenario_file(tmp_path)),
-                                               out=str(out), duration=6.0))
-        finally:
-            timer.cancel()
+
+    def on_event(event, hw):
+        if event == "update" and hw.updates == 30:  # mid-run, whatever the wall clock says
+            os.kill(os.getpid(), signal.SIGINT)
+
+    with capture_backends(on_event) as made:
+        code = hardware_run.main(Namespace(dry_run=True, scenario=str(_fast_scenario_file(tmp_path)),
+                                           out=str(out), duration=6.0))
     assert code == 130
     summary = json.loads((out / "summary.json").read_text())["cup_on_table_hardware"]
     assert summary["outcome"] == "interrupted" and summary["hardware"]["connected"]
+    assert summary["hardware"]["updates"] == 30
     assert made[0].closed and all(m.compliant for m in made[0].robot.upper_body)
-    assert len((out / "cup_on_table_hardware_hardware.csv").read_text().splitlines()) > 1
+    assert len((out / "cup_on_table_hardware_hardware.csv").read_text().splitlines()) == 31
 
 
 def _fast_scenario_file(tmp_path):

@@ -41,14 +41,41 @@ class HardwareConfig:
             is always 0; present_speed otherwise).
         dry_run: use pypot's dummy IO (no serial bus);
             :func:`~vfi_drake.robot.hardware.link.connect_poppy` honours it.
-        serial_port: serial device, e.g. ``"/dev/ttyUSB0"``; ``None`` lets pypot scan (``"auto"``).
-        sync_read: pypot's Dynamixel SYNC_READ option (``"auto"`` lets pypot decide from the adapter).
+        serial_port: serial device, e.g. ``"/dev/ttyUSB0"``; ``None`` lets pypot scan every serial
+            port for the servos' ids.
+        sync_read: whether the USB adapter is read with one SYNC_READ per cycle (a USB2AX has
+            it; a USB2Dynamixel has not). ``True`` requires it: the connection fails at once,
+            naming this setting, if the adapter does not answer one. ``False`` reads each servo
+            in turn (READ_DATA). ``"auto"`` tries SYNC_READ at connect and falls back to per-motor
+            reads.
+        baudrate: bus speed (Poppy's servos are set to 1 Mbaud).
+        serial_timeout_s: pypot's read and write timeout on the serial port.
+        bus_process: run the serial bus in its own process
+            (:mod:`vfi_drake.robot.hardware.driver`), so that Drake's work never delays a bus
+            transfer. ``False`` runs pypot's own sync threads inside this process (the older path,
+            kept for comparison).
+        stale_after_periods: a servo's reading older than this many control periods is stale.
+            While any reading is stale the interface stops commanding the arm (``on_stale``).
+        on_stale: ``"hold"`` keeps the last goal (torque on); ``"compliant"`` turns torque off.
+            Either way control resumes once every reading is fresh again (the run then ends
+            ``degraded``).
+        bus_lost_after_s: readings stale for this long without a break end the run (``bus_lost``).
+        fresh_timeout_s: before the start-up move and before the first control update, wait at
+            most this long for a fresh, finite reading of every joint.
+        startup_bus_timeout_s: during the start-up move, stale readings hold the goal and are
+            retried for at most this long in a row.
+        shutdown_retries: at shutdown, torque-off is sent again (up to this many times) to servos
+            whose torque state did not read back as off.
         deadline_factor: an update later than this many periods after the previous one counts as
             a missed deadline.
         min_interval_factor: an update sooner than this many periods after the previous one first
             waits (wall clock). Drake's real-time pacing catches up after a stall by running the
             late steps back to back; without the wait, each would send one period's worth of
-            motion within a millisecond or two. 0 disables the wait.
+            motion within a millisecond or two. At 1 (the default) the goal never advances faster
+            than the commanded velocity, and a backlog (the first controller step alone takes a
+            few hundred ms) is never drained: Drake stays behind the wall clock by it. Below 1 a
+            backlog drains at ``1 / min_interval_factor`` of real time, the robot moving that
+            much faster than commanded meanwhile. 0 disables the wait.
         shutdown_settle_s: wall time given to pypot's 50 Hz sync loop to send the hold goal before
             switching compliance / closing the robot.
         register_atexit: call the interface's ``shutdown()`` at interpreter exit.
@@ -57,9 +84,12 @@ class HardwareConfig:
             ``goal_position`` writes only), so the controller starts where the simulation does.
         initial_speed_rad_s: joint speed of that move (also capped by ``max_speed_rad_s``).
         initial_tolerance_rad: the move is done when every measured joint is this close.
-        check_initial_path: refuse the move when a pose along the line puts collision geometry
-            in contact that is not already in contact at the start (SceneGraph, the scenario's
-            table and cup included).
+        check_initial_path: check the start-up path with SceneGraph (the scenario's table and
+            cup included): a pose along it may not put collision geometry in contact that is not
+            already in contact where the segment starts. When the straight line is not clear, the
+            move goes through a safe intermediate pose (see
+            :func:`vfi_drake.robot.hardware.path.plan_startup_path`); with none clear it is
+            refused.
     """
 
     control_rate_hz: float = 50.0
@@ -73,9 +103,18 @@ class HardwareConfig:
     velocity_source: Literal["auto", "present_speed", "finite_difference"] = "auto"
     dry_run: bool = False
     serial_port: str | None = None
-    sync_read: bool | Literal["auto"] = True
+    sync_read: bool | Literal["auto"] = "auto"
+    baudrate: int = 1_000_000
+    serial_timeout_s: float = 0.05
+    bus_process: bool = True
+    stale_after_periods: float = 4.0
+    on_stale: Literal["hold", "compliant"] = "hold"
+    bus_lost_after_s: float = 1.0
+    fresh_timeout_s: float = 2.0
+    startup_bus_timeout_s: float = 1.0
+    shutdown_retries: int = 3
     deadline_factor: float = 1.5
-    min_interval_factor: float = 0.9
+    min_interval_factor: float = 1.0
     shutdown_settle_s: float = 0.06
     register_atexit: bool = True
     move_to_initial: bool = True
@@ -91,6 +130,7 @@ class HardwareConfig:
         for name, allowed in (
             ("on_watchdog", ("hold", "compliant")),
             ("on_shutdown", ("compliant", "hold")),
+            ("on_stale", ("hold", "compliant")),
             ("integrate_from", ("goal", "measured")),
             ("velocity_source", ("auto", "present_speed", "finite_difference")),
         ):
@@ -110,7 +150,18 @@ class HardwareConfig:
             self.serial_port is None or (isinstance(self.serial_port, str) and self.serial_port != ""),
             "serial_port", self.serial_port, "must be None or a device path such as '/dev/ttyUSB0'",
         )
-        require(self.sync_read in (True, False, "auto"), "sync_read", self.sync_read, "must be true, false or 'auto'")
+        require(self.sync_read in (True, False, "auto") and (self.sync_read == "auto" or isinstance(self.sync_read, bool)),
+                "sync_read", self.sync_read, "must be true, false or 'auto'")
+        require(isinstance(self.baudrate, int) and not isinstance(self.baudrate, bool) and self.baudrate > 0,
+                "baudrate", self.baudrate, "must be a positive integer")
+        require_positive("serial_timeout_s", self.serial_timeout_s)
+        require(isinstance(self.bus_process, bool), "bus_process", self.bus_process, "must be true or false")
+        require_finite_gt("stale_after_periods", self.stale_after_periods, 1.0)
+        require_positive("bus_lost_after_s", self.bus_lost_after_s)
+        require_positive("fresh_timeout_s", self.fresh_timeout_s)
+        require_positive("startup_bus_timeout_s", self.startup_bus_timeout_s)
+        require(isinstance(self.shutdown_retries, int) and not isinstance(self.shutdown_retries, bool)
+                and self.shutdown_retries >= 1, "shutdown_retries", self.shutdown_retries, "must be an integer >= 1")
         require_finite_gt("deadline_factor", self.deadline_factor, 1.0)
         require_nonnegative("min_interval_factor", self.min_interval_factor)
         require(self.min_interval_factor <= 1.0, "min_interval_factor", self.min_interval_factor, "must be <= 1")
@@ -125,6 +176,11 @@ class HardwareConfig:
     @property
     def period_s(self) -> float:
         return 1.0 / self.control_rate_hz
+
+    @property
+    def stale_after_s(self) -> float:
+        """Age (s) beyond which a servo's reading is stale."""
+        return self.stale_after_periods * self.period_s
 
     def max_speed_vector(self, n: int) -> np.ndarray:
         """``max_speed_rad_s`` as an ``n``-vector (error if a per-joint tuple has the wrong length)."""
@@ -150,7 +206,7 @@ class HardwareStatus:
     clamped: int = 0  # updates where a joint limit or the speed cap changed the goal
     watchdog_trips: int = 0  # times the command watchdog fired (stale command)
     missed_deadlines: int = 0  # updates later than deadline_factor periods after the previous one
-    bus_errors: int = 0  # updates whose bus read/write raised or returned non-finite values
+    bus_errors: int = 0  # updates whose reading was stale (too old or non-finite) or whose write failed
     watchdog_active: bool = False  # currently holding (or compliant) because of the watchdog
     bus_ok: bool = True  # last update read the bus successfully
 

@@ -1,44 +1,42 @@
-"""The Poppy upper-body hardware interface: a Drake ``LeafSystem`` that talks to the robot
-through pypot (paper Sec. VI-D runs the velocity-level controller on the real robot at 50 Hz).
+"""The Poppy upper-body hardware interface: a Drake ``LeafSystem`` between the velocity-level
+controller and the servo bus (paper Sec. VI-D runs it on the real robot at 50 Hz).
 
 Data flow at every control period ``dt = 1 / control_rate_hz``::
 
     command (15 q̇, model rad/s) ──► PoppyHardwareInterface ──► state  (30 = [q, v], measured, model units)
                                           │      ▲           └──► status (7 counters/flags, see HardwareStatus)
-                           goal_position  ▼      │ present_position / present_speed
-                           (pypot degrees)   pypot Robot (Dynamixel bus, or pypot's dummy IO)
+                           goal_position  ▼      │ present_position / speed, each with the time it was read
+                              (pypot degrees)   bus (the driver process, or a pypot Robot in this process)
 
-The periodic discrete update reads the motors, converts pypot user degrees to model radians with
-:mod:`vfi_drake.robot.mapping`, integrates the commanded velocity over one period, clamps the new goal to
-the joint limits (minus a margin) and to ``max_speed · dt`` per step, and writes ``goal_position``.
-It never uses pypot's ``goal_speed`` or ``minjerk`` (both broken on Python ≥ 3.10 / NumPy 2).
-The safety decisions are the plain functions of :mod:`vfi_drake.robot.hardware.safety`; this
-system only sequences them.
+The periodic discrete update reads the bus, converts pypot user degrees to model radians with
+:mod:`vfi_drake.robot.mapping`, integrates the commanded velocity over one period, clamps the new
+goal to the joint limits (minus a margin) and to ``max_speed · dt`` per step, and writes it.
+
+A joint whose reading is older than ``stale_after_periods`` periods, or not finite, is stale.
+While any joint is stale the interface stops commanding the arm: it holds the last goal, or goes
+compliant (``on_stale``), and warns with the servo's name and id. It resumes once every reading
+is fresh again. After ``bus_lost_after_s`` of stale readings without a break it ends the run:
+the update returns Drake's ``ReachedTermination``, and ``bus_lost`` is set. The safety decisions
+are the plain functions of :mod:`vfi_drake.robot.hardware.safety`; this system sequences them.
 """
 
 from __future__ import annotations
 
 import atexit
 import logging
-import math
 import time
-from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from vfi_drake.core.config import require
+from vfi_drake.robot.hardware.bus import PypotRobotBus, Reading, TorqueReport
 from vfi_drake.robot.hardware.config import HardwareConfig, HardwareStatus
-from vfi_drake.robot.hardware.link import (
-    PYPOT_BUS_LOGGER,
-    BusLogMonitor,
-    has_reading,
-    robot_uses_dummy_io,
-    sync_threads_ok,
-)
+from vfi_drake.robot.hardware.moves import move_along, wait_fresh
 from vfi_drake.robot.hardware.motors import POPPY_UPPER_BODY_MOTORS, SERVO_MAX_SPEED_RAD_S
+from vfi_drake.robot.hardware.updates import UpdateLog
 from vfi_drake.robot.hardware.safety import (
     clamp_goal,
     command_is_finite,
@@ -46,11 +44,26 @@ from vfi_drake.robot.hardware.safety import (
     finite_difference_velocity,
     integration_base,
     safe_limits,
+    stale_joints,
     watchdog_expired,
 )
-from vfi_drake.robot.mapping import pypot_from_urdf, urdf_from_pypot
+from vfi_drake.robot.mapping import urdf_from_pypot
 
 logger = logging.getLogger(__name__)
+
+@dataclass
+class Measurement:
+    """The bus as the interface sees it: model units, and how old each joint's reading is."""
+
+    q: np.ndarray
+    v: np.ndarray | None
+    age_s: np.ndarray
+    stale: np.ndarray
+    fault: str | None
+
+    @property
+    def fresh(self) -> bool:
+        return self.fault is None and not bool(self.stale.any())
 
 
 class PoppyHardwareInterface(LeafSystem):
@@ -65,32 +78,24 @@ class PoppyHardwareInterface(LeafSystem):
     3 = watchdog memory [last command (n), wall time it changed, wall time of last update] (n + 2).
 
     Args:
-        robot: a pypot ``Robot`` (from :func:`~vfi_drake.robot.hardware.link.connect_poppy`)
-            holding motors named ``joint_names``.
+        bus: a bus (:class:`~vfi_drake.robot.hardware.process_bus.ProcessBus`,
+            :class:`~vfi_drake.robot.hardware.bus.PypotRobotBus`), or a pypot ``Robot`` holding
+            motors named ``joint_names`` (wrapped in a ``PypotRobotBus``).
         joint_names: model joint names in port order (``vfi_drake.robot.model.POPPY_JOINTS``).
         lower, upper: model joint limits (rad).
         config: :class:`HardwareConfig`.
-        clock: wall-clock source (seconds), ``time.monotonic`` by default (tests may inject one).
+        clock: wall-clock source (seconds), ``time.monotonic`` by default (tests may inject one);
+            the bus stamps its readings with ``time.monotonic``.
         sleep: how to wait for ``min_interval_factor`` (``time.sleep``; same clock as ``clock``).
     """
 
-    def __init__(
-        self,
-        robot,
-        joint_names: Sequence[str],
-        lower: Sequence[float],
-        upper: Sequence[float],
-        config: HardwareConfig | None = None,
-        clock: Callable[[], float] = time.monotonic,
-        sleep: Callable[[float], None] = time.sleep,
-    ) -> None:
+    def __init__(self, bus, joint_names: Sequence[str], lower: Sequence[float], upper: Sequence[float],
+                 config: HardwareConfig | None = None, clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
         super().__init__()
-        self._to_model = urdf_from_pypot
-        self._to_pypot = pypot_from_urdf
         self.config = HardwareConfig() if config is None else config
         self.joint_names = tuple(joint_names)
-        n = len(self.joint_names)
-        self.n = n
+        n = self.n = len(self.joint_names)
         lower = np.asarray(lower, dtype=float).ravel()
         upper = np.asarray(upper, dtype=float).ravel()
         require(lower.shape == (n,), "lower", lower.tolist(), f"must have {n} entries (one per joint)")
@@ -99,41 +104,43 @@ class PoppyHardwareInterface(LeafSystem):
         self.lower, self.upper = lower, upper
         self.safe_lower, self.safe_upper = safe_limits(lower, upper, self.config.limit_margin_rad)
         self.dt = self.config.period_s
-        cap = self.config.max_speed_vector(n)
-        known = [nm in POPPY_UPPER_BODY_MOTORS for nm in self.joint_names]
-        servo = np.array([
-            SERVO_MAX_SPEED_RAD_S[POPPY_UPPER_BODY_MOTORS[nm].model] if k else np.inf
-            for nm, k in zip(self.joint_names, known)
-        ])
-        self.max_speed = np.minimum(cap, servo)
+        servo = np.array([SERVO_MAX_SPEED_RAD_S[POPPY_UPPER_BODY_MOTORS[nm].model] if nm in POPPY_UPPER_BODY_MOTORS
+                          else np.inf for nm in self.joint_names])
+        self.max_speed = np.minimum(self.config.max_speed_vector(n), servo)
         self.max_step = self.max_speed * self.dt
-
-        self.robot = robot
-        missing = [nm for nm in self.joint_names if not hasattr(robot, nm)]
-        require(not missing, "joint_names", missing, "the pypot robot has no motors with these names")
-        self._motors = [getattr(robot, nm) for nm in self.joint_names]
-        self._dummy_io = robot_uses_dummy_io(robot)
+        if not (hasattr(bus, "read") and hasattr(bus, "write_goals")):
+            try:
+                bus = PypotRobotBus(bus, self.joint_names, self.config.shutdown_settle_s)
+            except ValueError as e:
+                require(False, "joint_names", str(e), "the pypot robot has no motors with these names")
+        self.bus = bus
+        self.ids = tuple(POPPY_UPPER_BODY_MOTORS[nm].dxl_id if nm in POPPY_UPPER_BODY_MOTORS else -1
+                         for nm in self.joint_names)
         vs = self.config.velocity_source
-        self._use_present_speed = vs == "present_speed" or (vs == "auto" and not self._dummy_io)
-        # Affine mapping: velocity conversion is the linear part of urdf_from_pypot.
-        self._speed_gain = np.array([
-            self._to_model(nm, 1.0) - self._to_model(nm, 0.0) for nm in self.joint_names
-        ])
-        self._clock = clock
-        self._sleep = sleep
+        self._use_present_speed = vs == "present_speed" or (vs == "auto" and not bus.dummy)
+        # The joint-angle mapping is affine: model = gain · pypot + bias (NaN passes through).
+        self._bias = np.array([urdf_from_pypot(nm, 0.0) for nm in self.joint_names])
+        self._gain = np.array([urdf_from_pypot(nm, 1.0) for nm in self.joint_names]) - self._bias
+        self._clock, self._sleep = clock, sleep
         self.paced_waits = 0  # updates that waited because they came too soon (Drake catching up)
+        self.updates = 0
+        self.stale_episodes = 0
+        self.bus_lost = False
+        self.bus_lost_reason = ""
+        self._stale_since: float | None = None
         self._closed = False
         self._engaged = False
         self._warned: set[str] = set()
-        self._bus_log = BusLogMonitor()
-        self._bus_log_seen = 0
-        logging.getLogger(PYPOT_BUS_LOGGER).addHandler(self._bus_log)
-        self._start_goal: np.ndarray | None = None  # last goal of move_to, seeds the first update
-        # The status as last computed, kept outside Drake's context: a run's caller (or a Ctrl-C
-        # handler) can still read it after the simulator and its context are gone.
+        self._start_goal: np.ndarray | None = None  # last goal of the start-up move, seeds control
+        self.listeners: list[Callable[[str, PoppyHardwareInterface], None]] = []
+        self.phase_times: dict[str, float] = {}
+        self.startup_path: list[np.ndarray] = []  # the start-up move's waypoints (model rad)
+        self.torque_reports: list[TorqueReport] = []
+        self.shutdown_report: TorqueReport | None = None
+        # Kept outside Drake's context: a run's caller (or a Ctrl-C handler) can still read it
+        # after the simulator and its context are gone.
         self.last_status = HardwareStatus()
-        # One row per update: [sim t, wall t, q (n), goal (n), status (7)]; bounded (2 h at 50 Hz).
-        self._log: deque[np.ndarray] = deque(maxlen=360_000)
+        self.log = UpdateLog(n)
 
         self._qv_index = self.DeclareDiscreteState(2 * n)
         self._goal_index = self.DeclareDiscreteState(np.full(n, np.nan))  # NaN: no goal written yet
@@ -144,144 +151,179 @@ class PoppyHardwareInterface(LeafSystem):
         self.DeclareStateOutputPort("status", self._status_index)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(self.dt, 0.0, self._update)
-
         if self.config.register_atexit:
             atexit.register(self.shutdown)
 
-    # ---------------------------------------------------------------- helpers
+    # ---------------------------------------------------------------- bus access
+
+    @property
+    def robot(self):
+        """The pypot ``Robot`` when the bus is one in this process (dry run), else ``None``."""
+        return getattr(self.bus, "robot", None)
+
+    def notify(self, event: str) -> None:
+        """Call the listeners (``startup_done``, ``control_start``, ``update``, ``stale``,
+        ``recovered``, ``bus_lost``, ``shutdown``), synchronously, in the thread of the event."""
+        for fn in list(self.listeners):
+            fn(event, self)
+
+    def label(self, k: int) -> str:
+        return f"{self.joint_names[k]} (id {self.ids[k]})"
+
+    def look(self, now: float | None = None) -> Measurement:
+        """Read the bus: positions (and present_speed velocities) in model units, per-joint age."""
+        r: Reading = self.bus.read()
+        now = time.monotonic() if now is None else now
+        q = self._gain * r.position_deg + self._bias
+        v = None
+        if self._use_present_speed and r.speed_deg_s is not None:
+            v = self._gain * r.speed_deg_s
+        age = now - r.stamp
+        stale = stale_joints(age, q, self.config.stale_after_s)
+        if v is not None:
+            stale |= ~np.isfinite(v)
+        return Measurement(q, v, age, stale, r.fault)
+
+    def describe_stale(self, m: Measurement) -> str:
+        if m.fault is not None:
+            return m.fault
+        parts = [f"{self.label(k)} {'never read' if not np.isfinite(m.age_s[k]) else f'{1e3 * m.age_s[k]:.0f} ms old'}"
+                 for k in np.flatnonzero(m.stale)]
+        return "no fresh reading from " + ", ".join(parts) + f" (bound {1e3 * self.config.stale_after_s:.0f} ms)"
+
+    def measure(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """(q, v) in model units; v is None when present_speed is not used. Raises
+        ``RuntimeError`` when any reading is stale or the bus is gone."""
+        m = self.look()
+        if not m.fresh:
+            raise RuntimeError(self.describe_stale(m))
+        return m.q, m.v
+
+    def write_goal(self, goal_rad: np.ndarray) -> None:
+        """Write goal_position (pypot degrees) for every motor. Never uses goal_speed / minjerk."""
+        if self._closed:
+            raise RuntimeError("the robot has been shut down")
+        self.bus.write_goals((np.asarray(goal_rad, dtype=float) - self._bias) / self._gain)
+
+    def retry_write(self, goal_rad: np.ndarray) -> bool:
+        try:
+            self.write_goal(goal_rad)
+            return True
+        except Exception as e:  # noqa: BLE001 - a failed write is counted, never fatal
+            self._warn_once("bus_write", "Poppy hardware: bus write failed: %s", e)
+            return False
+
+    def set_torque(self, on: bool, wait: bool = True) -> TorqueReport:
+        report = self.bus.set_torque(on, wait=wait)
+        self.torque_reports.append(report)
+        if wait and report.unconfirmed and report.verified:
+            logger.warning("Poppy hardware: torque %s not confirmed on %s", "on" if on else "off",
+                           ", ".join(self.label(self.joint_names.index(nm)) for nm in report.unconfirmed))
+        self._engaged = on
+        return report
+
+    def engage(self) -> None:
+        """Turn torque on, holding the present pose (goal = measured position first)."""
+        if self._closed or self._engaged:
+            return
+        m = self.look()
+        if np.all(np.isfinite(m.q)):
+            self.retry_write(np.clip(m.q, self.lower, self.upper))
+        self.set_torque(True)
+
+    def set_start_goal(self, goal: np.ndarray) -> None:
+        """The goal the servos hold after the start-up move; the first control update continues
+        from it, so a loaded joint does not drop by its steady-state sag."""
+        self._start_goal = np.asarray(goal, dtype=float).copy()
+
+    def move_to(self, q_target: Sequence[float], speed_rad_s: float, tolerance_rad: float = 0.03,
+                sleep: Callable[[float], None] = time.sleep) -> np.ndarray:
+        """Blocking straight-line move to ``q_target`` (see :func:`~.moves.move_along`)."""
+        return move_along(self, [np.asarray(q_target, dtype=float)], speed_rad_s, tolerance_rad,
+                          self.config.startup_bus_timeout_s, sleep)
 
     def _warn_once(self, key: str, msg: str, *args) -> None:
         if key not in self._warned:
             self._warned.add(key)
             logger.warning(msg, *args)
 
-    def read_positions_deg(self) -> np.ndarray:
-        """present_position of the motors (pypot user degrees); raises on a stopped bus."""
-        if self._closed:
-            raise RuntimeError("the robot has been shut down")
-        if not sync_threads_ok(self.robot):
-            raise RuntimeError("a pypot sync loop has stopped or crashed")
-        if self._bus_log.count != self._bus_log_seen:
-            self._bus_log_seen = self._bus_log.count
-            raise RuntimeError(f"pypot reported a bus error: {self._bus_log.last_message}")
-        unread = [m.name for m in self._motors if not has_reading(m)]
-        if unread:
-            raise RuntimeError(f"no present_position read yet from {unread}")
-        return np.array([float(m.present_position) for m in self._motors])
-
-    def read_speeds_deg_s(self) -> np.ndarray:
-        return np.array([float(m.present_speed) for m in self._motors])
-
-    def measure(self) -> tuple[np.ndarray, np.ndarray | None]:
-        """(q, v) in model units; v is None when present_speed is not used. Raises on bus errors
-        or non-finite readings."""
-        deg = self.read_positions_deg()
-        if not np.all(np.isfinite(deg)):
-            raise ValueError(f"non-finite present_position from motors {[n for n, d in zip(self.joint_names, deg) if not np.isfinite(d)]}")
-        q = np.array([self._to_model(nm, d) for nm, d in zip(self.joint_names, deg)])
-        v = None
-        if self._use_present_speed:
-            sp = self.read_speeds_deg_s()
-            if not np.all(np.isfinite(sp)):
-                raise ValueError("non-finite present_speed")
-            v = self._speed_gain * sp
-        return q, v
-
-    def write_goal(self, goal_rad: np.ndarray) -> None:
-        """Write goal_position (pypot degrees) for every motor. Never uses goal_speed / minjerk."""
-        if self._closed:
-            raise RuntimeError("the robot has been shut down")
-        for m, nm, g in zip(self._motors, self.joint_names, goal_rad):
-            m.goal_position = float(self._to_pypot(nm, float(g)))
-
-    def set_compliant(self, compliant: bool) -> None:
-        for m in self._motors:
-            m.compliant = compliant
-
-    def engage(self) -> None:
-        """Turn torque on at the present pose (pypot sets goal = present when leaving compliance)."""
-        if self._closed:
-            return
-        if any(m.compliant for m in self._motors):
-            self.set_compliant(False)
-        self._engaged = True
-
     # ---------------------------------------------------------------- events
 
     def _initialize(self, context, discrete_state) -> EventStatus:
         n = self.n
-        status = HardwareStatus.from_vector(discrete_state.get_vector(self._status_index).CopyToVector())
-        now = self._clock()
-        try:
-            q, v = self.measure()
-            self.engage()
-        except Exception as e:  # noqa: BLE001 - any bus failure must not crash the loop
-            self._warn_once("bus_init", "Poppy hardware: reading the motors at start-up failed: %s", e)
-            status = replace(status, bus_errors=status.bus_errors + 1, bus_ok=False)
-            self.last_status = status
-            discrete_state.get_mutable_vector(self._status_index).SetFromVector(status.to_vector())
-            return EventStatus.Succeeded()
-        v = np.zeros(n) if v is None else v
-        goal = q
-        if self._start_goal is not None and np.all(np.abs(self._start_goal - q) <= self.config.max_tracking_error_rad):
-            # Continue from the goal the start-up move left the servos holding: re-seeding with the
-            # measurement would drop a loaded joint by its steady-state sag.
+        self.notify("control_start")
+        # Never start control on a pose that was not just read: wait for every joint.
+        m = wait_fresh(self, self.config.fresh_timeout_s)
+        self.engage()
+        v = np.zeros(n) if m.v is None else m.v
+        goal = m.q
+        if self._start_goal is not None and np.all(np.abs(self._start_goal - m.q) <= self.config.max_tracking_error_rad):
             goal = self._start_goal.copy()
-        discrete_state.get_mutable_vector(self._qv_index).SetFromVector(np.concatenate([q, v]))
+        now = self._clock()
+        self.phase_times["control_start"] = time.monotonic()
+        discrete_state.get_mutable_vector(self._qv_index).SetFromVector(np.concatenate([m.q, v]))
         discrete_state.get_mutable_vector(self._goal_index).SetFromVector(goal)
-        aux = np.concatenate([np.full(n, np.nan), [now, np.nan]])
-        discrete_state.get_mutable_vector(self._aux_index).SetFromVector(aux)
-        discrete_state.get_mutable_vector(self._status_index).SetFromVector(replace(status, bus_ok=True).to_vector())
+        discrete_state.get_mutable_vector(self._aux_index).SetFromVector(np.concatenate([np.full(n, np.nan), [now, now]]))
+        status = replace(self.last_status, bus_ok=True)
+        discrete_state.get_mutable_vector(self._status_index).SetFromVector(status.to_vector())
         return EventStatus.Succeeded()
 
     def _update(self, context, discrete_state) -> EventStatus:
+        if self.bus_lost or self._closed:
+            # Drake runs the update again on every later AdvanceTo; the run is over.
+            return EventStatus.ReachedTermination(self, self.bus_lost_reason or "the robot has been shut down")
         n, cfg = self.n, self.config
         now = self._clock()
         qv_prev = discrete_state.get_vector(self._qv_index).CopyToVector()
         goal_prev = discrete_state.get_vector(self._goal_index).CopyToVector()
         status = HardwareStatus.from_vector(discrete_state.get_vector(self._status_index).CopyToVector())
         aux = discrete_state.get_vector(self._aux_index).CopyToVector()
-        last_cmd, t_change, t_prev = aux[:n], aux[n], aux[n + 1]
-        prev_update = None if np.isnan(t_prev) else float(t_prev)
-        if prev_update is not None:
-            wait = prev_update + cfg.min_interval_factor * self.dt - now
-            if wait > 0.0:
-                self.paced_waits += 1
-                self._sleep(wait)
-                now = self._clock()
+        last_cmd, t_change, prev_update = aux[:n], aux[n], float(aux[n + 1])
+        wait = prev_update + cfg.min_interval_factor * self.dt - now
+        if wait > 0.0 and self.updates > 0:  # the first update follows the initialization at once
+            self.paced_waits += 1
+            self._sleep(wait)
+            now = self._clock()
         if np.isnan(t_change):
             t_change = now
-
-        if deadline_missed(now, prev_update, self.dt, cfg.deadline_factor):
+        if self.updates > 0 and deadline_missed(now, prev_update, self.dt, cfg.deadline_factor):
             status = replace(status, missed_deadlines=status.missed_deadlines + 1)
             self._warn_once("deadline", "Poppy hardware: control update late (%.1f ms after the previous one, period %.1f ms)",
                             1e3 * (now - prev_update), 1e3 * self.dt)
+        m = self.look()
 
-        def finish(qv, goal, status, last_cmd=last_cmd, t_change=t_change):
+        def finish(qv, goal, status, last_cmd=last_cmd, t_change=t_change, stale=False):
             self.last_status = status
-            self._log.append(np.concatenate([[context.get_time(), now], qv[:n], goal, status.to_vector()]))
+            self.updates += 1
+            self.phase_times["control_end"] = time.monotonic()
+            self.log.append(context.get_time(), now, qv, goal, status, stale, float(np.max(m.age_s)))
             discrete_state.get_mutable_vector(self._qv_index).SetFromVector(qv)
             discrete_state.get_mutable_vector(self._goal_index).SetFromVector(goal)
             discrete_state.get_mutable_vector(self._status_index).SetFromVector(status.to_vector())
-            discrete_state.get_mutable_vector(self._aux_index).SetFromVector(
-                np.concatenate([last_cmd, [t_change, now]]))
+            discrete_state.get_mutable_vector(self._aux_index).SetFromVector(np.concatenate([last_cmd, [t_change, now]]))
+            if self.bus_lost:
+                self.notify("bus_lost")
+                return EventStatus.ReachedTermination(self, self.bus_lost_reason)
+            self.notify("update")
             return EventStatus.Succeeded()
 
-        # 1. measure
-        try:
-            q, v = self.measure()
-            if not self._engaged and not status.watchdog_active:
-                self.engage()
-        except Exception as e:  # noqa: BLE001
-            self._warn_once("bus", "Poppy hardware: bus read failed, holding the last goal: %s", e)
-            status = replace(status, bus_errors=status.bus_errors + 1, bus_ok=False)
-            if np.all(np.isfinite(goal_prev)):
-                self._try(lambda: self.write_goal(goal_prev))
-            return finish(np.concatenate([qv_prev[:n], np.zeros(n)]), goal_prev, status)
-        goal_prev = np.where(np.isfinite(goal_prev), goal_prev, q)  # first update: hold where we are
+        # 1. measure: stale readings stop the commanding
+        if not m.fresh:
+            return finish(*self._stale_update(m, qv_prev, goal_prev, status), stale=True)
+        q = m.q
+        recovered = self._stale_since is not None
+        if recovered:
+            logger.warning("Poppy hardware: fresh readings again after %.0f ms: control resumes",
+                           1e3 * (time.monotonic() - self._stale_since))
+            self._stale_since = None
+            self.notify("recovered")
+        if not self._engaged and not status.watchdog_active:
+            self.engage()
+            goal_prev = q.copy()
+        goal_prev = np.where(np.isfinite(goal_prev), goal_prev, q)
+        v = m.v
         if v is None:
-            dt_meas = self.dt if prev_update is None else now - prev_update
-            v = finite_difference_velocity(q, qv_prev[:n], dt_meas) if status.bus_ok and prev_update is not None else np.zeros(n)
+            v = finite_difference_velocity(q, qv_prev[:n], now - prev_update) if status.bus_ok else np.zeros(n)
         status = replace(status, bus_ok=True)
         qv = np.concatenate([q, v])
 
@@ -298,22 +340,21 @@ class PoppyHardwareInterface(LeafSystem):
         if not np.array_equal(cmd, last_cmd):
             last_cmd, t_change = cmd.copy(), now
 
-        # 3. watchdog
+        # 3. command watchdog
         if watchdog_expired(now, t_change, cfg.watchdog_timeout_s):
             if not status.watchdog_active:
                 status = replace(status, watchdog_trips=status.watchdog_trips + 1, watchdog_active=True)
                 logger.warning("Poppy hardware: command unchanged for %.3f s, watchdog -> %s", now - t_change, cfg.on_watchdog)
                 if cfg.on_watchdog == "compliant":
-                    self._try(lambda: self.set_compliant(True))
-                    self._engaged = False
+                    self.set_torque(False, wait=False)
             if cfg.on_watchdog == "hold":
-                return finish(qv, goal_prev, self._write_counting_errors(goal_prev, status))
-            return finish(qv, q, status)  # compliant: the goal follows the measurement
+                return finish(qv, goal_prev, self._write_counting_errors(goal_prev, status), last_cmd, t_change)
+            return finish(qv, q, status, last_cmd, t_change)  # compliant: the goal follows the measurement
         if status.watchdog_active:
             logger.info("Poppy hardware: fresh command, watchdog released")
             status = replace(status, watchdog_active=False)
             if not self._engaged:
-                self._try(self.engage)
+                self.engage()
                 goal_prev = q
 
         # 4. integrate, clamp, write
@@ -323,17 +364,34 @@ class PoppyHardwareInterface(LeafSystem):
             status = replace(status, clamped=status.clamped + 1)
         return finish(qv, goal, self._write_counting_errors(goal, status), last_cmd, t_change)
 
-    def _try(self, fn) -> bool:
-        try:
-            fn()
-            return True
-        except Exception as e:  # noqa: BLE001
-            self._warn_once("bus_write", "Poppy hardware: bus write failed: %s", e)
-            return False
+    def _stale_update(self, m: Measurement, qv_prev, goal_prev, status):
+        """An update with a stale joint: hold (or go compliant), warn, and after
+        ``bus_lost_after_s`` declare the bus lost. The state keeps the last fresh values."""
+        n, cfg = self.n, self.config
+        now = time.monotonic()
+        status = replace(status, bus_errors=status.bus_errors + 1, bus_ok=False)
+        if self._stale_since is None:
+            self._stale_since = now
+            self.stale_episodes += 1
+            logger.warning("Poppy hardware: %s: %s the arm", self.describe_stale(m),
+                           "holding" if cfg.on_stale == "hold" else "releasing (compliant)")
+            if cfg.on_stale == "compliant":
+                self.set_torque(False, wait=False)
+            self.notify("stale")
+        goal = np.where(np.isfinite(goal_prev), goal_prev, qv_prev[:n])
+        if cfg.on_stale == "hold" and np.all(np.isfinite(goal)) and not self.retry_write(goal):
+            status = replace(status, bus_ok=False)
+        fresh = ~m.stale & np.isfinite(m.q) & (m.fault is None)
+        q = np.where(fresh, m.q, qv_prev[:n])
+        if now - self._stale_since >= cfg.bus_lost_after_s:
+            self.bus_lost = True
+            self.bus_lost_reason = f"bus lost: {self.describe_stale(m)} for {now - self._stale_since:.2f} s"
+            logger.error("Poppy hardware: %s; ending the run", self.bus_lost_reason)
+        return np.concatenate([q, np.zeros(n)]), goal, status
 
     def _write_counting_errors(self, goal: np.ndarray, status: HardwareStatus) -> HardwareStatus:
         """Write ``goal``; ``status`` with one more bus error if the write failed."""
-        if self._try(lambda: self.write_goal(goal)):
+        if self.retry_write(goal):
             return status
         return replace(status, bus_errors=status.bus_errors + 1, bus_ok=False)
 
@@ -353,75 +411,16 @@ class PoppyHardwareInterface(LeafSystem):
         return HardwareStatus.from_vector(self.get_status_output_port().Eval(context))
 
     def update_log(self) -> dict[str, np.ndarray]:
-        """What the periodic updates saw: ``t`` (sim s), ``wall`` (s), measured ``q`` and written
-        ``goal`` (N×n, model rad), ``status`` (N×7, :class:`HardwareStatus` vectors)."""
-        n = self.n
-        rows = np.array(self._log) if self._log else np.zeros((0, 2 + 2 * n + HardwareStatus.SIZE))
-        return {"t": rows[:, 0], "wall": rows[:, 1], "q": rows[:, 2:2 + n], "goal": rows[:, 2 + n:2 + 2 * n],
-                "status": rows[:, 2 + 2 * n:]}
+        """What the periodic updates saw (:meth:`~.updates.UpdateLog.arrays`)."""
+        return self.log.arrays()
 
-    def timing_summary(self) -> dict[str, float | None]:
-        """Wall-clock update intervals (ms): median, max, and the configured period."""
-        wall = np.array([r[1] for r in self._log])
-        dt = np.diff(wall) * 1e3
-        return {
-            "period_ms": 1e3 * self.dt,
-            "update_interval_ms_median": float(np.median(dt)) if dt.size else None,
-            "update_interval_ms_max": float(np.max(dt)) if dt.size else None,
-            "update_interval_ms_min": float(np.min(dt)) if dt.size else None,
-            "updates": int(wall.size),
-            "paced_waits": self.paced_waits,
-        }
+    def stale_at(self, t: np.ndarray) -> np.ndarray:
+        """Whether the state at each sim time of ``t`` came from a stale reading."""
+        return self.log.stale_at(t)
 
-    # ---------------------------------------------------------------- start-up move
-
-    def move_to(self, q_target: Sequence[float], speed_rad_s: float, tolerance_rad: float = 0.03,
-                timeout_s: float | None = None, sleep: Callable[[float], None] = time.sleep) -> np.ndarray:
-        """Blocking, speed-limited move to ``q_target`` (model rad), before the controller runs.
-
-        The goal walks along the straight joint-space line from the present pose at
-        ``min(speed_rad_s, max_speed)`` and is written once per period as plain ``goal_position``
-        (pypot's ``goto_position``/minjerk and ``goal_speed`` are broken, and an unpaced goal jump
-        would make the servos move at full speed). Returns the measured pose; raises
-        ``TimeoutError`` (holding the present pose) when the joints do not arrive in time, and
-        ``ConfigError`` when the target is outside the safe joint limits.
-        """
-        target = np.asarray(q_target, dtype=float).ravel()
-        require(target.shape == (self.n,) and bool(np.all(np.isfinite(target))), "q_target", target.tolist(),
-                f"must be {self.n} finite joint positions")
-        # A target inside the limits but within the margin (the scenario's r_elbow_y = 0 is 1° from
-        # its stop) is pulled in by at most the tolerance; anything further out is a config error.
-        inside = np.clip(target, self.safe_lower, self.safe_upper)
-        off = np.abs(inside - target)
-        outside = {nm: float(x) for nm, x, d in zip(self.joint_names, target, off) if d > tolerance_rad}
-        require(not outside, "initial_positions", outside,
-                f"outside the joint limits less limit_margin_rad = {self.config.limit_margin_rad}")
-        if np.any(off > 0):
-            logger.info("Poppy hardware: start pose pulled inside the limit margin for %s",
-                        [nm for nm, d in zip(self.joint_names, off) if d > 0])
-        target = inside
-        q, _ = self.measure()
-        self.engage()
-        step = np.minimum(speed_rad_s, self.max_speed) * self.dt
-        goal = np.clip(q, self.safe_lower, self.safe_upper)
-        if timeout_s is None:
-            timeout_s = float(np.max(np.abs(target - goal) / (step / self.dt))) + 2.0
-        t0 = time.monotonic()
-        while True:
-            goal = goal + np.clip(target - goal, -step, step)
-            self.write_goal(goal)
-            sleep(self.dt)
-            q, _ = self.measure()
-            if np.array_equal(goal, target) and np.all(np.abs(q - target) <= tolerance_rad):
-                break
-            if time.monotonic() - t0 > timeout_s:
-                self._try(lambda: self.write_goal(q))
-                worst = int(np.argmax(np.abs(q - target)))
-                raise TimeoutError(
-                    f"start-up move: {self.joint_names[worst]} is {abs(q[worst] - target[worst]):.3f} rad from its "
-                    f"target after {timeout_s:.1f} s (blocked, or the servo is too weak / compliant?)")
-        self._start_goal = goal.copy()
-        return q
+    def timing_summary(self) -> dict[str, float | int | None]:
+        """Update intervals (ms), stale updates, the control phase's real-time factor, waits."""
+        return {**self.log.timing(self.dt), "paced_waits": self.paced_waits, "stale_episodes": self.stale_episodes}
 
     # ---------------------------------------------------------------- shutdown
 
@@ -430,36 +429,29 @@ class PoppyHardwareInterface(LeafSystem):
         return self._closed
 
     def shutdown(self) -> None:
-        """Hold the present pose, then go compliant or keep torque (``config.on_shutdown``), then
-        close the pypot robot. Safe to call more than once, and from ``atexit`` / ``finally``."""
+        """Hold the present pose, then go compliant or keep torque (``config.on_shutdown``), with
+        torque-off retried on servos that did not read back as off; then close the bus. Safe to
+        call more than once, and from ``atexit`` / ``finally``."""
         if self._closed:
             return
         self._closed = True
+        self.phase_times["shutdown_start"] = time.monotonic()
         if self.config.register_atexit:
             atexit.unregister(self.shutdown)
-        logging.getLogger(PYPOT_BUS_LOGGER).removeHandler(self._bus_log)
-        motors = self._motors
+        torque_off = self.config.on_shutdown == "compliant"
         try:
-            for m in motors:  # hold: goal = present (both pypot user degrees, no conversion needed)
-                try:
-                    p = float(m.present_position)
-                    if math.isfinite(p) and not m.compliant:
-                        m.goal_position = p
-                except Exception as e:  # noqa: BLE001
-                    logger.warning("Poppy hardware: shutdown could not hold %s: %s", m.name, e)
-            time.sleep(self.config.shutdown_settle_s)
-            if self.config.on_shutdown == "compliant":
-                for m in motors:
-                    try:
-                        m.compliant = True
-                    except Exception as e:  # noqa: BLE001
-                        logger.warning("Poppy hardware: shutdown could not release %s: %s", m.name, e)
-                time.sleep(self.config.shutdown_settle_s)
-        finally:
-            try:
-                self.robot.close()
-            except Exception as e:  # noqa: BLE001
-                logger.warning("Poppy hardware: closing the pypot robot failed: %s", e)
+            report = self.bus.close(hold=True, torque_off=torque_off, retries=self.config.shutdown_retries)
+        except Exception as e:  # noqa: BLE001 - shutdown must finish and say what it could not do
+            logger.warning("Poppy hardware: closing the bus failed: %s", e)
+            report = TorqueReport(not torque_off, [], list(self.joint_names) if torque_off else [])
+        self.shutdown_report = report
+        if report.unconfirmed:
+            logger.warning("Poppy hardware: torque-off not confirmed on %s after %d tries: they may still hold "
+                           "torque; cut the power before touching the robot",
+                           ", ".join(self.label(self.joint_names.index(nm)) for nm in report.unconfirmed),
+                           self.config.shutdown_retries)
+        self.phase_times["shutdown_end"] = time.monotonic()
+        self.notify("shutdown")
 
     def __enter__(self) -> PoppyHardwareInterface:
         return self
@@ -468,4 +460,4 @@ class PoppyHardwareInterface(LeafSystem):
         self.shutdown()
 
 
-__all__ = ["PoppyHardwareInterface"]
+__all__ = ["Measurement", "PoppyHardwareInterface"]

@@ -81,6 +81,13 @@ def deadline_missed(now: float, previous: float | None, period: float, factor: f
     return previous is not None and (now - previous) > factor * period
 
 
+def stale_joints(age_s: np.ndarray, q: np.ndarray, bound_s: float) -> np.ndarray:
+    """Mask of the joints whose reading is older than ``bound_s`` (never read: age ``inf``) or
+    not a finite number."""
+    age_s = np.asarray(age_s, dtype=float)
+    return ~(age_s <= bound_s) | ~np.isfinite(np.asarray(q, dtype=float))
+
+
 def finite_difference_velocity(q_now: np.ndarray, q_prev: np.ndarray, dt: float) -> np.ndarray:
     """Backward-difference velocity; zeros when ``dt`` is not positive."""
     if not dt > 0:
@@ -95,5 +102,6 @@ __all__ = [
     "finite_difference_velocity",
     "integration_base",
     "safe_limits",
+    "stale_joints",
     "watchdog_expired",
 ]

@@ -1,51 +1,63 @@
 """Bringing the robot up for a run: the station's hardware backend.
 
-:func:`make_hardware_backend` is the station's backend for ``MakePoppyStation(..., hardware=True)``:
-it connects, checks the rate against the scenario's ``time_step`` (:func:`check_rate`) and moves
-the robot slowly to the scenario's initial positions before the controller starts, after checking
-that the straight joint-space path there makes no new contact (:func:`new_contacts_along`, on the
-scene of :func:`vfi_drake.robot.scene.build_scene_model`). :func:`capture_backends` lets a caller
-reach the interfaces built this way.
+:func:`make_hardware_backend` is the station's backend for ``MakePoppyStation(..., hardware=True)``.
+It checks the rate against the scenario's ``time_step`` (:func:`check_rate`) and opens the bus
+(:func:`open_bus`). It waits for a fresh reading of every joint, then moves the robot slowly to
+the scenario's initial positions before the controller starts. That move goes along a path whose
+segments make no new contact (:func:`vfi_drake.robot.hardware.path.plan_startup_path`), and stale
+readings during it are held and retried within a bound (:mod:`vfi_drake.robot.hardware.moves`).
+:func:`capture_backends` lets a caller reach the interfaces built this way, and listen to their
+events.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
 from vfi_drake.core.config import require
+from vfi_drake.robot.hardware.bus import PypotRobotBus
 from vfi_drake.robot.hardware.config import HardwareConfig
 from vfi_drake.robot.hardware.interface import PoppyHardwareInterface
 from vfi_drake.robot.hardware.link import connect_poppy
+from vfi_drake.robot.hardware.moves import inside_margin, move_along, wait_fresh
+from vfi_drake.robot.hardware.path import new_contacts_along, plan_startup_path
+from vfi_drake.robot.hardware.process_bus import ProcessBus
 from vfi_drake.robot.model import POPPY_JOINTS, joint_limits
 from vfi_drake.robot.scenario import Scenario
-from vfi_drake.robot.scene import build_scene_model
 
 logger = logging.getLogger(__name__)
 
-# One list per open capture_backends() block (they may nest); make_hardware_backend appends to each.
-_capture_lists: list[list[PoppyHardwareInterface]] = []
+Listener = Callable[[str, PoppyHardwareInterface], None]
+
+# One (list, listener) per open capture_backends() block (they may nest).
+_captures: list[tuple[list[PoppyHardwareInterface], Listener | None]] = []
 
 
 @contextmanager
-def capture_backends() -> Iterator[list[PoppyHardwareInterface]]:
-    """Collect every interface :func:`make_hardware_backend` creates inside the ``with`` block.
+def capture_backends(on_event: Listener | None = None) -> Iterator[list[PoppyHardwareInterface]]:
+    """Collect every interface :func:`make_hardware_backend` creates inside the ``with`` block,
+    and add ``on_event`` to its listeners before the robot moves
+    (:meth:`~vfi_drake.robot.hardware.interface.PoppyHardwareInterface.notify` names the events).
 
     ``simulate`` (:mod:`vfi_drake.runs.closed_loop`) builds (and owns) the station, so this is
-    how a caller reaches the robot it opened: to read the status after the run, or to be sure it
-    is shut down when the run failed before ``simulate``'s own ``finally`` was entered.
+    how a caller reaches the robot it opened: to read the status after the run, to be sure it is
+    shut down when the run failed before ``simulate``'s own ``finally`` was entered, or to act
+    when the run reaches a state.
     """
     made: list[PoppyHardwareInterface] = []
-    _capture_lists.append(made)
+    entry = (made, on_event)
+    _captures.append(entry)
     try:
         yield made
     finally:
-        _capture_lists.remove(made)
+        _captures.remove(entry)
 
 
 def check_rate(scenario: Scenario, config: HardwareConfig) -> None:
@@ -59,71 +71,57 @@ def check_rate(scenario: Scenario, config: HardwareConfig) -> None:
     )
 
 
-def new_contacts_along(scenario: Scenario, q_from: np.ndarray, q_to: np.ndarray,
-                       max_step_rad: float = 0.02) -> list[tuple[float, str, str]]:
-    """Contacts (SceneGraph point-pair penetration) on the straight line ``q_from → q_to`` that are
-    not already present at ``q_from``: ``[(fraction along the line, body A, body B), ...]``."""
-    scene = build_scene_model(scenario)
-    inspector = scene.scene_graph.model_inspector()
-
-    def name(gid) -> str:
-        body = scene.plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
-        return body.name() if body is not None else inspector.GetName(gid)
-
-    def contacts(q: np.ndarray) -> set[tuple[str, str]]:
-        scene.set_positions(q)
-        return {tuple(sorted((name(p.id_A), name(p.id_B)))) for p in scene.query_object().ComputePointPairPenetration()}
-
-    q_from, q_to = np.asarray(q_from, float), np.asarray(q_to, float)
-    already = contacts(q_from)
-    samples = max(2, int(np.ceil(np.max(np.abs(q_to - q_from)) / max_step_rad)) + 1)
-    found = []
-    for s in np.linspace(0.0, 1.0, samples)[1:]:
-        for a, b in sorted(contacts(q_from + s * (q_to - q_from)) - already):
-            found.append((float(s), a, b))
-    return found
+def open_bus(config: HardwareConfig, joint_names=POPPY_JOINTS):
+    """The bus for ``config``: pypot's dummy robot in this process with ``dry_run``; the serial
+    bus in its own driver process with ``bus_process`` (the default); else pypot's own sync
+    threads in this process."""
+    if config.dry_run or not config.bus_process:
+        return PypotRobotBus(connect_poppy(config, joint_names), joint_names, config.shutdown_settle_s)
+    return ProcessBus(config, joint_names)
 
 
 def make_hardware_backend(scenario: Scenario, plant: MultibodyPlant) -> PoppyHardwareInterface:
-    """The station's hardware backend: connect the robot (pypot dummy IO with ``dry_run``), build
-    the interface with ``plant``'s joint limits, and (``move_to_initial``) bring the robot slowly
-    to ``scenario.initial_positions`` so the controller starts where the simulation does.
+    """The station's hardware backend: open the bus, build the interface with ``plant``'s joint
+    limits, wait for a fresh reading of every joint, and (``move_to_initial``) bring the robot
+    slowly to ``scenario.initial_positions`` so the controller starts where the simulation does.
 
     ``scenario.hardware`` configures it (``HardwareConfig()`` when ``None``); its rate must match
-    ``scenario.time_step`` (:func:`check_rate`). Anything failing after the robot is opened shuts
-    it down again (Ctrl-C during the move included) before the error propagates.
+    ``scenario.time_step`` (:func:`check_rate`). Anything failing after the bus is opened shuts
+    the robot down again (Ctrl-C during the move included) before the error propagates.
     """
     config = scenario.hardware if scenario.hardware is not None else HardwareConfig()
     require(isinstance(config, HardwareConfig), "hardware", config, "must be a HardwareConfig")
     check_rate(scenario, config)
     lower, upper = joint_limits(plant, POPPY_JOINTS)
-    robot = connect_poppy(config, POPPY_JOINTS)
+    t0 = time.monotonic()
+    bus = open_bus(config)
     try:
-        hw = PoppyHardwareInterface(robot, POPPY_JOINTS, lower, upper, config)
+        hw = PoppyHardwareInterface(bus, POPPY_JOINTS, lower, upper, config)
     except BaseException:
-        robot.close()
+        bus.close()
         raise
+    hw.phase_times.update(connect_start=t0, connected=time.monotonic())
     try:
-        for made in _capture_lists:
+        for made, listener in _captures:
             made.append(hw)
+            if listener is not None:
+                hw.listeners.append(listener)
+        m = wait_fresh(hw, config.fresh_timeout_s)
         if config.move_to_initial:
-            q0 = scenario.initial_q()
-            q_now, _ = hw.measure()
-            if config.check_initial_path:
-                hits = new_contacts_along(scenario, q_now, q0)
-                if hits:
-                    s, a, b = hits[0]
-                    raise RuntimeError(
-                        f"start-up move refused: the straight joint path to initial_positions puts {a} and {b} "
-                        f"in contact at {100 * s:.0f}% of the way ({len(hits)} contact sample(s)). Move the robot "
-                        f"(compliant) closer to the start pose by hand, or set hardware.check_initial_path: false.")
-            logger.info("Poppy hardware: moving to the initial positions (max %.3f rad at %.2f rad/s)",
-                        float(np.max(np.abs(q0 - q_now))), config.initial_speed_rad_s)
-            hw.move_to(q0, config.initial_speed_rad_s, config.initial_tolerance_rad)
+            q0 = inside_margin(hw, scenario.initial_q(), config.initial_tolerance_rad)
+            path = (plan_startup_path(scenario, m.q, q0, hw.safe_lower, hw.safe_upper)
+                    if config.check_initial_path else [q0])
+            logger.info("Poppy hardware: moving to the initial positions (max %.3f rad at %.2f rad/s, %d segment(s))",
+                        float(np.max(np.abs(q0 - m.q))), config.initial_speed_rad_s, len(path))
+            hw.startup_path = path
+            move_along(hw, path, config.initial_speed_rad_s, config.initial_tolerance_rad,
+                       config.startup_bus_timeout_s)
+        hw.phase_times["startup_done"] = time.monotonic()
+        hw.notify("startup_done")
     except BaseException:
         hw.shutdown()
         raise
     return hw
 
 
-__all__ = ["capture_backends", "check_rate", "make_hardware_backend", "new_contacts_along"]
+__all__ = ["capture_backends", "check_rate", "make_hardware_backend", "new_contacts_along", "open_bus"]

@@ -1,0 +1,224 @@
+"""``vfi-drake hardware`` end to end on an emulated Dynamixel bus (tests/dynamixel_emulator.py).
+
+Everything between the controller and the servos is real: the interface, the bus driver process
+(:mod:`vfi_drake.robot.hardware.driver`), pypot's ``DxlIO`` and pyserial on a pty. On the other
+end of the pty is the emulator process with 15 servos (MX-28, MX-64 and AX-12, with the Poppy
+ids). Faults are injected when the run reaches a state, through the interface's events
+(``capture_backends(on_event=...)``), never after a timer. A listener that needs the fault to
+have taken effect waits for that state (a stale reading) before it lets the run go on.
+
+Each run takes 4–8 s (a start-up move of about a second, 1.5–3 s of control at 50 Hz, the
+report). Five back-to-back runs under CPU load are ``test_five_runs_under_cpu_load`` (set
+``VFI_HW_SOAK=1``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import logging
+import multiprocessing as mp
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pypot.dynamixel", reason="pypot is not installed (pip install 'vfi-drake[poppy]')")
+
+from dynamixel_emulator import Emulator, poppy_servos  # noqa: E402
+
+from vfi_drake.robot.hardware.motors import POPPY_UPPER_BODY_MOTORS  # noqa: E402
+from vfi_drake.robot.hardware.startup import capture_backends  # noqa: E402
+from vfi_drake.robot.mapping import urdf_from_pypot  # noqa: E402
+from vfi_drake.robot.model import POPPY_JOINTS  # noqa: E402
+from vfi_drake.robot.scenario import load_scenario  # noqa: E402
+from vfi_drake.runs import hardware_run  # noqa: E402
+from vfi_drake.runs.closed_loop import simulate  # noqa: E402
+
+ID_OF = {nm: POPPY_UPPER_BODY_MOTORS[nm].dxl_id for nm in POPPY_JOINTS}
+
+
+def bus_scenario(port: str, duration: float = 1.5, **hw):
+    """The hardware scenario on ``port``, with a quicker start-up move than the robot default."""
+    scenario = load_scenario(hardware_run.DEFAULT_SCENARIO)
+    fast = dict(serial_port=port, register_atexit=False, initial_speed_rad_s=1.5)
+    return scenario.replace(hardware=dataclasses.replace(scenario.hardware, **{**fast, **hw}), duration=duration)
+
+
+def run_on(tmp_path, scenario, on_event=None):
+    """``hardware_run.run``: (exit code, summary entry, interface, what it printed)."""
+    stream = io.StringIO()
+    with capture_backends(on_event) as made:
+        code, summary = hardware_run.run(scenario, tmp_path / "hw", stream=stream)
+    return code, summary[scenario.name], (made[0] if made else None), stream.getvalue()
+
+
+def servo_q(snapshot: dict) -> np.ndarray:
+    """The emulated servos' positions, in model radians."""
+    out = []
+    for nm in POPPY_JOINTS:
+        spec = POPPY_UPPER_BODY_MOTORS[nm]
+        d = 1.0 if spec.orientation == "direct" else -1.0
+        out.append(urdf_from_pypot(nm, d * snapshot[spec.dxl_id]["position_deg"] - spec.offset_deg))
+    return np.array(out)
+
+
+def wait_until(predicate, timeout_s: float = 5.0):
+    """Poll until ``predicate()`` is truthy; the timeout only turns a hang into a failure."""
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        assert time.monotonic() < deadline, "state not reached"
+        time.sleep(0.002)
+
+
+def test_nominal_run_through_pypot_serial_code(tmp_path):
+    with Emulator(poppy_servos()) as emu:  # resting in the URDF T-pose
+        scenario = bus_scenario(emu.port, duration=2.0, sync_read=True)
+        code, entry, hw, text = run_on(tmp_path, scenario)
+        snap = emu.snapshot()
+        stats = emu.stats()
+    assert code == 0 and entry["outcome"] == "completed", text
+    assert entry["constraints_respected"] and entry["stale_steps"] == 0 and entry["scored_steps"] == entry["steps"] == 101
+    bus = entry["hardware"]["bus"]
+    assert bus["process"] and bus["sync_read"] and bus["timeouts"] == 0 and bus["comm_errors"] == 0
+    assert entry["hardware"]["bus_errors"] == 0 and entry["hardware"]["missed_deadlines"] == 0
+    # The log's last positions are the servos' own (they hold where they were read, then go limp).
+    np.testing.assert_allclose(hw.update_log()["q"][-1], servo_q(snap), atol=5e-3)
+    assert not any(s["torque"] for s in snap.values())  # torque off on all 15 ...
+    assert entry["hardware"]["shutdown"]["unconfirmed"] == [] and len(entry["hardware"]["shutdown"]["confirmed"]) == 15
+    # ... the task went the way it does in simulation ...
+    sim = simulate(scenario)
+    assert abs(entry["final_task_error_m"] - sim.task_error[-1]) < 0.01
+    # ... the goals went out at 50 Hz, and the real-time factor covers the control phase only.
+    t = np.array(stats.goal_writes)
+    assert np.median(np.diff(t[-80:])) == pytest.approx(0.02, abs=0.003)
+    assert entry["realtime_factor"] == pytest.approx(1.0, abs=0.15)
+    phases = entry["phases"]
+    assert phases["startup_s"] > 0.5 and phases["control_s"] == pytest.approx(2.0, abs=0.4) and phases["shutdown_s"] < 1.0
+
+
+def test_start_from_rest_goes_through_a_safe_intermediate_pose(tmp_path):
+    with Emulator(poppy_servos(user_deg=dict.fromkeys(POPPY_JOINTS, 0.0))) as emu:  # pypot zero pose, arms down
+        code, entry, hw, text = run_on(tmp_path, bus_scenario(emu.port, duration=1.0))
+    assert code == 0 and entry["outcome"] == "completed", text
+    assert len(hw.startup_path) == 2 and np.allclose(hw.startup_path[0][[7, 8, 11, 12]], 0.0)  # via the T-pose
+    assert entry["hardware"]["updates"] >= 50 and entry["scenegraph_collisions"] == 0
+    scenario = bus_scenario("unused")
+    np.testing.assert_allclose(hw.update_log()["q"][0], scenario.initial_q(), atol=0.04)
+
+
+def test_bus_silence_after_the_start_up_move_delays_control_until_fresh(tmp_path):
+    def on_event(event, hw):
+        if event == "startup_done":
+            emu.silence(0.4)
+            wait_until(lambda: not hw.look().fresh)  # the readings have gone stale
+
+    with Emulator(poppy_servos()) as emu:
+        scenario = bus_scenario(emu.port, duration=1.0)
+        code, entry, hw, text = run_on(tmp_path, scenario, on_event)
+    assert code == 0 and entry["outcome"] == "completed", text
+    # Control began on the pose the robot was in (not zeros), with no stale step and no bogus
+    # "late update".
+    np.testing.assert_allclose(hw.update_log()["q"][0], scenario.initial_q(), atol=0.04)
+    assert entry["stale_steps"] == 0 and entry["hardware"]["missed_deadlines"] == 0
+    assert entry["hardware"]["bus"]["timeouts"] > 0  # the silence was seen by the driver
+
+
+def test_bus_silence_mid_run_holds_then_resumes_degraded(tmp_path, caplog):
+    def on_event(event, hw):
+        if event == "update" and hw.updates == 20:
+            emu.silence(0.3)
+            wait_until(lambda: not hw.look().fresh)
+
+    with Emulator(poppy_servos()) as emu, caplog.at_level(logging.WARNING):
+        code, entry, hw, text = run_on(tmp_path, bus_scenario(emu.port, duration=1.5), on_event)
+    assert code == 3 and entry["outcome"] == "degraded", text
+    log = hw.update_log()
+    stale = np.flatnonzero(log["stale"])
+    assert 5 <= len(stale) <= 25 and stale[0] >= 20 and not log["stale"][-10:].any()  # held, then resumed
+    # Nothing was commanded while stale: the goal stayed put.
+    assert np.ptp(log["goal"][stale], axis=0).max() == 0.0
+    assert entry["stale_steps"] == len(stale) and entry["scored_steps"] == entry["steps"] - len(stale)
+    assert any("holding the arm" in r.getMessage() and "(id " in r.getMessage() for r in caplog.records)
+    assert any("control resumes" in r.getMessage() for r in caplog.records)
+
+
+def test_silent_servo_mid_run_ends_bus_lost_and_names_it(tmp_path, caplog):
+    def on_event(event, hw):
+        if event == "update" and hw.updates == 30:
+            emu.set_silent([ID_OF["l_elbow_y"]])
+
+    with Emulator(poppy_servos()) as emu, caplog.at_level(logging.WARNING):
+        code, entry, hw, text = run_on(tmp_path, bus_scenario(emu.port, duration=3.0), on_event)
+        snap = emu.snapshot()
+    assert code == 4 and entry["outcome"] == "bus_lost", text
+    assert "l_elbow_y (id 44)" in entry["error"]
+    assert any("l_elbow_y (id 44)" in r.getMessage() and "holding" in r.getMessage() for r in caplog.records)
+    # The run ended about bus_lost_after_s (1 s) after the servo went silent, not at 3 s.
+    assert entry["steps"] < 110 and entry["stale_steps"] >= 45
+    assert entry["scored_steps"] == entry["steps"] - entry["stale_steps"]
+    # Torque-off was retried; the silent servo could not confirm it and is named.
+    shutdown = entry["hardware"]["shutdown"]
+    assert shutdown["unconfirmed"] == ["l_elbow_y"] and len(shutdown["confirmed"]) == 14
+    assert snap[44]["torque"] and not any(s["torque"] for i, s in snap.items() if i != 44)
+    assert any("torque-off not confirmed on l_elbow_y (id 44)" in r.getMessage() for r in caplog.records)
+
+
+def test_adapter_without_sync_read(tmp_path):
+    with Emulator(poppy_servos(), sync_read=False) as emu:
+        # sync_read: true (the scenario file's setting) fails at connect, naming the setting ...
+        t0 = time.monotonic()
+        code, entry, hw, text = run_on(tmp_path / "a", bus_scenario(emu.port, sync_read=True))
+        assert code == 2 and entry["outcome"] == "error" and "hardware.sync_read" in entry["error"], text
+        assert time.monotonic() - t0 < 20.0 and hw is None
+        # ... and 'auto' falls back to one READ_DATA per servo, with goals still at 50 Hz.
+        code, entry, hw, text = run_on(tmp_path / "b", bus_scenario(emu.port, sync_read="auto"))
+        stats = emu.stats()
+    assert code == 0 and entry["outcome"] == "completed", text
+    assert entry["hardware"]["bus"]["sync_read"] is False and entry["stale_steps"] == 0
+    t = np.array(stats.goal_writes)
+    assert np.median(np.diff(t[-60:])) == pytest.approx(0.02, abs=0.003)
+
+
+def test_ctrl_c_when_the_run_reaches_control(tmp_path):
+    def on_event(event, hw):
+        if event == "update" and hw.updates == 25:
+            os.kill(os.getpid(), signal.SIGINT)  # what Ctrl-C does; raised here, in the run
+
+    with Emulator(poppy_servos()) as emu:
+        code, entry, hw, text = run_on(tmp_path, bus_scenario(emu.port, duration=5.0), on_event)
+        snap = emu.snapshot()
+    assert code == 130 and entry["outcome"] == "interrupted", text
+    assert entry["hardware"]["updates"] == 25 and not any(s["torque"] for s in snap.values())
+    assert entry["hardware"]["shutdown"]["unconfirmed"] == []
+    assert len((tmp_path / "hw" / "cup_on_table_hardware_hardware.csv").read_text().splitlines()) == 26
+
+
+def burn(seconds: float) -> None:
+    """Keep one CPU busy (a stand-in for another process loading the machine)."""
+    t = time.monotonic()
+    while time.monotonic() - t < seconds:
+        pass
+
+
+@pytest.mark.skipif(os.environ.get("VFI_HW_SOAK") != "1", reason="set VFI_HW_SOAK=1: ~1 min of CPU load")
+def test_five_runs_under_cpu_load(tmp_path):
+    ctx = mp.get_context("spawn")
+    burners = [ctx.Process(target=burn, args=(120.0,), daemon=True) for _ in range(os.cpu_count() or 2)]
+    for b in burners:
+        b.start()
+    results = []
+    try:
+        for k in range(5):
+            with Emulator(poppy_servos()) as emu:
+                code, entry, hw, text = run_on(tmp_path / str(k), bus_scenario(emu.port, duration=3.0))
+            results.append((code, entry["outcome"], entry["hardware"]["bus"], entry.get("stale_steps")))
+    finally:
+        for b in burners:
+            b.kill()
+    print(results)
+    for code, outcome, bus, _ in results:
+        assert outcome in ("completed", "degraded") and code in (0, 3)
+        assert bus["driver_exitcode"] == 0  # the bus loop never died; it was closed
