@@ -140,6 +140,15 @@ class VfiControllerBase(LeafSystem):
         """Per row, whether Lemma 1's premise held at the first step (``None`` before it)."""
         return self._lemma1
 
+    @property
+    def task_target(self) -> np.ndarray:
+        """The task's desired value ``x_d`` (see :meth:`set_task_target`)."""
+        return self._task.x_d.copy()
+
+    def set_task_target(self, target) -> None:
+        """Move the task's target without rebuilding the system (sliders, moving targets)."""
+        self._task.set_target(target)
+
     def set_constrained(self, constrained: bool) -> None:
         """CQP (True) or the paper's unconstrained QP baseline (False), same code path."""
         self.constrained = bool(constrained)

@@ -55,8 +55,10 @@ class PointPositionTaskConfig:
 
     def build(self, plant: MultibodyPlant) -> "Task":
         point = self.point.resolve(plant, "task.point")
-        pairs = [("point_to_plane", point, Plane(plant.world_frame(), e, self.target)) for e in np.eye(3)]
-        return Task("point_position", pairs, np.zeros(3))
+        # Planes through the origin: the error e_iᵀp − target_i is then the same number as
+        # e_iᵀ(p − target), and the target can move without new pairs.
+        pairs = [("point_to_plane", point, Plane(plant.world_frame(), e, (0.0, 0.0, 0.0))) for e in np.eye(3)]
+        return Task("point_position", pairs, np.asarray(self.target, float))
 
 
 class Task:
@@ -76,6 +78,15 @@ class Task:
 
     def error(self, values: np.ndarray) -> np.ndarray:
         return np.asarray(values) - self.x_d
+
+    def set_target(self, x_d) -> None:
+        """Move the desired value ``x_d`` (one entry per task row: a distance for
+        ``point_to_plane``, a world position for ``point_position``, the subtasks' stacked for
+        ``multi``); takes effect at the next step."""
+        x_d = np.asarray(x_d, dtype=float).reshape(-1)
+        if x_d.shape != self.x_d.shape or not np.all(np.isfinite(x_d)):
+            raise ValueError(f"task target = {x_d.tolist()!r}: needs {self.x_d.size} finite numbers ({self.kind})")
+        self.x_d = x_d
 
 
 __all__ = ["PointToPlaneTaskConfig", "PointPositionTaskConfig", "Task"]
