@@ -1,4 +1,4 @@
-"""Closed-loop tests of the VFI controllers on the Poppy station (issue #4's list).
+"""Closed-loop tests of the VFI controllers on the Poppy station: the paper's claims at both levels.
 
 Each safety claim is scored by the referee (distances recomputed from logged positions) and by
 SceneGraph; each is paired with the same scene run without constraints (the paper's QP) to show
