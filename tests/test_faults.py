@@ -147,9 +147,10 @@ def test_control_period_ten_times_larger_than_tuned(paper):
     # Gains tuned for 20 ms run at 200 ms. η·Δt = 0.072 keeps the discrete VFI a contraction for
     # linear distances (the planes hold, to 1 mm), but the cone's f = 2 − 2cos φ is curved: a
     # 200 ms step on its linearisation overshoots, unless the rows account for the period
-    # (ControllerConfig.discrete_correction, the default; see vfi.vfi_rhs). Measured: with the
-    # correction φ ≤ 0.0999 rad; without it the cup tilts to ≈ 0.118 rad against φ_safe = 0.1.
-    # In both cases no fallback, no penetration, and the task converges.
+    # (ControllerConfig.discrete_correction, the default; see vfi.vfi_rhs). The README's claims,
+    # pinned here: with the correction φ ≤ 0.09997 rad; without it the cup tilts to 0.118 rad
+    # (to 1 mrad) against φ_safe = 0.1. In both cases no fallback, no penetration, and the task
+    # converges.
     def run(correction: bool):
         s = paper.replace(time_step=0.2, duration=20.0).with_controller(discrete_correction=correction)
         loop = build_closed_loop(s)
@@ -163,8 +164,9 @@ def test_control_period_ten_times_larger_than_tuned(paper):
 
     corrected = run(True)
     assert all(v >= -1e-3 for v in corrected.values()), corrected
+    assert 0.1 - corrected["cup_cone"] <= 0.09997
     plain = run(False)
-    assert -0.03 < plain.pop("cup_cone") < -1e-3  # the overshoot the correction removes
+    assert 0.1175 <= 0.1 - plain.pop("cup_cone") < 0.1185  # the overshoot the correction removes
     assert all(v >= -1e-3 for v in plain.values()), plain
 
 

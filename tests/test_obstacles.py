@@ -120,14 +120,14 @@ def _sphere_run(obstacle_velocity: bool):
 
 def test_hand_retreats_from_a_sphere_moving_into_it():
     d, retreat = _sphere_run(True)
-    assert d.min() >= D_SAFE - 1e-3
+    assert d.min() >= 0.097  # the README's claim: the surfaces stay at least 97 mm apart (d_safe 20 mm)
     assert retreat > 0.05  # the sphere stopped where the hand was: the hand had to get out of the way
 
 
 def test_without_the_obstacle_velocity_term_the_sphere_hits_the_hand():
     d, _ = _sphere_run(False)
     assert d.min() < D_SAFE - 1e-3
-    assert d.min() < 0.0  # not a near miss: the balls overlap
+    assert d.min() < -0.070  # the README's claim: not a near miss, the balls overlap by more than 70 mm
 
 
 def _first_step_against_a_fast_sphere(mode: str, soften: bool):

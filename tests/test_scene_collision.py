@@ -269,7 +269,7 @@ def test_rate_bound_does_not_tunnel_but_unit_mixed_bound_does():
     # The unscaled displacement bound lets the distance drop by η·d̃ = 20·d̃ per step: it
     # overshoots through the wall.
     z_bug = _wall_run(True)
-    assert z_bug.min() < -1e-3
+    assert z_bug.min() < -2e-3  # the docs' claim: more than 2 mm through the wall
 
 
 # --------------------------------------------------------------------------- feature rows
