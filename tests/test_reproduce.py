@@ -1,4 +1,4 @@
-"""`vfi-drake reproduce` on shortened runs: every output is written with the documented keys."""
+"""`vfi-drake reproduce`: every output is written with the documented keys, and the full run gives the committed summary."""
 
 from __future__ import annotations
 
@@ -6,8 +6,11 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from vfi_drake.robot.scenario import DIAGRAMS_DIR
-from vfi_drake.runs.reproduce import reproduce, summary_table
+from vfi_drake.runs.reports import summary_table
+from vfi_drake.runs.reproduce import reproduce
 
 KEYS = {"final_task_error_m", "max_cup_angle_rad", "min_plane_distance_m", "min_torso_arm_distance_m",
         "max_joint_limit_violation_rad", "scenegraph_collisions", "qp_failures", "steps", "control_period_s",
@@ -46,3 +49,23 @@ def test_cli_bad_scenario_is_a_clear_error(tmp_path):
                          capture_output=True, text=True)
     assert res.returncode == 2
     assert "controller.eta = -1" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_reproduce_gives_the_committed_summary(tmp_path):
+    """The README's results table is rendered from docs/figures/summary.json: the full-length
+    experiment must give those numbers (timings excepted), so the table cannot drift."""
+    from pathlib import Path
+
+    committed = json.loads((Path(__file__).resolve().parents[1] / "docs" / "figures" / "summary.json").read_text())
+    summary, ok = reproduce(tmp_path, ["velocity", "torque"], meshcat_html=False)
+    assert ok
+    timing = {"step_time_us_median", "solve_time_us_median", "wall_time_s", "realtime_factor"}
+    for run, expected in committed.items():
+        for key, value in expected.items():
+            if key in timing:
+                continue
+            got = summary[run][key]
+            if isinstance(value, float):
+                assert got == pytest.approx(value, rel=1e-9, abs=1e-12), (run, key)
+            else:
+                assert got == value, (run, key)
