@@ -131,6 +131,7 @@ def build_closed_loop(scenario: Scenario, meshcat: Meshcat | None = None, hardwa
     if meshcat is not None and scenario.visualization.draw_primitives:
         drawer = builder.AddSystem(ConstraintDrawer(meshcat, station.visualizer, scenario))
         builder.Connect(station.GetOutputPort("state"), drawer.get_input_port(0))
+        builder.Connect(controller.GetOutputPort("diagnostics"), drawer.GetInputPort("diagnostics"))
     diagram = builder.Build()
     return ClosedLoop(diagram, station, controller, logger, drawer, meshcat)
 
