@@ -39,7 +39,7 @@ def _simulate(args: argparse.Namespace) -> int:
     (out / f"{scenario.name}_summary.json").write_text(json.dumps(summary, indent=2, ensure_ascii=False))
     print(summary_table(summary))
     print()
-    print(margins_table(summary[scenario.name]))
+    print(margins_table(verdict))
     if verdict.penetration_steps:
         print(f"SceneGraph penetrations on {verdict.penetration_steps} steps: {', '.join(verdict.penetrating_bodies)}")
     return 0 if summary[scenario.name]["constraints_respected"] else 1

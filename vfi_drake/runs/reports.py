@@ -27,11 +27,11 @@ from vfi_drake.runs.referee import Verdict, referee_log
 TASK_TOLERANCE_M = 5e-3
 
 
-def _kind_extreme(scenario: Scenario, verdict: Verdict, kind: str, to_measure, reduce):
-    """``reduce`` over the constraints of ``kind`` of their measure recomputed from the margin."""
-    values = [to_measure(cfg, verdict.worst[cfg.name]) for cfg in scenario.controller.constraints
-              if cfg.kind == kind and to_measure(cfg, 0.0) is not None]
-    return float(reduce(values)) if values else None
+def measures_of(scenario: Scenario, verdict: Verdict, kind: str, measure, applies=lambda cfg: True) -> dict:
+    """Per constraint of ``kind`` (where ``applies``), its worst measure recomputed from its worst
+    margin by ``measure(cfg, margin)`` — e.g. a cone's angle ``phi_safe − margin``."""
+    return {cfg.name: float(measure(cfg, verdict.worst[cfg.name])) for cfg in scenario.controller.constraints
+            if cfg.kind == kind and applies(cfg)}
 
 
 def joint_limit_violation(scenario: Scenario, q: np.ndarray, plant) -> np.ndarray:
@@ -46,20 +46,17 @@ def summarize(scenario: Scenario, log, verdict: Verdict | None = None) -> dict:
     """The ``summary.json`` entry of one run (module docstring)."""
     verdict = verdict or referee_log(log)
     worst = verdict.worst
-    cone_angle = _kind_extreme(scenario, verdict, "cone", lambda c, m: c.phi_safe - m, max)
-    plane = _kind_extreme(scenario, verdict, "plane",
-                          lambda c, m: m + c.d_safe if c.side == "keep_out" else None, min)
-    torso = _kind_extreme(scenario, verdict, "torso_arm", lambda c, m: m + c.d_safe, min)
-    scene = _kind_extreme(scenario, verdict, "scene_collision", lambda c, m: m + c.d_safe, min)
-    scene_pair = next((verdict.closest.get(c.name, "") for c in scenario.controller.constraints
-                       if c.kind == "scene_collision" and scene is not None
-                       and worst[c.name] + c.d_safe == scene), None)
+    cone = measures_of(scenario, verdict, "cone", lambda c, m: c.phi_safe - m)
+    plane = measures_of(scenario, verdict, "plane", lambda c, m: m + c.d_safe, lambda c: c.side == "keep_out")
+    torso = measures_of(scenario, verdict, "torso_arm", lambda c, m: m + c.d_safe)
+    scene = measures_of(scenario, verdict, "scene_collision", lambda c, m: m + c.d_safe)
+    closest_scene = min(scene, key=scene.get) if scene else None
     viol = joint_limit_violation(scenario, log.q, make_controller_plant(scenario))
     out = {
         "final_task_error_m": float(log.task_error[-1]),
-        "max_cup_angle_rad": cone_angle,
-        "min_plane_distance_m": plane,
-        "min_torso_arm_distance_m": torso,
+        "max_cup_angle_rad": max(cone.values()) if cone else None,
+        "min_plane_distance_m": min(plane.values()) if plane else None,
+        "min_torso_arm_distance_m": min(torso.values()) if torso else None,
         "max_joint_limit_violation_rad": float(np.max(viol)) if len(viol) else 0.0,
         "scenegraph_collisions": verdict.penetration_steps,
         "colliding_bodies": verdict.penetrating_bodies,
@@ -73,9 +70,9 @@ def summarize(scenario: Scenario, log, verdict: Verdict | None = None) -> dict:
         "final_joint_speed_rad_s": float(np.linalg.norm(log.v[-1])),
         "lemma1_holds_at_start": all(log.lemma1.values()) if log.lemma1 else None,
     }
-    if scene is not None:
-        out["min_protected_distance_m"] = scene
-        out["min_protected_pair"] = scene_pair
+    if closest_scene is not None:
+        out["min_protected_distance_m"] = scene[closest_scene]
+        out["min_protected_pair"] = verdict.closest.get(closest_scene, "")
     out["constraint_margins"] = {n: worst[n] for n in verdict.names}
     out["violated"] = verdict.violated + verdict.moving_violated
     out["constraints_respected"] = verdict.respected
@@ -137,14 +134,17 @@ def summary_table(summary: dict, columns=SUMMARY_COLUMNS) -> str:
     return "\n".join(lines)
 
 
-def margins_table(summary_entry: dict) -> str:
-    """Each constraint's worst margin, one line each (the verdict behind ``respected``)."""
-    lines = [f"{'constraint':28s} {'worst margin':>14s}"]
-    for name, m in summary_entry.get("constraint_margins", {}).items():
-        flag = "  VIOLATED" if name in summary_entry.get("violated", []) else ""
-        lines.append(f"{name:28s} {m:14.6g}{flag}")
+def margins_table(verdict: Verdict) -> str:
+    """Each constraint's worst margin in its unit, one line each (the verdict behind
+    ``respected``), and what was closest where the constraint knows."""
+    lines = [f"{'constraint':28s} {'kind':16s} {'worst margin':>14s}"]
+    bad = set(verdict.violated + verdict.moving_violated)
+    for (name, m), kind, unit in zip(verdict.worst.items(), verdict.kinds, verdict.units):
+        note = ("  VIOLATED" if name in bad else "") + (f"  ({verdict.closest[name]})" if verdict.closest.get(name) else "")
+        lines.append(f"{name:28s} {kind:16s} {m:11.4g} {unit:3s}{note}")
     return "\n".join(lines)
 
 
 __all__ = ["summarize", "write_csv", "write_rows_csv", "summary_table", "margins_table", "joint_limit_violation",
+           "measures_of",
            "SUMMARY_COLUMNS", "TASK_TOLERANCE_M"]
