@@ -88,6 +88,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="vfi-results/whole-body")
     p.add_argument("--duration", type=float, default=None, help="seconds per run (default: the scenario's)")
     p.set_defaults(handler=_run("vfi_drake.runs.whole_body"))
+
+    p = sub.add_parser("live", help="run a scenario at real time in Meshcat: target sliders, stop/reset/QP-CQP/pause, margins")
+    p.add_argument("scenario", help="a YAML file, or a name in diagrams/")
+    p.add_argument("--mode", choices=["velocity", "torque"], default=None, help="control level (default: the scenario's)")
+    p.add_argument("--record", default=None, metavar="FILE.html", help="save what was seen as a standalone recording")
+    p.add_argument("--until", type=float, default=None, metavar="SECONDS", help="stop at this simulated time")
+    p.set_defaults(handler=_run("vfi_drake.runs.live"))
     return parser
 
 

@@ -14,15 +14,19 @@ each constraint by its :meth:`~vfi_drake.constraints.base.Constraint.margin`:
 Constraints whose rows come from SceneGraph queries (``queries_scene``, the scene-collision
 kind) also get a witness segment between the closest points of each of their body pairs closer
 than their influence distance: amber, red below ``d_safe``.
+
+:class:`Readout` draws lines of text fixed to Meshcat's camera (the live session's read-out).
 """
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.common import MemoryFile
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import Cylinder, Meshcat, MeshcatVisualizer, Rgba
+from pydrake.geometry import Cylinder, InMemoryMesh, Mesh, Meshcat, MeshcatVisualizer, Rgba
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
@@ -38,6 +42,8 @@ STATE_RGB = {FAR: (0.15, 0.75, 0.3), NEAR: (1.0, 0.62, 0.0), ACTIVE: (0.9, 0.08,
 #: Witness segments drawn per scene-querying constraint (its closest pairs first).
 WITNESS_SLOTS = 8
 WITNESS_RADIUS = 0.0015
+#: Where :class:`Readout` puts its text: a child of Meshcat's camera, so it moves with the view.
+READOUT_PATH = "/Cameras/default/rotated/<object>/vfi_readout"
 
 
 def influence_distance(constraint) -> float:
@@ -263,6 +269,62 @@ class ConstraintDrawer(LeafSystem):
                 recording.SetProperty(frame_index, d.path, "color", value)
 
 
-__all__ = ["ConstraintDrawer", "MarginReading", "WitnessSegments", "influence_distance", "margin_state",
+class Readout:
+    """Lines of text drawn as a texture on a quad fixed to Meshcat's camera, so it stays in the
+    corner of the view whatever the camera does (Meshcat has no text overlay of its own)."""
+
+    #: Pose in the camera frame (three.js: looking down −z, y up): top left of a 4:3 or wider
+    #: view at 0.5 m with Meshcat's 75° vertical field of view.
+    WIDTH, DEPTH = 0.46, 0.5
+    PIXELS = 900
+
+    def __init__(self, meshcat: Meshcat, path: str = READOUT_PATH) -> None:
+        self._meshcat = meshcat
+        self.path = path
+        self.text = ""
+        self._lines_shown = 0
+        from PIL import ImageFont  # matplotlib's dependency; only the live page needs it
+
+        try:
+            self._font = ImageFont.load_default(size=26)
+        except TypeError:  # Pillow < 10.1 has one bitmap size
+            self._font = ImageFont.load_default()
+
+    def show(self, lines: list[tuple[str, tuple[float, float, float]]]) -> None:
+        """Draw ``lines`` (text, rgb in [0, 1]); unchanged text is not sent again."""
+        text = "\n".join(s for s, _ in lines)
+        if text == self.text:
+            return
+        self.text = text
+        from PIL import Image, ImageDraw
+
+        line_px, pad = 34, 12
+        w, h = self.PIXELS, 2 * pad + line_px * len(lines)
+        image = Image.new("RGB", (w, h), (18, 20, 28))
+        draw = ImageDraw.Draw(image)
+        for k, (s, rgb) in enumerate(lines):
+            draw.text((pad, pad + k * line_px), s, fill=tuple(int(255 * c) for c in rgb), font=self._font)
+        png = io.BytesIO()
+        image.save(png, "PNG")
+        aspect = h / w
+        obj = ("mtllib readout.mtl\nv -0.5 {0} 0\nv 0.5 {0} 0\nv 0.5 {1} 0\nv -0.5 {1} 0\n"
+               "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nusemtl readout\nf 1/1 2/2 3/3\nf 1/1 3/3 4/4\n"
+               ).format(-aspect / 2, aspect / 2)
+        # Black diffuse and the text as emissive map: the read-out is not shaded by the lights.
+        mtl = "newmtl readout\nKa 0 0 0\nKd 0 0 0\nKs 0 0 0\nKe 1 1 1\nmap_Ke readout.png\n"
+        mesh = InMemoryMesh(mesh_file=MemoryFile(obj, ".obj", "readout.obj"),
+                            supporting_files={"readout.mtl": MemoryFile(mtl, ".mtl", "readout.mtl"),
+                                              "readout.png": MemoryFile(png.getvalue(), ".png", "readout.png")})
+        self._meshcat.SetObject(self.path, Mesh(mesh, self.WIDTH), Rgba(1, 1, 1, 1))
+        if len(lines) != self._lines_shown:
+            half_h = self.DEPTH * np.tan(np.radians(75.0) / 2)
+            height = self.WIDTH * aspect
+            x = -0.95 * half_h * 4 / 3 + self.WIDTH / 2
+            y = 0.8 * half_h - height / 2
+            self._meshcat.SetTransform(self.path, RigidTransform([x, y, -self.DEPTH]))
+            self._lines_shown = len(lines)
+
+
+__all__ = ["ConstraintDrawer", "MarginReading", "Readout", "READOUT_PATH", "WitnessSegments", "influence_distance", "margin_state",
            "owns_row", "segment_pose", "INFLUENCE_BY_UNIT", "STATE_RGB", "FAR", "NEAR", "ACTIVE",
            "WITNESS_SLOTS"]
