@@ -18,16 +18,15 @@ margin and the station paints penetrating bodies red.
 
 From Python (a notebook), :func:`start_live` returns a :class:`LiveSession` holding the
 initialised ``simulator`` and ``meshcat``: :meth:`LiveSession.advance` steps it by a bounded
-time, :meth:`LiveSession.set_target` moves the target from code, :meth:`LiveSession.start`
-runs it at real time in a background thread until :meth:`LiveSession.stop`.
+time, :meth:`LiveSession.set_target` moves the target from code and :meth:`LiveSession.run`
+serves it at real time until the page's Stop. Everything runs on the thread that made the
+Meshcat instance: Drake's Meshcat may only be called from there.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import queue
 import sys
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -168,8 +167,6 @@ class LiveSession:
         for name, key in BUTTONS.items():
             meshcat.AddButton(name, key)
             self._clicks[name] = 0
-        self._requests: queue.SimpleQueue = queue.SimpleQueue()
-        self._thread: threading.Thread | None = None
         self.readout = Readout(meshcat) if readout else None
         self._readout_time = -np.inf
         self._refresh_readout()
@@ -251,34 +248,23 @@ class LiveSession:
 
     def set_target(self, target) -> None:
         """Move the task target (``controller.task_target``'s layout) and its sliders."""
-        self._do("target", np.asarray(target, float).reshape(-1).copy())
+        self._apply("target", np.asarray(target, float).reshape(-1).copy())
 
     def set_constrained(self, constrained: bool) -> None:
         """CQP (True) or the paper's QP baseline (False)."""
-        self._do("constrained", bool(constrained))
+        self._apply("constrained", bool(constrained))
 
     def reset(self) -> None:
         """Put the robot back at the scenario's start pose, at rest (time runs on)."""
-        self._do("reset", None)
+        self._apply("reset", None)
 
     def pause(self, paused: bool = True) -> None:
-        self._do("pause", bool(paused))
+        self._apply("pause", bool(paused))
 
     def stop(self) -> None:
-        """End the session: a background run returns (and is joined), stepping stops, and the
-        recording, if any, is written."""
-        self._do("stop", None)
-        if self._thread is not None and self._thread is not threading.current_thread():
-            self._thread.join()
-            self._thread = None
+        """End the session: stepping stops and the recording, if any, is written."""
+        self._apply("stop", None)
         self.close()
-
-    def _do(self, what: str, value) -> None:
-        # A background run applies requests between its steps, on its own thread.
-        if self._thread is not None and self._thread.is_alive():
-            self._requests.put((what, value))
-        else:
-            self._apply(what, value)
 
     def _apply(self, what: str, value) -> None:
         if what == "target":
@@ -292,6 +278,7 @@ class LiveSession:
             context = self.simulator.get_mutable_context()
             self.loop.diagram.SetDefaultContext(context)
             self.simulator.Initialize()
+            self._consume_log()
         elif what == "pause":
             self.paused = value
         elif what == "stop":
@@ -299,10 +286,8 @@ class LiveSession:
         self._refresh_readout()
 
     def poll(self) -> None:
-        """Apply what the page asked since the last poll: button clicks (and their shortcuts),
-        moved sliders, and requests from other threads."""
-        while not self._requests.empty():
-            self._apply(*self._requests.get())
+        """Apply what the page asked since the last poll: button clicks (and their shortcuts)
+        and moved sliders."""
         for name in BUTTONS:
             clicks = self.meshcat.GetButtonClicks(name)
             for _ in range(clicks - self._clicks[name]):
@@ -359,21 +344,6 @@ class LiveSession:
                 time.sleep(idle_period)
                 continue
             self.advance(self.chunk if until is None else min(self.chunk, until - self.time), realtime_rate)
-
-    def start(self, until: float | None = None, realtime_rate: float = 1.0) -> LiveSession:
-        """:meth:`run` in a background thread (for notebooks); :meth:`stop` ends it."""
-        if self._thread is not None and self._thread.is_alive():
-            raise RuntimeError("this live session is already running in the background")
-        self._thread = threading.Thread(target=self.run, kwargs={"until": until, "realtime_rate": realtime_rate},
-                                        name="vfi-drake live", daemon=True)
-        self._thread.start()
-        return self
-
-    def join(self) -> None:
-        """Wait for a background run started with ``until`` to reach it."""
-        if self._thread is not None:
-            self._thread.join()
-            self._thread = None
 
     def close(self) -> None:
         """Write the recording (``record``), once."""
