@@ -80,7 +80,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--duration", type=float, default=None, help="seconds per episode")
     p.add_argument("--out", default="vfi-results/campaign")
-    p.add_argument("--replay", type=int, default=None, metavar="SEED", help="rerun one episode with Meshcat")
+    p.add_argument("--replay", type=int, default=None, metavar="SEED",
+                   help="rerun one episode with Meshcat (and compare its trajectory with --out's stream)")
+    p.add_argument("--executor", choices=["local", "ray"], default="local",
+                   help="where episodes run: a local process pool (default) or Ray (pip install -e '.[cluster]')")
+    p.add_argument("--address", default=None, help="with --executor ray: join this running Ray cluster "
+                   "(default: start a local instance with --workers CPUs)")
+    p.add_argument("--resume", action="store_true", help="skip the episodes already in --out's episodes.jsonl")
+    p.add_argument("--solver", choices=["osqp", "clarabel", "osqp_persistent", "daqp"], default=None,
+                   help="QP solver of every episode (default: the scenarios', Drake's OSQP)")
+    p.add_argument("--report-html", nargs="?", const="", default=None, metavar="PATH",
+                   help="also write the HTML report (default path: --out/campaign.html)")
+    p.add_argument("--recordings", type=int, default=0, metavar="N",
+                   help="with --report-html: replay the N tightest episodes with Meshcat and link the recordings")
     p.set_defaults(handler=_run("vfi_drake.runs.campaign"))
 
     p = sub.add_parser("whole-body", help="15-DOF upper body, both arms, scene-driven self-collision avoidance")

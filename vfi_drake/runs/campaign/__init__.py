@@ -39,25 +39,35 @@ Starts that collide (SceneGraph) or violate the envelope are rejected and redraw
 episodes run at the scenario's 50 Hz; torque episodes use a 2 ms step (500 Hz, not the paper's
 1 kHz) to keep the campaign to minutes — the controller and plant both run at that rate.
 
-Parallel workers (``spawn``) each build their own Drake objects; every episode's seed is derived
-from the master seed and its index, so ``--replay SEED`` reruns it exactly (with Meshcat, writing
-an HTML recording).
+Episodes run on an executor (:mod:`~vfi_drake.runs.campaign.executors`: a local ``spawn``
+process pool, or Ray on a local instance or an existing cluster); every worker builds its own
+Drake objects. Each finished episode is appended to ``episodes.jsonl`` at once
+(:mod:`~vfi_drake.runs.campaign.stream`), ``--resume`` skips the seeds the stream holds, and the
+report is computed from the stream. Every episode's seed is derived from the master seed and its
+index, so ``--replay SEED`` reruns it exactly (with Meshcat, writing an HTML recording) and
+checks its trajectory digest against the streamed one.
 
 The package, one module per job: :mod:`~vfi_drake.runs.campaign.params` (the fixed parameters),
 :mod:`~vfi_drake.runs.campaign.world` (the per-process Drake objects),
 :mod:`~vfi_drake.runs.campaign.sampling` (seeds, modes and the random episode),
 :mod:`~vfi_drake.runs.campaign.scoring` (running and scoring one episode),
-:mod:`~vfi_drake.runs.campaign.report` (the JSON report and its summary) and
-:mod:`~vfi_drake.runs.campaign.runner` (the process pool, ``main`` and ``--replay``).
+:mod:`~vfi_drake.runs.campaign.report` (the JSON report and its summary),
+:mod:`~vfi_drake.runs.campaign.stream` (the JSON-lines stream of episodes),
+:mod:`~vfi_drake.runs.campaign.executors` (where episodes run),
+:mod:`~vfi_drake.runs.campaign.html_report` (the HTML page with its plots) and
+:mod:`~vfi_drake.runs.campaign.runner` (``run_campaign``, ``main`` and ``--replay``).
 """
 
 from __future__ import annotations
 
+from vfi_drake.runs.campaign.executors import EXECUTORS, make_executor
+from vfi_drake.runs.campaign.html_report import write_html_report
 from vfi_drake.runs.campaign.report import build_report, summary_lines
 from vfi_drake.runs.campaign.runner import main, run_campaign
+from vfi_drake.runs.campaign.stream import read_stream
 from vfi_drake.runs.campaign.sampling import episode_mode, episode_seed, lemma1_velocity_scale, make_episode
 from vfi_drake.runs.campaign.scoring import run_episode
 from vfi_drake.runs.campaign.world import World, get_world
 
-__all__ = ["World", "build_report", "episode_mode", "episode_seed", "get_world", "lemma1_velocity_scale",
+__all__ = ["EXECUTORS", "World", "build_report", "make_executor", "read_stream", "write_html_report", "episode_mode", "episode_seed", "get_world", "lemma1_velocity_scale",
            "main", "make_episode", "run_campaign", "run_episode", "summary_lines"]

@@ -21,6 +21,7 @@ from vfi_drake.runs.campaign.params import (
     TOL_RAD,
     TORQUE_TIME_STEP_S,
 )
+from vfi_drake.runs.campaign.stream import VERDICTS, verdict_of
 
 
 def _machine() -> dict:
@@ -68,16 +69,22 @@ def _group(rs: list[dict]) -> dict:
     }
 
 
+def replay_command(params: dict, seed: int) -> str:
+    """The command that reruns episode ``seed`` of the campaign with arguments ``params``."""
+    dur = f" --duration {params['duration']}" if params.get("duration") is not None else ""
+    solver = f" --solver {params['solver']}" if params.get("solver") is not None else ""
+    return f"vfi-drake campaign --mode {params['mode']}{dur}{solver} --replay {seed}"
+
+
 def build_report(results: list[dict], params: dict, wall: float) -> dict:
     """The JSON report of a campaign's episode results (``params``: its arguments; ``wall``: seconds)."""
     results = sorted(results, key=lambda r: r["seed"])
     ok = [r for r in results if "crash" not in r]
     inside = [r for r in ok if r["within_guarantee"]]
     outside = [r for r in ok if not r["within_guarantee"]]
-    dur = f" --duration {params['duration']}" if params["duration"] is not None else ""
 
     def replay(r):
-        return f"vfi-drake campaign --mode {params['mode']}{dur} --replay {r['seed']}"
+        return replay_command(params, r["seed"])
 
     def entry(r):
         return {"seed": r["seed"], "mode": r["mode"], "within_guarantee": r["within_guarantee"],
@@ -104,6 +111,7 @@ def build_report(results: list[dict], params: dict, wall: float) -> dict:
         "machine": _machine(),
         "episodes": len(results),
         "episodes_by_mode": dict(Counter(r["mode"] for r in results)),
+        "verdicts": verdict_table(results),
         # The headline counts are of the episodes inside the guarantee (Lemma 1's premise holds
         # and every row starts safe); the others are reported under "outside_guarantee".
         "episodes_with_violations": inside_g["with_violations"],
@@ -170,6 +178,22 @@ def build_report(results: list[dict], params: dict, wall: float) -> dict:
     return report
 
 
+def verdict_table(results: list[dict]) -> dict[str, dict[str, int]]:
+    """Episodes per mode (and ``all``) and verdict (:data:`~vfi_drake.runs.campaign.stream.VERDICTS`)."""
+    table = {}
+    for m in ("velocity", "torque", "all"):
+        rs = [r for r in results if m in ("all", r["mode"])]
+        counts = Counter(verdict_of(r) for r in rs)
+        table[m] = {v: counts.get(v, 0) for v in VERDICTS}
+    return table
+
+
+#: Report keys (and episode keys) that measure time or the machine, not the episodes: two runs
+#: of the same campaign differ only in these.
+TIMING_KEYS = ("wall_time_s", "machine", "timing", "stream", "params")
+EPISODE_TIMING_KEYS = ("sim_wall_s", "step_time_median_ms", "wall_s")
+
+
 def _fmt_margins(m: dict) -> str:
     return ", ".join(f"{k} {v * 1e3:.2f}" + (" mrad" if k in ANGLE_KINDS else " mm") for k, v in sorted(m.items()))
 
@@ -182,6 +206,7 @@ def summary_lines(report: dict) -> list[str]:
     return [
         f"episodes {report['episodes']} {report['episodes_by_mode']} in {report['wall_time_s']:.1f} s, "
         f"crashes {report['crashes']}",
+        "verdicts: " + ", ".join(f"{v} {n}" for v, n in report["verdicts"]["all"].items()),
         f"within the guarantee: {w['episodes']} {w['by_mode']}: violations {w['with_violations']} {w['violated_kinds']}, "
         f"SceneGraph penetrations {w['with_penetrations']}",
         "  min margin by kind: " + _fmt_margins(w["min_margin_by_constraint_kind"]),
@@ -199,4 +224,5 @@ def summary_lines(report: dict) -> list[str]:
     ]
 
 
-__all__ = ["build_report", "summary_lines"]
+__all__ = ["EPISODE_TIMING_KEYS", "TIMING_KEYS", "build_report", "replay_command", "summary_lines",
+           "verdict_table"]

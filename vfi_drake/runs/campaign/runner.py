@@ -1,74 +1,85 @@
-"""Running a campaign: the process pool, the progress line, the ``vfi-drake campaign`` entry
-point and ``--replay``."""
+"""Running a campaign: episodes on an executor, streamed to disk as they finish, the report
+from the stream, the progress line, the ``vfi-drake campaign`` entry point and ``--replay``."""
 
 from __future__ import annotations
 
 import argparse
 import json
-import logging
-import multiprocessing as mp
 import sys
 import time
 from pathlib import Path
 
+from vfi_drake.control.qp import SOLVERS
+from vfi_drake.runs.campaign.executors import EXECUTORS, make_executor, quiet_drake, run_all
+from vfi_drake.runs.campaign.html_report import write_html_report
 from vfi_drake.runs.campaign.report import build_report, summary_lines
 from vfi_drake.runs.campaign.sampling import episode_seed
 from vfi_drake.runs.campaign.scoring import run_episode
+from vfi_drake.runs.campaign.stream import STREAM_NAME, EpisodeStream, read_stream, stream_record
+
+#: The campaign's JSON report, next to its stream.
+REPORT_NAME = "campaign.json"
 
 
-def _run_spec(spec: tuple[int, str, float | None]) -> dict:
-    return run_episode(*spec)
-
-
-def _quiet_drake() -> None:
-    """Drake's INFO lines (e.g. a Clarabel retry reporting a numerical error before the
-    controller falls back) would break the progress line; the report counts those steps."""
-    logging.getLogger("drake").setLevel(logging.WARNING)
+def campaign_key(mode: str, seed: int, duration: float | None, solver: str | None) -> dict:
+    """The arguments that say which episodes a stream holds (``--resume`` checks them)."""
+    return {"seed": int(seed), "mode": mode, "duration": duration, "solver": solver}
 
 
 def run_campaign(episodes: int, mode: str, seed: int, workers: int, out_dir: str | Path,
-                 progress: bool = True, duration: float | None = None) -> dict:
+                 progress: bool = True, duration: float | None = None, *, executor: str = "local",
+                 address: str | None = None, resume: bool = False, solver: str | None = None) -> dict:
     """Run ``episodes`` randomized episodes (``mode`` velocity | torque | both — both draws each
-    episode's mode from its seed) on ``workers`` processes; write and return the JSON report."""
+    episode's mode from its seed) on ``executor`` (:data:`~vfi_drake.runs.campaign.executors.EXECUTORS`)
+    with ``workers`` workers, streaming each to ``out_dir/episodes.jsonl``; with ``resume`` the
+    seeds already in that stream are skipped. The report is computed from the stream and
+    written to ``out_dir/campaign.json``; it is returned with every episode's record."""
     if mode not in ("velocity", "torque", "both"):
         raise ValueError(f"mode = {mode!r}: must be 'velocity', 'torque' or 'both'")
-    if episodes < 1:
+    if not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes = {episodes!r}: must be >= 1")
-    if workers < 1:
+    if not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers = {workers!r}: must be >= 1")
     if duration is not None and not duration > 0:
         raise ValueError(f"duration = {duration!r}: must be > 0")
+    if solver is not None and solver not in SOLVERS:
+        raise ValueError(f"solver = {solver!r}: must be one of {list(SOLVERS)}")
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor = {executor!r}: must be one of {list(EXECUTORS)}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    specs = [(episode_seed(seed, i), mode, duration) for i in range(episodes)]
+    key = campaign_key(mode, seed, duration, solver)
+    seeds = [episode_seed(seed, i) for i in range(episodes)]
     start = time.perf_counter()
-    results: list[dict] = []
-    if workers == 1:
-        _quiet_drake()
-        iterator = map(_run_spec, specs)
-        pool = None
-    else:
-        # spawn: every worker imports Drake afresh and builds its own plants and diagrams.
-        pool = mp.get_context("spawn").Pool(workers, initializer=_quiet_drake)
-        iterator = pool.imap_unordered(_run_spec, specs)
-    try:
-        for r in iterator:
-            results.append(r)
-            if progress:
-                _show(results, episodes, time.perf_counter() - start)
-    except BaseException:
-        if pool is not None:  # Ctrl-C: stop the workers now rather than finish the queue
-            pool.terminate()
-            pool.join()
-        raise
-    if pool is not None:
-        pool.close()
-        pool.join()
+    with EpisodeStream(out / STREAM_NAME, key, resume) as stream:
+        resumed = sum(1 for s in seeds if s in stream.done)
+        todo = [(i, s, mode, duration, solver) for i, s in enumerate(seeds) if s not in stream.done]
+        if workers == 1 or not todo:
+            quiet_drake()
+        shown = [stream.done[s] for s in seeds if s in stream.done]
+        with make_executor(executor, workers, address) as engine:
+            for index, result, wall in run_all(engine, todo):
+                record = stream_record(result, key, index, wall)
+                stream.append(record)
+                shown.append(record)
+                if progress:
+                    _show(shown, episodes, time.perf_counter() - start)
     if progress:
         sys.stderr.write("\n")
-    report = build_report(results, dict(episodes=episodes, mode=mode, seed=seed, workers=workers, duration=duration),
-                          time.perf_counter() - start)
-    (out / "campaign.json").write_text(json.dumps(report, indent=2, ensure_ascii=False))
+    wall = time.perf_counter() - start
+    by_seed = {}
+    for r in read_stream(out / STREAM_NAME):  # the report is the stream's, not this session's memory
+        by_seed.setdefault(int(r["seed"]), r)
+    results = [by_seed[s] for s in seeds if s in by_seed]
+    params = dict(episodes=episodes, mode=mode, seed=seed, workers=workers, duration=duration, executor=executor,
+                  solver=solver)
+    report = build_report(results, params, wall)
+    report["stream"] = {"file": STREAM_NAME, "episodes_from_earlier_sessions": resumed,
+                        "episodes_this_session": len(results) - resumed,
+                        "episode_wall_s_total": sum(float(r.get("wall_s", 0.0)) for r in results)}
+    on_disk = {k: v for k, v in report.items() if k != "episode_details"}
+    on_disk["episode_details"] = f"one line per episode in {STREAM_NAME}"
+    (out / REPORT_NAME).write_text(json.dumps(on_disk, indent=2, ensure_ascii=False))
     return report
 
 
@@ -90,26 +101,50 @@ def main(args: argparse.Namespace) -> int:
     out = Path(getattr(args, "out", "vfi-results/campaign"))
     mode = getattr(args, "mode", "both")
     duration = getattr(args, "duration", None)
+    solver = getattr(args, "solver", None)
     replay = getattr(args, "replay", None)
     if replay is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        html = out / f"episode_{replay}.html"
-        result = run_episode(int(replay), mode, duration, html=html)
-        (out / f"episode_{replay}.json").write_text(json.dumps(result, indent=2, ensure_ascii=False))
-        if "crash" in result:
-            print(result["crash"], file=sys.stderr)
-            return 1
-        print(f"episode {replay} ({result['mode']}, {'within' if result['within_guarantee'] else 'outside'} the "
-              f"guarantee): violations {result['violations'] or 'none'}, penetrations {result['penetrations']}, "
-              f"fallback steps {result['fallback_steps']}; wrote {html}")
-        return 0 if not result["violations"] and not result["penetrations"] else 1
+        return _replay(int(replay), mode, duration, solver, out)
     report = run_campaign(int(args.episodes), mode, int(args.seed), int(args.workers), out,
-                          progress=True, duration=duration)
+                          progress=True, duration=duration, executor=getattr(args, "executor", "local"),
+                          address=getattr(args, "address", None), resume=bool(getattr(args, "resume", False)),
+                          solver=solver)
     for line in summary_lines(report):
         print(line)
-    print(f"report: {out / 'campaign.json'}")
+    print(f"report: {out / REPORT_NAME}, episodes: {out / STREAM_NAME}")
+    html = getattr(args, "report_html", None)
+    if html is not None:
+        path = write_html_report(report, report["episode_details"], Path(html) if html else out / "campaign.html",
+                                 recordings_dir=out, record=int(getattr(args, "recordings", 0) or 0))
+        print(f"HTML report: {path}")
     bad = report["episodes_with_violations"] or report["episodes_with_penetrations"] or report["crashes"]
     return 1 if bad else 0
 
 
-__all__ = ["main", "run_campaign"]
+def _replay(seed: int, mode: str, duration: float | None, solver: str | None, out: Path) -> int:
+    """Rerun one episode here with Meshcat; when ``out``'s stream holds that seed (same mode,
+    duration and solver), say whether the trajectory is the streamed one bit for bit."""
+    out.mkdir(parents=True, exist_ok=True)
+    html = out / f"episode_{seed}.html"
+    result = run_episode(seed, mode, duration, html=html, solver=solver)
+    (out / f"episode_{seed}.json").write_text(json.dumps(result, indent=2, ensure_ascii=False))
+    if "crash" in result:
+        print(result["crash"], file=sys.stderr)
+        return 1
+    print(f"episode {seed} ({result['mode']}, {'within' if result['within_guarantee'] else 'outside'} the "
+          f"guarantee): violations {result['violations'] or 'none'}, penetrations {result['penetrations']}, "
+          f"fallback steps {result['fallback_steps']}; wrote {html}")
+    streamed = [r for r in read_stream(out / STREAM_NAME) if int(r["seed"]) == seed
+                and {k: r["campaign"].get(k) for k in ("mode", "duration", "solver")}
+                == {"mode": mode, "duration": duration, "solver": solver}]
+    if streamed:
+        same = streamed[0].get("trajectory_sha256") == result["trajectory_sha256"]
+        print(f"trajectory sha256 {result['trajectory_sha256'][:16]}…: "
+              + ("bit-identical to the campaign's" if same else
+                 f"DIFFERS from the campaign's ({str(streamed[0].get('trajectory_sha256'))[:16]}…)"))
+        if not same:
+            return 1
+    return 0 if not result["violations"] and not result["penetrations"] else 1
+
+
+__all__ = ["REPORT_NAME", "campaign_key", "main", "run_campaign"]

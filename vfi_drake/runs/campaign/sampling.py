@@ -238,8 +238,9 @@ def lemma1_velocity_scale(scenario, q0: np.ndarray, v0: np.ndarray) -> float:
     return scale
 
 
-def make_episode(seed: int, mode: str, duration: float | None = None) -> tuple[Any, dict]:
-    """The randomized scenario of episode ``seed`` and its description (JSON-able)."""
+def make_episode(seed: int, mode: str, duration: float | None = None, solver: str | None = None) -> tuple[Any, dict]:
+    """The randomized scenario of episode ``seed`` and its description (JSON-able); ``solver``
+    replaces the base scenario's QP solver (``controller.qp.solver``), the draws unchanged."""
     world = get_world()
     mode = episode_mode(seed, mode)
     rng = np.random.default_rng([int(seed), 2])
@@ -273,6 +274,8 @@ def make_episode(seed: int, mode: str, duration: float | None = None) -> tuple[A
     ctrl.update(sample_gains(rng, mode, moving=bool(moving)))
     ctrl["task"] = task
     ctrl["constraints"] = cons + obstacles + moving
+    if solver is not None:
+        ctrl["qp"] = dict(ctrl.get("qp") or {}, solver=solver)
     scenario = scenario_from_dict(data, f"campaign[{seed}]")
     v0 = np.zeros(len(POPPY_JOINTS))
     premise_scale = 1.0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import traceback
 from collections import Counter
 from pathlib import Path
@@ -9,24 +10,62 @@ from pathlib import Path
 import numpy as np
 
 from vfi_drake.robot.model import POPPY_JOINTS
+from vfi_drake.runs.campaign.params import ANGLE_KINDS, MOVING_KINDS
 from vfi_drake.runs.campaign.sampling import episode_mode, make_episode
 from vfi_drake.runs.closed_loop import run_closed_loop
 from vfi_drake.runs.referee import Referee
 
 
-def run_episode(seed: int, mode: str, duration: float | None = None, html: Path | None = None) -> dict:
-    """Simulate episode ``seed`` and score it; never raises (a crash is reported as such)."""
+def run_episode(seed: int, mode: str, duration: float | None = None, html: Path | None = None,
+                solver: str | None = None) -> dict:
+    """Simulate episode ``seed`` (QP solver ``solver``, default the scenario's) and score it;
+    never raises (a crash is reported as such)."""
     try:
-        return _run_episode(seed, mode, duration, html)
+        return _run_episode(seed, mode, duration, html, solver)
     except Exception:  # noqa: BLE001 - the campaign's job is to report crashes, not to stop
         return {"seed": int(seed), "mode": episode_mode(seed, mode), "crash": traceback.format_exc()}
 
 
-def _run_episode(seed: int, mode: str, duration: float | None, html: Path | None) -> dict:
-    scenario, extra = make_episode(seed, mode, duration)
+def _run_episode(seed: int, mode: str, duration: float | None, html: Path | None, solver: str | None) -> dict:
+    scenario, extra = make_episode(seed, mode, duration, solver)
     info = extra["info"]
     loop, wall = run_closed_loop(scenario, html=html, initial_velocity=extra["v0"])
     return _score(scenario, loop, info, wall)
+
+
+def trajectory_digest(t: np.ndarray, x: np.ndarray) -> str:
+    """SHA-256 of the logged times and states (float64 bytes): equal digests are the same
+    trajectory bit for bit, whichever process or engine ran it."""
+    h = hashlib.sha256()
+    for a in (t, x):
+        h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    return h.hexdigest()
+
+
+def _difficulty(scenario, verdict, margins: np.ndarray, info: dict) -> dict:
+    """What made the episode hard, for the report's margin-vs-difficulty plots: the gains, the
+    start speed, the moving obstacle's mean speed, and the approach speed — the fastest rate at
+    which the static constraint that came closest closed its margin (m/s, or rad/s for angles)."""
+    c = scenario.controller
+    e1, e2 = c.vfi.eta1, c.vfi.eta2
+    speed = 0.0
+    for cfg in c.constraints:
+        traj = getattr(cfg, "trajectory", None)
+        if cfg.kind in MOVING_KINDS and getattr(traj, "times", None) is not None:
+            p, tt = np.asarray(traj.positions, float), np.asarray(traj.times, float)
+            speed = max(speed, float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)) / (tt[-1] - tt[0])))
+    static = [i for i, mv in enumerate(verdict.moving) if not mv]
+    approach, tightest = 0.0, None
+    if static and len(margins) > 1:
+        i = min(static, key=lambda j: float(np.min(margins[:, j])))
+        tightest = verdict.names[i]
+        rate = -np.diff(margins[:, i]) / np.diff(verdict.t)
+        approach = float(np.max(rate[np.isfinite(rate)], initial=0.0))
+    return {"eta": c.vfi.eta, "eta1": e1, "eta2": e2, "slow_root": float(0.5 * (e1 - np.sqrt(max(e1 * e1 - 4 * e2, 0.0)))),
+            "kp": c.kp, "kd": c.kd, "k": c.k, "task_eta": c.eta, "initial_speed_rad_s": info["initial_speed_rad_s"],
+            "obstacle_speed_m_s": speed, "approach_speed": approach, "tightest_constraint": tightest,
+            "tightest_unit": ("rad" if tightest and verdict.kinds[verdict.names.index(tightest)] in ANGLE_KINDS
+                              else "m")}
 
 
 def _score(scenario, loop, info: dict, wall: float) -> dict:
@@ -54,6 +93,9 @@ def _score(scenario, loop, info: dict, wall: float) -> dict:
              if scene_cfg is not None else (None, ""))
     out = dict(info)
     out.update({
+        "trajectory_sha256": trajectory_digest(np.array([r[0] for r in rows]), np.array([r[1] for r in rows])),
+        "solver": scenario.controller.qp.solver,
+        "difficulty": _difficulty(scenario, verdict, margins, info),
         "obstacles": dict(info["obstacles"]),
         "steps": len(rows),
         "sim_wall_s": wall,
@@ -92,4 +134,4 @@ def _score(scenario, loop, info: dict, wall: float) -> dict:
     return out
 
 
-__all__ = ["run_episode"]
+__all__ = ["run_episode", "trajectory_digest"]
