@@ -250,10 +250,12 @@ class Chromium:
                 return reply["result"]
 
     def until(self, condition_js: str, timeout_s: float = 60.0) -> None:
-        """Resolve once ``condition_js`` holds in the page and two frames have been drawn."""
+        """Resolve once ``condition_js`` holds in the page and, after asking Meshcat to redraw
+        (it draws only when told its scene changed; a texture arriving later does not tell it),
+        two frames have been drawn."""
         js = (f"new Promise((ok, fail) => {{ const t0 = performance.now(); const poll = () => {{"
               f" let c = false; try {{ c = Boolean({condition_js}); }} catch (e) {{}}"
-              f" if (c) requestAnimationFrame(() => requestAnimationFrame(() => ok(true)));"
+              f" if (c) {{ if (window.viewer) viewer.set_dirty(); requestAnimationFrame(() => requestAnimationFrame(() => ok(true))); }}"
               f" else if (performance.now() - t0 > {1000 * timeout_s}) fail(new Error('page not ready'));"
               f" else setTimeout(poll, 100); }}; poll(); }})")
         result = self.send("Runtime.evaluate", expression=js, awaitPromise=True)
@@ -324,6 +326,8 @@ def test_live_page_in_chromium_draws_robot_and_readout_and_takes_a_shortcut(cup)
         ys, xs = np.nonzero(readout)
         # The read-out: a panel in the upper left quarter; the robot (and table): in the middle.
         assert readout.sum() > 0.02 * h * w and ys.max() < h / 2 and xs.min() < w / 3
+        text = full[readout].min(axis=1) > 170  # light text on the dark panel, not a blank quad
+        assert text.sum() > 300
         assert robot.sum() > 0.05 * h * w and robot[h // 4: 3 * h // 4, w // 4: 3 * w // 4].mean() > 0.1
         # A keyboard shortcut: C toggles QP/CQP through the page's own key handler.
         before = cup.meshcat.GetButtonClicks(TOGGLE)
