@@ -24,6 +24,10 @@ table:
   pose: {xyz: [0.105, -0.38, 0.0]}
   size: [0.40, 0.30, 0.02]
 cup: {frame: l_cup, base_offset: -0.05}
+# The paper's experiment has exactly the 15 rows of Sec. VI-D below; SceneGraph referees every
+# collision-geometry pair but no implicit scene_collision rows are added (the default for
+# scenarios that do not say otherwise is a 5 mm protection of every pair).
+collision_protection: null
 controller:
   eta: 0.36              # eq. (1) convergence gain
   damping: 0.01          # eq. (1) λ

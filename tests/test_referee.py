@@ -43,6 +43,8 @@ def every_kind() -> list[dict]:
         {"kind": "scene_collision", "name": "scene", "d_safe": 0.005, "influence_distance": 0.05, "tunnelling_check": "off"},
         {"kind": "moving_sphere", "name": "ball", "point": HAND, "radius": 0.03, "trajectory": traj},
         {"kind": "moving_plane", "name": "wall", "point": HAND, "normal": [0, 0, -1], "trajectory": traj},
+        {"kind": "moving_scene_collision", "name": "moving_scene", "d_safe": 0.005, "influence_distance": 0.15,
+         "tunnelling_check": "off"},
     ]
 
 
@@ -50,6 +52,8 @@ def every_kind() -> list[dict]:
 def referee():
     data = base_data()
     data["controller"]["constraints"] = every_kind()
+    data["obstacles"] = [{"name": "drone", "shape": {"sphere": {"radius": 0.03}},
+                          "trajectory": {"kind": "linear", "start": [0.105, -0.384, 0.30], "velocity": [0.0, 0.0, -0.02]}}]
     return Referee(scenario_from_dict(data))
 
 
@@ -117,7 +121,7 @@ def test_margins_agree_with_the_controllers_rows_at_random_states(referee, seed)
         if c.kind == "joint_bounds":
             n = int(mine.sum()) // 2
             np.testing.assert_allclose(by_name[c.name], np.minimum(implied[mine][:n], implied[mine][n:]), atol=1e-12)
-        elif c.kind == "scene_collision":
+        elif c.kind in ("scene_collision", "moving_scene_collision"):
             live = mine & np.isfinite(measure)
             if live.any():  # a pair within the influence distance: the closest one
                 assert by_name[c.name][0] == pytest.approx(np.min(implied[live]), abs=1e-4)

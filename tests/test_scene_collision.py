@@ -277,7 +277,7 @@ def test_rate_bound_does_not_tunnel_but_unit_mixed_bound_does():
 
 def _feature_distances(evaluator, q, keys) -> dict:
     evaluator.set_state(q)
-    return {f[6]: f[0] for f in evaluator._features({k[0] for k in keys}, np.inf)}
+    return {f[6]: f[0] for f in evaluator.features.features({k[0] for k in keys}, np.inf)}
 
 
 def test_feature_rows_jacobian_and_drift_match_finite_differences(scenario, plant):
@@ -287,13 +287,13 @@ def test_feature_rows_jacobian_and_drift_match_finite_differences(scenario, plan
     rate_err, drift_err, drift_scale, n = [], [], [], 0
     for q, v, a in _random_states(scenario, 6, 4):
         live = evaluator._live_terms(q, v)
-        slots = [i for i in live if i in evaluator._featured]
+        slots = [i for i in live if i in evaluator.features.featured]
         if not slots:
             continue
         pair_distance = {i: live[i][0] for i in slots}
-        d, J, drift, labels, fslots = evaluator.feature_terms(q, v, slots, 40, True, pair_distance)
+        d, J, drift, labels, fslots = evaluator.features.terms(q, v, slots, 40, True, evaluator.config.d_safe + evaluator.config.feature_zone, evaluator.config.fd_step, pair_distance)
         evaluator.set_state(q, v)
-        keys = [f[6] for f in evaluator._features(slots, 0.08, 40, pair_distance)]
+        keys = [f[6] for f in evaluator.features.features(slots, 0.08, 40, pair_distance)]
         assert [k[0] for k in keys] == fslots and len(labels) == len(d)
         h = 1e-5
         # Along the path q(t) = q + v t + ½ a t²: ḋ = J v and d̈ = J a + drift.
@@ -317,8 +317,8 @@ def test_feature_rows_are_exact_distances_of_the_pair(scenario, evaluator):
     checked = 0
     for q, v, _ in _random_states(scenario, 6, 5):
         live = evaluator._live_terms(q, v)
-        for i in [i for i in live if i in evaluator._featured and live[i][0] > 1e-4]:
-            feats = evaluator._features([i], np.inf)
+        for i in [i for i in live if i in evaluator.features.featured and live[i][0] > 1e-4]:
+            feats = evaluator.features.features([i], np.inf)
             assert feats[0][0] <= live[i][0] + 1e-9 and feats[0][0] >= live[i][0] - 1e-4
             checked += 1
     assert checked > 20

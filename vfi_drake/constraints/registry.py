@@ -17,6 +17,7 @@ from vfi_drake.constraints.cylinder import CylinderConstraintConfig
 from vfi_drake.constraints.joint_bounds import JointBoundsConstraintConfig
 from vfi_drake.constraints.joint_limits import JointLimitsConstraintConfig
 from vfi_drake.constraints.moving_plane import MovingPlaneConstraintConfig
+from vfi_drake.constraints.moving_scene_collision import MovingSceneCollisionConstraintConfig
 from vfi_drake.constraints.moving_sphere import MovingSphereConstraintConfig
 from vfi_drake.constraints.plane import PlaneConstraintConfig
 from vfi_drake.constraints.scene_collision import SceneCollisionConstraintConfig
@@ -35,6 +36,7 @@ KINDS: dict[str, type] = {
     "scene_collision": SceneCollisionConstraintConfig,
     "moving_sphere": MovingSphereConstraintConfig,
     "moving_plane": MovingPlaneConstraintConfig,
+    "moving_scene_collision": MovingSceneCollisionConstraintConfig,
 }
 
 

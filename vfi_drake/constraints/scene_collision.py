@@ -59,14 +59,12 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from vfi_drake.constraints.base import BuildContext, Constraint, PairData, RowBlock, StepState, assemble_rows
+from vfi_drake.constraints.scene_features import FeatureRows, is_featured
 from vfi_drake.constraints.scene_geometry import convex_core, robot_body, tunnelling_margin, witness_jump
 from vfi_drake.core.config import ConfigError, require, require_nonnegative, require_positive
-from vfi_drake.core.shape_features import pair_features
 from vfi_drake.core.vfi import VfiGains
 
 _INACTIVE_RHS = 1.0  # padded rows read 0·u ≤ 1: always satisfied, never active
-# SceneGraph's box/capsule distances can exceed the exact value by this much (tests/test_shape_features.py).
-_SCENEGRAPH_TOLERANCE = 1e-4
 
 
 @dataclass
@@ -102,7 +100,7 @@ class SceneCollisionConstraintConfig:
     eta1: float | None = None
     eta2: float | None = None
     tunnelling_check: Literal["warn", "error", "off"] = "warn"
-    feature_rows: int = 16
+    feature_rows: int = 48
     feature_zone: float = 0.01
 
     def __post_init__(self) -> None:
@@ -133,10 +131,15 @@ class SceneCollisionConstraintConfig:
 
 
 class SceneCollisionConstraint(Constraint):
-    """The built constraint: owns a small Diagram (plant + SceneGraph of the same scene)."""
+    """The built constraint: owns a small Diagram (plant + SceneGraph of the same scene).
+
+    ``covers_moving``: which candidate pairs it takes — those between plant bodies (robot,
+    cup, static obstacles; this kind) or those with a moving obstacle, a frame of its own
+    SceneGraph source (``moving_scene_collision``)."""
 
     kind: ClassVar[str] = "scene_collision"
     queries_scene: ClassVar[bool] = True
+    covers_moving: ClassVar[bool] = False
 
     def __init__(self, config: SceneCollisionConstraintConfig, controller_plant: MultibodyPlant,
                  context: BuildContext) -> None:
@@ -153,15 +156,24 @@ class SceneCollisionConstraint(Constraint):
         if (plant.num_positions(), plant.num_velocities()) != (controller_plant.num_positions(), controller_plant.num_velocities()):
             raise ValueError(f"{self.name}: the scene model ({plant.num_positions()} q) differs from the controller plant "
                              f"({controller_plant.num_positions()} q)")
-        self._inspector = scene_graph.model_inspector()
+        self._inspector = inspector = scene_graph.model_inspector()
         self._W = plant.world_frame()
         self._jw = JacobianWrtVariable.kV
+        moving_frames = getattr(scene, "moving_frames", {}) or {}
 
         def body_of(gid):
-            return plant.GetBodyFromFrameId(self._inspector.GetFrameId(gid))
+            return plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
 
+        def name_of(gid) -> str:
+            body = body_of(gid)
+            return body.name() if body is not None else inspector.GetName(inspector.GetFrameId(gid))
+
+        proximity = inspector.GetAllGeometryIds(Role.kProximity)
+        #: Moving obstacle geometry → its config (``trajectory``), from the scene model.
+        self._obstacle = {g: moving_frames[inspector.GetFrameId(g)] for g in proximity
+                          if body_of(g) is None and inspector.GetFrameId(g) in moving_frames}
         known = {plant.get_body(i).name() for i in plant.GetBodyIndices(plant.GetModelInstanceByName(context.robot_model))}
-        known |= {body_of(g).name() for g in self._inspector.GetAllGeometryIds(Role.kProximity)}
+        known |= {name_of(g) for g in proximity}
         for i, (a, b) in enumerate(config.exclude):
             for s in (a, b):
                 if s not in known:
@@ -171,9 +183,10 @@ class SceneCollisionConstraint(Constraint):
                 raise ConfigError(f"{self.name}.bodies: no body {s!r} (known: {sorted(known)})")
 
         excluded = {frozenset(p) for p in config.exclude}
-        if config.exclude:
+        plant_excluded = [(a, b) for a, b in config.exclude if plant.HasBodyNamed(a) and plant.HasBodyNamed(b)]
+        if plant_excluded:
             decl = CollisionFilterDeclaration()
-            for a, b in config.exclude:
+            for a, b in plant_excluded:
                 ga = GeometrySet(plant.GetCollisionGeometriesForBody(robot_body(plant, a, context.robot_model)))
                 gb = GeometrySet(plant.GetCollisionGeometriesForBody(robot_body(plant, b, context.robot_model)))
                 decl.ExcludeBetween(ga, gb)
@@ -182,16 +195,21 @@ class SceneCollisionConstraint(Constraint):
         # One row per candidate pair, in a stable order; the query reports a subset each step.
         self._gid_body = {}
         rows = []
-        for ga, gb in self._inspector.GetCollisionCandidates():
-            A, B = body_of(ga), body_of(gb)
-            if frozenset((A.name(), B.name())) in excluded:
+        for ga, gb in inspector.GetCollisionCandidates():
+            if (ga in self._obstacle or gb in self._obstacle) != self.covers_moving:
                 continue
-            if config.bodies is not None and not ({A.name(), B.name()} & set(config.bodies)):
+            if body_of(ga) is None and ga not in self._obstacle or body_of(gb) is None and gb not in self._obstacle:
+                continue  # geometry of another source that is no obstacle of the scene
+            na, nb = name_of(ga), name_of(gb)
+            if frozenset((na, nb)) in excluded:
                 continue
-            self._gid_body[ga], self._gid_body[gb] = A, B
-            rows.append((ga, gb, A.name(), B.name()))
-        rows.sort(key=lambda r: (r[2], r[3], self._inspector.GetName(r[0]), self._inspector.GetName(r[1])))
+            if config.bodies is not None and not ({na, nb} & set(config.bodies)):
+                continue
+            self._gid_body[ga], self._gid_body[gb] = body_of(ga), body_of(gb)
+            rows.append((ga, gb, na, nb))
+        rows.sort(key=lambda r: (r[2], r[3], inspector.GetName(r[0]), inspector.GetName(r[1])))
         self._slot = {frozenset((r[0], r[1])): i for i, r in enumerate(rows)}
+        self._slot_gids = [(r[0], r[1]) for r in rows]
         self.body_pairs: list[tuple[str, str]] = [(r[2], r[3]) for r in rows]
         counts: dict[tuple[str, str], int] = {}
         self.row_names: list[str] = []
@@ -199,16 +217,18 @@ class SceneCollisionConstraint(Constraint):
             k = counts.get((a, b), 0)
             counts[(a, b)] = k + 1
             self.row_names.append(f"{self.name}[{a}|{b}]" + (f"#{k}" if k else ""))
-        self._X_BG = {g: self._inspector.GetPoseInFrame(g) for r in rows for g in r[:2]}
-        # Feature rows (shape_features): the slots whose two shapes are boxes or capsules, whose
-        # distance is a minimum over several smooth features; SceneGraph's witness row sees one.
-        cores = {g: convex_core(self._inspector.GetShape(g)) for r in rows for g in r[:2]}
-        self._featured = {i: (r[0], r[1]) for i, r in enumerate(rows)
-                          if all(cores[g] is not None and cores[g].kind != "point" for g in r[:2])}
-        self._cores = cores
-        self._X_BG_matrix = {g: X.GetAsMatrix4() for g, X in self._X_BG.items()}
+        self._X_BG = {g: inspector.GetPoseInFrame(g) for r in rows for g in r[:2]}
+        # Feature rows (shape_features): the slots of two shapes with corners between plant
+        # bodies, whose distance is a minimum over several smooth features; SceneGraph's witness
+        # row sees one.
+        cores = {g: convex_core(inspector.GetShape(g)) for r in rows for g in r[:2] if g not in self._obstacle}
+        featured = {i: (r[0], r[1]) for i, r in enumerate(rows)
+                    if r[0] in cores and r[1] in cores and is_featured((cores[r[0]], cores[r[1]]))}
+        self.features = FeatureRows(plant, self._plant_context, featured, self._gid_body, cores,
+                                    {g: X.GetAsMatrix4() for g, X in self._X_BG.items()}, self._normal_jacobians,
+                                    self.set_state)
         self._n_pair_rows = len(self.row_names)
-        k_feat = config.feature_rows if self._featured else 0
+        k_feat = config.feature_rows if featured else 0
         self.row_names += [f"{self.name}[feature#{j}]" for j in range(k_feat)]
         self.last_jumps: list[int] = []
         self._check_tunnelling(context.time_step)
@@ -222,10 +242,13 @@ class SceneCollisionConstraint(Constraint):
     def pairs(self):
         return []
 
-    def set_state(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
-        """Set the scene model's state (same q/v indexing as the controller plant)."""
+    def set_state(self, q: np.ndarray, v: np.ndarray | None = None, t: float | None = None) -> None:
+        """Set the scene model's state (same q/v indexing as the controller plant) and, for
+        moving obstacles, its time."""
         self.plant.SetPositions(self._plant_context, q)
         self.plant.SetVelocities(self._plant_context, np.zeros(self.plant.num_velocities()) if v is None else v)
+        if t is not None and self._obstacle:
+            self._scene.set_time(t)
 
     def query(self, max_distance: float | None = None):
         """SceneGraph's signed-distance pairs at the current state, within ``max_distance``."""
@@ -234,9 +257,9 @@ class SceneCollisionConstraint(Constraint):
         return [p for p in qo.ComputeSignedDistancePairwiseClosestPoints(d)
                 if frozenset((p.id_A, p.id_B)) in self._slot]
 
-    def distances(self, q: np.ndarray, max_distance: float = 1.0) -> np.ndarray:
-        """Signed distance of every row's pair at ``q`` (``inf`` beyond ``max_distance``)."""
-        self.set_state(q)
+    def distances(self, q: np.ndarray, max_distance: float = 1.0, t: float | None = None) -> np.ndarray:
+        """Signed distance of every row's pair at ``q`` (and time ``t``; ``inf`` beyond ``max_distance``)."""
+        self.set_state(q, t=t)
         out = np.full(self.num_rows, np.inf)
         for p in self.query(max_distance):
             i = self._slot[frozenset((p.id_A, p.id_B))]
@@ -245,11 +268,11 @@ class SceneCollisionConstraint(Constraint):
 
     # ------------------------------------------------------------------ rows
 
-    def _live_terms(self, q, v, max_distance=None, witness: dict | None = None) -> dict:
+    def _live_terms(self, q, v, max_distance=None, witness: dict | None = None, t: float | None = None) -> dict:
         """Per row slot ``(d, J_d, fixed-normal drift)`` of the closest pair of that slot.
 
         ``witness``, if given, receives per slot ``(id_A, p_ACa, p_BCb, nhat_BA_W)``."""
-        self.set_state(q, v)
+        self.set_state(q, v, t)
         best: dict[int, object] = {}
         for p in self.query(max_distance):
             i = self._slot[frozenset((p.id_A, p.id_B))]
@@ -264,16 +287,30 @@ class SceneCollisionConstraint(Constraint):
     def _batched_witness_terms(self, best: dict) -> dict:
         """``(d, J_d, drift)`` of every slot's pair (``J_d = n̂ᵀ(J_A − J_B)`` and the fixed-normal drift
         ``n̂ᵀ(a_A − a_B)`` of the witness points), with one Jacobian and one bias call per
-        body."""
+        body; a moving obstacle's witness point adds nothing here (:meth:`obstacle_terms`)."""
         slots = list(best)
         entries = []
         for j, i in enumerate(slots):
             p = best[i]
             n = np.asarray(p.nhat_BA_W, float)
             for gid, p_G, sgn in ((p.id_A, p.p_ACa, 1.0), (p.id_B, p.p_BCb, -1.0)):
-                entries.append((j, self._gid_body[gid], self._X_BG[gid] @ np.asarray(p_G, float), sgn * n))
+                if gid not in self._obstacle:
+                    entries.append((j, self._gid_body[gid], self._X_BG[gid] @ np.asarray(p_G, float), sgn * n))
         J, drift = self._normal_jacobians(entries, len(slots), with_bias=True)
         return {i: (float(best[i].distance), J[j], float(drift[j])) for j, i in enumerate(slots)}
+
+    def obstacle_terms(self, witness: dict, t: float) -> dict:
+        """Per slot with a moving obstacle, ``(ζ, ζ̇)``: the obstacle's part of the distance's
+        rate and acceleration, ``±n̂ᵀċ`` and ``±n̂ᵀc̈`` (+ when it is A, − when B; it translates,
+        so every point of it moves at ċ), the normal held fixed."""
+        out = {}
+        for i, (id_A, _, _, n) in witness.items():
+            ga, gb = self._slot_gids[i]
+            for gid, sgn in ((id_A, 1.0), (gb if id_A == ga else ga, -1.0)):
+                if gid in self._obstacle:
+                    tr = self._obstacle[gid].trajectory
+                    out[i] = (sgn * float(n @ tr.velocity_at(t)), sgn * float(n @ tr.acceleration(t)))
+        return out
 
     def _normal_jacobians(self, entries, k: int, with_bias: bool = False):
         """Rows ``Σ n̂ᵀ J_p`` (and ``Σ n̂ᵀ a_p``, the bias accelerations) over ``entries`` =
@@ -324,91 +361,6 @@ class SceneCollisionConstraint(Constraint):
             out[i] = (float(shifted[i][1] @ v) - float(J @ v)) / h
         return out
 
-    # ------------------------------------------------------------------ feature rows
-
-    def _features(self, slots, max_distance: float, count: int | None = None,
-                  pair_distance: dict | None = None, ids: dict | None = None) -> list[tuple]:
-        """Feature distances of the featured ``slots`` at the current state, closest first:
-        ``(d, n, p_A, p_B, body_A, body_B, key)`` in world coordinates, ``key = (slot, id)``.
-
-        With ``count`` and ``pair_distance`` (SceneGraph's distance per slot, a lower bound of
-        its features up to SceneGraph's tolerance), pairs are visited closest first and the
-        search stops once ``count`` features are closer than every pair not yet visited. With
-        ``ids`` (per slot), only those features are evaluated."""
-        plant, ctx = self.plant, self._plant_context
-        order = sorted(slots, key=lambda i: pair_distance[i]) if pair_distance is not None else list(slots)
-        out: list[tuple] = []
-        for i in order:
-            if count is not None and pair_distance is not None and len(out) >= count:
-                out.sort(key=lambda e: e[0])
-                if out[count - 1][0] < pair_distance[i] - _SCENEGRAPH_TOLERANCE:
-                    break
-            ga, gb = self._featured[i]
-            A, B = self._gid_body[ga], self._gid_body[gb]
-            X_WA = plant.EvalBodyPoseInWorld(ctx, A).GetAsMatrix4() @ self._X_BG_matrix[ga]
-            X_WB = plant.EvalBodyPoseInWorld(ctx, B).GetAsMatrix4() @ self._X_BG_matrix[gb]
-            f = pair_features(self._cores[ga], X_WA, self._cores[gb], X_WB, max_distance,
-                              None if ids is None else ids[i])
-            out.extend((float(f.d[j]), f.n[j], f.p_A[j], f.p_B[j], A, B, (i, int(f.ids[j])), f) for j in range(len(f)))
-        out.sort(key=lambda e: e[0])
-        return out if count is None else out[:count]
-
-    def _feature_rates(self, feats: list[tuple]) -> np.ndarray:
-        """``n̂ᵀ(v_pA − v_pB)`` of each feature from the bodies' spatial velocities."""
-        plant, ctx = self.plant, self._plant_context
-        twist = {}
-        rates = np.empty(len(feats))
-        for j, (_, n, pA, pB, A, B, *_rest) in enumerate(feats):
-            vel = []
-            for body, p in ((A, pA), (B, pB)):
-                if body not in twist:
-                    V = plant.EvalBodySpatialVelocityInWorld(ctx, body)
-                    twist[body] = (V.translational(), V.rotational(), plant.EvalBodyPoseInWorld(ctx, body).translation())
-                v_o, w, o = twist[body]
-                d = p - o
-                vel.append(v_o + np.array([w[1] * d[2] - w[2] * d[1], w[2] * d[0] - w[0] * d[2], w[0] * d[1] - w[1] * d[0]]))
-            rates[j] = float(n @ (vel[0] - vel[1]))
-        return rates
-
-    def feature_terms(self, q, v, slots, count: int, with_drift: bool, pair_distance: dict | None = None):
-        """``(d, J_d, drift, labels, slots)`` of the ``count`` closest features of the featured
-        ``slots`` at ``(q, v)``; the drift ``J̇_d v`` is the finite difference of the feature
-        rate along ``h v`` (each feature is C¹ with a Lipschitz gradient, so it is bounded)."""
-        plant, ctx = self.plant, self._plant_context
-        self.set_state(q, v)
-        feats = self._features(slots, self.config.d_safe + self.config.feature_zone, count, pair_distance)
-        k = len(feats)
-        d = np.array([f[0] for f in feats])
-        X_BW = {}
-        entries = []
-        for j, (_, n, pA, pB, A, B, *_rest) in enumerate(feats):
-            for body, p, n_j in ((A, pA, n), (B, pB, -n)):
-                if body not in X_BW:
-                    X_BW[body] = plant.EvalBodyPoseInWorld(ctx, body).inverse()
-                entries.append((j, body, X_BW[body] @ p, n_j))
-        J, _ = self._normal_jacobians(entries, k)
-        drift = np.zeros(k)
-        speed = float(np.linalg.norm(v))
-        if with_drift and k and speed > 0.0:
-            rate0 = self._feature_rates(feats)
-            h = self.config.fd_step / speed
-            self.set_state(q + h * v, v)
-            wanted: dict = {}
-            for f in feats:
-                wanted.setdefault(f[6][0], []).append(f[6][1])
-            ids = {i: np.array(feature_ids) for i, feature_ids in wanted.items()}
-            shifted = {f[6]: f for f in self._features(wanted, np.inf, ids=ids)}
-            moved = [(j, shifted[f[6]]) for j, f in enumerate(feats) if f[6] in shifted]
-            # A feature that ends over h (an edge crossing reaching an edge's end, where the
-            # vertex features take over) keeps drift 0.
-            if moved:
-                rate1 = self._feature_rates([g for _, g in moved])
-                for (j, _), r1 in zip(moved, rate1):
-                    drift[j] = (r1 - rate0[j]) / h
-            self.set_state(q, v)
-        labels = [f"{f[4].name()}|{f[5].name()}: {f[7].label(int(np.flatnonzero(f[7].ids == f[6][1])[0]))}" for f in feats]
-        return d, J, drift, labels, [f[6][0] for f in feats]
-
     def rows(self, data: PairData, step: StepState) -> RowBlock:
         k, nv = self.num_rows, self.plant.num_velocities()
         cfg = self.config
@@ -418,8 +370,11 @@ class SceneCollisionConstraint(Constraint):
         live = np.zeros(k, bool)
         measure = np.full(k, np.nan)
         witness: dict = {}
-        terms = self._live_terms(step.q, step.v, witness=witness if cfg.drift == "hybrid" else None)
-        if step.order == 2 and cfg.drift != "fixed_normal" and terms:
+        want_witness = cfg.drift == "hybrid" or self.covers_moving
+        terms = self._live_terms(step.q, step.v, witness=witness if want_witness else None, t=step.t)
+        # Rows of moving obstacles keep the fixed-normal drift: the finite difference along v
+        # would hold the obstacle still.
+        if step.order == 2 and cfg.drift != "fixed_normal" and terms and not self.covers_moving:
             fd = self.drift_finite_difference(step.q, step.v, terms, witness if cfg.drift == "hybrid" else None)
             terms = {i: (d, Jd, fd[i]) for i, (d, Jd, _) in terms.items()}
             self.set_state(step.q, step.v)
@@ -427,13 +382,19 @@ class SceneCollisionConstraint(Constraint):
             D[i], J[i], bias[i] = d, Jd, drift
             live[i] = True
             measure[i] = d
+        zeta, zeta_dot = 0.0, 0.0
+        if self.covers_moving:
+            zeta, zeta_dot = np.zeros(k), np.zeros(k)
+            for i, (z, zd) in self.obstacle_terms(witness, step.t).items():
+                zeta[i], zeta_dot[i] = z, zd
         names = self.row_names
         n_feat = k - self._n_pair_rows
-        featured = [i for i in terms if i in self._featured and terms[i][0] < cfg.d_safe + cfg.feature_zone]
+        featured = [i for i in terms if i in self.features.featured and terms[i][0] < cfg.d_safe + cfg.feature_zone]
         if n_feat and featured:
             with_drift = step.order == 2 or step.dt > 0.0
-            fd, fJ, fdrift, labels, fslots = self.feature_terms(step.q, step.v, featured, n_feat, with_drift,
-                                                                {i: terms[i][0] for i in featured})
+            fd, fJ, fdrift, labels, fslots = self.features.terms(step.q, step.v, featured, n_feat, with_drift,
+                                                                 cfg.d_safe + cfg.feature_zone, cfg.fd_step,
+                                                                 {i: terms[i][0] for i in featured})
             sl = slice(self._n_pair_rows, self._n_pair_rows + len(fd))
             D[sl], J[sl], bias[sl], live[sl], measure[sl] = fd, fJ, fdrift, True, fd
             # A separated pair whose closest feature has a row needs no witness row: the features
@@ -452,7 +413,8 @@ class SceneCollisionConstraint(Constraint):
             g = step.gains
             gains = VfiGains(eta=g.eta, eta1=cfg.eta1, eta2=cfg.eta2, braking=g.braking)
         block = assemble_rows(D, J, bias, step, names=list(names), D_safe=D_safe, keep_in=np.zeros(k, bool),
-                              limit=D_safe.copy(), measure=measure, gains=gains)
+                              limit=D_safe.copy(), measure=measure, gains=gains, zeta=zeta, zeta_dot=zeta_dot,
+                              moving=self.moving)
         block.A[~live] = 0.0
         block.b[~live] = _INACTIVE_RHS
         return block
@@ -465,7 +427,10 @@ class SceneCollisionConstraint(Constraint):
     def margin(self, plant, context) -> np.ndarray:
         """SceneGraph's signed distance of the closest of this constraint's pairs (its own
         filters and exclusions), minus ``d_safe``, at the positions of ``context``."""
-        d = self.distances(plant.GetPositions(context), self.MARGIN_RANGE)
+        d = self.distances(plant.GetPositions(context), self.MARGIN_RANGE, context.get_time())
+        if not len(d):
+            self._closest = ""
+            return np.array([self.MARGIN_RANGE - self.config.d_safe])
         i = int(np.argmin(d))
         self._closest = "|".join(self.body_pairs[i]) if np.isfinite(d[i]) else ""
         return np.array([min(float(d[i]), self.MARGIN_RANGE) - self.config.d_safe])

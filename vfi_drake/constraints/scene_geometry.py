@@ -4,11 +4,11 @@ jumps, body look-up and the tunnelling guard's bounds (see :mod:`vfi_drake.const
 from __future__ import annotations
 
 import numpy as np
-from pydrake.geometry import Box, Capsule, Cylinder, Sphere
+from pydrake.geometry import Box, Capsule, Convex, Cylinder, Mesh, Sphere
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex
 
-from vfi_drake.core.shape_features import ConvexCore, box_core, capsule_core, sphere_core
+from vfi_drake.core.shape_features import ConvexCore, box_core, capsule_core, cylinder_core, polytope_core, sphere_core
 
 
 def witness_jump(w0, w1, tol: float) -> bool:
@@ -22,13 +22,22 @@ def witness_jump(w0, w1, tol: float) -> bool:
 
 
 def convex_core(shape) -> ConvexCore | None:
-    """The ``shape_features`` description of a box, capsule or sphere (None otherwise)."""
+    """The ``shape_features`` description of a box, capsule, sphere, cylinder (its
+    circumscribed prism) or convex mesh (its hull, as SceneGraph takes a mesh for proximity);
+    None for anything else."""
     if isinstance(shape, Box):
         return box_core([shape.width(), shape.depth(), shape.height()])
     if isinstance(shape, Capsule):
         return capsule_core(shape.radius(), shape.length())
     if isinstance(shape, Sphere):
         return sphere_core(shape.radius())
+    if isinstance(shape, Cylinder):
+        return cylinder_core(shape.radius(), shape.length())
+    if isinstance(shape, (Convex, Mesh)):
+        hull = shape.GetConvexHull()
+        V = np.array([hull.vertex(i) for i in range(hull.num_vertices())])
+        faces = [[hull.element(f).vertex(k) for k in range(hull.element(f).num_vertices())] for f in range(hull.num_faces())]
+        return polytope_core(V, faces, "convex")
     return None
 
 

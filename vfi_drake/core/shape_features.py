@@ -1,4 +1,4 @@
-"""Feature distances between boxes and capsules: the smooth pieces of a non-smooth distance.
+"""Feature distances between convex shapes: the smooth pieces of a non-smooth distance.
 
 The distance between two polytopes (or capsules: a segment swept by a ball) is the minimum of
 a finite set of *feature* distances, each of which is a smooth function of the two poses:
@@ -18,9 +18,15 @@ switches from one feature to another (a box edge rocking on a face). A VFI row o
 witness lets the next feature dip below ``d_safe`` in every control period; rows on all the
 features near the minimum do not (``scene_collision``'s ``feature_rows``, docs/collisions.md).
 
-A shape is described by its *core* (a box, a segment along the local z axis, or a point) swept
-by a ball of ``radius``: a box is a box core of radius 0, a capsule a segment core, a sphere a
-point core. All functions are plain numpy and vectorised over the points or edge pairs.
+A shape is described by its *core* swept by a ball of ``radius``: a box is a box core of
+radius 0, a capsule a segment core (along the local z axis), a sphere a point core, a convex
+mesh a *polytope* core (its hull's vertices, edges and triangles). A cylinder has no finite feature
+set — its rims are circles, and against a flat face the closest point runs round them, jumping
+from one rim to the other as it tilts through parallel — so it is described by the prism on the
+circumscribed regular polygon of its cross-section, with enough sides that the prism lies at
+most ``excess`` (0.1 mm) outside it: the prism contains the cylinder, so a distance kept by its
+features is kept by the cylinder, and every prism feature is smooth. All functions are plain
+numpy and vectorised over the points or edge pairs.
 """
 
 from __future__ import annotations
@@ -34,26 +40,39 @@ _PARALLEL_SIN = 1e-6  # |e_A × e_B| / (|e_A||e_B|) below this: parallel edges, 
 _INTERIOR = 1e-9  # an edge parameter within this of 0 or 1 is an end point, covered by the vertex features
 
 
-_SHAPE_NAME = {"box": "box", "segment": "capsule", "point": "sphere"}
+#: How far a cylinder's circumscribed prism may lie outside the cylinder (m).
+CYLINDER_EXCESS = 5e-4
+_MAX_PRISM_SIDES = 256
 
 
 @dataclass(frozen=True)
 class ConvexCore:
-    """A convex shape in its geometry frame G: a core (box, z-segment or point) ⊕ a ball.
+    """A convex shape in its geometry frame G: a core (box, z-segment, point or polytope) ⊕ a ball.
 
-    ``half``: box half-extents, or ``(0, 0, half_length)`` for a segment, zeros for a point;
-    ``vertices`` (V, 3) and ``edges`` (E, 2, 3) of the core, in G.
+    ``half``: box half-extents, ``(0, 0, half_length)`` for a segment, zeros for a point, the
+    vertices' bounding half-extents for a polytope; ``vertices`` (V, 3) and ``edges`` (E, 2, 3)
+    of the core, in G; for a polytope ``triangles`` (T, 3, 3) of its boundary and
+    ``planes`` (F, 4) ``[n, b]`` with outward unit ``n`` (inside: ``n·p ≤ b`` for all).
+    ``excess``: how far the core's surface may lie outside the true shape (a cylinder's prism);
+    ``name``: the shape's name in feature labels.
     """
 
-    kind: Literal["box", "segment", "point"]
+    kind: Literal["box", "segment", "point", "polytope"]
     half: np.ndarray
     radius: float
     vertices: np.ndarray
     edges: np.ndarray
+    name: str = ""
+    triangles: np.ndarray | None = None
+    planes: np.ndarray | None = None
+    excess: float = 0.0
 
     @property
-    def name(self) -> str:
-        return _SHAPE_NAME[self.kind]
+    def bounding_radius(self) -> float:
+        """Radius of a ball about G's origin containing the shape."""
+        if self.kind == "polytope":
+            return float(np.linalg.norm(self.vertices, axis=1).max()) + self.radius
+        return float(np.linalg.norm(self.half)) + self.radius
 
 
 def box_core(size) -> ConvexCore:
@@ -66,7 +85,7 @@ def box_core(size) -> ConvexCore:
     # Edges join vertices differing in exactly one sign: 12 of them.
     edges = [(vertices[i], vertices[j]) for i in range(8) for j in range(i + 1, 8)
              if np.count_nonzero(signs[i] != signs[j]) == 1]
-    return ConvexCore("box", half, 0.0, vertices, np.array(edges))
+    return ConvexCore("box", half, 0.0, vertices, np.array(edges), "box")
 
 
 def capsule_core(radius: float, length: float) -> ConvexCore:
@@ -75,14 +94,59 @@ def capsule_core(radius: float, length: float) -> ConvexCore:
         raise ValueError(f"capsule radius = {radius}, length = {length}: need radius > 0 and length ≥ 0")
     hl = 0.5 * float(length)
     ends = np.array([[0.0, 0.0, -hl], [0.0, 0.0, hl]])
-    return ConvexCore("segment", np.array([0.0, 0.0, hl]), float(radius), ends, ends[None, :, :])
+    return ConvexCore("segment", np.array([0.0, 0.0, hl]), float(radius), ends, ends[None, :, :], "capsule")
 
 
 def sphere_core(radius: float) -> ConvexCore:
     """A sphere centred on G: a point swept by ``radius``."""
     if not (np.isfinite(radius) and radius > 0.0):
         raise ValueError(f"sphere radius = {radius}: must be > 0")
-    return ConvexCore("point", np.zeros(3), float(radius), np.zeros((1, 3)), np.zeros((0, 2, 3)))
+    return ConvexCore("point", np.zeros(3), float(radius), np.zeros((1, 3)), np.zeros((0, 2, 3)), "sphere")
+
+
+def polytope_core(vertices, faces, name: str = "convex", excess: float = 0.0) -> ConvexCore:
+    """The convex polytope with ``vertices`` (V, 3) and ``faces`` (lists of vertex indices, each
+    a convex planar polygon, counter-clockwise seen from outside): the hull of a convex mesh."""
+    V = np.asarray(vertices, dtype=float).reshape(-1, 3)
+    if len(V) < 4 or not np.all(np.isfinite(V)):
+        raise ValueError(f"polytope: need ≥ 4 finite vertices, got {len(V)}")
+    centre = V.mean(axis=0)
+    tris, planes, edges = [], [], set()
+    for face in faces:
+        f = [int(i) for i in face]
+        if len(f) < 3:
+            raise ValueError(f"polytope face {f}: needs ≥ 3 vertices")
+        n = np.zeros(3)
+        for k in range(1, len(f) - 1):
+            n += np.cross(V[f[k]] - V[f[0]], V[f[k + 1]] - V[f[0]])
+        n /= np.linalg.norm(n)
+        b = float(n @ V[f[0]])
+        if n @ centre > b:  # faces given clockwise: flip to outward
+            n, b = -n, -b
+        planes.append([*n, b])
+        tris += [(V[f[0]], V[f[k]], V[f[k + 1]]) for k in range(1, len(f) - 1)]
+        edges |= {tuple(sorted((f[k], f[(k + 1) % len(f)]))) for k in range(len(f))}
+    E = np.array([(V[i], V[j]) for i, j in sorted(edges)])
+    half = np.abs(V).max(axis=0)
+    return ConvexCore("polytope", half, 0.0, V, E, name, np.array(tris), np.array(planes), float(excess))
+
+
+def cylinder_core(radius: float, length: float, excess: float = CYLINDER_EXCESS) -> ConvexCore:
+    """A cylinder along G's z axis (``radius``, ``length``, centred) as the prism on its
+    circumscribed regular polygon with the fewest sides that keep it within ``excess`` of the
+    cylinder (module docstring)."""
+    if not (np.isfinite(radius) and radius > 0.0 and np.isfinite(length) and length > 0.0):
+        raise ValueError(f"cylinder radius = {radius}, length = {length}: need both > 0")
+    # The circumscribed N-gon's corners lie r/cos(π/N) from the axis.
+    sides = int(np.clip(np.ceil(np.pi / np.arccos(radius / (radius + excess))), 8, _MAX_PRISM_SIDES))
+    R = radius / np.cos(np.pi / sides)
+    a = 2.0 * np.pi * (np.arange(sides) + 0.5) / sides
+    ring = np.stack([R * np.cos(a), R * np.sin(a)], axis=1)
+    hl = 0.5 * float(length)
+    V = np.vstack([np.column_stack([ring, np.full(sides, -hl)]), np.column_stack([ring, np.full(sides, hl)])])
+    bottom, top = list(range(sides)), list(range(sides, 2 * sides))
+    faces = [bottom[::-1], top] + [[i, (i + 1) % sides, sides + (i + 1) % sides, sides + i] for i in range(sides)]
+    return polytope_core(V, faces, "cylinder", excess=float(R - radius))
 
 
 def point_core_distance(core: ConvexCore, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -94,6 +158,8 @@ def point_core_distance(core: ConvexCore, p: np.ndarray) -> tuple[np.ndarray, np
     ``(p − c)/‖p − c‖``; inside a box core it is the normal of the nearest face.
     """
     p = np.atleast_2d(np.asarray(p, dtype=float))
+    if core.kind == "polytope":
+        return _point_polytope_distance(core, p)
     c = np.clip(p, -core.half, core.half)
     r = p - c
     dist = np.linalg.norm(r, axis=1)
@@ -116,6 +182,69 @@ def point_core_distance(core: ConvexCore, p: np.ndarray) -> tuple[np.ndarray, np
             # On the segment or point itself: any direction is a gradient; take G's x.
             n[inside] = np.array([1.0, 0.0, 0.0])
     return d - core.radius, n, c
+
+
+def _point_polytope_distance(core: ConvexCore, p: np.ndarray):
+    """:func:`point_core_distance` for a polytope core: outside, the closest point over its
+    boundary triangles; inside, the depth below the nearest face plane."""
+    planes = core.planes
+    s = p @ planes[:, :3].T - planes[:, 3]  # (N, F) signed plane distances
+    inside = s.max(axis=1) <= 0.0
+    d = np.empty(len(p))
+    n = np.zeros_like(p)
+    c = np.empty_like(p)
+    if np.any(inside):
+        f = np.argmax(s[inside], axis=1)
+        d[inside] = s[inside, f]
+        n[inside] = planes[f, :3]
+        c[inside] = p[inside] - d[inside, None] * n[inside]
+    out = ~inside
+    if np.any(out):
+        po = p[out]
+        T = core.triangles
+        cp = closest_on_triangles(po, T[:, 0], T[:, 1], T[:, 2])  # (No, T, 3)
+        dist2 = np.einsum("ntk,ntk->nt", po[:, None, :] - cp, po[:, None, :] - cp)
+        j = np.argmin(dist2, axis=1)
+        best = cp[np.arange(len(po)), j]
+        r = po - best
+        dist = np.linalg.norm(r, axis=1)
+        d[out] = dist
+        n[out] = r / np.maximum(dist, 1e-300)[:, None]
+        c[out] = best
+    return d - core.radius, n, c
+
+
+def closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Closest points (N, T, 3) of the triangles ``(a, b, c)`` (each (T, 3)) to the points ``p``
+    (N, 3), by the Voronoi regions of the triangle (Ericson, Real-Time Collision Detection §5.1.5)."""
+    P = p[:, None, :]
+    ab, ac = b - a, c - a
+    ap, bp, cp = P - a, P - b, P - c
+    d1, d2 = np.einsum("tk,ntk->nt", ab, ap), np.einsum("tk,ntk->nt", ac, ap)
+    d3, d4 = np.einsum("tk,ntk->nt", ab, bp), np.einsum("tk,ntk->nt", ac, bp)
+    d5, d6 = np.einsum("tk,ntk->nt", ab, cp), np.einsum("tk,ntk->nt", ac, cp)
+    va = d3 * d6 - d5 * d4
+    vb = d5 * d2 - d1 * d6
+    vc = d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = va + vb + vc
+        v_in, w_in = vb / denom, vc / denom
+        t_ab = d1 / (d1 - d3)
+        t_ac = d2 / (d2 - d6)
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+    out = a + v_in[..., None] * ab + w_in[..., None] * ac  # interior
+    regions = [
+        ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), b + t_bc[..., None] * (c - b)),
+        ((vb <= 0) & (d2 >= 0) & (d6 <= 0), a + t_ac[..., None] * ac),
+        ((d6 >= 0) & (d5 <= d6), np.broadcast_to(c, out.shape)),
+        ((vc <= 0) & (d1 >= 0) & (d3 <= 0), a + t_ab[..., None] * ab),
+        ((d3 >= 0) & (d4 <= d3), np.broadcast_to(b, out.shape)),
+        ((d1 <= 0) & (d2 <= 0), np.broadcast_to(a, out.shape)),
+    ]
+    # Later entries take precedence, in Ericson's order of tests (a, b, ab, c, ac, bc, interior).
+    for mask, value in regions:
+        out = np.where(mask[..., None], value, out)
+    return out
 
 
 def segment_segment(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray
@@ -238,8 +367,8 @@ def pair_features(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB
             if np.isfinite(max_distance):
                 # An edge farther than max_distance from the other shape's bounding ball has no
                 # feature within range: drop it before the pairwise solve.
-                near_A = _point_segment_distance(oB, eA) - _bounding_radius(core_B) - core_A.radius < max_distance
-                near_B = _point_segment_distance(oA, eB) - _bounding_radius(core_A) - core_B.radius < max_distance
+                near_A = _point_segment_distance(oB, eA) - core_B.bounding_radius - core_A.radius < max_distance
+                near_B = _point_segment_distance(oA, eB) - core_A.bounding_radius - core_B.radius < max_distance
                 keep = near_A[ia] & near_B[ib]
                 ia, ib = ia[keep], ib[keep]
         if len(ia):
@@ -265,9 +394,5 @@ def pair_features(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB
                     ids_all[sel], core_A, core_B)
 
 
-def _bounding_radius(core: ConvexCore) -> float:
-    return float(np.linalg.norm(core.half)) + core.radius
-
-
-__all__ = ["ConvexCore", "box_core", "capsule_core", "sphere_core", "point_core_distance", "segment_segment",
-           "Features", "pair_features"]
+__all__ = ["ConvexCore", "box_core", "capsule_core", "sphere_core", "polytope_core", "cylinder_core",
+           "CYLINDER_EXCESS", "point_core_distance", "closest_on_triangles", "segment_segment", "Features", "pair_features"]

@@ -1,10 +1,18 @@
 """Scenarios: everything a user tunes about a run, loaded strictly from YAML files in ``diagrams/``.
 
-A scenario names the model parts (table, cup), the initial joint positions, which joints the
-controller drives, the control mode (``velocity`` | ``torque``), the time step and duration,
-visualisation, the controller (task, constraints, gains, solver) and, for the real robot, the
-hardware interface. Unknown or misspelled keys, wrong types and out-of-range values are rejected
-with the full path of the field and the bad value (see :mod:`vfi_drake.core.config`).
+A scenario names what is in the scene (the cup, the table, the ``obstacles:`` list — a key left
+out means the thing is absent), the initial joint positions, which joints the controller drives,
+the control mode (``velocity`` | ``torque``), the time step and duration, visualisation, the
+collision protection, the controller (task, constraints, gains, solver) and, for the real robot,
+the hardware interface. Unknown or misspelled keys, wrong types and out-of-range values are
+rejected with the full path of the field and the bad value (see :mod:`vfi_drake.core.config`).
+
+**Collision protection is on by default.** Unless ``collision_protection`` is ``null`` or the
+controller already lists a ``scene_collision`` constraint, the scenario adds one, named
+``collision_protection``, that keeps every non-filtered pair of collision geometry — the
+robot's bodies against each other (self-collision), against the cup and against every static
+obstacle — at least ``d_safe`` (5 mm) apart; with moving obstacles it also adds a
+``moving_scene_collision``, ``moving_collision_protection`` (unless one is listed).
 """
 
 from __future__ import annotations
@@ -16,42 +24,43 @@ from typing import Any, Literal
 
 import numpy as np
 import yaml
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.math import RigidTransform
 
+from vfi_drake.constraints.moving_scene_collision import MovingSceneCollisionConstraintConfig
+from vfi_drake.constraints.scene_collision import SceneCollisionConstraintConfig
 from vfi_drake.core.config import ConfigError, from_dict, require, require_positive, to_dict
 from vfi_drake.control.config import ControllerConfig
 from vfi_drake.robot.hardware.config import HardwareConfig
 from vfi_drake.robot.model import DEFAULT_TABLE_SIZE, LEFT_ARM_JOINTS, POPPY_JOINTS, TORSO_JOINTS
+from vfi_drake.robot.obstacles import BoxShapeConfig, ObstacleConfig, PoseConfig, ShapeConfig
 
 DIAGRAMS_DIR = Path(__file__).resolve().parents[2] / "diagrams"
-
-
-@dataclass
-class PoseConfig:
-    """A pose: translation ``xyz`` (m) and fixed-axis roll-pitch-yaw ``rpy`` (rad)."""
-
-    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-    def __post_init__(self) -> None:
-        for name in ("xyz", "rpy"):
-            arr = np.asarray(getattr(self, name), float)
-            require(arr.shape == (3,) and bool(np.all(np.isfinite(arr))), name, getattr(self, name), "must be 3 finite numbers")
-
-    def transform(self) -> RigidTransform:
-        return RigidTransform(RollPitchYaw(np.asarray(self.rpy, float)), np.asarray(self.xyz, float))
+#: The names of the scene-collision constraints ``collision_protection`` adds.
+PROTECTION_NAME = "collision_protection"
+MOVING_PROTECTION_NAME = "moving_collision_protection"
+#: The table's body name (``table:`` is sugar for a box obstacle of this name).
+TABLE_BODY = "table_top"
+TABLE_RGBA = (0.55, 0.40, 0.25, 1.0)
 
 
 @dataclass
 class TableConfig:
-    """The table: a box whose top face centre is at ``pose``."""
+    """The table: a box of ``size`` whose top face centre is at ``pose`` — sugar for the box
+    obstacle ``table_top`` (:meth:`obstacle`)."""
 
-    pose: PoseConfig = field(default_factory=lambda: PoseConfig(xyz=(0.12, -0.20, 0.0)))
+    pose: PoseConfig = field(default_factory=PoseConfig)
     size: tuple[float, float, float] = DEFAULT_TABLE_SIZE
 
     def __post_init__(self) -> None:
         for i, s in enumerate(self.size):
             require_positive(f"size[{i}]", s)
+
+    def obstacle(self) -> ObstacleConfig:
+        """The table as an obstacle: the box's centre half its thickness below the top face."""
+        X = self.pose.transform().multiply(RigidTransform([0.0, 0.0, -0.5 * float(self.size[2])]))
+        rpy = tuple(float(a) for a in self.pose.rpy)
+        return ObstacleConfig(name=TABLE_BODY, shape=ShapeConfig(box=BoxShapeConfig(size=tuple(self.size))),
+                              pose=PoseConfig(xyz=tuple(float(x) for x in X.translation()), rpy=rpy), color=TABLE_RGBA)
 
 
 @dataclass
@@ -64,6 +73,37 @@ class CupConfig:
     def __post_init__(self) -> None:
         require(np.isfinite(self.base_offset), "base_offset", self.base_offset, "must be finite")
         require(self.frame in ("l_cup", "r_cup"), "frame", self.frame, "must be 'l_cup' or 'r_cup'")
+
+
+@dataclass
+class CollisionProtectionConfig:
+    """The implicit self- and obstacle-collision protection (module docstring): a
+    ``scene_collision`` constraint with this ``d_safe`` (m), ``influence_distance`` (m) and
+    ``exclude`` list (body pairs never checked)."""
+
+    d_safe: float = 0.005
+    influence_distance: float = 0.03
+    exclude: list[tuple[str, str]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.constraint()  # validates the numbers, naming them
+
+    def constraint(self) -> SceneCollisionConstraintConfig:
+        return SceneCollisionConstraintConfig(name=PROTECTION_NAME, d_safe=self.d_safe,
+                                              influence_distance=self.influence_distance, exclude=list(self.exclude))
+
+    def moving_constraint(self) -> MovingSceneCollisionConstraintConfig:
+        return MovingSceneCollisionConstraintConfig(name=MOVING_PROTECTION_NAME, d_safe=self.d_safe,
+                                                    influence_distance=self.influence_distance, exclude=list(self.exclude))
+
+    def added_to(self, constraints: list, moving_obstacles: bool) -> list:
+        """``constraints`` with the protection added: ``scene_collision`` unless one is listed,
+        and ``moving_scene_collision`` for moving obstacles unless one is listed."""
+        kinds = {c.kind for c in constraints}
+        extra = [] if "scene_collision" in kinds else [self.constraint()]
+        if moving_obstacles and "moving_scene_collision" not in kinds:
+            extra.append(self.moving_constraint())
+        return [*constraints, *extra]
 
 
 @dataclass
@@ -88,8 +128,10 @@ class Scenario:
     duration: float = 10.0
     initial_positions: dict[str, float] = field(default_factory=dict)
     controlled_joints: list[str] = field(default_factory=lambda: list(TORSO_JOINTS + LEFT_ARM_JOINTS))
-    table: TableConfig | None = field(default_factory=TableConfig)
-    cup: CupConfig | None = field(default_factory=CupConfig)
+    table: TableConfig | None = None
+    cup: CupConfig | None = None
+    obstacles: list[ObstacleConfig] = field(default_factory=list)
+    collision_protection: CollisionProtectionConfig | None = field(default_factory=CollisionProtectionConfig)
     plant_joint_limits: bool = False
     visualization: VisualizationConfig = field(default_factory=VisualizationConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
@@ -106,6 +148,17 @@ class Scenario:
         require(len(set(self.controlled_joints)) == len(self.controlled_joints), "controlled_joints",
                 self.controlled_joints, "has duplicates")
         require(len(self.controlled_joints) > 0, "controlled_joints", self.controlled_joints, "must not be empty")
+        names = [o.name for o in self.scene_obstacles()]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        require(not dup, "obstacles", dup, f"obstacle names must be unique ({TABLE_BODY!r} is the table's)")
+        if self.collision_protection is not None:
+            protected = self.collision_protection.added_to(self.controller.constraints, any(o.moving for o in self.obstacles))
+            if len(protected) > len(self.controller.constraints):
+                self.controller = dataclasses.replace(self.controller, constraints=protected)
+
+    def scene_obstacles(self) -> list[ObstacleConfig]:
+        """Every obstacle of the scene: the table (if any) first, then ``obstacles``."""
+        return ([self.table.obstacle()] if self.table is not None else []) + list(self.obstacles)
 
     @property
     def num_steps(self) -> int:
@@ -184,6 +237,10 @@ __all__ = [
     "Scenario",
     "PoseConfig",
     "TableConfig",
+    "CollisionProtectionConfig",
+    "PROTECTION_NAME",
+    "MOVING_PROTECTION_NAME",
+    "TABLE_BODY",
     "CupConfig",
     "VisualizationConfig",
     "load_scenario",

@@ -1,5 +1,5 @@
-"""The one scene builder: Poppy, its cup and the table of a scenario, into a plant or a small
-plant + SceneGraph diagram for geometric queries.
+"""The one scene builder: Poppy, its cup and the obstacles of a scenario (the table among them),
+into a plant or a small plant + SceneGraph diagram for geometric queries.
 
 Every model of the scene — the station's, the controllers' plants, the scene-collision
 constraint's SceneGraph model, the campaign's start checks and the hardware start-up check —
@@ -8,7 +8,7 @@ is built here, so they cannot drift apart.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
@@ -17,20 +17,29 @@ from pydrake.systems.framework import DiagramBuilder
 from vfi_drake.constraints.base import BuildContext
 from vfi_drake.control.config import ControllerConfig
 from vfi_drake.control.factory import controller_for_level
-from vfi_drake.robot.model import POPPY_JOINTS, add_cup, add_poppy, add_table, joint_position_indices, joint_velocity_indices
-from vfi_drake.robot.scenario import Scenario
+from vfi_drake.core.config import ConfigError
+from vfi_drake.robot.model import POPPY_JOINTS, add_cup, add_poppy, joint_position_indices, joint_velocity_indices
+from vfi_drake.robot.obstacles import ObstaclePoses, add_moving_obstacles, add_static_obstacle
+from vfi_drake.robot.scenario import TABLE_BODY, Scenario
 
 #: The model instance name of the robot in every scene (the constraints' ``robot_model``).
 ROBOT_MODEL = "poppy"
 
 
 def add_scene(plant: MultibodyPlant, scenario: Scenario, *, joint_limits: bool = True) -> None:
-    """Poppy, its cup and the table of ``scenario`` into an un-finalized ``plant``."""
+    """Poppy, its cup and the static obstacles of ``scenario`` (the table first) into an
+    un-finalized ``plant``; the moving ones need a SceneGraph (:func:`add_scene_sources`)."""
     poppy = add_poppy(plant)
     if scenario.cup is not None:
         add_cup(plant, poppy, scenario.cup.frame, scenario.cup.base_offset)
-    if scenario.table is not None:
-        add_table(plant, scenario.table.pose.transform(), scenario.table.size)
+    for i, obstacle in enumerate(scenario.obstacles):
+        if plant.HasBodyNamed(obstacle.name) or plant.HasModelInstanceNamed(obstacle.name) or obstacle.name == TABLE_BODY:
+            raise ConfigError(f"{scenario.name}.obstacles[{i}].name = {obstacle.name!r}: the scene already has a body "
+                              "or model of that name")
+    for obstacle in scenario.scene_obstacles():
+        if not obstacle.moving:
+            table = obstacle.name == TABLE_BODY
+            add_static_obstacle(plant, obstacle, model_name="table" if table else None)
     if not joint_limits:
         for name in POPPY_JOINTS:
             joint = plant.GetJointByName(name)
@@ -59,10 +68,18 @@ def make_controller_plant(scenario: Scenario) -> MultibodyPlant:
     return plant
 
 
+def add_scene_sources(builder: DiagramBuilder, scene_graph, plant: MultibodyPlant, scenario: Scenario) -> ObstaclePoses | None:
+    """The moving obstacles of ``scenario`` as a SceneGraph source of their own, posed from the
+    time, next to the finalized ``plant`` (``None`` if nothing moves)."""
+    return add_moving_obstacles(builder, scene_graph, plant, scenario.scene_obstacles())
+
+
 @dataclass
 class SceneModel:
     """A finalized continuous plant of the scene registered with its own SceneGraph, in a small
-    diagram with one context: set positions on ``plant_context``, query through ``query_object()``."""
+    diagram with one context: set positions on ``plant_context`` (and the time, for moving
+    obstacles), query through ``query_object()``. ``moving_frames`` maps the SceneGraph frame id
+    of each moving obstacle to its config (``trajectory``, ``pose_at``)."""
 
     diagram: object
     plant: MultibodyPlant
@@ -70,9 +87,13 @@ class SceneModel:
     context: object
     plant_context: object
     scene_graph_context: object
+    moving_frames: dict = field(default_factory=dict)
 
     def set_positions(self, q: np.ndarray) -> None:
         self.plant.SetPositions(self.plant_context, q)
+
+    def set_time(self, t: float) -> None:
+        self.context.SetTime(float(t))
 
     def query_object(self):
         return self.scene_graph.get_query_output_port().Eval(self.scene_graph_context)
@@ -85,10 +106,12 @@ def build_scene_model(scenario: Scenario) -> SceneModel:
     add_scene(plant, scenario)
     plant.Finalize()
     check_joint_order(plant)
+    poses = add_scene_sources(builder, scene_graph, plant, scenario)
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     return SceneModel(diagram, plant, scene_graph, context, plant.GetMyMutableContextFromRoot(context),
-                      scene_graph.GetMyMutableContextFromRoot(context))
+                      scene_graph.GetMyMutableContextFromRoot(context),
+                      poses.trajectory_of_frame() if poses is not None else {})
 
 
 def build_context(scenario: Scenario, controlled_joints: list[str] | None = None) -> BuildContext:
@@ -107,4 +130,4 @@ def make_controller(level: str, plant: MultibodyPlant, config: ControllerConfig,
     return controller_for_level(level, plant, config, controlled_joints, context)
 
 
-__all__ = ["build_context", "make_controller", "ROBOT_MODEL", "SceneModel", "add_scene", "build_scene_model", "check_joint_order", "make_controller_plant"]
+__all__ = ["build_context", "make_controller", "ROBOT_MODEL", "SceneModel", "add_scene", "add_scene_sources", "build_scene_model", "check_joint_order", "make_controller_plant"]

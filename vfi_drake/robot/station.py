@@ -9,6 +9,11 @@
 - output ``collisions``: the penetrating collision-geometry pairs (a list of
   :class:`CollisionPair`) — SceneGraph is the referee for every safety claim.
 
+The scene is :func:`~vfi_drake.robot.scene.add_scene`'s: the robot, the cup and every obstacle
+of the scenario (moving ones posed by their own SceneGraph source), so they are referee'd,
+drawn in Meshcat and recorded like the robot. Moving obstacles are not bodies of the physics
+plant: in torque mode they exert no contact forces, the referee still sees them.
+
 Backends: ``velocity`` mode is kinematic (the commanded q̇ is integrated at ``time_step`` and
 positions drive SceneGraph, like a position-controlled servo); ``torque`` mode is a discrete
 MultibodyPlant with actuators; ``hardware=True`` replaces the backend with the pypot interface
@@ -36,7 +41,7 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from vfi_drake.robot.model import POPPY_JOINTS
 from vfi_drake.robot.scenario import Scenario
-from vfi_drake.robot.scene import add_scene, check_joint_order
+from vfi_drake.robot.scene import add_scene, add_scene_sources, check_joint_order
 
 
 @dataclass(frozen=True)
@@ -164,6 +169,7 @@ class PoppyStation(Diagram):
             add_scene(plant, scenario, joint_limits=scenario.plant_joint_limits)
             plant.Finalize()
             check_joint_order(plant)
+            self.obstacle_poses = add_scene_sources(builder, scene_graph, plant, scenario)
             plant.SetDefaultPositions(q0)
             builder.ExportInput(plant.get_actuation_input_port(), "command")
             builder.ExportOutput(plant.get_state_output_port(), "state")
@@ -174,6 +180,7 @@ class PoppyStation(Diagram):
             add_scene(plant, scenario)
             plant.Finalize()
             check_joint_order(plant)
+            self.obstacle_poses = add_scene_sources(builder, scene_graph, plant, scenario)
             if hardware:
                 # Here rather than at the top so that importing the station (and vfi_drake) never
                 # loads the hardware path; pypot itself is imported only when the robot is opened.

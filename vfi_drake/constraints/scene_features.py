@@ -1,0 +1,135 @@
+"""Feature rows of the scene-collision kind: the smooth pieces of a pair's non-smooth distance
+(:mod:`vfi_drake.core.shape_features`), as row terms of :mod:`vfi_drake.constraints.scene_collision`.
+
+SceneGraph reports one witness pair per geometry pair — the current minimum of the pair's
+feature distances. Where that minimum switches feature (a box edge rocking on a face, a
+cylinder's rims alternating against a wall) a row on the single witness lets the next feature
+dip below ``d_safe`` in every control period. :class:`FeatureRows` evaluates the features of the
+pairs close to ``d_safe`` so that the closest ones get rows of their own: Jacobian
+``n̂ᵀ(J_pA − J_pB)`` of the feature points (fixed in their bodies), drift by a finite difference
+of the feature rate along ``h v`` (each feature is C¹ with a Lipschitz gradient, so it is bounded).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+
+from vfi_drake.core.shape_features import ConvexCore, pair_features
+
+# SceneGraph's box/capsule distances can exceed the exact value by this much (tests/test_shape_features.py).
+SCENEGRAPH_TOLERANCE = 1e-4
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+class FeatureRows:
+    """The features of the ``featured`` slots (slot → geometry ids ``(g_A, g_B)``) of a scene
+    model: ``bodies`` maps each geometry to its body, ``cores`` to its
+    :class:`~vfi_drake.core.shape_features.ConvexCore` and ``X_BG`` to its 4×4 pose in the body.
+
+    ``normal_jacobians(entries, k)`` is the scene constraint's ``Σ n̂ᵀ J_p`` over entries
+    ``(row, body, p_B, n̂)``; ``set_state(q, v)`` sets the scene model."""
+
+    def __init__(self, plant: MultibodyPlant, plant_context, featured: dict, bodies: dict, cores: dict,
+                 X_BG: dict, normal_jacobians, set_state) -> None:
+        self.plant, self.context = plant, plant_context
+        self.featured = featured
+        self.bodies, self.cores, self.X_BG = bodies, cores, X_BG
+        self.normal_jacobians, self.set_state = normal_jacobians, set_state
+
+    def features(self, slots, max_distance: float, count: int | None = None,
+                 pair_distance: dict | None = None, ids: dict | None = None) -> list[tuple]:
+        """Feature distances of the featured ``slots`` at the current state, closest first:
+        ``(d, n, p_A, p_B, body_A, body_B, key, features)`` in world coordinates,
+        ``key = (slot, id)``.
+
+        With ``count`` and ``pair_distance`` (SceneGraph's distance per slot, a lower bound of
+        its features up to SceneGraph's tolerance), pairs are visited closest first and the
+        search stops once ``count`` features are closer than every pair not yet visited. With
+        ``ids`` (per slot), only those features are evaluated."""
+        plant, ctx = self.plant, self.context
+        order = sorted(slots, key=lambda i: pair_distance[i]) if pair_distance is not None else list(slots)
+        out: list[tuple] = []
+        for i in order:
+            ga, gb = self.featured[i]
+            if count is not None and pair_distance is not None and len(out) >= count:
+                out.sort(key=lambda e: e[0])
+                # A cylinder's prism may lie its excess closer than SceneGraph's cylinder.
+                slack = SCENEGRAPH_TOLERANCE + self.cores[ga].excess + self.cores[gb].excess
+                if out[count - 1][0] < pair_distance[i] - slack:
+                    break
+            A, B = self.bodies[ga], self.bodies[gb]
+            X_WA = plant.EvalBodyPoseInWorld(ctx, A).GetAsMatrix4() @ self.X_BG[ga]
+            X_WB = plant.EvalBodyPoseInWorld(ctx, B).GetAsMatrix4() @ self.X_BG[gb]
+            f = pair_features(self.cores[ga], X_WA, self.cores[gb], X_WB, max_distance, None if ids is None else ids[i])
+            out.extend((float(f.d[j]), f.n[j], f.p_A[j], f.p_B[j], A, B, (i, int(f.ids[j])), f) for j in range(len(f)))
+        out.sort(key=lambda e: e[0])
+        return out if count is None else out[:count]
+
+    def rates(self, feats: list[tuple]) -> np.ndarray:
+        """``n̂ᵀ(v_pA − v_pB)`` of each feature from the bodies' spatial velocities."""
+        plant, ctx = self.plant, self.context
+        twist = {}
+        rates = np.empty(len(feats))
+        for j, (_, n, pA, pB, A, B, *_rest) in enumerate(feats):
+            vel = []
+            for body, p in ((A, pA), (B, pB)):
+                if body not in twist:
+                    V = plant.EvalBodySpatialVelocityInWorld(ctx, body)
+                    twist[body] = (V.translational(), V.rotational(), plant.EvalBodyPoseInWorld(ctx, body).translation())
+                v_o, w, o = twist[body]
+                vel.append(v_o + _cross(w, p - o))
+            rates[j] = float(n @ (vel[0] - vel[1]))
+        return rates
+
+    def terms(self, q, v, slots, count: int, with_drift: bool, zone: float, fd_step: float,
+              pair_distance: dict | None = None):
+        """``(d, J_d, drift, labels, slots)`` of the ``count`` closest features within ``zone``
+        of the featured ``slots`` at ``(q, v)``; the drift ``J̇_d v`` is the finite difference of
+        the feature rate along ``h v``, ``h = fd_step/‖v‖``."""
+        plant, ctx = self.plant, self.context
+        self.set_state(q, v)
+        feats = self.features(slots, zone, count, pair_distance)
+        k = len(feats)
+        d = np.array([f[0] for f in feats])
+        X_BW = {}
+        entries = []
+        for j, (_, n, pA, pB, A, B, *_rest) in enumerate(feats):
+            for body, p, n_j in ((A, pA, n), (B, pB, -n)):
+                if body not in X_BW:
+                    X_BW[body] = plant.EvalBodyPoseInWorld(ctx, body).inverse()
+                entries.append((j, body, X_BW[body] @ p, n_j))
+        J, _ = self.normal_jacobians(entries, k)
+        drift = np.zeros(k)
+        speed = float(np.linalg.norm(v))
+        if with_drift and k and speed > 0.0:
+            rate0 = self.rates(feats)
+            h = fd_step / speed
+            self.set_state(q + h * v, v)
+            wanted: dict = {}
+            for f in feats:
+                wanted.setdefault(f[6][0], []).append(f[6][1])
+            ids = {i: np.array(feature_ids) for i, feature_ids in wanted.items()}
+            shifted = {f[6]: f for f in self.features(wanted, np.inf, ids=ids)}
+            moved = [(j, shifted[f[6]]) for j, f in enumerate(feats) if f[6] in shifted]
+            # A feature that ends over h (an edge crossing reaching an edge's end, where the
+            # vertex features take over) keeps drift 0.
+            if moved:
+                rate1 = self.rates([g for _, g in moved])
+                for (j, _), r1 in zip(moved, rate1):
+                    drift[j] = (r1 - rate0[j]) / h
+            self.set_state(q, v)
+        labels = [f"{f[4].name()}|{f[5].name()}: {f[7].label(int(np.flatnonzero(f[7].ids == f[6][1])[0]))}" for f in feats]
+        return d, J, drift, labels, [f[6][0] for f in feats]
+
+
+def is_featured(cores: tuple[ConvexCore | None, ConvexCore | None]) -> bool:
+    """Whether a pair's distance needs feature rows: both shapes have a feature description and
+    neither is a sphere (a sphere's distance to a convex shape is its centre's, already C¹)."""
+    return all(c is not None and c.kind != "point" for c in cores)
+
+
+__all__ = ["FeatureRows", "SCENEGRAPH_TOLERANCE", "is_featured"]
