@@ -23,11 +23,12 @@ import numpy as np
 import pytest
 from pydrake.geometry import Meshcat, MeshcatParams
 
-from vfi_drake.control.multi_task import MultiTaskConfig
-from vfi_drake.control.tasks import PointPositionTaskConfig, PointToPlaneTaskConfig
+from vfi_drake.control.tasks.multi import MultiTaskConfig
+from vfi_drake.control.tasks.point_position import PointPositionTaskConfig
+from vfi_drake.control.tasks.point_to_plane import PointToPlaneTaskConfig
 from vfi_drake.robot.scenario import DIAGRAMS_DIR, load_scenario
 from vfi_drake.runs import cli
-from vfi_drake.runs.drawing import ACTIVE, READOUT_PATH
+from vfi_drake.runs.drawing import ACTIVE, FAR, INFLUENCE_BY_UNIT, NEAR, READOUT_PATH, margin_state, owns_row
 from vfi_drake.runs.live import BUTTONS, PAUSE, RESET, STOP, TOGGLE, start_live, target_sliders, with_mode
 
 
@@ -93,6 +94,14 @@ def test_mode_switch_takes_the_torque_file_beside_the_scenario():
     assert with_mode(load_scenario("cup_on_table_torque"), "velocity", DIAGRAMS_DIR / "cup_on_table_torque.yaml").name == "cup_on_table"
     with pytest.raises(ValueError, match="mode = 'accel'"):
         with_mode(velocity, "accel", path)
+
+
+def test_colour_states_and_influence_distances():
+    assert INFLUENCE_BY_UNIT == {"m": 0.03, "rad": 0.05}
+    assert [margin_state(m, 0.03) for m in (0.04, 0.02, 0.0, -0.01)] == [FAR, NEAR, ACTIVE, ACTIVE]
+    assert margin_state(0.5, 0.03, active=True) == ACTIVE
+    assert owns_row("collision", "collision[chest|l_upper_arm]") and owns_row("cup_cone", "cup_cone")
+    assert not owns_row("lateral_1", "lateral_10")
 
 
 def test_cli_parses_live():
@@ -173,6 +182,8 @@ def test_target_from_code_moves_the_slider_and_the_recording_is_written(tmp_path
 def test_whole_body_both_hands_and_the_collision_rows():
     session = start_live("whole_body", new_meshcat(), readout=False)
     assert session.meshcat.GetSliderNames() == ["l_cup distance (m)", "r_hand x (m)", "r_hand y (m)", "r_hand z (m)"]
+    # Amber from where the collision rows switch on: influence_distance − d_safe = 0.06 − 0.01 m.
+    assert session.drawer.influence == pytest.approx({"cup_cone": 0.05, "joint_limits": 0.05, "collision": 0.05})
     # The right hand's target lies through the torso and under the left arm (whole_body.yaml):
     # the CQP keeps every pair at d_safe, the QP goes through.
     session.advance(3.0)
