@@ -13,7 +13,7 @@ import pytest
 
 from vfi_drake.runs.closed_loop import simulate
 from vfi_drake.robot.model import POPPY_JOINTS
-from vfi_drake.control.multi_task import MultiTaskConfig
+from vfi_drake.control.tasks.multi import MultiTaskConfig
 from vfi_drake.robot.scenario import load_scenario
 from vfi_drake.constraints.scene_collision import SceneCollisionConstraintConfig
 from vfi_drake.robot.scene import make_controller_plant

@@ -40,7 +40,17 @@ from vfi_drake.robot.scenario import Scenario, load_scenario, scenario_from_dict
 from vfi_drake.robot.scene import make_controller_plant
 from vfi_drake.robot.scene import make_controller
 from vfi_drake.robot.station import MakePoppyStation
-from vfi_drake.control.tasks import PointPositionTaskConfig, PointToPlaneTaskConfig
+from vfi_drake.control.config import TASK_KINDS
+from vfi_drake.control.tasks.com import ComTaskConfig
+from vfi_drake.control.tasks.line import LineTaskConfig
+from vfi_drake.control.tasks.multi import MultiTaskConfig
+from vfi_drake.control.tasks.orientation import OrientationTaskConfig
+from vfi_drake.control.tasks.point_position import PointPositionTaskConfig
+from vfi_drake.control.tasks.point_to_plane import PointToPlaneTaskConfig
+from vfi_drake.control.tasks.pose import PoseTaskConfig
+from vfi_drake.control.tasks.posture import PostureTaskConfig
+from vfi_drake.control.tasks.priorities import PrioritiesTaskConfig
+from vfi_drake.control.tasks.relative_pose import RelativePoseTaskConfig
 from vfi_drake.core.vfi import VfiGains, vfi_rows
 
 __version__ = "0.1.0"
@@ -79,8 +89,17 @@ __all__ = [
     "SceneCollisionConstraintConfig",
     "MovingSphereConstraintConfig",
     "MovingPlaneConstraintConfig",
+    "TASK_KINDS",
     "PointToPlaneTaskConfig",
     "PointPositionTaskConfig",
+    "PoseTaskConfig",
+    "OrientationTaskConfig",
+    "RelativePoseTaskConfig",
+    "PostureTaskConfig",
+    "ComTaskConfig",
+    "LineTaskConfig",
+    "MultiTaskConfig",
+    "PrioritiesTaskConfig",
     "QpConfig",
     "VfiQp",
     "ControllerConfig",

@@ -1,7 +1,10 @@
 """What the paper's two QP controllers share as Drake LeafSystems (Sec. II–V).
 
 Both own a *controller plant* (a MultibodyPlant of the same model, Drake's convention) and take
-the robot state ``[q, v]`` on the ``state`` input port. They decide the velocities/accelerations
+the robot state ``[q, v]`` on the ``state`` input port, and optionally the task's target on
+``task_target`` (``x_d``, the task's target vector) and ``task_target_derivatives``
+(``[ẋ_d; ẍ_d]``; zero when not connected): a connected ``task_target`` replaces the target every
+step. They decide the velocities/accelerations
 of the ``controlled_joints`` only; the others are held (zero velocity, or a PD hold in torque
 mode) and their known motion enters the rows' right-hand sides. Outputs: ``command``,
 ``diagnostics`` (a :class:`~vfi_drake.control.diagnostics.VfiDiagnostics` per step: task error,
@@ -31,7 +34,9 @@ from vfi_drake.constraints.registry import ConstraintConfig
 from vfi_drake.control.config import ControllerConfig
 from vfi_drake.control.diagnostics import STATUS_FALLBACK, STATUS_OK, VfiDiagnostics
 from vfi_drake.control.fallback import Attempt, StepSolvers
+from vfi_drake.control.priorities import PriorityLevel, least_squares_level
 from vfi_drake.control.rows import RowStack
+from vfi_drake.control.tasks.base import TaskEvaluation, TaskInput
 from vfi_drake.core.config import ConfigError, require
 from vfi_drake.core.vfi import VfiGains, lemma1_condition
 
@@ -94,12 +99,16 @@ class VfiControllerBase(LeafSystem):
         self._last_finite_q = None
 
         self._state_port = self.DeclareVectorInputPort("state", nq + nv)
+        m = self._task.target.size
+        self._target_port = self.DeclareVectorInputPort("task_target", m)
+        self._target_rates_port = self.DeclareVectorInputPort("task_target_derivatives", 2 * m)
         cache = self.DeclareCacheEntry(
             "vfi step",
             ValueProducer(allocate=lambda: AbstractValue.Make(ControlStep(np.zeros(self._command_size()),
                                                                           VfiDiagnostics())),
                           calc=self._calc_step),
-            {self.input_port_ticket(self._state_port.get_index())},
+            {self.input_port_ticket(p.get_index()) for p in (self._state_port, self._target_port,
+                                                             self._target_rates_port)},
         )
         self._cache = cache
         self.DeclareVectorOutputPort("command", self._command_size(), self._calc_command, {cache.ticket()})
@@ -145,9 +154,11 @@ class VfiControllerBase(LeafSystem):
         """The task's desired value ``x_d`` (see :meth:`set_task_target`)."""
         return self._task.x_d.copy()
 
-    def set_task_target(self, target) -> None:
-        """Move the task's target without rebuilding the system (sliders, moving targets)."""
-        self._task.set_target(target)
+    def set_task_target(self, target, rate=None, acceleration=None) -> None:
+        """Move the task's target vector ``x_d`` (and its rates ``ẋ_d``, ``ẍ_d``, zero if not
+        given, which enter the QP as feedforward) without rebuilding the system (sliders,
+        moving targets); stops a trajectory the scenario gave the target."""
+        self._task.set_target(target, rate, acceleration)
 
     def set_constrained(self, constrained: bool) -> None:
         """CQP (True) or the paper's unconstrained QP baseline (False), same code path."""
@@ -190,6 +201,11 @@ class VfiControllerBase(LeafSystem):
         start = time.perf_counter()
         x = self._state_port.Eval(context)
         q, v = x[: self._nq], x[self._nq:]
+        if self._target_port.HasValue(context):
+            rates = (self._target_rates_port.Eval(context) if self._target_rates_port.HasValue(context)
+                     else np.zeros(2 * self._target_port.size()))
+            m = self._target_port.size()
+            self._task.set_target(self._target_port.Eval(context), rates[:m], rates[m:])
         if self._dirty:
             self._rebuild()
         if not np.all(np.isfinite(x)):
@@ -226,6 +242,20 @@ class VfiControllerBase(LeafSystem):
         step = StepState(t, q, v, self.order, self.config.vfi if gains is None else gains, self._batch.kinematics,
                          self._dt if dt is None else dt)
         return self._row_stack.rows(ev, step, reuse)
+
+    def _task_rows(self, ev, t: float, drift: bool) -> TaskEvaluation:
+        """The task at this step (its pairs are the batch's first rows, ``_task_slice``)."""
+        ts = self._task_slice
+        data = TaskInput(self._plant, self._plant_context, t, ev.values[ts], ev.jacobians[ts], ev.biases[ts], drift)
+        return self._task.evaluate(data)
+
+    def _hierarchy(self, J: np.ndarray, c: np.ndarray) -> tuple[PriorityLevel, ...]:
+        """The priority levels ``min ‖J_k u + c_k‖² + λ²‖u‖²`` of a task with more than one
+        level (:mod:`vfi_drake.control.priorities`), else none."""
+        levels = self._task.levels
+        if len(levels) < 2:
+            return ()
+        return tuple(least_squares_level(J[sl], c[sl], self.config.damping) for sl in levels)
 
     def _stack(self, blocks: list[RowBlock]):
         st = self._row_stack.stack(blocks)

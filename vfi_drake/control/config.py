@@ -6,13 +6,19 @@ from dataclasses import dataclass, field
 
 from vfi_drake.constraints.registry import ConstraintConfig
 from vfi_drake.control.qp import QpConfig
-from vfi_drake.control.multi_task import MultiTaskConfig
-from vfi_drake.control.tasks import PointPositionTaskConfig, PointToPlaneTaskConfig
+from vfi_drake.control.tasks.multi import MultiTaskConfig
+from vfi_drake.control.tasks.point_to_plane import PointToPlaneTaskConfig
+from vfi_drake.control.tasks.priorities import PrioritiesTaskConfig
+from vfi_drake.control.tasks.registry import KINDS as SINGLE_TASK_KINDS
+from vfi_drake.control.tasks.registry import LeafTaskConfig
 from vfi_drake.core.config import require, require_nonnegative, require_positive
 from vfi_drake.core.vfi import VfiGains
 
-#: What ``controller.task`` may hold: one task, or several stacked.
-TaskConfig = PointToPlaneTaskConfig | PointPositionTaskConfig | MultiTaskConfig
+#: What ``controller.task`` may hold: one task, several stacked with weights, or strict levels.
+TaskConfig = LeafTaskConfig | MultiTaskConfig | PrioritiesTaskConfig
+
+#: Scenario ``kind`` → config class of every task kind.
+TASK_KINDS: dict[str, type] = {**SINGLE_TASK_KINDS, "multi": MultiTaskConfig, "priorities": PrioritiesTaskConfig}
 
 
 @dataclass
@@ -97,4 +103,4 @@ class ControllerConfig:
         require(not dup, "constraints", dup, "constraint names must be unique")
 
 
-__all__ = ["ControllerConfig", "TaskConfig"]
+__all__ = ["ControllerConfig", "TASK_KINDS", "TaskConfig"]

@@ -47,6 +47,7 @@ import numpy as np
 
 from vfi_drake.control.config import ControllerConfig
 from vfi_drake.control.diagnostics import VfiDiagnostics
+from vfi_drake.control.priorities import PriorityLevel, solve_hierarchy
 from vfi_drake.control.qp import QpConfig, QpResult, VfiQp, solve_with_soft_rows, unsatisfiable_rows
 from vfi_drake.core.vfi import VfiGains
 
@@ -62,6 +63,7 @@ class StepSolvers:
         self.config = config
         self.main = VfiQp(n, config)
         self._curvature: VfiQp | None = None
+        self._levels: dict[tuple[str, int], VfiQp] = {}
 
     @property
     def curvature(self) -> VfiQp:
@@ -73,6 +75,17 @@ class StepSolvers:
                 qp = dataclasses.replace(qp, solver="clarabel")
             self._curvature = VfiQp(self.main.n, qp)
         return self._curvature
+
+    def level(self, k: int, curvature: bool = False) -> VfiQp:
+        """Priority level k's solver (level 0: ``main``, or ``curvature``'s); one object per
+        level, since each level's QP has rows of its own count."""
+        if k == 0:
+            return self.curvature if curvature else self.main
+        key = ("curvature" if curvature else "main", k)
+        if key not in self._levels:
+            first = self.level(0, curvature)
+            self._levels[key] = VfiQp(first.n, first.config)
+        return self._levels[key]
 
 
 @dataclass
@@ -97,7 +110,10 @@ class StepQp:
     velocities. ``dt``: the discrete-time correction's period (0: none).
     ``rows_at_command(u₁, h) -> CurvatureRows`` (velocity) and ``static_rows_at(gains) -> (A, b)``
     (torque: the static rows at ``gains``, the moving ones as they are) are the controller's
-    callbacks. The stages write ``diag``.
+    callbacks. The stages write ``diag``. ``hierarchy``: the priority levels when the task has
+    more than one (``H``, ``f`` are then the first level's); every solve of the QP proper then
+    solves them in turn (:func:`~vfi_drake.control.priorities.solve_hierarchy`), the fallback
+    commands optimise the first level only.
     """
 
     H: np.ndarray
@@ -117,6 +133,7 @@ class StepQp:
     dt: float = 0.0
     rows_at_command: Callable[[np.ndarray, float], CurvatureRows] | None = None
     static_rows_at: Callable[[VfiGains], tuple[np.ndarray, np.ndarray]] | None = None
+    hierarchy: tuple[PriorityLevel, ...] = ()
 
     @property
     def n(self) -> int:
@@ -164,9 +181,18 @@ def run_stages(stages: Sequence[Stage], qp: StepQp) -> Attempt:
     return attempt
 
 
+def _solve_rows(qp: StepQp, A, b, lb, ub, description: str, curvature: bool = False) -> QpResult:
+    """The QP proper against rows ``A u ≤ b`` in ``lb ≤ u ≤ ub``: one solve, or one per priority level."""
+    if len(qp.hierarchy) > 1:
+        return solve_hierarchy(qp.hierarchy, lambda k: qp.solvers.level(k, curvature), A, b, lb, ub, description,
+                               qp.config.qp.tolerance)
+    solver = qp.solvers.curvature if curvature else qp.solvers.main
+    return solver.solve(qp.H, qp.f, A, b, lb, ub, description=description)
+
+
 def _solve(qp: StepQp, lb, ub) -> QpResult:
     diag = qp.diag
-    res = qp.solvers.main.solve(qp.H, qp.f, qp.A, qp.b, lb, ub, description=f"{len(qp.names)} VFI rows")
+    res = _solve_rows(qp, qp.A, qp.b, lb, ub, f"{len(qp.names)} VFI rows")
     diag.solver_status = res.status
     diag.solve_time_s += res.solve_time_s
     diag.max_violation = res.max_violation
@@ -252,8 +278,8 @@ def curvature_at_command(qp: StepQp, attempt: Attempt) -> Attempt | None:
     A_t[~broken] = 0.0
     b_t[~broken] = 1.0
     A2, b2 = np.vstack([A, A_t]), np.concatenate([b, b_t])
-    res = qp.solvers.curvature.solve(qp.H, qp.f, A2, b2, attempt.lb, attempt.ub,
-                                     description=f"{2 * A.shape[0]} VFI rows (curvature at the command)")
+    res = _solve_rows(qp, A2, b2, attempt.lb, attempt.ub, f"{2 * A.shape[0]} VFI rows (curvature at the command)",
+                      curvature=True)
     diag = qp.diag
     diag.solve_time_s += res.solve_time_s
     diag.solver_status, diag.max_violation = res.status, res.max_violation

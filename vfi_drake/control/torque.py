@@ -1,6 +1,9 @@
 """The acceleration/torque-level controller, eqs. (2)–(4): ``min ‖J q̈ + β‖² + λ²‖q̈‖²`` with
 ``β = (k_d J + J̇) q̇ + k_p x̃``, the damping bounds of eq. (3) and second-order VFIs (eqs. 6, 7,
-12); ``command`` = actuator torques by computed torque, eq. (4): ``τ = n + M u_a``.
+12); ``command`` = actuator torques by computed torque, eq. (4): ``τ = n + M u_a``. A moving
+target adds its feedforward to β (``−k_d ẋ_d − ẍ_d``) and centres eq. (3)'s box on the joint
+motion it asks for; a task with priority levels solves one such QP per level
+(:mod:`vfi_drake.control.priorities`).
 
 A step that cannot be solved follows :data:`vfi_drake.control.fallback.TORQUE_STAGES` and ends
 in the damping-only acceleration ``q̈ = −k q̇``, through eq. (4) like any other; a non-finite
@@ -62,15 +65,21 @@ class VfiTorqueController(VfiControllerBase):
         ev = self._evaluate(q, v)
         M, n_bias = self._dynamics(q, v)
         t1 = time.perf_counter()
-        ts = self._task_slice
         cols, unc = self._cols, self._unc
         a_unc = self._hold_acceleration(q, v)
-        x_err = self._task.error(ev.values[ts])
-        J_full = ev.jacobians[ts]
+        task = self._task_rows(ev, t, drift=True)
+        x_err = task.error
+        J_full = task.jacobian
         x_rate = J_full @ v
         J_task = J_full[:, cols]
-        # β = (k_d J + J̇) q̇ + k_p x̃, plus the held joints' known acceleration (eq. 2).
-        beta = cfg.kd * x_rate + ev.biases[ts] + cfg.kp * x_err + J_full[:, unc] @ a_unc
+        moving = task.target_rate is not None
+        if moving:
+            x_rate = x_rate - task.target_rate
+        # β = (k_d J + J̇) q̇ + k_p x̃, plus the held joints' known acceleration (eq. 2); a moving
+        # target adds −k_d ẋ_d (in x_rate) and −ẍ_d, so that x̃̈ = −k_d x̃̇ − k_p x̃ while it moves.
+        beta = cfg.kd * x_rate + task.drift + cfg.kp * x_err + J_full[:, unc] @ a_unc
+        if moving:
+            beta = beta - task.target_acceleration
         blocks = self._rows(ev, t, q, v)
         A_full, b, names, measure, limit = self._stack(blocks)
         A = A_full[:, cols]
@@ -79,11 +88,22 @@ class VfiTorqueController(VfiControllerBase):
         if self.constrained:
             # Eq. (3): γ = k(±1·g − q̇), g = ‖x̃̇‖ (+ g_error_gain·‖x̃‖, see ControllerConfig).
             g = float(np.linalg.norm(x_rate)) + cfg.g_error_gain * float(np.linalg.norm(x_err))
-            lb = cfg.k * (-g - v[cols])
-            ub = cfg.k * (g - v[cols])
+            if moving:
+                # Eq. (3) about the motion the target asks for (q̇_ff, q̈_ff: its damped
+                # least-squares joint motion), so that it damps the rest and not the tracking.
+                qd_ff, qdd_ff = self._feedforward_motion(J_task, task, J_full[:, unc] @ v[unc],
+                                                         J_full[:, unc] @ a_unc)
+                lb = qdd_ff + cfg.k * (-g - (v[cols] - qd_ff))
+                ub = qdd_ff + cfg.k * (g - (v[cols] - qd_ff))
+            else:
+                lb = cfg.k * (-g - v[cols])
+                ub = cfg.k * (g - v[cols])
         t2 = time.perf_counter()
         H = 2.0 * (J_task.T @ J_task + cfg.damping**2 * self._eye)
         f = 2.0 * J_task.T @ beta
+        hierarchy = self._hierarchy(J_task, beta)
+        if hierarchy:
+            H, f = hierarchy[0].H, hierarchy[0].f
         if self._lemma1 is None:
             self._lemma1 = self._check_lemma1(blocks)
         diag = new_diagnostics(t, x_err, x_rate, self._lemma1)
@@ -95,7 +115,7 @@ class VfiTorqueController(VfiControllerBase):
             return A_mixed[:, cols], b_mixed - A_mixed[:, unc] @ a_unc
 
         qp = StepQp(H, f, A, b, names, self._moving_mask(blocks), lb, ub, cfg, self._solvers, diag,
-                    constrained=self.constrained, qd=v[cols], static_rows_at=static_rows_at)
+                    constrained=self.constrained, qd=v[cols], static_rows_at=static_rows_at, hierarchy=hierarchy)
         attempt = run_stages(TORQUE_STAGES, qp)
         qdd = np.zeros(self._nv)
         qdd[cols] = attempt.command
@@ -103,6 +123,14 @@ class VfiTorqueController(VfiControllerBase):
         tau = n_bias + M @ qdd  # eq. (4)
         command = self._B.T @ tau
         return self._finish(diag, attempt, command, A, b, names, measure, limit, (t0, t1, t2))
+
+    def _feedforward_motion(self, J: np.ndarray, task, held_rate: np.ndarray, held_acc: np.ndarray):
+        """``q̇_ff = J⁺(ẋ_d − J_h q̇_h)`` and ``q̈_ff = J⁺(ẍ_d − J̇v − J_h q̈_h)`` with the damped
+        pseudo-inverse ``J⁺ = Jᵀ(JJᵀ + λ²I)⁻¹`` (controlled columns; ``h``: the held joints)."""
+        G = J @ J.T + self.config.damping**2 * np.eye(J.shape[0])
+        rhs = np.column_stack([task.target_rate - held_rate, task.target_acceleration - task.drift - held_acc])
+        sol = J.T @ np.linalg.solve(G, rhs)
+        return sol[:, 0], sol[:, 1]
 
     def _nonfinite_step(self, t, q, v) -> ControlStep:
         # Gravity compensation at the last finite configuration: a defined, finite command.

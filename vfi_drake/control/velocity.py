@@ -1,5 +1,7 @@
 """The velocity-level controller, eq. (1): ``min ‖J q̇ + η x̃‖² + λ²‖q̇‖²`` s.t. first-order VFIs
-(eqs. 5, 7, 11, 13, 14); ``command`` = joint velocities (plant velocity order).
+(eqs. 5, 7, 11, 13, 14); ``command`` = joint velocities (plant velocity order). A moving target
+adds its feedforward, ``min ‖J q̇ − ẋ_d + η x̃‖²``; a task with priority levels solves one such
+QP per level (:mod:`vfi_drake.control.priorities`).
 
 A step that cannot be solved follows :data:`vfi_drake.control.fallback.VELOCITY_STAGES` and
 ends in zero velocity; a non-finite state commands zero velocity with status 2.
@@ -26,19 +28,30 @@ class VfiVelocityController(VfiControllerBase):
         t0 = time.perf_counter()
         ev = self._evaluate(q, v)
         t1 = time.perf_counter()
-        ts = self._task_slice
-        x_err = self._task.error(ev.values[ts])
-        J_task = ev.jacobians[ts][:, self._cols]
+        task = self._task_rows(ev, t, drift=False)
+        x_err = task.error
+        J_task = task.jacobian[:, self._cols]
         blocks = self._rows(ev, t, q, v)
         A_full, b, names, measure, limit = self._stack(blocks)
         # Held joints have q̇ = 0, so only the controlled columns remain.
         A = A_full[:, self._cols]
         t2 = time.perf_counter()
         H = 2.0 * (J_task.T @ J_task + cfg.damping**2 * self._eye)
-        f = 2.0 * cfg.eta * J_task.T @ x_err
+        x_rate = task.jacobian @ v
+        if task.target_rate is None:
+            c = cfg.eta * x_err
+            f = 2.0 * cfg.eta * J_task.T @ x_err
+        else:
+            # A moving target: J q̇ = ẋ_d − η x̃, so that x̃̇ = −η x̃ holds while it moves.
+            c = cfg.eta * x_err - task.target_rate
+            f = 2.0 * J_task.T @ c
+            x_rate = x_rate - task.target_rate
+        hierarchy = self._hierarchy(J_task, c)
+        if hierarchy:
+            H, f = hierarchy[0].H, hierarchy[0].f
         if self._lemma1 is None:
             self._lemma1 = self._check_lemma1(blocks)
-        diag = new_diagnostics(t, x_err, ev.jacobians[ts] @ v, self._lemma1)
+        diag = new_diagnostics(t, x_err, x_rate, self._lemma1)
         lb = ub = None
         if self.constrained:
             # The servos' speed limit, and an acceleration limit that keeps each command close to
@@ -54,7 +67,7 @@ class VfiVelocityController(VfiControllerBase):
 
         qp = StepQp(H, f, A, b, names, self._moving_mask(blocks), lb, ub, cfg, self._solvers, diag,
                     constrained=self.constrained, speed_limit=self._speed, dt=self._dt,
-                    rows_at_command=rows_at_command)
+                    rows_at_command=rows_at_command, hierarchy=hierarchy)
         attempt = run_stages(VELOCITY_STAGES, qp)
         command = np.zeros(self._nv)
         command[self._cols] = attempt.command
