@@ -315,6 +315,10 @@ class PacketReader:
 def serve(conn, servo_specs: list[dict], sync_read: bool, latency_s: float) -> None:
     """The emulator process: open a pty, report its slave path, then answer packets on the master
     and control requests on ``conn`` until told to stop (or the parent goes away)."""
+    try:
+        os.nice(-10)  # a servo answers at once; where the OS allows it, so does the emulator
+    except OSError:
+        pass
     master, slave = pty.openpty()
     tty.setraw(slave)
     # Keeping the slave open here means the master never reads EIO between two openings by pypot.

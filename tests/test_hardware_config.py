@@ -24,12 +24,26 @@ def test_config_validation_names_field_and_value():
         ({"velocity_source": "psychic"}, "velocity_source", "'psychic'"),
         ({"serial_port": ""}, "serial_port", "''"),
         ({"deadline_factor": 1.0}, "deadline_factor", "1.0"),
+        ({"sync_read": "maybe"}, "sync_read", "'maybe'"),
+        ({"sync_read": 1}, "sync_read", "1"),
+        ({"on_stale": "panic"}, "on_stale", "'panic'"),
+        ({"stale_after_periods": 1.0}, "stale_after_periods", "1.0"),
+        ({"bus_lost_after_s": 0.0}, "bus_lost_after_s", "0.0"),
+        ({"fresh_timeout_s": -1.0}, "fresh_timeout_s", "-1.0"),
+        ({"startup_bus_timeout_s": 0.0}, "startup_bus_timeout_s", "0.0"),
+        ({"shutdown_retries": 0}, "shutdown_retries", "0"),
+        ({"baudrate": 0}, "baudrate", "0"),
+        ({"bus_process": "yes"}, "bus_process", "'yes'"),
     ]:
         with pytest.raises(ConfigError, match=field) as e:
             HardwareConfig(**kw)
         assert f"= {shown}:" in str(e.value), str(e.value)
     with pytest.raises(ConfigError, match="max_speed_rad_s"):
         HardwareConfig(max_speed_rad_s=(1.0, 2.0)).max_speed_vector(15)
+    # The bus defaults: SYNC_READ detected at connect, the bus in its own process, a reading
+    # stale after 4 periods (80 ms at 50 Hz), the run lost after 1 s of stale readings.
+    assert (cfg.sync_read, cfg.bus_process, cfg.on_stale, cfg.bus_lost_after_s) == ("auto", True, "hold", 1.0)
+    assert cfg.stale_after_s == pytest.approx(0.08)
     # Loads strictly from plain dicts (YAML) through vfi_drake.core.config.
     cfg = from_dict(HardwareConfig, {"control_rate_hz": 25, "on_watchdog": "compliant", "dry_run": True})
     assert cfg.period_s == pytest.approx(0.04) and cfg.on_watchdog == "compliant"

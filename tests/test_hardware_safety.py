@@ -14,6 +14,7 @@ from vfi_drake.robot.hardware.safety import (
     finite_difference_velocity,
     integration_base,
     safe_limits,
+    stale_joints,
     watchdog_expired,
 )
 
@@ -65,3 +66,10 @@ def test_safe_limits_margin_too_large():
     np.testing.assert_allclose(hi, [0.95, 0.05])
     with pytest.raises(ConfigError, match="limit_margin_rad"):
         safe_limits(np.array([0.0]), np.array([0.1]), 0.06)
+
+
+def test_stale_joints_by_age_and_value():
+    age = np.array([0.0, 0.08, 0.0801, np.inf, 0.01])
+    q = np.array([0.0, 0.0, 0.0, 0.0, np.nan])
+    assert stale_joints(age, q, 0.08).tolist() == [False, False, True, True, True]  # never read: inf
+    assert stale_joints(np.array([np.nan]), np.zeros(1), 0.08).tolist() == [True]

@@ -83,7 +83,8 @@ def hardware_summary(hw: PoppyHardwareInterface | None) -> dict[str, Any]:
     if hw is None:
         return {"connected": False}
     out = {"connected": True, "dry_run": hw.config.dry_run, **dataclasses.asdict(hw.last_status),
-           **hw.timing_summary(), "bus_lost": hw.bus_lost, "bus": hw.bus.stats()}
+           **hw.timing_summary(), "startup_steps": hw.startup_steps, "startup_holds": hw.startup_holds,
+           "bus_lost": hw.bus_lost, "bus": hw.bus.stats()}
     if hw.bus_lost:
         out["bus_lost_reason"] = hw.bus_lost_reason
     if hw.shutdown_report is not None:

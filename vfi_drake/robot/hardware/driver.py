@@ -32,7 +32,7 @@ and the goals and the torque request. Closing goes through the pipe: hold the pr
 torque off with read-back retries, reply with what was confirmed, and exit. When the control
 process disappears (the pipe closes, or it is killed), the driver does the same on its own.
 Ctrl-C reaches the whole process group; the driver ignores SIGINT and waits for the control
-process to close it.
+process to close it. Where the OS allows it, the driver raises its own priority (:data:`NICE`).
 """
 
 from __future__ import annotations
@@ -52,6 +52,9 @@ logger = logging.getLogger(__name__)
 
 #: Pause after an unanswered SYNC_WRITE that the next transfer must not flush away (s).
 SETTLE_S = 0.002
+
+#: Niceness the driver asks for (it is mostly asleep; when it wakes, it should run at once).
+NICE = -10
 
 #: Per-cycle counters published after the per-servo blocks, in this order.
 STATS = ("cycles", "last_cycle", "sync_read", "timeouts", "comm_errors", "write_errors", "overruns",
@@ -158,13 +161,27 @@ class DxlLink:
     def label(self, dxl_id: int) -> str:
         return f"{self.name_of[dxl_id]} (id {dxl_id})"
 
+    def retry(self, fn, *args, tries: int = 3):
+        """``fn(*args)``, tried again on a bus error: one lost or late packet must not fail the
+        connection."""
+        for k in range(tries):
+            try:
+                return fn(*args)
+            except self.DxlError:
+                if k == tries - 1:
+                    raise
+
     def check_servos(self) -> None:
-        found = set(self.io.scan(self.ids))
+        found: set[int] = set()
+        for _ in range(3):  # a servo that misses one ping is asked again
+            found |= set(self.retry(self.io.scan, [i for i in self.ids if i not in found]))
+            if len(found) == len(self.ids):
+                break
         missing = [self.label(i) for i in self.ids if i not in found]
         if missing:
             raise ConnectionError(f"servos {', '.join(missing)} did not answer a ping on {self.port}")
         # One servo at a time: with a single id pypot sends READ_DATA, which every adapter has.
-        models = {i: self.io.get_model([i])[0] for i in self.ids}
+        models = {i: self.retry(self.io.get_model, [i])[0] for i in self.ids}
         wrong = [f"{self.label(i)} is a {models[i]}, expected {sp.model}" for i, sp in zip(self.ids, self.specs)
                  if models[i] != sp.model]
         if wrong:
@@ -184,7 +201,8 @@ class DxlLink:
         back, because a SYNC_WRITE gets no answer."""
         for i, sp in zip(self.ids, self.specs):
             for _ in range(3):
-                (lo, hi), delay = self.io.get_angle_limit([i])[0], self.io.get_return_delay_time([i])[0]
+                (lo, hi) = self.retry(self.io.get_angle_limit, [i])[0]
+                delay = self.retry(self.io.get_return_delay_time, [i])[0]
                 bad_limits = max(abs(lo - sp.angle_limit_deg[0]), abs(hi - sp.angle_limit_deg[1])) > 1.0
                 if not bad_limits and delay == 0:
                     break
@@ -440,6 +458,12 @@ def driver_main(conn, readings, commands, settings: DriverSettings) -> None:
     # multiprocessing terminates a daemon child with SIGTERM when the control process exits:
     # turn that into a normal exit so the servos are still released below.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    try:
+        # A larger share of the CPU when the loop wakes, where the OS allows it (root, or
+        # CAP_SYS_NICE); an ordinary user keeps the normal priority.
+        os.nice(NICE)
+    except OSError:
+        pass
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("%(levelname)s vfi-drake bus driver: %(message)s"))
     logging.getLogger().addHandler(handler)

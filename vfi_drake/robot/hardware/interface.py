@@ -135,6 +135,8 @@ class PoppyHardwareInterface(LeafSystem):
         self.listeners: list[Callable[[str, PoppyHardwareInterface], None]] = []
         self.phase_times: dict[str, float] = {}
         self.startup_path: list[np.ndarray] = []  # the start-up move's waypoints (model rad)
+        self.startup_steps = 0  # periods of the start-up move ...
+        self.startup_holds = 0  # ... and those that held on a stale reading
         self.torque_reports: list[TorqueReport] = []
         self.shutdown_report: TorqueReport | None = None
         # Kept outside Drake's context: a run's caller (or a Ctrl-C handler) can still read it
@@ -162,8 +164,10 @@ class PoppyHardwareInterface(LeafSystem):
         return getattr(self.bus, "robot", None)
 
     def notify(self, event: str) -> None:
-        """Call the listeners (``startup_done``, ``control_start``, ``update``, ``stale``,
-        ``recovered``, ``bus_lost``, ``shutdown``), synchronously, in the thread of the event."""
+        """Call the listeners, synchronously, in the thread of the event: ``startup_step`` (each
+        period of the start-up move), ``startup_done``, ``control_start`` (before the first
+        reading of the control phase), ``update`` (after each control update), ``stale``,
+        ``recovered``, ``bus_lost`` and ``shutdown``."""
         for fn in list(self.listeners):
             fn(event, self)
 

@@ -42,11 +42,11 @@ def connect_poppy(config: HardwareConfig | None = None, joint_names: Sequence[st
     """
     config = HardwareConfig() if config is None else config
     robot_mod = _import_pypot_robot()
-    cfg = pypot_config(
-        joint_names,
-        port=config.serial_port if config.serial_port is not None else "auto",
-        sync_read=config.sync_read,
-    )
+    port = config.serial_port if config.serial_port is not None else "auto"
+    sync_read = config.sync_read
+    if sync_read == "auto" and not config.dry_run:
+        port, sync_read = detect_sync_read(port, pypot_config(joint_names)["motors"].values(), config)
+    cfg = pypot_config(joint_names, port=port, sync_read=sync_read)
     robot = robot_mod.from_config(cfg, strict=True, sync=True, use_dummy_io=config.dry_run)
     try:
         wait_for_first_reading(robot, timeout_s=2.0)
@@ -54,6 +54,27 @@ def connect_poppy(config: HardwareConfig | None = None, joint_names: Sequence[st
         robot.close()
         raise
     return robot
+
+
+def detect_sync_read(port: str, motors, config: HardwareConfig) -> tuple[str, bool]:
+    """(port, whether its adapter answers SYNC_READ), trying one. pypot's own ``"auto"`` looks up
+    the USB vendor id instead, which fails on anything that is not one of two known USB devices."""
+    import pypot.dynamixel  # noqa: PLC0415 (optional dependency, GPL-3.0: used, never copied)
+
+    ids = [m["id"] for m in motors]
+    if port == "auto":
+        port = pypot.dynamixel.find_port(ids, strict=True)
+    io = pypot.dynamixel.DxlIO(port, baudrate=config.baudrate, timeout=config.serial_timeout_s, use_sync_read=True)
+    try:
+        for _ in range(3):
+            try:
+                if len(io.get_present_position(ids)) == len(ids):
+                    return port, True
+            except pypot.dynamixel.DxlError:
+                pass
+        return port, False
+    finally:
+        io.close()
 
 
 def has_reading(motor) -> bool:
@@ -115,6 +136,7 @@ __all__ = [
     "PYPOT_BUS_LOGGER",
     "BusLogMonitor",
     "connect_poppy",
+    "detect_sync_read",
     "has_reading",
     "robot_uses_dummy_io",
     "sync_threads_ok",

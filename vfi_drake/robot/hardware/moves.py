@@ -75,8 +75,11 @@ def move_along(hw, waypoints: Sequence[np.ndarray], speed_rad_s: float, toleranc
             sleep(max(0.0, next_t - time.monotonic()))  # one goal per control period
             now = time.monotonic()
             m = hw.look()
+            hw.startup_steps += 1
+            hw.notify("startup_step")
             if not m.fresh:
                 # Hold: the goal does not advance, and the held time does not count against the move.
+                hw.startup_holds += 1
                 if stale_since is None:
                     stale_since = now
                     logger.warning("Poppy hardware: start-up move holding: %s", hw.describe_stale(m))
