@@ -155,7 +155,7 @@ class LiveSession:
         self.paused = self.stopped = False
         self.fallbacks = 0
         self._step_times: list[float] = []
-        self._latest = self.loop.logger.rows[-1][4] if self.loop.logger.rows else None
+        self._latest = None
         self._consume_log()
         x0 = np.asarray(self.controller.task_target) + (np.asarray(self._latest.task_error)
                                                         if self._latest is not None else 0.0)
@@ -163,6 +163,8 @@ class LiveSession:
         self._slider_seen = {}
         for s in self.sliders:
             self._slider_seen[s.name] = meshcat.AddSlider(s.name, s.lo, s.hi, s.step, s.value, *s.keys)
+        # Known task kinds are distances and positions (m); others are shown without a unit.
+        self._task_in_metres = not any(s.name.startswith("target[") for s in self.sliders)
         self._clicks = {}
         for name, key in BUTTONS.items():
             meshcat.AddButton(name, key)
@@ -212,12 +214,13 @@ class LiveSession:
         white, grey = (0.94, 0.94, 0.96), (0.65, 0.67, 0.72)
         state = ("  PAUSED" if r["paused"] else "") + ("  STOPPED" if self.stopped else "")
         lines = [(f"{self.scenario.name} · {self.scenario.mode} · {r['controller']}  t = {r['t']:6.2f} s{state}", white),
-                 (f"task error  {1e3 * r['task_error']:7.1f} mm", white)]
+                 (f"task error  {1e3 * r['task_error']:7.1f} mm" if self._task_in_metres
+                  else f"task error  {r['task_error']:.4g}", white)]
         w = r["worst"]
         if w is not None:
-            scale, unit = (1e3, "mm") if w.unit == "m" else (1e3, "mrad")
+            unit = "mm" if w.unit == "m" else "mrad"
             where = f"  ({w.closest})" if w.closest else (f"  ({w.entry})" if w.entry != w.constraint else "")
-            lines.append((f"worst margin  {w.constraint} {scale * w.value:7.1f} {unit}{where}", STATE_RGB[w.state]))
+            lines.append((f"worst margin  {w.constraint} {1e3 * w.value:7.1f} {unit}{where}", STATE_RGB[w.state]))
         lines.append((f"step {1e3 * r['step_time_s']:5.2f} ms   solver {r['solver_status'] or '-'}   "
                       f"fallbacks {r['fallbacks']}", white))
         lines.append(("Q stop  R reset  C QP/CQP  Space pause  arrows/WASD/EF: target", grey))
@@ -322,7 +325,9 @@ class LiveSession:
         Returns the simulated time advanced."""
         if not np.isfinite(seconds) or seconds < 0:
             raise ValueError(f"seconds = {seconds!r}: must be finite and >= 0")
-        self.simulator.set_target_realtime_rate(realtime_rate)
+        # Set only on a change: setting it restarts the simulator's pacing from the current time.
+        if self.simulator.get_target_realtime_rate() != realtime_rate:
+            self.simulator.set_target_realtime_rate(realtime_rate)
         start = self.time
         end = start + seconds
         while not self.stopped:
