@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import traceback
 from collections import Counter
@@ -28,6 +29,12 @@ def run_episode(seed: int, mode: str, duration: float | None = None, html: Path 
 
 def _run_episode(seed: int, mode: str, duration: float | None, html: Path | None, solver: str | None) -> dict:
     scenario, extra = make_episode(seed, mode, duration, solver)
+    if html is not None:
+        # The constraint drawer evaluates the controller's diagnostics port at Meshcat's publish
+        # times, and those extra evaluations change the trajectory (seed 960329833 at 0.2 s: 15
+        # fallback steps without the drawer, 26 with it). A replay must be the campaign's episode
+        # bit for bit, so its recording shows the robot and the scene without the drawer.
+        scenario = scenario.replace(visualization=dataclasses.replace(scenario.visualization, draw_primitives=False))
     info = extra["info"]
     loop, wall = run_closed_loop(scenario, html=html, initial_velocity=extra["v0"])
     return _score(scenario, loop, info, wall)
