@@ -26,6 +26,7 @@ from pydrake.geometry import Meshcat, MeshcatParams
 from vfi_drake.control.tasks.multi import MultiTaskConfig
 from vfi_drake.control.tasks.point_position import PointPositionTaskConfig
 from vfi_drake.control.tasks.point_to_plane import PointToPlaneTaskConfig
+from vfi_drake.control.tasks.priorities import PrioritiesTaskConfig
 from vfi_drake.robot.scenario import DIAGRAMS_DIR, load_scenario
 from vfi_drake.runs import cli
 from vfi_drake.runs.drawing import ACTIVE, FAR, INFLUENCE_BY_UNIT, NEAR, READOUT_PATH, margin_state, owns_row
@@ -74,6 +75,8 @@ def test_sliders_follow_the_task_layout():
     two = MultiTaskConfig(tasks=[PointPositionTaskConfig(), PointPositionTaskConfig()])
     keys = [s.keys for s in target_sliders(two, np.zeros(6), np.zeros(6))]
     assert len(set(keys)) == 6  # no shortcut shared between the two hands
+    levels = PrioritiesTaskConfig(levels=[PointToPlaneTaskConfig(), two])
+    assert [s.index for s in target_sliders(levels, np.zeros(7), np.zeros(7))] == list(range(7))
 
 
 def test_unknown_task_layout_gets_one_slider_per_entry():

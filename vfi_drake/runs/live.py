@@ -70,14 +70,20 @@ class TargetSlider:
 
 
 def _subtasks(task_config) -> list:
-    return list(task_config.tasks) if getattr(task_config, "kind", "") == "multi" else [task_config]
+    """The single tasks of ``task_config`` in the order of its stacked target (``multi``
+    stacks its ``tasks``, ``priorities`` its ``levels``)."""
+    kind = getattr(task_config, "kind", "")
+    if kind in ("multi", "priorities"):
+        parts = task_config.tasks if kind == "multi" else task_config.levels
+        return [t for part in parts for t in _subtasks(part)]
+    return [task_config]
 
 
 def target_sliders(task_config, x_d: np.ndarray, x0: np.ndarray) -> list[TargetSlider]:
     """Sliders for every entry of the target ``x_d`` of the task written as ``task_config``
     (``x0``: the task's value at the start, so that the range covers both): a distance per
-    ``point_to_plane``, x/y/z per ``point_position``; task kinds without a known layout get one
-    plain slider per entry."""
+    ``point_to_plane``, x/y/z per ``point_position``, through ``multi`` and ``priorities``
+    stacks; a task holding other kinds gets one plain slider per entry."""
     x_d, x0 = np.asarray(x_d, float).reshape(-1), np.asarray(x0, float).reshape(-1)
     sizes = {"point_to_plane": 1, "point_position": 3}
     subtasks = _subtasks(task_config)
