@@ -161,3 +161,8 @@ def test_html_report_has_the_table_the_plots_and_the_worst_episodes(local_run, t
     assert "Margin against difficulty" in page and "Worst margin per constraint kind" in page
     for r in report["episode_details"]:  # 4 episodes: all are among the 10 tightest
         assert f"--duration 0.2 --replay {r['seed']}</code>" in page
+    # --report-only: the same page again from campaign.json and the stream, nothing run.
+    args = argparse.Namespace(out=str(out), report_only=True, report_html=str(tmp_path / "again.html"))
+    assert campaign.main(args) == 0
+    again = (tmp_path / "again.html").read_text()
+    assert again.count("data:image/png;base64,") == 2 and f"{report['episodes']} episodes</h1>" in again

@@ -60,30 +60,50 @@ def _png(fig) -> str:
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
+def _symlog_edges(values: np.ndarray, n: int = 40) -> np.ndarray:
+    """Bin edges evenly spaced on a symlog axis (linear within ±1, logarithmic beyond): margins
+    near zero, where violations begin, get bins as fine as 0.1 mm or mrad; large ones coarse."""
+    f = lambda v: np.sign(v) * np.log10(1.0 + np.abs(v))  # noqa: E731
+    g = lambda y: np.sign(y) * (10.0 ** np.abs(y) - 1.0)  # noqa: E731
+    lo, hi = f(min(float(np.min(values)), -1.5)), f(float(np.max(values)) * 1.05 + 1e-9)
+    return g(np.linspace(lo, hi, n + 1))
+
+
 def _histograms(records: list[dict]) -> str:
     kinds = sorted({k for r in records for k in r.get("margin_by_kind", {})})
     if not kinds:
         return ""
     cols = 3
     rows = int(np.ceil(len(kinds) / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 2.8 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.4 * cols, 3.0 * rows), squeeze=False)
     for ax, kind in zip(axes.flat, kinds):
         scale, unit = _unit(kind)
-        for mode in ("velocity", "torque"):
-            v = np.array([r["margin_by_kind"][kind] for r in records
-                          if r["mode"] == mode and kind in r.get("margin_by_kind", {})], float) * scale
-            v = v[np.isfinite(v)]
+        per_mode = {mode: np.array([r["margin_by_kind"][kind] for r in records
+                                    if r["mode"] == mode and kind in r.get("margin_by_kind", {})], float) * scale
+                    for mode in ("velocity", "torque")}
+        per_mode = {m: v[np.isfinite(v)] for m, v in per_mode.items()}
+        every = np.concatenate(list(per_mode.values()))
+        if not len(every):
+            ax.axis("off")
+            continue
+        edges = _symlog_edges(every)
+        for mode, v in per_mode.items():
             if len(v):
-                ax.hist(v, bins=40, alpha=0.6, color=_MODE_COLOUR[mode], label=f"{mode} ({len(v)})")
+                ax.hist(v, bins=edges, alpha=0.6, color=_MODE_COLOUR[mode], label=f"{mode} ({len(v)})")
         ax.axvline(-1.0, color="red", ls="--", lw=1)  # the referee's tolerance: −1 mm / −1 mrad
+        ax.set_xscale("symlog", linthresh=1.0)
         ax.set_yscale("log")
-        ax.set_title(kind + (" (moving, beyond Lemma 1)" if kind in MOVING_KINDS else ""), fontsize=9)
-        ax.set_xlabel(f"worst margin [{unit}]", fontsize=8)
+        ax.set_ylim(bottom=0.7)
+        ax.set_title(kind + (" (moving, beyond Lemma 1)" if kind in MOVING_KINDS else "")
+                     + f": min {float(np.min(every)):+.3f} {unit}", fontsize=9)
+        ax.set_xlabel(f"worst margin in the episode [{unit}]", fontsize=8)
+        ax.set_ylabel("episodes", fontsize=8)
         ax.legend(fontsize=7)
     for ax in list(axes.flat)[len(kinds):]:
         ax.axis("off")
     fig.suptitle("Worst margin per episode and constraint kind (red: −1 mm / −1 mrad, the violation threshold)",
                  fontsize=10)
+    fig.tight_layout()
     return _png(fig)
 
 
@@ -115,6 +135,7 @@ def _difficulty_plots(records: list[dict]) -> str:
         ax.set_ylabel(ylabel, fontsize=8)
         ax.legend(fontsize=7)
     fig.suptitle("Margin against the episode's difficulty", fontsize=10)
+    fig.tight_layout()
     return _png(fig)
 
 

@@ -105,6 +105,11 @@ def main(args: argparse.Namespace) -> int:
     replay = getattr(args, "replay", None)
     if replay is not None:
         return _replay(int(replay), mode, duration, solver, out)
+    if getattr(args, "report_only", False):
+        html = getattr(args, "report_html", None)
+        path = rebuild_html(out, Path(html) if html else None, int(getattr(args, "recordings", 0) or 0))
+        print(f"HTML report: {path}")
+        return 0
     report = run_campaign(int(args.episodes), mode, int(args.seed), int(args.workers), out,
                           progress=True, duration=duration, executor=getattr(args, "executor", "local"),
                           address=getattr(args, "address", None), resume=bool(getattr(args, "resume", False)),
@@ -119,6 +124,25 @@ def main(args: argparse.Namespace) -> int:
         print(f"HTML report: {path}")
     bad = report["episodes_with_violations"] or report["episodes_with_penetrations"] or report["crashes"]
     return 1 if bad else 0
+
+
+def rebuild_html(out_dir: str | Path, path: Path | None = None, recordings: int = 0) -> Path:
+    """The HTML page of the campaign in ``out_dir`` from its ``campaign.json`` (which keeps the
+    timing of the session that wrote it) and its stream, running no episode but the
+    ``recordings`` replays."""
+    out = Path(out_dir)
+    if not (out / REPORT_NAME).exists():
+        raise FileNotFoundError(f"--report-only: no {REPORT_NAME} in {out} (run the campaign first)")
+    report = json.loads((out / REPORT_NAME).read_text())
+    p = report["params"]
+    seeds = {episode_seed(p["seed"], i) for i in range(p["episodes"])}
+    key = campaign_key(p["mode"], p["seed"], p["duration"], p.get("solver"))
+    by_seed = {}
+    for r in read_stream(out / STREAM_NAME):
+        if r["seed"] in seeds and r.get("campaign") == key:
+            by_seed.setdefault(r["seed"], r)
+    return write_html_report(report, list(by_seed.values()), path or out / "campaign.html", recordings_dir=out,
+                             record=recordings)
 
 
 def _replay(seed: int, mode: str, duration: float | None, solver: str | None, out: Path) -> int:
@@ -147,4 +171,4 @@ def _replay(seed: int, mode: str, duration: float | None, solver: str | None, ou
     return 0 if not result["violations"] and not result["penetrations"] else 1
 
 
-__all__ = ["REPORT_NAME", "campaign_key", "main", "run_campaign"]
+__all__ = ["REPORT_NAME", "campaign_key", "main", "rebuild_html", "run_campaign"]
