@@ -83,8 +83,13 @@ class StepSolvers:
             return self.curvature if curvature else self.main
         key = ("curvature" if curvature else "main", k)
         if key not in self._levels:
-            first = self.level(0, curvature)
-            self._levels[key] = VfiQp(first.n, first.config)
+            # The higher levels' tight two-sided rows slow ADMM (OSQP) down by an order of
+            # magnitude (it hits max_iter on a third of them in carry_cup_level); an interior-point
+            # or active-set method does not mind them.
+            qp = self.config
+            if qp.solver in ("osqp", "osqp_persistent"):
+                qp = dataclasses.replace(qp, solver="clarabel")
+            self._levels[key] = VfiQp(self.main.n, qp)
         return self._levels[key]
 
 
