@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from vfi_drake.runs import campaign
-from vfi_drake.runs.campaign import read_stream, run_campaign, write_html_report
+from vfi_drake.runs.campaign import read_stream, run_campaign, run_episode, write_html_report
 from vfi_drake.runs.campaign.executors import make_executor
 from vfi_drake.runs.campaign.report import EPISODE_TIMING_KEYS, TIMING_KEYS
 from vfi_drake.runs.campaign.sampling import episode_seed
@@ -103,6 +103,14 @@ def test_bad_executor_arguments(tmp_path):
         run_campaign(1, "velocity", 0, 1, tmp_path, solver="gurobi")
     with pytest.raises(ValueError, match="executor = 'spark'"):
         run_campaign(1, "velocity", 0, 1, tmp_path, executor="spark")
+
+
+def test_solver_choice_reaches_the_episode_and_its_record(local_run):
+    pytest.importorskip("daqp")
+    r = run_episode(episode_seed(ARGS["seed"], 2), "both", 0.1, solver="daqp")
+    assert "crash" not in r, r.get("crash")
+    assert r["solver"] == "daqp" and r["mode"] == "torque"
+    assert all(x["solver"] == "osqp" for x in local_run[1]["episode_details"])  # the scenarios' default
 
 
 def _complete_lines(path: Path) -> int:
