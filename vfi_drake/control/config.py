@@ -7,10 +7,9 @@ from dataclasses import dataclass, field
 from vfi_drake.constraints.registry import ConstraintConfig
 from vfi_drake.control.qp import QpConfig
 from vfi_drake.control.tasks.multi import MultiTaskConfig
-from vfi_drake.control.tasks.point_to_plane import PointToPlaneTaskConfig
 from vfi_drake.control.tasks.priorities import PrioritiesTaskConfig
 from vfi_drake.control.tasks.registry import KINDS as SINGLE_TASK_KINDS
-from vfi_drake.control.tasks.registry import LeafTaskConfig
+from vfi_drake.control.tasks.registry import LeafTaskConfig, check_kind
 from vfi_drake.core.config import require, require_nonnegative, require_positive
 from vfi_drake.core.vfi import VfiGains
 
@@ -19,6 +18,8 @@ TaskConfig = LeafTaskConfig | MultiTaskConfig | PrioritiesTaskConfig
 
 #: Scenario ``kind`` → config class of every task kind.
 TASK_KINDS: dict[str, type] = {**SINGLE_TASK_KINDS, "multi": MultiTaskConfig, "priorities": PrioritiesTaskConfig}
+check_kind(MultiTaskConfig)
+check_kind(PrioritiesTaskConfig)
 
 
 @dataclass
@@ -77,7 +78,7 @@ class ControllerConfig:
     soften_moving_on_infeasible: bool = True
     moving_slack_weight: float = 1e6
     softened_static_gain_scale: float = 2.0
-    task: TaskConfig = field(default_factory=PointToPlaneTaskConfig)
+    task: TaskConfig = field(default_factory=SINGLE_TASK_KINDS["point_to_plane"])
     constraints: list[ConstraintConfig] = field(default_factory=list)
 
     def __post_init__(self) -> None:

@@ -84,8 +84,8 @@ class StepSolvers:
         key = ("curvature" if curvature else "main", k)
         if key not in self._levels:
             # The higher levels' tight two-sided rows slow ADMM (OSQP) down by an order of
-            # magnitude (it hits max_iter on a third of them in carry_cup_level); an interior-point
-            # or active-set method does not mind them.
+            # magnitude, and it hits max_iter on some of them (carry_cup_level); an
+            # interior-point or active-set method does not mind them.
             qp = self.config
             if qp.solver in ("osqp", "osqp_persistent"):
                 qp = dataclasses.replace(qp, solver="clarabel")
