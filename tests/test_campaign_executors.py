@@ -24,6 +24,7 @@ from vfi_drake.runs import campaign
 from vfi_drake.runs.campaign import read_stream, run_campaign, run_episode, write_html_report
 from vfi_drake.runs.campaign.executors import make_executor
 from vfi_drake.runs.campaign.report import EPISODE_TIMING_KEYS, TIMING_KEYS
+from vfi_drake.runs.campaign.runner import rebuild_report
 from vfi_drake.runs.campaign.sampling import episode_seed
 from vfi_drake.runs.campaign.stream import STREAM_NAME, EpisodeStream, verdict_of
 
@@ -169,8 +170,23 @@ def test_html_report_has_the_table_the_plots_and_the_worst_episodes(local_run, t
     assert "Margin against difficulty" in page and "Worst margin per constraint kind" in page
     for r in report["episode_details"]:  # 4 episodes: all are among the 10 tightest
         assert f"--duration 0.2 --replay {r['seed']}</code>" in page
-    # --report-only: the same page again from campaign.json and the stream, nothing run.
-    args = argparse.Namespace(out=str(out), report_only=True, report_html=str(tmp_path / "again.html"))
+    # --report-only: the same report and page again from the stream, nothing run, timing kept.
+    args = argparse.Namespace(out=str(out), report_only=True, report_html=str(tmp_path / "again.html"), workers=1,
+                              **ARGS)
     assert campaign.main(args) == 0
     again = (tmp_path / "again.html").read_text()
     assert again.count("data:image/png;base64,") == 2 and f"{report['episodes']} episodes</h1>" in again
+    assert json.loads((out / "campaign.json").read_text())["wall_time_s"] == report["wall_time_s"]
+
+
+def test_report_of_a_stopped_campaign_is_rebuilt_from_its_stream(local_run, tmp_path):
+    out, report = local_run
+    lines = (out / STREAM_NAME).read_text().splitlines(keepends=True)
+    (tmp_path / STREAM_NAME).write_text("".join(lines[:2]))  # stopped after two episodes
+    partial = rebuild_report(tmp_path, ARGS["episodes"], ARGS["mode"], ARGS["seed"], ARGS["duration"])
+    assert partial["episodes"] == 2 and partial["wall_time_s"] is None
+    assert partial["stream"]["episodes_missing"] == 2
+    assert _canonical(partial["episode_details"]) == {s: v for s, v in _canonical(report["episode_details"]).items()
+                                                      if s in {r["seed"] for r in partial["episode_details"]}}
+    page = write_html_report(partial, partial["episode_details"], tmp_path / "p.html").read_text()
+    assert "2 of the 4 planned episodes not run" in page and "wall time not recorded" in page

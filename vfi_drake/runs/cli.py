@@ -94,7 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--recordings", type=int, default=0, metavar="N",
                    help="with --report-html: replay the N tightest episodes with Meshcat and link the recordings")
     p.add_argument("--report-only", action="store_true",
-                   help="run nothing: rebuild the HTML report from --out's campaign.json and episodes.jsonl")
+                   help="run nothing: rebuild campaign.json (and with --report-html the page) from --out's "
+                   "episodes.jsonl, e.g. of a stopped campaign")
     p.set_defaults(handler=_run("vfi_drake.runs.campaign"))
 
     p = sub.add_parser("whole-body", help="15-DOF upper body, both arms, scene-driven self-collision avoidance")

@@ -161,13 +161,15 @@ def render_html(report: dict, records: list[dict], recordings: dict[int, dict] |
     ``page_dir``)."""
     params, machine = report["params"], report.get("machine", {})
     stream = report.get("stream", {})
-    wall = report.get("wall_time_s", 0.0)
-    done = stream.get("episodes_this_session", report["episodes"])
-    rate = 60.0 * done / wall if wall else float("nan")
+    wall, done = report.get("wall_time_s"), stream.get("episodes_this_session")
+    timing = (f"wall {wall:.0f} s for {done} episodes this session ({60.0 * done / wall:.1f} episodes/min)"
+              if wall and done else "wall time not recorded (report rebuilt from the stream)")
     cmd = (f"vfi-drake campaign --episodes {params['episodes']} --mode {params['mode']} --seed {params['seed']} "
            f"--workers {params['workers']} --executor {params.get('executor', 'local')}"
            + (f" --duration {params['duration']}" if params.get("duration") is not None else "")
            + (f" --solver {params['solver']}" if params.get("solver") is not None else ""))
+    missing = (f"; <b>{stream['episodes_missing']} of the {params['episodes']} planned episodes not run</b>"
+               if stream.get("episodes_missing") else "")
     head = "".join(f"<th>{_esc(v)}</th>" for v in VERDICTS)
     body = "".join(f"<tr><th>{_esc(m)}</th>" + "".join(f"<td class='{v if n and v != 'pass' else ''}'>{n}</td>"
                                                          for v, n in counts.items()) + "</tr>"
@@ -202,8 +204,8 @@ td,th{{border:1px solid #bbb;padding:2px 8px;text-align:right}}.fail,.crash{{bac
 <body><h1>Randomized safety campaign: {report['episodes']} episodes</h1>
 <p><code>{_esc(cmd)}</code><br>commit {_esc(machine.get('git_commit'))}
 {'(with local modifications: ' + _esc(', '.join(machine['git_modified'])) + ')' if machine.get('git_modified') else ''},
-{_esc(machine.get('cpu'))}, {machine.get('cpus')} CPUs; wall {wall:.0f} s for {done} episodes this session
-({rate:.1f} episodes/min); {stream.get('episodes_from_earlier_sessions', 0)} episodes from earlier sessions.</p>
+{_esc(machine.get('cpu'))}, {machine.get('cpus')} CPUs; {timing};
+{stream.get('episodes_from_earlier_sessions') or 0} episodes from earlier sessions{missing}.</p>
 <h2>Verdicts</h2><table><tr><th>mode</th>{head}</tr>{body}</table>
 <p>Inside Lemma 1's guarantee: {w['episodes']} episodes, {w['with_violations']} with a violation beyond
 1 mm / 1 mrad, {w['with_penetrations']} with a SceneGraph penetration; crashes {report['crashes']}.

@@ -76,8 +76,9 @@ def replay_command(params: dict, seed: int) -> str:
     return f"vfi-drake campaign --mode {params['mode']}{dur}{solver} --replay {seed}"
 
 
-def build_report(results: list[dict], params: dict, wall: float) -> dict:
-    """The JSON report of a campaign's episode results (``params``: its arguments; ``wall``: seconds)."""
+def build_report(results: list[dict], params: dict, wall: float | None) -> dict:
+    """The JSON report of a campaign's episode results (``params``: its arguments; ``wall``:
+    seconds, None when not known)."""
     results = sorted(results, key=lambda r: r["seed"])
     ok = [r for r in results if "crash" not in r]
     inside = [r for r in ok if r["within_guarantee"]]
@@ -204,8 +205,9 @@ def summary_lines(report: dict) -> list[str]:
     w, o = report["within_guarantee"], report["outside_guarantee"]
     mv = report["moving_obstacles"]
     return [
-        f"episodes {report['episodes']} {report['episodes_by_mode']} in {report['wall_time_s']:.1f} s, "
-        f"crashes {report['crashes']}",
+        f"episodes {report['episodes']} {report['episodes_by_mode']} in "
+        + (f"{report['wall_time_s']:.1f} s" if report.get("wall_time_s") is not None else "(wall time not recorded)")
+        + f", crashes {report['crashes']}",
         "verdicts: " + ", ".join(f"{v} {n}" for v, n in report["verdicts"]["all"].items()),
         f"within the guarantee: {w['episodes']} {w['by_mode']}: violations {w['with_violations']} {w['violated_kinds']}, "
         f"SceneGraph penetrations {w['with_penetrations']}",

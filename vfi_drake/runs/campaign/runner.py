@@ -67,19 +67,58 @@ def run_campaign(episodes: int, mode: str, seed: int, workers: int, out_dir: str
     if progress:
         sys.stderr.write("\n")
     wall = time.perf_counter() - start
-    by_seed = {}
-    for r in read_stream(out / STREAM_NAME):  # the report is the stream's, not this session's memory
-        by_seed.setdefault(int(r["seed"]), r)
-    results = [by_seed[s] for s in seeds if s in by_seed]
     params = dict(episodes=episodes, mode=mode, seed=seed, workers=workers, duration=duration, executor=executor,
                   solver=solver)
-    report = build_report(results, params, wall)
+    report = _report_from_stream(out, key, seeds, params, wall)
     report["stream"] = {"file": STREAM_NAME, "episodes_from_earlier_sessions": resumed,
-                        "episodes_this_session": len(results) - resumed,
-                        "episode_wall_s_total": sum(float(r.get("wall_s", 0.0)) for r in results)}
+                        "episodes_this_session": report["episodes"] - resumed,
+                        "episode_wall_s_total": sum(float(r.get("wall_s", 0.0)) for r in report["episode_details"])}
+    _write_report(out, report)
+    return report
+
+
+def _report_from_stream(out: Path, key: dict, seeds: list[int], params: dict, wall: float | None) -> dict:
+    """The report of the episodes ``seeds`` of campaign ``key`` that the stream in ``out`` holds:
+    computed from the stream, not from a session's memory."""
+    by_seed = {}
+    for r in read_stream(out / STREAM_NAME):
+        if r.get("campaign") == key:
+            by_seed.setdefault(int(r["seed"]), r)
+    return build_report([by_seed[s] for s in seeds if s in by_seed], params, wall)
+
+
+def _write_report(out: Path, report: dict) -> None:
     on_disk = {k: v for k, v in report.items() if k != "episode_details"}
     on_disk["episode_details"] = f"one line per episode in {STREAM_NAME}"
     (out / REPORT_NAME).write_text(json.dumps(on_disk, indent=2, ensure_ascii=False))
+
+
+def rebuild_report(out_dir: str | Path, episodes: int, mode: str, seed: int, duration: float | None = None,
+                   solver: str | None = None, executor: str = "local", workers: int = 2) -> dict:
+    """Run nothing: the report of the campaign's first ``episodes`` seeds from the stream in
+    ``out_dir`` — e.g. of a campaign that was stopped — written to ``campaign.json``. The
+    timing of the session that wrote the previous ``campaign.json`` is kept when that report
+    covered the same episodes; otherwise ``wall_time_s`` is null (a stream does not know it)."""
+    out = Path(out_dir)
+    if not (out / STREAM_NAME).exists():
+        raise FileNotFoundError(f"--report-only: no {STREAM_NAME} in {out} (run the campaign first)")
+    key = campaign_key(mode, seed, duration, solver)
+    seeds = [episode_seed(seed, i) for i in range(episodes)]
+    params = dict(episodes=episodes, mode=mode, seed=seed, workers=workers, duration=duration, executor=executor,
+                  solver=solver)
+    report = _report_from_stream(out, key, seeds, params, None)
+    previous = json.loads((out / REPORT_NAME).read_text()) if (out / REPORT_NAME).exists() else None
+    same = (previous is not None and previous.get("episodes") == report["episodes"]
+            and all(previous.get("params", {}).get(k) == params[k] for k in ("episodes", "mode", "seed", "duration")))
+    if same:
+        for k in ("wall_time_s", "stream", "machine", "params"):
+            report[k] = previous.get(k)
+    else:
+        report["stream"] = {"file": STREAM_NAME, "episodes_this_session": None,
+                            "episodes_missing": episodes - report["episodes"],
+                            "episode_wall_s_total": sum(float(r.get("wall_s", 0.0)) for r in report["episode_details"]),
+                            "note": "rebuilt from the stream (--report-only): machine is where it was rebuilt"}
+    _write_report(out, report)
     return report
 
 
@@ -106,14 +145,13 @@ def main(args: argparse.Namespace) -> int:
     if replay is not None:
         return _replay(int(replay), mode, duration, solver, out)
     if getattr(args, "report_only", False):
-        html = getattr(args, "report_html", None)
-        path = rebuild_html(out, Path(html) if html else None, int(getattr(args, "recordings", 0) or 0))
-        print(f"HTML report: {path}")
-        return 0
-    report = run_campaign(int(args.episodes), mode, int(args.seed), int(args.workers), out,
-                          progress=True, duration=duration, executor=getattr(args, "executor", "local"),
-                          address=getattr(args, "address", None), resume=bool(getattr(args, "resume", False)),
-                          solver=solver)
+        report = rebuild_report(out, int(args.episodes), mode, int(args.seed), duration, solver,
+                                getattr(args, "executor", "local"), int(args.workers))
+    else:
+        report = run_campaign(int(args.episodes), mode, int(args.seed), int(args.workers), out,
+                              progress=True, duration=duration, executor=getattr(args, "executor", "local"),
+                              address=getattr(args, "address", None), resume=bool(getattr(args, "resume", False)),
+                              solver=solver)
     for line in summary_lines(report):
         print(line)
     print(f"report: {out / REPORT_NAME}, episodes: {out / STREAM_NAME}")
@@ -124,25 +162,6 @@ def main(args: argparse.Namespace) -> int:
         print(f"HTML report: {path}")
     bad = report["episodes_with_violations"] or report["episodes_with_penetrations"] or report["crashes"]
     return 1 if bad else 0
-
-
-def rebuild_html(out_dir: str | Path, path: Path | None = None, recordings: int = 0) -> Path:
-    """The HTML page of the campaign in ``out_dir`` from its ``campaign.json`` (which keeps the
-    timing of the session that wrote it) and its stream, running no episode but the
-    ``recordings`` replays."""
-    out = Path(out_dir)
-    if not (out / REPORT_NAME).exists():
-        raise FileNotFoundError(f"--report-only: no {REPORT_NAME} in {out} (run the campaign first)")
-    report = json.loads((out / REPORT_NAME).read_text())
-    p = report["params"]
-    seeds = {episode_seed(p["seed"], i) for i in range(p["episodes"])}
-    key = campaign_key(p["mode"], p["seed"], p["duration"], p.get("solver"))
-    by_seed = {}
-    for r in read_stream(out / STREAM_NAME):
-        if r["seed"] in seeds and r.get("campaign") == key:
-            by_seed.setdefault(r["seed"], r)
-    return write_html_report(report, list(by_seed.values()), path or out / "campaign.html", recordings_dir=out,
-                             record=recordings)
 
 
 def _replay(seed: int, mode: str, duration: float | None, solver: str | None, out: Path) -> int:
@@ -171,4 +190,4 @@ def _replay(seed: int, mode: str, duration: float | None, solver: str | None, ou
     return 0 if not result["violations"] and not result["penetrations"] else 1
 
 
-__all__ = ["REPORT_NAME", "campaign_key", "main", "rebuild_html", "run_campaign"]
+__all__ = ["REPORT_NAME", "campaign_key", "main", "rebuild_report", "run_campaign"]
