@@ -92,9 +92,9 @@ def test_torque_feedforward_removes_the_circles_lag():
     """Eq. (2) without ẋ_d, ẍ_d lags by |(−ω² + i k_d ω)/(k_p − ω² + i k_d ω)|·r; with them in β
     (and eq. 3's box centred on the target's joint motion) the lag is gone."""
     kp, kd = 25.0, 11.0
-    t, without = run_circle("torque", False, 4.0, 0.002, kp=kp, kd=kd, constrained=False)
-    _, with_ff = run_circle("torque", True, 4.0, 0.002, kp=kp, kd=kd, constrained=False)
-    _, with_ff_eq3 = run_circle("torque", True, 4.0, 0.002, kp=kp, kd=kd)
+    t, without = run_circle("torque", False, 4.0, 0.004, kp=kp, kd=kd, constrained=False)
+    _, with_ff = run_circle("torque", True, 4.0, 0.004, kp=kp, kd=kd, constrained=False)
+    _, with_ff_eq3 = run_circle("torque", True, 4.0, 0.004, kp=kp, kd=kd)
     steady = t >= 2.5
     w = OMEGA
     lag = RADIUS * abs((-w**2 + 1j * kd * w) / (kp - w**2 + 1j * kd * w))
@@ -158,7 +158,7 @@ def test_every_kind_drives_its_error_down_in_both_controllers(kind, mode):
     else:
         # Without eq. (3)'s box, whose g_error_gain·‖x̃‖ is in the task's units (a centimetre of
         # CoM error barely opens it); the circle test runs the box.
-        s = scenario("torque", constraints=[], task=task, duration=1.0, time_step=0.002, kp=36.0, kd=13.0,
+        s = scenario("torque", constraints=[], task=task, duration=1.0, time_step=0.004, kp=36.0, kd=13.0,
                      constrained=False)
     log = simulate(s)
     assert not log.fallback.any()
