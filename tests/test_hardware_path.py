@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from vfi_drake.robot.hardware.config import HardwareStatus
-from vfi_drake.robot.hardware.driver import Layout, raw_from_user, user_from_raw
+from vfi_drake.robot.hardware.exchange import Layout, raw_from_user, user_from_raw
 from vfi_drake.robot.hardware.motors import POPPY_UPPER_BODY_MOTORS
 from vfi_drake.robot.hardware.path import PathChecker, plan_startup_path
 from vfi_drake.robot.hardware.updates import UpdateLog
@@ -68,7 +68,7 @@ def test_driver_conversions_match_the_joint_mapping():
             # pypot's rule: user = dir · raw − offset.
             assert user == pytest.approx((1 if spec.orientation == "direct" else -1) * raw - spec.offset_deg)
     lay = Layout(15)
-    assert lay.readings_size() == 60 + 9 and lay.commands_size() == 32 and lay.block(2) == slice(30, 45)
+    assert lay.readings_size() == 60 + 10 and lay.commands_size() == 32 and lay.block(2) == slice(30, 45)
 
 
 def test_outcomes_and_exit_codes():

@@ -24,7 +24,8 @@ Each cycle, once per ``period_s``:
 2. Write the goals (one SYNC_WRITE) of the servos whose torque is on.
 3. Apply a torque request when one is pending. Torque is written, read back, and written again
    (up to ``torque_retries`` times) to the servos that did not read back as requested, because a
-   SYNC_WRITE is never answered and may be lost.
+   SYNC_WRITE is never answered and may be lost. Every ``verify_every`` cycles the torque state
+   is read back again and rewritten where it differs from the last request.
 
 Exchange with the control process, through shared arrays (see :class:`Layout`): per servo, the
 position and speed in pypot user degrees, the time of the reading and the torque state read back;
@@ -42,10 +43,10 @@ import os
 import signal
 import sys
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
+from vfi_drake.robot.hardware.exchange import STATS, DriverSettings, Layout, raw_from_user, user_from_raw
 from vfi_drake.robot.hardware.motors import POPPY_UPPER_BODY_MOTORS
 
 logger = logging.getLogger(__name__)
@@ -55,60 +56,6 @@ SETTLE_S = 0.002
 
 #: Niceness the driver asks for (it is mostly asleep; when it wakes, it should run at once).
 NICE = -10
-
-#: Per-cycle counters published after the per-servo blocks, in this order.
-STATS = ("cycles", "last_cycle", "sync_read", "timeouts", "comm_errors", "write_errors", "overruns",
-         "cycle_ms_max", "torque_ack")
-
-
-@dataclass(frozen=True)
-class Layout:
-    """Offsets into the two shared arrays for ``n`` servos.
-
-    readings: position (n), speed (n), stamp (n), torque read back (n: 1, 0 or NaN), then
-    :data:`STATS`. commands: goal (n, NaN = none), torque request (n, NaN = none), goal sequence
-    number, torque sequence number.
-    """
-
-    n: int
-
-    def readings_size(self) -> int:
-        return 4 * self.n + len(STATS)
-
-    def commands_size(self) -> int:
-        return 2 * self.n + 2
-
-    def block(self, k: int) -> slice:
-        return slice(k * self.n, (k + 1) * self.n)
-
-    def stat(self, name: str) -> int:
-        return 4 * self.n + STATS.index(name)
-
-
-@dataclass(frozen=True)
-class DriverSettings:
-    """What the driver process needs (plain values: it crosses the process boundary)."""
-
-    joint_names: tuple[str, ...]
-    port: str | None
-    sync_read: bool | str
-    baudrate: int
-    timeout_s: float
-    period_s: float
-    torque_off_at_exit: bool
-    torque_retries: int = 3
-    probe_every: int = 10
-
-
-def raw_from_user(spec, user_deg: float) -> float:
-    d = 1.0 if spec.orientation == "direct" else -1.0
-    return d * (user_deg + spec.offset_deg)
-
-
-def user_from_raw(spec, raw_deg: float) -> float:
-    d = 1.0 if spec.orientation == "direct" else -1.0
-    return d * raw_deg - spec.offset_deg
-
 
 class DxlLink:
     """pypot's ``DxlIO`` on the Poppy bus: opened, checked and set up for the sync loop."""
@@ -322,40 +269,70 @@ class SyncLoop:
                 self.counts["timeouts"] += 1
         return out
 
+    def write_torque(self, ks: list[int], on: bool) -> None:
+        """One torque write to servos ``ks``; before torque on, the goal register is made the pose,
+        since the servo moves to it as soon as torque is on."""
+        link = self.link
+        if on:
+            for k in ks:
+                if not np.isfinite(self.goal[k]):
+                    self.goal[k] = self.pos[k]
+            hold = [k for k in ks if np.isfinite(self.goal[k])]
+            try:
+                link.io.set_goal_position({link.ids[k]: raw_from_user(link.specs[k], self.goal[k]) for k in hold})
+            except (link.DxlError, OSError, ValueError):
+                self.counts["write_errors"] += 1
+            time.sleep(SETTLE_S)
+        try:
+            (link.io.enable_torque if on else link.io.disable_torque)([link.ids[k] for k in ks])
+        except (link.DxlError, OSError, ValueError):
+            self.counts["write_errors"] += 1
+        # pypot flushes the port before the next transfer; give the unanswered SYNC_WRITE time to
+        # leave first (on a USB adapter it is gone within 0.1 ms, a pty can need longer).
+        time.sleep(SETTLE_S)
+        for k in ks:
+            self.torque_cmd[k] = on
+
     def apply_torque(self, ks: list[int], on: bool, retries: int) -> list[int]:
         """Write torque ``on`` to servos ``ks`` until each reads back so; return those that never did."""
-        link = self.link
         pending = list(ks)
         for _ in range(retries):
             if not pending:
                 break
-            if on:  # the servo moves to its goal register as soon as torque is on: make it the pose
-                for k in pending:
-                    if not np.isfinite(self.goal[k]):
-                        self.goal[k] = self.pos[k]
-                hold = [k for k in pending if np.isfinite(self.goal[k])]
-                try:
-                    link.io.set_goal_position({link.ids[k]: raw_from_user(link.specs[k], self.goal[k]) for k in hold})
-                except (link.DxlError, OSError, ValueError):
-                    self.counts["write_errors"] += 1
-                time.sleep(SETTLE_S)
-            try:
-                (link.io.enable_torque if on else link.io.disable_torque)([link.ids[k] for k in pending])
-            except (link.DxlError, OSError, ValueError):
-                self.counts["write_errors"] += 1
-            # pypot flushes the port before the read-back; give the unanswered SYNC_WRITE time to
-            # leave first (on a USB adapter it is gone within 0.1 ms, a pty can need longer).
-            time.sleep(SETTLE_S)
-            for k in pending:
-                self.torque_cmd[k] = on
+            self.write_torque(pending, on)
             state = self.read_torque(pending)
-            for k, v in state.items():
-                self.torque[k] = float(v)
             for k in pending:
-                if k not in state:
-                    self.torque[k] = np.nan
+                self.torque[k] = float(state[k]) if k in state else np.nan
             pending = [k for k in pending if state.get(k) is not on]
         return pending
+
+    def reconcile_torque(self) -> None:
+        """Read the torque state back (all servos every ``verify_every`` cycles with SYNC_READ, one
+        servo per cycle without) and write it again where it is not what was asked: a lost
+        SYNC_WRITE is put right within a fraction of a second."""
+        link, n = self.link, self.layout.n
+        c = int(self.counts["cycles"])
+        if link.sync_read:
+            if c % self.s.verify_every:
+                return
+            ks = list(range(n))
+            try:
+                state = dict(zip(ks, link.io.is_torque_enabled([link.ids[k] for k in ks])))
+            except (link.DxlError, OSError, ValueError):
+                return  # a silent servo: the per-cycle read already marks it stale
+        else:
+            k = c % n
+            if self.skip[k] > 0:
+                return
+            state = self.read_torque([k])
+        for k, v in state.items():
+            self.torque[k] = float(v)
+        wrong = [k for k, v in state.items() if bool(v) != bool(self.torque_cmd[k])]
+        for on in (True, False):
+            ks = [k for k in wrong if bool(self.torque_cmd[k]) is on]
+            if ks:
+                self.write_torque(ks, on)
+                self.counts["torque_fixes"] += len(ks)
 
     # ------------------------------------------------------------------ shared arrays
 
@@ -393,6 +370,7 @@ class SyncLoop:
         self.read_state()
         self.take_commands()
         self.write_goals()
+        self.reconcile_torque()
         self.counts["cycles"] += 1
         self.counts["last_cycle"] = time.monotonic()
         self.counts["cycle_ms_max"] = max(self.counts["cycle_ms_max"], 1e3 * (self.counts["last_cycle"] - t0))
@@ -475,6 +453,10 @@ def driver_main(conn, readings, commands, settings: DriverSettings) -> None:
         return
     loop = SyncLoop(link, readings, commands, settings, conn)
     try:
+        # Start from the torque state the servos are in (a previous run may have left it on).
+        state = loop.read_torque(list(range(len(link.ids))))
+        for k, v in state.items():
+            loop.torque[k], loop.torque_cmd[k] = float(v), bool(v)
         loop.cycle()
         conn.send(("ready", {"port": link.port, "sync_read": link.sync_read, "connect_s": link.connect_s,
                              "eeprom_changes": link.eeprom_changes}))
@@ -485,4 +467,4 @@ def driver_main(conn, readings, commands, settings: DriverSettings) -> None:
         link.close()
 
 
-__all__ = ["STATS", "DriverSettings", "DxlLink", "Layout", "SyncLoop", "driver_main", "raw_from_user", "user_from_raw"]
+__all__ = ["DxlLink", "SyncLoop", "driver_main"]

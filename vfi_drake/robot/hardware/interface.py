@@ -233,7 +233,13 @@ class PoppyHardwareInterface(LeafSystem):
         m = self.look()
         if np.all(np.isfinite(m.q)):
             self.retry_write(np.clip(m.q, self.lower, self.upper))
-        self.set_torque(True)
+        report = self.set_torque(True)
+        if report.unconfirmed and hasattr(self.bus, "torque_state"):
+            # The driver keeps writing torque to servos that do not read back as on; give it a
+            # moment, so that the start-up move does not walk the goal away from a limp servo.
+            t0 = time.monotonic()
+            while not np.all(self.bus.torque_state() == 1.0) and time.monotonic() - t0 < 1.0:
+                time.sleep(0.005)
 
     def set_start_goal(self, goal: np.ndarray) -> None:
         """The goal the servos hold after the start-up move; the first control update continues

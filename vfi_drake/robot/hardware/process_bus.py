@@ -17,7 +17,8 @@ import numpy as np
 
 from vfi_drake.robot.hardware.bus import Reading, TorqueReport
 from vfi_drake.robot.hardware.config import HardwareConfig
-from vfi_drake.robot.hardware.driver import STATS, DriverSettings, Layout, driver_main
+from vfi_drake.robot.hardware.driver import driver_main
+from vfi_drake.robot.hardware.exchange import STATS, DriverSettings, Layout
 from vfi_drake.robot.hardware.motors import POPPY_UPPER_BODY_MOTORS
 
 logger = logging.getLogger(__name__)
