@@ -11,7 +11,7 @@ representable; near ``|q − q_mid| = π`` the row's Jacobian ``2 sin(q − q_mi
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import ClassVar, Literal
 
 import numpy as np
@@ -29,21 +29,29 @@ from vfi_drake.core.primitives import Line
 class JointLimitsConstraintConfig:
     """One line-angle row per revolute joint (Sec. V); ``joints`` defaults to the controlled ones.
 
-    ``margin`` (rad) shrinks each range symmetrically.
+    ``margin`` (rad) shrinks each range symmetrically; ``margins`` (``{joint: rad}``) gives
+    joints margins of their own (the others keep ``margin``).
     """
 
     kind: Literal["joint_limits"] = "joint_limits"
     name: str = "joint_limits"
     joints: list[str] | None = None
     margin: float = 0.0
+    margins: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         require_nonnegative("margin", self.margin)
+        for joint, value in self.margins.items():
+            require_nonnegative(f"margins.{joint}", value)
 
     def build(self, plant: MultibodyPlant, context: BuildContext | None = None) -> JointLimitsConstraint:
         names = joint_names_or_controlled(self.joints, context)
+        for joint in self.margins:
+            if joint not in names:
+                raise ConfigError(f"{self.name}.margins: joint {joint!r} is not one of this constraint's joints {names}")
         return JointLimitsConstraint(self.name, [revolute_joint(plant, n, f"{self.name}.joints") for n in names],
-                                     self.margin)
+                                     [self.margins.get(n, self.margin) for n in names],
+                                     [f"margins.{n}" if n in self.margins else "margin" for n in names])
 
 
 def perpendicular(k: np.ndarray) -> np.ndarray:
@@ -61,19 +69,20 @@ class JointLimitsConstraint(Constraint):
     kind: ClassVar[str] = "joint_limits"
     margin_unit = "rad"
 
-    def __init__(self, name: str, joints: list[RevoluteJoint], margin: float) -> None:
+    def __init__(self, name: str, joints: list[RevoluteJoint], margins: list[float], margin_fields: list[str]) -> None:
+        """``margins[i]`` (rad) shrinks joint i's range; ``margin_fields[i]`` names its config field."""
         self.name = name
         self.joints = list(joints)
         self._pairs: list[Pair] = []
         self.row_names: list[str] = []
         phis, lows, highs = [], [], []
-        for joint in joints:
+        for joint, margin, margin_field in zip(joints, margins, margin_fields):
             lo, hi = float(joint.position_lower_limits()[0]), float(joint.position_upper_limits()[0])
             if not (np.isfinite(lo) and np.isfinite(hi)):
                 raise ConfigError(f"{name}.joints: joint {joint.name()!r} has no finite limits ({lo}, {hi})")
             phi = (hi - lo) / 2.0 - margin
             if not 0 < phi <= np.pi:
-                raise ConfigError(f"{name}.margin = {margin!r}: leaves joint {joint.name()!r} a half-range of {phi:.4g} rad, not in (0, π]")
+                raise ConfigError(f"{name}.{margin_field} = {margin!r}: leaves joint {joint.name()!r} a half-range of {phi:.4g} rad, not in (0, π]")
             k = np.asarray(joint.revolute_axis(), dtype=float)
             u = perpendicular(k)
             u_ref = AngleAxis((lo + hi) / 2.0, k).rotation() @ u

@@ -1,7 +1,9 @@
 """``kind: plane`` — a robot point against a plane (eq. 14; the four lateral planes of Fig. 2).
 
 ``D = nᵀ(p − o)``, the signed distance (positive on the normal's side). ``keep_out`` keeps
-``D ≥ d_safe``; ``keep_in`` keeps ``D ≤ d_safe``.
+``D ≥ d_safe``; ``keep_in`` keeps ``D ≤ −d_safe``: as for every kind, ``d_safe`` shrinks the
+admissible region (before this release a keep-in plane kept ``D ≤ +d_safe``, a region wider
+by ``d_safe``).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ PATCH_SIZE = 0.12
 @dataclass
 class PlaneConstraintConfig:
     """Point vs plane (eq. 14). ``keep_out`` keeps the point's signed distance ``nᵀ(p − o) ≥ d_safe``
-    (on the normal's side); ``keep_in`` keeps it ``≤ d_safe``."""
+    (on the normal's side); ``keep_in`` keeps it ``≤ −d_safe`` (``d_safe`` behind the plane)."""
 
     kind: Literal["plane"] = "plane"
     name: str = "plane"
@@ -52,7 +54,7 @@ def z_to(direction: np.ndarray) -> RotationMatrix:
 
 
 class PlaneConstraint(Constraint):
-    """Point–plane VFI (eq. 14): ``D = nᵀ(p − o)``, ``D_safe = d_safe``."""
+    """Point–plane VFI (eq. 14): ``D = nᵀ(p − o)``, ``D_safe = d_safe`` (keep out) or ``−d_safe`` (keep in)."""
 
     kind: ClassVar[str] = "plane"
 
@@ -61,9 +63,9 @@ class PlaneConstraint(Constraint):
         self.config = config
         self.point, self.plane = point, plane
         self._pairs = [("point_to_plane", point, plane)]
-        safe = np.array([float(config.d_safe)])
-        self._spec = RowSpec([self.name], safe, np.array([side_is_in(config.side)]), safe.copy(),
-                             np.array([MEASURE_VALUE]))
+        keep_in = side_is_in(config.side)
+        safe = np.array([-float(config.d_safe) if keep_in else float(config.d_safe)])
+        self._spec = RowSpec([self.name], safe, np.array([keep_in]), safe.copy(), np.array([MEASURE_VALUE]))
 
     def pairs(self):
         return self._pairs
@@ -74,8 +76,9 @@ class PlaneConstraint(Constraint):
     def margin(self, plant, context) -> np.ndarray:
         o, n = world_plane(plant, context, self.plane)
         d = float(n @ (world_point(plant, context, self.point) - o))
-        gap = d - self.config.d_safe
-        return np.array([-gap if side_is_in(self.config.side) else gap])
+        if side_is_in(self.config.side):
+            return np.array([-d - self.config.d_safe])
+        return np.array([d - self.config.d_safe])
 
     def drawings(self, plant, context) -> list[Drawing]:
         # A patch of the plane where it matters: around the foot of the point's start position.

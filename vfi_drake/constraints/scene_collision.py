@@ -100,7 +100,7 @@ class SceneCollisionConstraintConfig:
     eta1: float | None = None
     eta2: float | None = None
     tunnelling_check: Literal["warn", "error", "off"] = "warn"
-    feature_rows: int = 48
+    feature_rows: int = 16
     feature_zone: float = 0.01
 
     def __post_init__(self) -> None:
