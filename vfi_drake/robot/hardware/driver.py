@@ -108,20 +108,27 @@ class DxlLink:
     def label(self, dxl_id: int) -> str:
         return f"{self.name_of[dxl_id]} (id {dxl_id})"
 
-    def retry(self, fn, *args, tries: int = 3):
-        """``fn(*args)``, tried again on a bus error: one lost or late packet must not fail the
-        connection."""
+    def retry(self, fn, ids: list[int], tries: int = 3):
+        """``fn(ids)``, one value per id, tried again on a bus error or a short answer: one lost
+        or late packet must not fail the connection. (A reply that comes after pypot's timeout
+        is read as the answer to the next request, which then has the wrong length.)"""
         for k in range(tries):
             try:
-                return fn(*args)
-            except self.DxlError:
+                values = fn(ids)
+                if len(values) == len(ids):
+                    return values
+            except (self.DxlError, ValueError, IndexError, TypeError, KeyError):
                 if k == tries - 1:
                     raise
+        raise ConnectionError(f"no valid answer from {', '.join(self.label(i) for i in ids)} on {self.port}")
 
     def check_servos(self) -> None:
         found: set[int] = set()
         for _ in range(3):  # a servo that misses one ping is asked again
-            found |= set(self.retry(self.io.scan, [i for i in self.ids if i not in found]))
+            try:
+                found |= set(self.io.scan([i for i in self.ids if i not in found]))
+            except self.DxlError:  # a garbled answer to a ping: ask again
+                pass
             if len(found) == len(self.ids):
                 break
         missing = [self.label(i) for i in self.ids if i not in found]
