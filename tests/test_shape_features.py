@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from pydrake.geometry import (Box, Capsule, FramePoseVector, GeometryFrame, GeometryInstance, ProximityProperties,
-                              SceneGraph, Sphere)
+from pydrake.geometry import (Box, Capsule, Convex, Cylinder, FramePoseVector, GeometryFrame, GeometryInstance,
+                              ProximityProperties, SceneGraph, Sphere)
 from pydrake.math import RigidTransform, RotationMatrix
 
-from vfi_drake.core.shape_features import (box_core, capsule_core, pair_features, point_core_distance, segment_segment,
-                                      sphere_core)
+from test_scene_obstacles import write_convex_obj
+from vfi_drake.constraints.scene_geometry import convex_core
+from vfi_drake.core.shape_features import (CYLINDER_EXCESS, box_core, capsule_core, closest_on_triangles, cylinder_core,
+                                           pair_features, point_core_distance, polytope_core, segment_segment, sphere_core)
 
 
 class _TwoShapes:
@@ -198,3 +200,103 @@ def test_range_pruning_and_id_subsets_give_the_same_features():
                 sub = pair_features(core_a, X_A, other, X_B, ids=near.ids[::2])
                 np.testing.assert_array_equal(sub.ids, near.ids[::2])
                 np.testing.assert_allclose(sub.p_A, near.p_A[::2])
+
+
+# --------------------------------------------------------------------------- cylinders, convex meshes
+
+
+def _cylinder_distance(r: float, length: float, p_G: np.ndarray) -> np.ndarray:
+    """Exact distance from points (in the cylinder's frame) to a solid cylinder (outside only)."""
+    rho = np.hypot(p_G[:, 0], p_G[:, 1])
+    return np.hypot(np.maximum(rho - r, 0.0), np.maximum(np.abs(p_G[:, 2]) - 0.5 * length, 0.0))
+
+
+@pytest.mark.parametrize("r, length", [(0.025, 0.08), (0.01, 0.3), (0.3, 0.05)])
+def test_a_cylinder_is_its_circumscribed_prism_within_the_excess(r, length):
+    """The prism contains the cylinder and lies at most ``excess`` ≤ CYLINDER_EXCESS outside it:
+    the distance from any point outside is at most that much smaller than the cylinder's."""
+    core = cylinder_core(r, length)
+    assert 0.0 < core.excess <= CYLINDER_EXCESS
+    rng = np.random.default_rng(4)
+    P = rng.normal(size=(1500, 3)) * np.array([2 * r, 2 * r, length])
+    exact = _cylinder_distance(r, length, P)
+    P, exact = P[exact > 1e-6], exact[exact > 1e-6]
+    d, n, c = point_core_distance(core, P)
+    outside = d > 0
+    assert np.all(d <= exact + 1e-12) and np.all(d >= exact - core.excess - 1e-12)
+    np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0)
+    np.testing.assert_allclose(np.linalg.norm(P[outside] - c[outside], axis=1), d[outside], atol=1e-12)
+    # The prism's corners are on the circle of radius r + excess... at most.
+    assert np.hypot(core.vertices[:, 0], core.vertices[:, 1]).max() == pytest.approx(r + core.excess)
+
+
+def test_closest_points_on_triangles_against_brute_force():
+    rng = np.random.default_rng(5)
+    A, B, C = (rng.normal(size=(30, 3)) for _ in range(3))
+    P = rng.normal(size=(20, 3)) * 2
+    cp = closest_on_triangles(P, A, B, C)
+    u, v = np.meshgrid(np.linspace(0, 1, 201), np.linspace(0, 1, 201))
+    keep = (u + v) <= 1
+    u, v = u[keep], v[keep]
+    for t in range(0, 30, 3):
+        S = A[t] + u[:, None] * (B[t] - A[t]) + v[:, None] * (C[t] - A[t])
+        for i in range(0, 20, 4):
+            brute = np.linalg.norm(S - P[i], axis=1).min()
+            mine = np.linalg.norm(cp[i, t] - P[i])
+            assert mine <= brute + 1e-12 and mine == pytest.approx(brute, abs=2e-2 * np.linalg.norm(B[t] - A[t]))
+
+
+def test_point_polytope_distance_inside_and_outside():
+    # The unit cube as a polytope: the box core's closed form is the reference.
+    V = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
+    faces = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]]
+    cube, box = polytope_core(V, faces), box_core([1.0, 1.0, 1.0])
+    assert len(cube.edges) == 12 and len(cube.triangles) == 12
+    P = np.random.default_rng(6).uniform(-1.5, 1.5, size=(500, 3))
+    for got, want in zip(point_core_distance(cube, P), point_core_distance(box, P)):
+        np.testing.assert_allclose(got, want, atol=1e-12)
+    with pytest.raises(ValueError, match="≥ 4 finite vertices"):
+        polytope_core(V[:3], [[0, 1, 2]])
+
+
+def _core_obj(core, path) -> str:
+    """A polytope core (a cylinder's prism) as an OBJ mesh, for SceneGraph to measure as a Convex."""
+    index = {tuple(v): i + 1 for i, v in enumerate(core.vertices)}
+    lines = [f"v {float(x)!r} {float(y)!r} {float(z)!r}" for x, y, z in core.vertices]
+    lines += ["f " + " ".join(str(index[tuple(v)]) for v in tri) for tri in core.triangles]
+    path.write_text("\n".join(lines) + "\n")
+    return str(path)
+
+
+@pytest.mark.parametrize("a,b", [("cylinder", "box2"), ("cylinder", "cylinder"), ("capsule", "cylinder"),
+                                 ("convex", "box2"), ("convex", "capsule"), ("cylinder", "convex"), ("sphere", "cylinder")])
+def test_cylinder_and_convex_features_are_the_distance_of_their_cores(a, b, tmp_path):
+    """The min over the features is the distance between the cores — a cylinder's prism
+    measured by SceneGraph as a Convex mesh — and lies within the prism's excess below
+    SceneGraph's distance to the cylinder itself wherever that one is accurate."""
+    obj = write_convex_obj(tmp_path / "rock.obj", (0.04, 0.02, 0.03))
+    prism = cylinder_core(0.025, 0.08)
+    prism_obj = _core_obj(prism, tmp_path / "prism.obj")
+    shapes = dict(SHAPES)
+    shapes["cylinder"] = (lambda: Cylinder(0.025, 0.08), lambda: prism)
+    shapes["convex"] = (lambda: Convex(obj), lambda: convex_core(Convex(obj)))
+    as_core = {"cylinder": lambda: Convex(prism_obj)}
+    core_a, core_b = shapes[a][1](), shapes[b][1]()
+    oracle = _TwoShapes(as_core.get(a, shapes[a][0])(), as_core.get(b, shapes[b][0])())
+    true_shapes = _TwoShapes(shapes[a][0](), shapes[b][0]())
+    rng = np.random.default_rng(12)
+    errors, to_cylinder = [], []
+    for _ in range(200):
+        X_A, X_B = _random_pose(rng), _random_pose(rng)
+        d_core = oracle.distance(X_A, X_B)
+        if d_core <= 1e-3:
+            continue
+        f = pair_features(core_a, X_A.GetAsMatrix4(), core_b, X_B.GetAsMatrix4())
+        errors.append(f.d.min() - d_core)
+        to_cylinder.append(f.d.min() - true_shapes.distance(X_A, X_B))
+    errors, to_cylinder = np.array(errors), np.array(to_cylinder)
+    assert len(errors) > 80
+    # SceneGraph's GJK stops early at times (too large by up to ~0.5 mm), never too small.
+    assert errors.max() <= 1e-9 and np.median(np.abs(errors)) < 1e-6 and errors.min() >= -1e-3
+    excess = core_a.excess + core_b.excess
+    assert to_cylinder.max() <= 1e-9 and np.mean(to_cylinder >= -excess - 1e-4) > 0.9

@@ -186,7 +186,8 @@ def point_core_distance(core: ConvexCore, p: np.ndarray) -> tuple[np.ndarray, np
 
 def _point_polytope_distance(core: ConvexCore, p: np.ndarray):
     """:func:`point_core_distance` for a polytope core: outside, the closest point over its
-    boundary triangles; inside, the depth below the nearest face plane."""
+    boundary triangles; inside, the depth below the nearest face plane (the core point is the
+    point itself, as for a box)."""
     planes = core.planes
     s = p @ planes[:, :3].T - planes[:, 3]  # (N, F) signed plane distances
     inside = s.max(axis=1) <= 0.0
@@ -197,7 +198,7 @@ def _point_polytope_distance(core: ConvexCore, p: np.ndarray):
         f = np.argmax(s[inside], axis=1)
         d[inside] = s[inside, f]
         n[inside] = planes[f, :3]
-        c[inside] = p[inside] - d[inside, None] * n[inside]
+        c[inside] = p[inside]
     out = ~inside
     if np.any(out):
         po = p[out]
