@@ -18,7 +18,7 @@ Outcomes and exit codes (:data:`EXIT_CODES`):
 - ``degraded``: some readings went stale and the bus recovered, so the arm was held (or
   compliant) for a while and those steps are not scored; or torque-off was not confirmed on
   every servo at shutdown. Exit 3 (1 if a constraint was violated on the scored steps);
-- ``bus_lost``: the readings stayed stale for ``bus_lost_after_s`` (or never became fresh at
+- ``bus_lost``: a joint had no good reading for ``bus_lost_after_s`` (or none became fresh at
   start-up) and the run ended early. Exit 4 (1 if a constraint was violated on the scored steps);
 - ``error``: anything else went wrong (a missing servo, a refused start-up path, a config
   error); exit 2;

@@ -59,11 +59,12 @@ class HardwareConfig:
         on_stale: ``"hold"`` keeps the last goal (torque on); ``"compliant"`` turns torque off.
             Either way control resumes once every reading is fresh again (the run then ends
             ``degraded``).
-        bus_lost_after_s: readings stale for this long without a break end the run (``bus_lost``).
+        bus_lost_after_s: a joint without a good reading for this long ends the run (``bus_lost``).
+            The age is the bus's own, so a stall of the control process alone does not count.
         fresh_timeout_s: before the start-up move and before the first control update, wait at
             most this long for a fresh, finite reading of every joint.
         startup_bus_timeout_s: during the start-up move, stale readings hold the goal and are
-            retried for at most this long in a row.
+            retried until a joint has had no good reading for this long.
         shutdown_retries: at shutdown, torque-off is sent again (up to this many times) to servos
             whose torque state did not read back as off.
         deadline_factor: an update later than this many periods after the previous one counts as

@@ -15,7 +15,7 @@ goal to the joint limits (minus a margin) and to ``max_speed · dt`` per step, a
 A joint whose reading is older than ``stale_after_periods`` periods, or not finite, is stale.
 While any joint is stale the interface stops commanding the arm: it holds the last goal, or goes
 compliant (``on_stale``), and warns with the servo's name and id. It resumes once every reading
-is fresh again. After ``bus_lost_after_s`` of stale readings without a break it ends the run:
+is fresh again. When a joint has had no good reading for ``bus_lost_after_s`` it ends the run:
 the update returns Drake's ``ReachedTermination``, and ``bus_lost`` is set. The safety decisions
 are the plain functions of :mod:`vfi_drake.robot.hardware.safety`; this system sequences them.
 """
@@ -64,6 +64,14 @@ class Measurement:
     @property
     def fresh(self) -> bool:
         return self.fault is None and not bool(self.stale.any())
+
+    def stale_for(self, since: float, now: float) -> float:
+        """How long the bus has been without a good reading: the oldest stale joint's age, or, for
+        a reading that is recent but not finite (or a bus fault), the time since ``since``. This
+        process may itself have been stalled in between: the age is what the bus measured."""
+        ages = self.age_s[self.stale & np.isfinite(self.age_s)]
+        young = self.fault is not None or not bool(ages.size) or bool(np.any(~np.isfinite(self.q[self.stale])))
+        return max(float(np.max(ages)) if ages.size else 0.0, now - since if young else 0.0)
 
 
 class PoppyHardwareInterface(LeafSystem):
@@ -375,8 +383,9 @@ class PoppyHardwareInterface(LeafSystem):
         return finish(qv, goal, self._write_counting_errors(goal, status), last_cmd, t_change)
 
     def _stale_update(self, m: Measurement, qv_prev, goal_prev, status):
-        """An update with a stale joint: hold (or go compliant), warn, and after
-        ``bus_lost_after_s`` declare the bus lost. The state keeps the last fresh values."""
+        """An update with a stale joint: hold (or go compliant), warn, and once a joint has had no
+        good reading for ``bus_lost_after_s``, declare the bus lost. The state keeps the last
+        fresh values."""
         n, cfg = self.n, self.config
         now = time.monotonic()
         status = replace(status, bus_errors=status.bus_errors + 1, bus_ok=False)
@@ -393,9 +402,10 @@ class PoppyHardwareInterface(LeafSystem):
             status = replace(status, bus_ok=False)
         fresh = ~m.stale & np.isfinite(m.q) & (m.fault is None)
         q = np.where(fresh, m.q, qv_prev[:n])
-        if now - self._stale_since >= cfg.bus_lost_after_s:
+        stale_for = m.stale_for(self._stale_since, now)
+        if stale_for >= cfg.bus_lost_after_s:
             self.bus_lost = True
-            self.bus_lost_reason = f"bus lost: {self.describe_stale(m)} for {now - self._stale_since:.2f} s"
+            self.bus_lost_reason = f"bus lost: {self.describe_stale(m)}, none for {stale_for:.2f} s"
             logger.error("Poppy hardware: %s; ending the run", self.bus_lost_reason)
         return np.concatenate([q, np.zeros(n)]), goal, status
 

@@ -83,7 +83,7 @@ def move_along(hw, waypoints: Sequence[np.ndarray], speed_rad_s: float, toleranc
                 if stale_since is None:
                     stale_since = now
                     logger.warning("Poppy hardware: start-up move holding: %s", hw.describe_stale(m))
-                if now - stale_since > bus_timeout_s:
+                if m.stale_for(stale_since, now) > bus_timeout_s:
                     raise BusLostError(f"start-up move: {hw.describe_stale(m)} for more than {bus_timeout_s:g} s")
                 hw.retry_write(goal)
                 deadline += hw.dt
