@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import platform
+from pathlib import Path
 
 import numpy as np
 
@@ -24,6 +26,26 @@ def machine() -> dict:
         pass
     return {"cpu": model, "nproc": os.cpu_count(), "python": platform.python_version(),
             "load_avg_1min": os.getloadavg()[0]}
+
+
+def git_commit() -> str:
+    """The work tree's commit (``+dirty`` if it has changes to tracked files), for the JSON."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "vfi_drake", "benchmarks"],
+                               cwd=root, capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + ("+dirty" if dirty else "")
+
+
+def write_json(path, data) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=1) + "\n")
 
 
 def stats_us(samples_s) -> dict:

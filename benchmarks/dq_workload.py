@@ -23,6 +23,18 @@ One control step (:meth:`DqWorkload.step`, velocity level, eq. 1) then builds th
   for the moving torso line) chosen by the same rule as ``TorsoArmConstraint.select``; the torso
   line moves with the first 5 joints, so again the sum of the two static Jacobians.
 
+Two variants (``DqWorkload(controller, variant=...)``):
+
+* ``"paper"`` — what the paper's Sec. VI-D did and the fair anchor of issue 16: one static
+  ``DQ_Kinematics`` Jacobian per row, the robot-side primitive moving and the other one frozen
+  (joint limits: the child line only; torso–arm: the forearm or hand/elbow only). Its command
+  differs from ours (and from ``"exact"``) where the frozen primitive moves.
+* ``"exact"`` — the sum of the two static Jacobians of every moving-vs-moving pair (above):
+  twice the Jacobians of those rows, the same command as ours.
+
+Both do the torso–arm selection in plain floats (what an efficient DQ script would do; numpy's
+``cross`` on 3-vectors costs ~15 µs a call).
+
 Only the velocity level is implemented: DQ Robotics has no dynamics (M, n of eq. 4) and no
 second-order distance Jacobian derivatives for all of these pairs, so a torque-level DQ step
 would be mostly our own code; the torque comparison is reported as not available.
@@ -125,7 +137,10 @@ class DqWorkload:
     """The cup-on-table velocity workload (task + 15 rows + quadprog) in DQ Robotics, built from
     the controller's plant and constraints so that both sides see the same geometry and gains."""
 
-    def __init__(self, controller) -> None:
+    def __init__(self, controller, variant: str = "paper") -> None:
+        if variant not in ("paper", "exact"):
+            raise ValueError(f"variant must be 'paper' or 'exact', got {variant!r}")
+        self.exact = variant == "exact"
         plant = controller.plant
         self.plant, self.ctx = plant, plant.CreateDefaultContext()
         self.cols = controller._cols
@@ -214,9 +229,11 @@ class DqWorkload:
 
     # ------------------------------------------------------------------ kinematics
 
-    def _pose(self, att, fk, Jk):
-        """Pose (DQ) and 8×n pose Jacobian of an attached frame."""
+    def _pose(self, att, fk, Jk, jacobian: bool = True):
+        """Pose (DQ) and 8×n pose Jacobian (``None`` unless ``jacobian``) of an attached frame."""
         link, C = att
+        if not jacobian:
+            return (C if link < 0 else fk[link] * C), None
         if link < 0:
             return C, np.zeros((8, self.n))
         J = np.zeros((8, self.n))
@@ -287,51 +304,59 @@ class DqWorkload:
         # Joint limits: child line vs parent line (both moving), keep in.
         for child, u, parent, u_ref, f_safe in self.limits:
             xa, Ja = self._pose(child, fk, Jk)
-            xb, Jb = self._pose(parent, fk, Jk)
+            xb, Jb = self._pose(parent, fk, Jk, jacobian=self.exact)
             la, lb = _line(xa, u), _line(xb, u_ref)
             J = K.line_to_line_angle_jacobian(K.line_jacobian(Ja, xa, u), la, lb)
-            if parent[0] >= 0:
+            if self.exact and parent[0] >= 0:
                 J = J + K.line_to_line_angle_jacobian(K.line_jacobian(Jb, xb, u_ref), lb, la)
             A.append(J[0]), b.append(-eta * (_angle_f(la, lb) - f_safe))
         # Torso–arm (eq. 13): line–line or point–line fallback, keep out, both moving.
         (tatt, tdir), (fatt, fdir) = self.torso, self.forearm
-        xt, Jtor = self._pose(tatt, fk, Jk)
+        xt, Jtor = self._pose(tatt, fk, Jk, jacobian=self.exact)
         xf, Jfor = self._pose(fatt, fk, Jk)
         lt, lf = _line(xt, tdir), _line(xf, fdir)
-        Jlt = K.line_jacobian(Jtor, xt, tdir)
-        mode, D = self._select(lt, lf, xf, fk, Jk)
+        Jlt = K.line_jacobian(Jtor, xt, tdir) if self.exact else None
+        xh, Jh = self._pose(self.hand, fk, Jk)
+        xe, Je = self._pose(self.elbow, fk, Jk)
+        mode, D = self._select(lt, lf, translation(xh), translation(xe))
         if mode == 0:
             Jlf = K.line_jacobian(Jfor, xf, fdir)
-            J = K.line_to_line_distance_jacobian(Jlf, lf, lt) + K.line_to_line_distance_jacobian(Jlt, lt, lf)
+            J = K.line_to_line_distance_jacobian(Jlf, lf, lt)
+            if self.exact:
+                J = J + K.line_to_line_distance_jacobian(Jlt, lt, lf)
         else:
-            xp, Jp = self._pose(self.hand if mode == 1 else self.elbow, fk, Jk)
+            xp, Jp = (xh, Jh) if mode == 1 else (xe, Je)
             tp = translation(xp)
-            J = (K.point_to_line_distance_jacobian(K.translation_jacobian(Jp, xp), tp, lt)
-                 + K.line_to_point_distance_jacobian(Jlt, lt, tp))
+            J = K.point_to_line_distance_jacobian(K.translation_jacobian(Jp, xp), tp, lt)
+            if self.exact:
+                J = J + K.line_to_point_distance_jacobian(Jlt, lt, tp)
         A.append(-J[0]), b.append(eta * (D - self.d_safe2))
         self.mode = mode
         return x_err, J_task[0], np.array(A), np.array(b)
 
-    def _select(self, lt: DQ, lf: DQ, xf: DQ, fk, Jk):
-        """Same rule as TorsoArmConstraint.select, on DQ primitives; returns (mode, D)."""
-        la, ma = vec4(lf.P())[1:], vec4(lf.D())[1:]
-        lb, mb = vec4(lt.P())[1:], vec4(lt.D())[1:]
-        oa = np.cross(la, ma)  # the line's point closest to the origin
-        ob = np.cross(lb, mb)
-        hand = vec4(translation(self._pose(self.hand, fk, Jk)[0]))[1:]
-        elbow = vec4(translation(self._pose(self.elbow, fk, Jk)[0]))[1:]
-        c = np.cross(la, lb)
-        cc = c @ c
+    def _select(self, lt: DQ, lf: DQ, hand_t: DQ, elbow_t: DQ):
+        """Same rule as TorsoArmConstraint.select, on DQ primitives, in plain floats; returns
+        (mode, D)."""
+        la, ma = vec4(lf.P())[1:].tolist(), vec4(lf.D())[1:].tolist()
+        lb, mb = vec4(lt.P())[1:].tolist(), vec4(lt.D())[1:].tolist()
+        oa = _cross3(la, ma)  # the line's point closest to the origin
+        ob = _cross3(lb, mb)
+        hand = vec4(hand_t)[1:].tolist()
+        elbow = vec4(elbow_t)[1:].tolist()
+        c = _cross3(la, lb)
+        cc = _dot3(c, c)
         if cc >= PARALLEL_EPS**2:
-            w = oa - ob
-            bb, delta, eps_ = la @ lb, la @ w, lb @ w
+            w = [oa[i] - ob[i] for i in range(3)]
+            bb, delta, eps_ = _dot3(la, lb), _dot3(la, w), _dot3(lb, w)
             s_f = (bb * eps_ - delta) / (1.0 - bb * bb)
-            s_h, s_e = la @ (hand - oa), la @ (elbow - oa)
+            s_h = _dot3(la, [hand[i] - oa[i] for i in range(3)])
+            s_e = _dot3(la, [elbow[i] - oa[i] for i in range(3)])
             if min(s_h, s_e) <= s_f <= max(s_h, s_e):
-                return 0, float(((ob - oa) @ c) ** 2 / cc)
-        dh = np.sum(np.cross(hand - ob, lb) ** 2)
-        de = np.sum(np.cross(elbow - ob, lb) ** 2)
-        return (1, float(dh)) if dh <= de else (2, float(de))
+                return 0, _dot3([ob[i] - oa[i] for i in range(3)], c) ** 2 / cc
+        uh = _cross3([hand[i] - ob[i] for i in range(3)], lb)
+        ue = _cross3([elbow[i] - ob[i] for i in range(3)], lb)
+        dh, de = _dot3(uh, uh), _dot3(ue, ue)
+        return (1, dh) if dh <= de else (2, de)
 
     def step(self, q9: np.ndarray) -> np.ndarray:
         """One velocity-level control step (eq. 1 with first-order VFIs), solved with quadprog."""
@@ -341,6 +366,14 @@ class DqWorkload:
         f = 2.0 * self.eta * J * x_err
         # quadprog: min ½xᵀGx − aᵀx s.t. Cᵀx ≥ b
         return quadprog.solve_qp(H, -f, -A.T, -b, 0)[0]
+
+
+def _cross3(a, b):
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _dot3(a, b) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 def _line(x: DQ, direction: DQ) -> DQ:
@@ -367,29 +400,35 @@ def _parent_joint_name(plant, body) -> str:
     raise ValueError(f"body {body.name()} has no parent joint")
 
 
-def run_dq(steps: int, ours_states: dict | None = None) -> dict:
-    """Time DQ's step on the states of our closed-loop velocity run (``ours_states['velocity']``:
-    a list of (q, command, diagnostics)), or on a fresh run's states if not given; check the
-    commands against ours on a few states."""
+def run_dq(steps: int, ours_states: dict | None = None, variants: tuple[str, ...] = ("paper", "exact")) -> dict:
+    """Time DQ's step (each variant) on the states of our closed-loop velocity run
+    (``ours_states['velocity']``: a list of (q, command, diagnostics)), or on a fresh run's
+    states if not given; check the commands against ours on a few states. The variants are
+    timed interleaved, state by state, so that both see the same machine load."""
     from step_latency import SCENARIOS, closed_loop_states  # noqa: PLC0415
+    from _common import stats_us  # noqa: PLC0415
 
     out: dict = {}
     states, controller = (ours_states or {}).get("velocity") or closed_loop_states("velocity", "daqp", steps)
-    dq = DqWorkload(controller)
-    out_v = {"pose_error_vs_drake": dq.verify_kinematics()}
-    qi = np.array([jt.position_start() for jt in dq.joints])
-    times, diffs = [], []
+    work = {v: DqWorkload(controller, v) for v in variants}
+    error = next(iter(work.values())).verify_kinematics()
+    qi = np.array([jt.position_start() for jt in next(iter(work.values())).joints])
+    times = {v: [] for v in variants}
+    diffs = {v: [] for v in variants}
     for k, (q, cmd, _diag) in enumerate(states):
         q9 = q[qi]
-        t0 = time.perf_counter()
-        u = dq.step(q9)
-        times.append(time.perf_counter() - t0)
-        if k % max(1, len(states) // 20) == 0:
-            diffs.append(float(np.abs(u - cmd[controller._cols]).max()))
-    from _common import stats_us  # noqa: PLC0415
-    out_v.update(step_us=stats_us(times[1:]), max_command_difference=max(diffs), compared_states=len(diffs),
-                 scenario=SCENARIOS["velocity"], note="DQ_SerialManipulatorDH + DQ_Kinematics + quadprog")
-    out["velocity"] = out_v
+        for v, dq in work.items():
+            t0 = time.perf_counter()
+            u = dq.step(q9)
+            times[v].append(time.perf_counter() - t0)
+            if k % max(1, len(states) // 20) == 0:
+                diffs[v].append(float(np.abs(u - cmd[controller._cols]).max()))
+    notes = {"paper": "DQ_SerialManipulatorDH + DQ_Kinematics (one static Jacobian a row, as the paper) + quadprog",
+             "exact": "DQ_SerialManipulatorDH + DQ_Kinematics (both static Jacobians of moving pairs) + quadprog"}
+    for v in variants:
+        out[f"velocity_{v}"] = {"pose_error_vs_drake": error, "step_us": stats_us(times[v][1:]),
+                                "max_command_difference": max(diffs[v]), "compared_states": len(diffs[v]),
+                                "scenario": SCENARIOS["velocity"], "note": notes[v]}
     out["torque"] = {"note": "not implemented: DQ Robotics has no dynamics (M, n) nor second-order Jacobians for these pairs"}
     return out
 

@@ -1,25 +1,53 @@
-"""Real-time factor (simulated seconds / wall seconds) of the paper's experiments.
+"""Real-time factor (simulated seconds / wall seconds) of the paper's experiments, with issue 16's
+simulation goal.
 
 Torque mode (cup_on_table_torque.yaml, 1 kHz control, discrete MultibodyPlant) and velocity
 mode (cup_on_table.yaml, 50 Hz, kinematic), both through vfi_drake.runs.closed_loop.simulate, for
-each requested QP backend.
+each requested QP backend. Goal: the torque experiment ≥ 5× real time with the fastest backend.
+``--repeat N`` measures N times and judges the goal on the quietest repetition (the fastest
+velocity run, a fixed workload); ``--json PATH`` writes every repetition with its load averages.
 
-    python benchmarks/sim_speed.py [--solvers osqp daqp] [--torque-duration 5]
+    python benchmarks/sim_speed.py [--solvers osqp daqp] [--torque-duration 5] [--repeat 3] [--json out.json]
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import machine, with_solver  # noqa: E402
+from _common import git_commit, machine, with_solver, write_json  # noqa: E402
 from step_latency import available_solvers  # noqa: E402
 
 from vfi_drake.runs.closed_loop import simulate  # noqa: E402
 from vfi_drake.robot.scenario import load_scenario  # noqa: E402
+
+TORQUE_GOAL = 5.0
+
+
+def measure(solvers: list[str], torque_duration: float | None) -> dict:
+    rep = {"load_before": machine()["load_avg_1min"], "runs": {}}
+    for solver in solvers:
+        for name in ("cup_on_table", "cup_on_table_torque"):
+            s = with_solver(load_scenario(name), solver)
+            if name.endswith("torque") and torque_duration:
+                s = s.replace(duration=torque_duration)
+            log = simulate(s)
+            step_us = float(np.median(log.step_time_s[1:])) * 1e6
+            rep["runs"][f"{name}/{solver}"] = {"sim_s": s.duration, "wall_s": log.wall_time_s,
+                                               "realtime_factor": s.duration / log.wall_time_s,
+                                               "steps": len(log.t), "controller_step_us_median": step_us}
+    torque = {k: r for k, r in rep["runs"].items() if k.startswith("cup_on_table_torque/")}
+    best = max(torque, key=lambda k: torque[k]["realtime_factor"])
+    rtf = torque[best]["realtime_factor"]
+    rep["goals"] = [{"goal": f"torque experiment ≥ {TORQUE_GOAL:g}× real time, fastest backend", "run": best,
+                     "realtime_factor": rtf, "target": TORQUE_GOAL,
+                     "status": "met" if rtf >= TORQUE_GOAL else "not met"}]
+    rep["load_after"] = machine()["load_avg_1min"]
+    return rep
 
 
 def main(argv=None) -> dict:
@@ -27,20 +55,30 @@ def main(argv=None) -> dict:
     ap.add_argument("--solvers", nargs="*", default=None)
     ap.add_argument("--torque-duration", type=float, default=None,
                     help="simulate only this many seconds of the torque run (default: full 30 s)")
+    ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--json", type=Path, default=None, help="write the result to this file")
     args = ap.parse_args(argv)
-    out = {"machine": machine(), "runs": {}}
-    for solver in args.solvers or available_solvers():
-        for name in ("cup_on_table", "cup_on_table_torque"):
-            s = with_solver(load_scenario(name), solver)
-            if name.endswith("torque") and args.torque_duration:
-                s = s.replace(duration=args.torque_duration)
-            log = simulate(s)
-            out["runs"][f"{name}/{solver}"] = {"sim_s": s.duration, "wall_s": log.wall_time_s,
-                                               "realtime_factor": s.duration / log.wall_time_s,
-                                               "steps": len(log.t)}
-    print(json.dumps(out, indent=1))
-    for key, r in out["runs"].items():
-        print(f"{key:36s} {r['sim_s']:6.1f} s sim / {r['wall_s']:6.2f} s wall = {r['realtime_factor']:6.2f}× real time")
+    solvers = args.solvers or available_solvers()
+    reps = [measure(solvers, args.torque_duration) for _ in range(args.repeat)]
+
+    def velocity_best(rep):
+        return max(r["realtime_factor"] for k, r in rep["runs"].items() if not k.startswith("cup_on_table_torque/"))
+
+    quietest = max(range(len(reps)), key=lambda i: velocity_best(reps[i]))
+    out = {"command": "python benchmarks/sim_speed.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+           "commit": git_commit(), "machine": machine(), "repetitions": reps, "quietest": quietest,
+           "goals": reps[quietest]["goals"]}
+    for i, rep in enumerate(reps):
+        print(f"\n=== repetition {i + 1}/{len(reps)}{' (quietest)' if i == quietest else ''}: load average "
+              f"{rep['load_before']:.2f} before, {rep['load_after']:.2f} after")
+        for key, r in rep["runs"].items():
+            print(f"{key:36s} {r['sim_s']:6.1f} s sim / {r['wall_s']:6.2f} s wall = {r['realtime_factor']:6.2f}× real time")
+    print(f"\nGoal (issue 16), quietest repetition {quietest + 1}:")
+    for g in out["goals"]:
+        print(f"  {g['goal']}: {g['run']} {g['realtime_factor']:.2f}× (target ≥ {g['target']:g}×): {g['status']}")
+    if args.json is not None:
+        write_json(args.json, out)
+        print(f"\nwrote {args.json}")
     return out
 
 

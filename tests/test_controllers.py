@@ -246,3 +246,23 @@ def test_curvature_is_rechecked_at_the_new_command():
     cone = scores.names.index("cup_cone")
     assert margins[:, cone].min() > -1e-4
     assert margins.min() > -1e-3
+
+
+def test_curvature_screen_leaves_every_command_as_the_finite_difference_recheck_gives_it(monkeypatch):
+    """The re-check's screen (exact curvature, no second kinematics pass) only skips commands
+    that the finite-difference re-check passes: with and without it, the campaign episode above
+    (cone, joint limits, torso–arm and SceneGraph rows, re-checks that bind) gives the same
+    commands bit for bit."""
+    from vfi_drake.control import velocity
+    from vfi_drake.runs.campaign import make_episode
+    from vfi_drake.runs.closed_loop import run_closed_loop
+
+    sc, extra = make_episode(2912056582, "both")
+    sc = sc.replace(duration=min(sc.duration, 4.0))
+    screened, _ = run_closed_loop(sc, initial_velocity=extra["v0"])
+    monkeypatch.setattr(velocity.VfiVelocityController, "_curvature_screen", lambda self, *a: None)
+    plain, _ = run_closed_loop(sc, initial_velocity=extra["v0"])
+    a = np.array([r[2] for r in screened.logger.rows])
+    b = np.array([r[2] for r in plain.logger.rows])
+    assert a.shape == b.shape and len(a) > 100
+    np.testing.assert_array_equal(a, b)

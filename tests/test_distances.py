@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 from chains import ad_gradient, autodiff_world_coordinates, chain_link_frame, make_chain_plant, random_state
@@ -200,3 +202,44 @@ def test_argument_errors() -> None:
         D.DistanceBatch(plant, [("line_to_line", p, line)])
     with pytest.raises(TypeError, match=r"pairs\[0\]"):
         D.DistanceBatch(plant, [("point_to_point", p)])
+
+
+def test_large_groups_take_the_vectorised_kernels() -> None:
+    """Groups beyond pair_scalar.SCALAR_MAX_PAIRS (here every kind ×9) go through the
+    vectorised kernels: same checks against AutoDiff and finite differences."""
+    from vfi_drake.core.pair_scalar import SCALAR_MAX_PAIRS
+
+    plant = make_chain_plant()
+    pairs = _chain_pairs(plant) * 9
+    batch = D.DistanceBatch(plant, pairs)
+    assert all(not isinstance(kernel, functools.partial) for kernel, _, _ in batch._groups)
+    assert max(SCALAR_MAX_PAIRS.values()) < 9
+    _check_against_autodiff(plant, pairs, n_configs=2, seed=3)
+
+
+@pytest.mark.parametrize("make", ["chain", "poppy"])
+def test_curvature_along_a_velocity(make) -> None:
+    """DistanceBatch.curvature_along(ctx, u) = uᵀ∇²D u at the last evaluation's q (the
+    curvature re-check's screen): the biases of a fresh evaluation with velocity u, and the
+    derivative of J(q + εu)·u."""
+    plant = make_chain_plant() if make == "chain" else _poppy()
+    pairs = _chain_pairs(plant) if make == "chain" else _poppy_pairs(plant)
+    batch = D.DistanceBatch(plant, pairs)
+    ctx = plant.CreateDefaultContext()
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        q, v = random_state(plant, rng, scale=1.0)
+        u = rng.normal(size=plant.num_velocities())
+        plant.SetPositions(ctx, q)
+        plant.SetVelocities(ctx, v)
+        batch.evaluate(ctx)
+        kappa = batch.curvature_along(ctx, u)
+        np.testing.assert_array_equal(plant.GetVelocities(ctx), u)
+        fresh = batch.evaluate(ctx).biases  # velocities are u now
+        np.testing.assert_allclose(kappa, fresh, rtol=1e-12, atol=1e-12)
+        h = 1e-5
+        plant.SetPositions(ctx, q + h * u)
+        jp = batch.evaluate(ctx).jacobians
+        plant.SetPositions(ctx, q - h * u)
+        jm = batch.evaluate(ctx).jacobians
+        np.testing.assert_allclose(kappa, (jp - jm) @ u / (2 * h), rtol=0, atol=1e-6 * (1 + np.abs(kappa).max()))

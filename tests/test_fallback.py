@@ -235,3 +235,33 @@ def test_curvature_recheck_uses_an_interior_point_solver_when_the_main_one_is_os
     solvers = fb.StepSolvers(2, QpConfig(solver="osqp"))
     assert solvers.curvature.config.solver == "clarabel" and solvers.curvature is solvers.curvature
     assert fb.StepSolvers(2, QpConfig(solver="clarabel")).curvature.config.solver == "clarabel"
+
+
+def screened_qp(kappa: float, screen_kappa: float, calls: list):
+    qp = curvature_qp(kappa, calls=calls)
+    qp.curvature_screen = lambda u1: fb.CurvatureScreen(np.array([screen_kappa * u1[0] * u1[0]]), np.array([1.0]))
+    return qp
+
+
+def test_curvature_screen_passes_a_command_without_the_finite_difference():
+    calls = []
+    qp = screened_qp(kappa=-1.0, screen_kappa=-1.0, calls=calls)
+    assert fb.curvature_at_command(qp, fb.first_qp(qp)) is None
+    assert calls == []  # no second pass of rows
+
+
+def test_curvature_screen_sends_a_command_near_or_past_its_rows_to_the_recheck():
+    # u₁ = 1 on its row u ≤ 1 (b0 = 1, dt = 0.1): the screen's residual is ½dt·s. Past the row
+    # (s = κu₁² = 1), or within the screen's margin of the tolerance (s = 3e-5: 0.75·tol·(1+|b|)),
+    # the finite-difference re-check decides, as without a screen.
+    for s_row in (1.0, 3e-5):
+        calls = []
+        qp = curvature_qp(kappa=1.0, calls=calls)
+        qp.curvature_screen = lambda u1, s_row=s_row: fb.CurvatureScreen(np.array([s_row]), np.array([1.0]))
+        at = fb.run_stages(fb.VELOCITY_STAGES, qp)
+        assert len(calls) == 1
+        assert at.solved and at.command[0] == pytest.approx(1.05 / 1.1, abs=1e-4)
+    calls = []
+    qp = curvature_qp(kappa=1.0, calls=calls)
+    qp.curvature_screen = lambda u1: None  # no screen (moving rows): the re-check as before
+    assert fb.curvature_at_command(qp, fb.first_qp(qp)) is not None and len(calls) == 1

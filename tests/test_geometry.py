@@ -205,3 +205,26 @@ def test_shape_errors() -> None:
         G.point_to_point(np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((1, 3)), np.zeros((2, 3)))
     with pytest.raises(ValueError, match="kind"):
         G.value("sphere_to_sphere", np.zeros(3), np.zeros(3))
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_plain_float_kernels_match_the_vectorised_ones(kind) -> None:
+    """core/pair_scalar (small groups in DistanceBatch) gives the vectorised kernels' numbers to
+    rounding, with and without velocities, the parallel branch of line–line included."""
+    from vfi_drake.core.pair_scalar import scalar_group
+
+    rng = np.random.default_rng(7)
+    for trial in range(40):
+        k = int(rng.integers(1, 5))
+        X = rng.normal(size=(k, 12))
+        Xd = rng.normal(size=(k, 12))
+        if kind == "line_to_line" and trial % 2:
+            X[:, 9:12] = X[:, 3:6] * (1.0 + 1e-9 * rng.normal()) * rng.choice([-1.0, 1.0])
+        for xd in (Xd, None):
+            ref = G.PAIR_KERNELS[kind](X, xd)
+            got = scalar_group(kind, X, xd)
+            for r, g in zip(ref, got):
+                if r is None:
+                    assert g is None
+                    continue
+                np.testing.assert_allclose(g, r, rtol=1e-12, atol=1e-12 * (1.0 + np.abs(r).max()))

@@ -98,3 +98,46 @@ def test_unfinalized_plant_and_missing_update() -> None:
     kin = FrameKinematics(plant, [chain_link_frame(plant, 1)])
     with pytest.raises(RuntimeError, match="update"):
         kin.state(Point(chain_link_frame(plant, 1)))
+
+
+def test_body_jacobians_from_one_call_per_branch() -> None:
+    """update() takes one Drake Jacobian per branch and masks it per body
+    (FrameKinematics._plan_jacobians): every body's J and J_origin equal Drake's own, on a robot
+    with several branches (both arms, head, torso)."""
+    from vfi_drake.robot.model import add_poppy
+
+    plant = MultibodyPlant(0.0)
+    add_poppy(plant)
+    plant.Finalize()
+    names = ["l_forearm", "r_forearm", "head", "chest", "l_upper_arm", "abs_motors"]
+    frames = [plant.GetBodyByName(n).body_frame() for n in names if plant.HasBodyNamed(n)]
+    assert len(frames) >= 4
+    kin = FrameKinematics(plant, frames)
+    assert 1 < len(kin._sources) < len(kin.bodies)
+    ctx = plant.CreateDefaultContext()
+    rng = np.random.default_rng(2)
+    W = plant.world_frame()
+    for _ in range(3):
+        q = rng.uniform(-1.0, 1.0, plant.num_positions())
+        v = rng.normal(size=plant.num_velocities())
+        plant.SetPositions(ctx, q)
+        plant.SetVelocities(ctx, v)
+        kin.update(ctx)
+        for i, body in enumerate(kin.bodies):
+            J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, body.body_frame(), np.zeros(3), W, W)
+            X = body.body_frame().CalcPoseInWorld(ctx)
+            J_O = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, body.body_frame(),
+                                                    X.inverse().multiply(np.zeros(3)), W, W)
+            np.testing.assert_allclose(kin.J[i], J, atol=1e-13)
+            np.testing.assert_allclose(kin.J_origin[i], J_O, atol=1e-13)
+            np.testing.assert_allclose(kin.V[i], J @ v, atol=1e-12)
+        np.testing.assert_array_equal(kin.J[kin.world_slot], 0.0)
+        # motion_along: body velocities and bias accelerations at another velocity.
+        u = rng.normal(size=plant.num_velocities())
+        plant.SetVelocities(ctx, u)
+        V, A, omega = kin.motion_along(ctx, u)
+        accs = plant.CalcSpatialAccelerationsFromVdot(ctx, np.zeros(plant.num_velocities()))
+        for i, body in enumerate(kin.bodies):
+            np.testing.assert_allclose(V[i], kin.J[i] @ u, atol=1e-12)
+            np.testing.assert_allclose(A[i], accs[int(body.index())].get_coeffs(), atol=1e-12)
+        np.testing.assert_allclose(omega, V[:, :3])

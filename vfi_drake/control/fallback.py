@@ -53,6 +53,11 @@ from vfi_drake.core.vfi import VfiGains
 
 #: Step (rad) of the finite difference that gives ``∇²D u`` from the rows' Jacobians.
 CURVATURE_FD_STEP = 1e-6
+#: The re-check's screen (:func:`curvature_at_command`) passes a command whose rows stay below
+#: this fraction of the solver tolerance with the exact curvature; the finite-difference re-check
+#: decides the rest. The two curvatures differ by the finite difference's truncation
+#: (``≈ ½h·∇³D[u,u,u]``, h = CURVATURE_FD_STEP/‖u‖), orders of magnitude below this margin.
+CURVATURE_SCREEN_FRACTION = 0.5
 
 
 class StepSolvers:
@@ -106,6 +111,16 @@ class CurvatureRows:
 
 
 @dataclass
+class CurvatureScreen:
+    """The exact second-order term of every row along the command ``u₁``: ``s = σ·u₁ᵀ∇²D u₁``
+    (what ``(A_h − A)/h · u₁`` of :class:`CurvatureRows` approximates), and the right-hand sides
+    ``b0`` without the discrete-time correction."""
+
+    s: np.ndarray
+    b0: np.ndarray
+
+
+@dataclass
 class StepQp:
     """One step's QP ``min ½uᵀHu + fᵀu s.t. A u ≤ b, lb ≤ u ≤ ub`` and what the stages need.
 
@@ -113,9 +128,9 @@ class StepQp:
     ``lb``/``ub``: the first QP's box (``None`` for the unconstrained baseline).
     ``speed_limit`` (velocity): the servos' speed limit. ``qd`` (torque): the controlled joints'
     velocities. ``dt``: the discrete-time correction's period (0: none).
-    ``rows_at_command(u₁, h) -> CurvatureRows`` (velocity) and ``static_rows_at(gains) -> (A, b)``
-    (torque: the static rows at ``gains``, the moving ones as they are) are the controller's
-    callbacks. The stages write ``diag``. ``hierarchy``: the priority levels when the task has
+    ``rows_at_command(u₁, h) -> CurvatureRows`` and ``curvature_screen(u₁) -> CurvatureScreen |
+    None`` (velocity) and ``static_rows_at(gains) -> (A, b)`` (torque: the static rows at
+    ``gains``, the moving ones as they are) are the controller's callbacks. The stages write ``diag``. ``hierarchy``: the priority levels when the task has
     more than one (``H``, ``f`` are then the first level's); every solve of the QP proper then
     solves them in turn (:func:`~vfi_drake.control.priorities.solve_hierarchy`), the fallback
     commands optimise the first level only.
@@ -137,6 +152,7 @@ class StepQp:
     qd: np.ndarray | None = None
     dt: float = 0.0
     rows_at_command: Callable[[np.ndarray, float], CurvatureRows] | None = None
+    curvature_screen: Callable[[np.ndarray], "CurvatureScreen | None"] | None = None
     static_rows_at: Callable[[VfiGains], tuple[np.ndarray, np.ndarray]] | None = None
     hierarchy: tuple[PriorityLevel, ...] = ()
 
@@ -260,7 +276,12 @@ def curvature_at_command(qp: StepQp, attempt: Attempt) -> Attempt | None:
     If both cannot hold together, ``u₁`` is known to overshoot the rows it breaks (a big
     command: the hand thrown at the servos' speed limit), so the step fails — the later stages
     then soften the rows of moving obstacles (twins included) or stop. Scene-collision rows
-    keep their first-pass form (the controller's callback reuses them)."""
+    keep their first-pass form (the controller's callback reuses them).
+
+    Screen: with the exact curvature along ``u₁`` (``curvature_screen``, no second kinematics
+    pass), a command whose every row stays below ``CURVATURE_SCREEN_FRACTION`` of the tolerance
+    stands at once; only a command that comes closer goes through the finite difference above,
+    so the outcome is the same as without the screen."""
     cfg = qp.config
     if not (attempt.solved and qp.constrained and qp.dt > 0.0 and qp.A.shape[0] and cfg.curvature_at_command):
         return None
@@ -269,6 +290,13 @@ def curvature_at_command(qp: StepQp, attempt: Attempt) -> Attempt | None:
     if speed == 0.0:
         return None
     A, b, dt = qp.A, qp.b, qp.dt
+    screen = qp.curvature_screen(u1) if qp.curvature_screen is not None else None
+    if screen is not None:
+        half = 0.5 * dt * screen.s
+        b_s = screen.b0 + half
+        # A_t u₁ − b_t of the re-check's rows, A_t = A + dt·dA, b_t = b0 + ½dt·dA u₁, dA u₁ ≈ s.
+        if not np.any(A @ u1 + half - screen.b0 > CURVATURE_SCREEN_FRACTION * cfg.qp.tolerance * (1.0 + np.abs(b_s))):
+            return None
     h = CURVATURE_FD_STEP / speed
     rows = qp.rows_at_command(u1, h)
     dA = (rows.A_h - A) / h  # σ·(∇²D u₁)ᵀ
@@ -368,8 +396,10 @@ TORQUE_STAGES: tuple[Stage, ...] = (first_qp, eq3_box_relaxed, name_unmet_rows, 
 
 __all__ = [
     "CURVATURE_FD_STEP",
+    "CURVATURE_SCREEN_FRACTION",
     "Attempt",
     "CurvatureRows",
+    "CurvatureScreen",
     "Stage",
     "StepQp",
     "StepSolvers",

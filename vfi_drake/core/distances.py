@@ -18,13 +18,15 @@ vectorised numpy operations per pair kind. The one-pair functions (:func:`point_
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
 
-from vfi_drake.core.geometry import PAIR_KERNELS, PAIR_KINDS, vecdot
+from vfi_drake.core.geometry import PAIR_KERNELS, PAIR_KINDS, cross, vecdot
 from vfi_drake.core.kinematics import FrameKinematics, check_frame_in_plant
+from vfi_drake.core.pair_scalar import SCALAR_MAX_PAIRS, scalar_group
 from vfi_drake.core.primitives import Line, Plane, Point, Primitive
 
 #: Pair kind -> required (type of a, type of b).
@@ -144,16 +146,18 @@ class DistanceBatch:
                 add_rows(a)
                 add_rows(b)
                 order.append(i)
-            self._groups.append((PAIR_KERNELS[kind], r0, len(order)))
+            self._groups.append((_group_kernel(kind, len(members)), r0, len(order)))
         self._slots = np.array(slots, dtype=np.intp)
         self._vecs = np.array(vecs, dtype=float).reshape(-1, 3)
         self._is_point = np.array(is_point, dtype=bool)
         self._plan = self.kinematics.plan(self._slots, self._vecs, self._is_point)
+        self._pt = self._is_point.astype(float)[:, None]
         # Internal row j holds pair order[j]; _unsort maps back (None if already in order).
         order_arr = np.array(order, dtype=np.intp)
         self._unsort: np.ndarray | None = (
             None if np.array_equal(order_arr, np.arange(len(order))) else np.argsort(order_arr)
         )
+        self._last: tuple[np.ndarray, np.ndarray] | None = None
 
     def evaluate(self, context: Any, bias: bool = True) -> BatchEvaluation:
         """Distances, Jacobians and biases of all pairs at ``context`` (one kinematics update).
@@ -167,7 +171,7 @@ class DistanceBatch:
         if k == 0:
             z6 = np.zeros((0, 6))
             return BatchEvaluation(np.zeros(0), np.zeros((0, nv)), np.zeros(0), z6, z6, z6, z6)
-        x, xd, a, G = kin.vector_motion(self._plan, rates=bias)
+        x, xd, a = kin.vector_motion(self._plan, rates=bias)
         X = x.reshape(k, 12)
         Xd = xd.reshape(k, 12) if bias else None
         groups = self._groups
@@ -179,15 +183,45 @@ class DistanceBatch:
             values = np.concatenate([p[0] for p in parts])
             grad = np.concatenate([p[1] for p in parts])
             curv = np.concatenate([p[2] for p in parts]) if bias else None
-        # J_D = Σ_vectors ∇gᵀ G J_WB[slot]: contract the gradient with G (3 → 6 per vector)
-        # before touching the wide (6 × nv) body Jacobians.
-        w = (grad.reshape(-1, 1, 3) @ G).reshape(k, 1, 24)
-        jacobians = (w @ kin.J[self._slots].reshape(k, 24, nv))[:, 0]
+        # J_D = Σ_vectors w·J_origin[slot]: each vector's gradient g as the wrench
+        # w = [x × g; δ_point g] on its body's velocity field at the world origin.
+        g = grad.reshape(-1, 3)
+        w = np.concatenate((cross(x, g), self._pt * g), axis=1).reshape(k, 1, 24)
+        jacobians = (w @ kin.J_origin[self._slots].reshape(k, 24, nv))[:, 0]
         biases = vecdot(grad, a.reshape(k, 12)) + curv if bias else np.zeros(k)
+        self._last = (X, grad)
         u = self._unsort
         if u is not None:
             values, jacobians, biases, X, grad = values[u], jacobians[u], biases[u], X[u], grad[u]
         return BatchEvaluation(values, jacobians, biases, X[:, :6], X[:, 6:], grad[:, :6], grad[:, 6:])
+
+
+    def curvature_along(self, context: Any, v: np.ndarray) -> np.ndarray:
+        """Every pair's ``D̈`` at the velocity ``v`` with ``v̇ = 0`` — ``vᵀ∇²D v`` (v = q̇) — at
+        the positions of the last :meth:`evaluate` (whose poses, Jacobians and gradients it
+        reuses), in the caller's pair order. Sets ``context``'s velocities to ``v``; its
+        positions must be those of that evaluation."""
+        k = self.num_pairs
+        if k == 0:
+            return np.zeros(0)
+        if self._last is None:
+            raise RuntimeError("DistanceBatch.curvature_along: evaluate(context) must be called first")
+        kin = self.kinematics
+        self.plant.SetVelocities(context, v)
+        X, grad = self._last
+        _, xd, a = kin.vector_motion(self._plan, rates=True, motion=kin.motion_along(context, v))
+        Xd = xd.reshape(k, 12)
+        curv = np.concatenate([kernel(X[r0:r1], Xd[r0:r1])[2] for kernel, r0, r1 in self._groups])
+        out = vecdot(grad, a.reshape(k, 12)) + curv
+        return out if self._unsort is None else out[self._unsort]
+
+
+def _group_kernel(kind: str, size: int):
+    """The kernel for a group of ``size`` pairs of ``kind``: plain floats for small groups
+    (:mod:`vfi_drake.core.pair_scalar`), else the vectorised one."""
+    if size <= SCALAR_MAX_PAIRS[kind]:
+        return functools.partial(scalar_group, kind)
+    return PAIR_KERNELS[kind]
 
 
 def _one_pair(kind: str, plant: Any, context: Any, a: Any, b: Any) -> DistanceEvaluation:

@@ -37,6 +37,8 @@ for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
     _NEG_SKEW_3x18[_k, 6 * _i + _j] = 1.0
     _NEG_SKEW_3x18[_k, 6 * _j + _i] = -1.0
 _ZERO_EYE_3x6 = np.hstack((np.zeros((3, 3)), np.eye(3)))
+# v @ _SKEW_3x9 is the row-major flattening of [v]×.
+_SKEW_3x9 = -_NEG_SKEW_3x18.reshape(3, 3, 6)[:, :, :3].reshape(3, 9)
 
 
 def _frame_label(frame: Any) -> str:
@@ -117,7 +119,7 @@ class FrameKinematics:
         self.R = np.zeros((m + 1, 3, 3))
         self.R[m] = np.eye(3)
         self.p = np.zeros((m + 1, 3))
-        self.J = np.zeros((m + 1, 6, self.nv))  # rows: angular (3) then translational (3)
+        self._J_body = np.zeros((m + 1, 6, self.nv))  # rows: angular (3) then translational (3)
         self._A_bias = np.zeros((m + 1, 6))  # [α_b; a_b], see the A_bias property
         self._bias_valid = True
         self._bias_context = None
@@ -126,7 +128,44 @@ class FrameKinematics:
         self.v = np.zeros(self.nv)
         self._vdot0 = np.zeros(self.nv)
         self._jw = JacobianWrtVariable.kV
+        self._J_body_valid = True
+        self._J_origin = np.zeros((m + 1, 6, self.nv))
+        self._plan_jacobians()
         self._updated = False
+
+    def _plan_jacobians(self) -> None:
+        """Which Drake Jacobians an update needs. Column j of a body's spatial Jacobian at the
+        world origin is joint j's twist, the same for every body the joint moves, so the bodies
+        on one branch share the Jacobian of the branch's deepest body (masked to each body's own
+        joints): one Drake call per branch ("source") instead of one per body. Checked here, at a
+        random configuration, body by body against Drake; a body whose check fails is its own
+        source."""
+        plant, m, nv = self.plant, len(self._bodies), self.nv
+        self._sources: list[int] = []
+        self._source_of = np.zeros(m, dtype=np.intp)
+        self._mask = np.zeros((m, 1, nv))
+        if not m:
+            return
+        ctx = plant.CreateDefaultContext()
+        rng = np.random.default_rng(0)
+        plant.SetPositions(ctx, plant.GetPositions(ctx) + rng.uniform(-0.5, 0.5, plant.num_positions()))
+        W = self._world
+        J0 = []
+        for b, f in zip(self._bodies, self._body_frames):
+            X = plant.EvalBodyPoseInWorld(ctx, b)
+            p_BO = X.rotation().inverse().multiply(-X.translation())
+            J0.append(plant.CalcJacobianSpatialVelocity(ctx, self._jw, f, p_BO, W, W))
+        masks = [np.any(np.abs(J) > 0.0, axis=0) for J in J0]
+        for i in sorted(range(m), key=lambda i: -int(masks[i].sum())):
+            for k, src in enumerate(self._sources):
+                if np.all(masks[src] >= masks[i]) and np.allclose(J0[src] * masks[i], J0[i], rtol=0.0, atol=1e-12):
+                    self._source_of[i] = k
+                    break
+            else:
+                self._source_of[i] = len(self._sources)
+                self._sources.append(i)
+            self._mask[i, 0] = masks[i]
+        self._source_frames = [self._body_frames[i] for i in self._sources]
 
     @property
     def bodies(self) -> tuple[Any, ...]:
@@ -165,6 +204,7 @@ class FrameKinematics:
         """
         plant = self.plant
         m = len(self._bodies)
+        self.v = plant.GetVelocities(context)
         if m:
             W, jw = self._world, self._jw
             # Lists first and one bulk copy each: per-element numpy assignment costs more
@@ -172,15 +212,54 @@ class FrameKinematics:
             X = np.array([plant.EvalBodyPoseInWorld(context, b).GetAsMatrix34() for b in self._bodies])
             self.R[:m] = X[:, :, :3]
             self.p[:m] = X[:, :, 3]
-            self.J[:m] = [plant.CalcJacobianSpatialVelocity(context, jw, f, _ZERO3, W, W) for f in self._body_frames]
+            # One Jacobian at the world origin per branch (_plan_jacobians).
+            src = np.array([plant.CalcJacobianSpatialVelocity(context, jw, f, -(X[i, :, :3].T @ X[i, :, 3]), W, W)
+                            for i, f in zip(self._sources, self._source_frames)])
+            np.multiply(src[self._source_of], self._mask, out=self._J_origin[:m])
+        # Body-origin velocities: v_Bo = v_O + ω × p_B.
+        VO = self._J_origin @ self.v
+        self.omega[:] = VO[:, :3]
+        self.V[:, :3] = VO[:, :3]
+        self.V[:, 3:] = VO[:, 3:] + cross(VO[:, :3], self.p)
+        self._J_body_valid = False
         self._bias_context = context
         self._bias_valid = not m
         if bias:
             self._calc_bias()
-        self.v = plant.GetVelocities(context)
-        np.matmul(self.J, self.v, out=self.V)
-        self.omega[:] = self.V[:, :3]
         self._updated = True
+
+    @property
+    def J(self) -> np.ndarray:
+        """Every slot's spatial velocity Jacobian of its body's origin (m+1, 6, nv), ``[J_ω; J_v]``
+        (``J_v = J_v^O − [p_WB]× J_ω``), computed on first use after an update."""
+        if not self._J_body_valid:
+            JO = self._J_origin
+            Sp = (self.p @ _SKEW_3x9).reshape(-1, 3, 3)
+            self._J_body = np.concatenate((JO[:, :3], JO[:, 3:] - Sp @ JO[:, :3]), axis=1)
+            self._J_body_valid = True
+        return self._J_body
+
+    @property
+    def J_origin(self) -> np.ndarray:
+        """Every slot's spatial velocity Jacobian at the *world origin* (m+1, 6, nv):
+        ``[J_ω; J_v + [p_WB]× J_ω]``, the velocity field of the body at the origin, so that a
+        point or direction ``x`` (world coordinates) moves with ``ẋ = J_v^O v + δ_point ω × x``
+        whatever its body. Column j is joint j's twist (zero if j does not move the body)."""
+        return self._J_origin
+
+    def motion_along(self, context: Any, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(V, A, ω)`` of every body slot for the velocity ``v`` at the positions of the last
+        :meth:`update` (its poses and Jacobians are reused): ``V = J v``, the bias spatial
+        accelerations ``A`` at velocity ``v`` (``v̇ = 0``) and ``ω``. ``context`` must hold those
+        positions and velocities ``v`` (the caller sets them). Leaves the cache as it was."""
+        m = len(self._bodies)
+        VO = self._J_origin @ v
+        V = np.concatenate((VO[:, :3], VO[:, 3:] + cross(VO[:, :3], self.p)), axis=1)
+        A = np.zeros((m + 1, 6))
+        if m:
+            accs = self.plant.CalcSpatialAccelerationsFromVdot(context, self._vdot0)
+            A[:m] = [accs[i].get_coeffs() for i in self._body_indices]
+        return V, A, V[:, :3]
 
     def _calc_bias(self) -> None:
         m = len(self._bodies)
@@ -224,29 +303,35 @@ class FrameKinematics:
         return VectorPlan(np.asarray(slots, dtype=np.intp), np.asarray(r_F, dtype=float).reshape(-1, 3),
                           np.asarray(is_point, dtype=bool))
 
-    def vector_motion(self, plan: "VectorPlan", rates: bool = True
-                      ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray]:
+    def vector_motion(self, plan: "VectorPlan", rates: bool = True, motion: tuple | None = None
+                      ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """The control-loop form of :meth:`vector_states` for a :class:`VectorPlan`.
 
-        Returns ``x`` (n, 3), ``ẋ`` (n, 3), ``a`` (n, 3) and ``G`` (n, 3, 6) with
-        ``J_x = G J_WB[slot]``: the Jacobians themselves are never formed, callers contract
-        their gradients with ``G`` first (3× fewer flops, one less big temporary).
-        ``rates=False`` returns ``None`` for ``ẋ`` and ``a`` (and needs no bias accelerations).
+        Returns ``x`` (n, 3), ``ẋ`` (n, 3) and ``a`` (n, 3); the Jacobians themselves are never
+        formed: callers contract their gradients with :attr:`J_origin` (``g·ẋ = w·V^O`` with the
+        wrench ``w = [x × g; δ_point g]``). ``rates=False`` returns ``None`` for ``ẋ`` and ``a``
+        (and needs no bias accelerations). ``motion``: ``(V, A, ω)`` of :meth:`motion_along` to
+        use instead of the cached ones.
+
+        Per body, ``[x; ẋ; a] = T_B [r_B; δ_point]`` with the 9×4 matrix
+        ``T_B = [[R, p], [[ω]×R, v_B], [([α]× + [ω]×²)R, a_B]]`` (``ẋ = v_B + ω × r``,
+        ``a = a_B + α × r + ω × (ω × r)``, ``r = R r_B``), so every vector costs one row of one
+        batched product.
         """
         if not self._updated:
             raise RuntimeError("FrameKinematics.update(context) must be called first")
         s = plan.slots
-        r = (self.R[s] @ plan.r_F[:, :, None])[:, :, 0]
-        x = r + plan.pt * self.p[s]
-        G = (r @ _NEG_SKEW_3x18).reshape(-1, 3, 6) + plan.pt_eye
         if not rates:
-            return x, None, None, G
-        # One matmul for velocity and velocity-independent bias: G [V | A] (n, 3, 2).
-        VA = np.stack((self.V[s], self.A_bias[s]), axis=2)
-        xd_a = G @ VA
-        w = self.omega[s]
-        a = xd_a[:, :, 1] + cross(w, cross(w, r))
-        return x, xd_a[:, :, 0], a, G
+            T = np.concatenate((self.R, self.p[:, :, None]), axis=2)
+            return (T[s] @ plan.r_h)[:, :, 0], None, None
+        V, A, omega = (self.V, self.A_bias, self.omega) if motion is None else motion
+        m1 = len(self.R)
+        S = (np.concatenate((omega, A[:, :3])) @ _SKEW_3x9).reshape(2, m1, 3, 3)
+        Wx = S[0]
+        M = np.concatenate((plan.eye(m1), Wx, S[1] + Wx @ Wx), axis=1) @ self.R
+        T = np.concatenate((M, np.concatenate((self.p, V[:, 3:], A[:, 3:]), axis=1)[:, :, None]), axis=2)
+        y = (T[s] @ plan.r_h)[:, :, 0]
+        return y[:, 0:3], y[:, 3:6], y[:, 6:9]
 
     def state(self, primitive: Primitive) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(x, J_x, a_x)`` of one primitive: shapes (d,), (d, nv), (d,), d = 3 or 6.
@@ -269,13 +354,21 @@ class FrameKinematics:
 
 
 class VectorPlan:
-    """Fixed per-vector data for :meth:`FrameKinematics.vector_motion` (built by ``plan``)."""
+    """Fixed per-vector data for :meth:`FrameKinematics.vector_motion` (built by ``plan``):
+    ``r_h`` (n, 4, 1) = ``[r_B; δ_point]``."""
 
     def __init__(self, slots: np.ndarray, r_F: np.ndarray, is_point: np.ndarray) -> None:
         self.slots = slots
         self.r_F = r_F
         self.pt = is_point.astype(float)[:, None]
-        self.pt_eye = self.pt[:, :, None] * _ZERO_EYE_3x6
+        self.r_h = np.concatenate((r_F, self.pt), axis=1)[:, :, None]
+        self._eye: np.ndarray | None = None
+
+    def eye(self, m1: int) -> np.ndarray:
+        """``m1`` stacked 3×3 identities (cached)."""
+        if self._eye is None or len(self._eye) != m1:
+            self._eye = np.broadcast_to(np.eye(3), (m1, 3, 3)).copy()
+        return self._eye
 
 
 __all__ = ["FrameKinematics", "VectorPlan", "check_frame_in_plant"]
