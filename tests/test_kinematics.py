@@ -102,8 +102,8 @@ def test_unfinalized_plant_and_missing_update() -> None:
 
 def test_body_jacobians_from_one_call_per_branch() -> None:
     """update() takes one Drake Jacobian per branch and masks it per body
-    (FrameKinematics._plan_jacobians): every body's J and J_origin equal Drake's own, on a robot
-    with several branches (both arms, head, torso)."""
+    (FrameKinematics._plan_jacobians): every body's J, J_origin, velocity and bias acceleration
+    equal Drake's own, on a robot with several branches (both arms, head, torso)."""
     from vfi_drake.robot.model import add_poppy
 
     plant = MultibodyPlant(0.0)
@@ -132,6 +132,9 @@ def test_body_jacobians_from_one_call_per_branch() -> None:
             np.testing.assert_allclose(kin.J_origin[i], J_O, atol=1e-13)
             np.testing.assert_allclose(kin.V[i], J @ v, atol=1e-12)
         np.testing.assert_array_equal(kin.J[kin.world_slot], 0.0)
+        accs = plant.CalcSpatialAccelerationsFromVdot(ctx, np.zeros(plant.num_velocities()))
+        for i, body in enumerate(kin.bodies):
+            np.testing.assert_allclose(kin.A_bias[i], accs[int(body.index())].get_coeffs(), atol=1e-12)
         # motion_along: body velocities and bias accelerations at another velocity.
         u = rng.normal(size=plant.num_velocities())
         plant.SetVelocities(ctx, u)
