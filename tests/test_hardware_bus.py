@@ -133,8 +133,8 @@ def test_bus_silence_after_the_start_up_move_delays_control_until_fresh(tmp_path
         code, entry, hw, text = run_on(tmp_path, scenario, on_event)
     # (On a heavily loaded machine a later reading may still come late: then ``degraded``.)
     assert (code, entry["outcome"]) in ((0, "completed"), (3, "degraded")), text
-    # Control began on the pose the robot was in (not zeros), on fresh readings, with no bogus
-    # "late update" (it was 1506713 ms before).
+    # Control began on the pose the robot was in (not zeros), on fresh readings, and no update
+    # counts as late against an unset previous time.
     log = hw.update_log()
     np.testing.assert_allclose(log["q"][0], scenario.initial_q(), atol=0.04)
     assert not log["stale"][:10].any() and entry["hardware"]["update_interval_ms_max"] < 1000

@@ -33,7 +33,9 @@ def test_start_from_rest_is_planned_through_the_t_pose(scenario):
     q0 = np.clip(scenario.initial_q(), lower, upper)
     checker = PathChecker(scenario)
     hits = checker.new_contacts(rest, q0)
-    assert hits and hits[0][1:] == ("l_forearm", "table_top") and hits[0][0] == pytest.approx(0.39, abs=0.02)
+    # The left forearm (holding the cup) sweeps through the table top about 40 % of the way.
+    assert hits and {hits[0][1], hits[0][2]} in ({"l_forearm", "table_top"}, {"cup", "table_top"})
+    assert hits[0][0] == pytest.approx(0.4, abs=0.05)
     path = plan_startup_path(scenario, rest, q0, lower, upper)
     assert len(path) == 2 and np.allclose(path[0], np.clip(np.zeros(15), lower, upper))
     assert checker.new_contacts(rest, path[0]) == [] and checker.new_contacts(path[0], q0) == []

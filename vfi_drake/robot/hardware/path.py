@@ -3,7 +3,7 @@ against SceneGraph (:func:`vfi_drake.robot.scene.build_scene_model`: the robot, 
 the cup of the scenario).
 
 A robot resting in pypot's zero pose has its arms down. The straight joint-space line to the
-start pose swings the left forearm through the table top: that contact begins 39 % of the way.
+start pose swings the left forearm, with the cup, through the table top, about 40 % of the way.
 :func:`plan_startup_path` therefore tries the straight line first, then one safe intermediate
 pose after another, and takes the first sequence whose segments are all clear.
 
