@@ -8,8 +8,7 @@ ids). Faults are injected when the run reaches a state, through the interface's 
 have taken effect waits for that state (a stale reading) before it lets the run go on.
 
 Each run takes 4–8 s (a start-up move of about a second, 1.5–3 s of control at 50 Hz, the
-report). Five back-to-back runs under CPU load are ``test_five_runs_under_cpu_load`` (set
-``VFI_HW_SOAK=1``).
+report). Five back-to-back runs under CPU load are ``test_five_runs_under_cpu_load``.
 """
 
 from __future__ import annotations
@@ -292,8 +291,9 @@ def burn(seconds: float) -> None:
         pass
 
 
-@pytest.mark.skipif(os.environ.get("VFI_HW_SOAK") != "1", reason="set VFI_HW_SOAK=1: ~1 min of CPU load")
 def test_five_runs_under_cpu_load(tmp_path):
+    """Issue 17's soak: five emulated runs back to back with every core kept busy by another
+    process; the bus driver process never dies."""
     ctx = mp.get_context("spawn")
     burners = [ctx.Process(target=burn, args=(120.0,), daemon=True) for _ in range(os.cpu_count() or 2)]
     for b in burners:

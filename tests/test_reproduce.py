@@ -51,6 +51,15 @@ def test_cli_bad_scenario_is_a_clear_error(tmp_path):
     assert "controller.eta = -1" in res.stderr and "Traceback" not in res.stderr
 
 
+#: The unconstrained torque baseline drives the tilted cup into the table for thousands of
+#: 1 kHz contact steps: chaotic, so a change at rounding level (a different summation order, one
+#: joint starting 1e-15 rad away) moves its figures by tens of percent. Only its verdict is
+#: reproducible, and that is what is pinned for it; every other run is pinned to rounding.
+CHAOTIC_RUNS = {"torque/qp"}
+VERDICT_KEYS = {"constraints_respected", "task_reached", "violated", "colliding_bodies", "qp_failures", "steps",
+                "control_period_s", "lemma1_holds_at_start"}
+
+
 def test_reproduce_gives_the_committed_summary(tmp_path):
     """The README's results table is rendered from docs/figures/summary.json: the full-length
     experiment must give those numbers (timings excepted), so the table cannot drift."""
@@ -62,10 +71,12 @@ def test_reproduce_gives_the_committed_summary(tmp_path):
     timing = {"step_time_us_median", "solve_time_us_median", "wall_time_s", "realtime_factor"}
     for run, expected in committed.items():
         for key, value in expected.items():
-            if key in timing:
+            if key in timing or (run in CHAOTIC_RUNS and key not in VERDICT_KEYS):
                 continue
             got = summary[run][key]
             if isinstance(value, float):
                 assert got == pytest.approx(value, rel=1e-9, abs=1e-12), (run, key)
             else:
                 assert got == value, (run, key)
+    qp = summary["torque/qp"]
+    assert qp["scenegraph_collisions"] > 0 and qp["max_cup_angle_rad"] > 0.1  # the baseline's failure, every time
