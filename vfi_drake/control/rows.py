@@ -10,6 +10,7 @@ batch. Both paths end in the same :func:`~vfi_drake.constraints.base.assemble_ro
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +18,7 @@ from pydrake.multibody.plant import MultibodyPlant
 
 from vfi_drake.constraints.base import Constraint, PairData, RowBlock, RowSpec, StepState
 from vfi_drake.core.distances import DistanceBatch
+from vfi_drake.core.vfi import vfi_rhs
 
 
 @dataclass
@@ -41,6 +43,13 @@ class _SpecSegment:
         sl = self.slice
         return self.spec.rows(ev.values[sl], ev.jacobians[sl], ev.biases[sl] if ev.biases is not None else None, step)
 
+    def curvature_terms(self, ev, kappa, cmd, step: StepState, first: RowBlock):
+        """``(σκ, b0)`` of these rows (A = σJ): the rows' second-order term along the command and
+        their right-hand sides without the discrete-time correction (``step.dt = 0``)."""
+        spec, sl = self.spec, self.slice
+        b0 = vfi_rhs(step.order, spec.keep_in, ev.values[sl] - spec.D_safe, step.gains, dt=step.dt)
+        return spec.sign * kappa[sl], b0
+
 
 class _OwnSegment:
     """One constraint that builds its own rows."""
@@ -56,6 +65,15 @@ class _OwnSegment:
         sl = self.slice
         data = PairData(ev.values[sl], ev.jacobians[sl], ev.biases[sl], ev.xa[sl], ev.xb[sl])
         return self.constraint.rows(data, step)
+
+    def curvature_terms(self, ev, kappa, cmd, step: StepState, first: RowBlock):
+        """``(s, b0)`` as :meth:`_SpecSegment.curvature_terms`, for rows built by the constraint:
+        they are linear in their pairs' Jacobians (A = σ·J, or constant, or — SceneGraph rows —
+        kept from the first pass), so the rows of the Jacobians ``J + κ·cmdᵀ/‖cmd‖²`` differ from
+        the first pass's by ``σκ`` along ``cmd``."""
+        bent = dataclasses.replace(ev, jacobians=ev.jacobians + np.outer(kappa, cmd / (cmd @ cmd)))
+        blk = self.rows(bent, step, first)
+        return blk.A @ cmd - first.A @ cmd, blk.b
 
 
 class RowStack:
@@ -94,6 +112,20 @@ class RowStack:
         if reuse is None:
             return [seg.rows(ev, step, None) for seg in self.segments]
         return [seg.rows(ev, step, blk) for seg, blk in zip(self.segments, reuse)]
+
+    def curvature_terms(self, ev, kappa: np.ndarray, cmd: np.ndarray, step: StepState,
+                        first: list[RowBlock]) -> tuple[np.ndarray, np.ndarray]:
+        """Per stacked row, ``s = σ·cmdᵀ∇²D cmd`` (from ``kappa``, every pair's ``cmdᵀ∇²D cmd``)
+        and ``b0``, the right-hand side at ``step`` (no discrete-time correction): what the
+        curvature re-check's screen needs (:func:`vfi_drake.control.fallback.curvature_at_command`).
+        ``first``: the blocks of the step's first pass at the same positions. Not for rows of
+        moving obstacles (their Jacobians come from the kinematics cache)."""
+        if not self.segments:
+            return np.zeros(0), np.zeros(0)
+        parts = [seg.curvature_terms(ev, kappa, cmd, step, blk) for seg, blk in zip(self.segments, first)]
+        if len(parts) == 1:
+            return parts[0]
+        return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
 
     def stack(self, blocks: list[RowBlock]) -> Stacked:
         if not blocks:

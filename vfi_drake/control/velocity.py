@@ -9,11 +9,11 @@ ends in zero velocity; a non-finite state commands zero velocity with status 2.
 
 from __future__ import annotations
 
-import dataclasses
 import time
 
 import numpy as np
 
+from vfi_drake.constraints.base import StepState
 from vfi_drake.control.base import ControlStep, VfiControllerBase
 from vfi_drake.control.diagnostics import STATUS_NONFINITE, VfiDiagnostics, new_diagnostics
 from vfi_drake.control.fallback import VELOCITY_STAGES, CurvatureRows, CurvatureScreen, StepQp, run_stages
@@ -67,7 +67,7 @@ class VfiVelocityController(VfiControllerBase):
             return self._rows_at_command(ev, t, q, blocks, u1, h)
 
         def curvature_screen(u1: np.ndarray) -> CurvatureScreen | None:
-            return self._curvature_screen(ev, t, q, blocks, A_full, u1)
+            return self._curvature_screen(ev, t, q, blocks, u1)
 
         qp = StepQp(H, f, A, b, names, self._moving_mask(blocks), lb, ub, cfg, self._solvers, diag,
                     constrained=self.constrained, speed_limit=self._speed, dt=self._dt,
@@ -91,21 +91,19 @@ class VfiVelocityController(VfiControllerBase):
         A_h, _, names_h, _, _ = self._stack(self._rows(ev_h, t, q + h * cmd, cmd, dt=0.0, reuse=blocks))
         return CurvatureRows(b0, names0, A_h[:, self._cols], names_h)
 
-    def _curvature_screen(self, ev, t, q, blocks, A_full, u1) -> CurvatureScreen | None:
+    def _curvature_screen(self, ev, t, q, blocks, u1) -> CurvatureScreen | None:
         """The exact curvature of every row along ``u₁`` for the re-check's screen, from the
-        batch's ``vᵀ∇²D v`` per pair (no second kinematics pass). Rows are linear in their pairs'
-        Jacobians (A = σ·J, or constant, or — SceneGraph rows — kept from the first pass), so the
-        rows of the Jacobians ``J + κ·u₁ᵀ/‖u₁‖²`` differ from ``A`` by exactly ``σκ`` along
-        ``u₁``. Rows of moving obstacles take their Jacobians from the kinematics cache instead:
-        with any of them there is no screen (``None``)."""
+        batch's ``vᵀ∇²D v`` per pair (no second kinematics pass; ``RowStack.curvature_terms``).
+        Rows of moving obstacles take their Jacobians from the kinematics cache instead: with any
+        of them there is no screen (``None``)."""
         if any(blk.moving for blk in blocks):
             return None
         cmd = np.zeros(self._nv)
         cmd[self._cols] = u1
         kappa = self._batch.curvature_along(self._plant_context, cmd)
-        bent = dataclasses.replace(ev, jacobians=ev.jacobians + np.outer(kappa, cmd / (cmd @ cmd)))
-        A_bent, b0, _, _, _ = self._stack(self._rows(bent, t, q, cmd, dt=0.0, reuse=blocks))
-        return CurvatureScreen(A_bent @ cmd - A_full @ cmd, b0)
+        step = StepState(t, q, cmd, self.order, self.config.vfi, self._batch.kinematics, 0.0)
+        s, b0 = self._row_stack.curvature_terms(ev, kappa, cmd, step, blocks)
+        return CurvatureScreen(s, b0)
 
     def _nonfinite_step(self, t, q, v) -> ControlStep:
         diag = VfiDiagnostics(time=t, status=STATUS_NONFINITE, solver_status="NonFiniteState", fallback=True,
