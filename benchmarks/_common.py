@@ -29,10 +29,20 @@ def machine() -> dict:
 
 
 def git_commit() -> str:
-    """The work tree's commit (``+dirty`` if it has changes to tracked files), for the JSON."""
+    """The commit of the vfi_drake being measured (the work tree ``vfi_drake`` is imported from;
+    ``+dirty`` if it has changes to tracked files in ``vfi_drake/`` or ``benchmarks/``), and the
+    benchmarks' own when they come from another tree, for the JSON."""
+    import vfi_drake
+
+    lib = Path(vfi_drake.__file__).resolve().parents[1]
+    here = Path(__file__).resolve().parents[1]
+    out = _commit_of(lib)
+    return out if lib == here else f"{out} (benchmarks/ from {_commit_of(here)})"
+
+
+def _commit_of(root: Path) -> str:
     import subprocess
 
-    root = Path(__file__).resolve().parents[1]
     try:
         head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
         dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "vfi_drake", "benchmarks"],
