@@ -228,3 +228,10 @@ def test_plain_float_kernels_match_the_vectorised_ones(kind) -> None:
                     assert g is None
                     continue
                 np.testing.assert_allclose(g, r, rtol=1e-12, atol=1e-12 * (1.0 + np.abs(r).max()))
+
+
+@pytest.mark.parametrize("kind", sorted(G.CURVATURE_KERNELS))
+def test_curvature_only_kernels_give_the_kernels_curvature_bit_for_bit(kind) -> None:
+    rng = np.random.default_rng(11)
+    X, Xd = rng.normal(size=(7, 12)), rng.normal(size=(7, 12))
+    np.testing.assert_array_equal(G.CURVATURE_KERNELS[kind](X, Xd), G.PAIR_KERNELS[kind](X, Xd)[2])

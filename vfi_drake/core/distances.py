@@ -24,7 +24,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from vfi_drake.core.geometry import PAIR_KERNELS, PAIR_KINDS, cross, vecdot
+from vfi_drake.core.geometry import CURVATURE_KERNELS, PAIR_KERNELS, PAIR_KINDS, cross, vecdot
 from vfi_drake.core.kinematics import FrameKinematics, check_frame_in_plant
 from vfi_drake.core.pair_scalar import SCALAR_MAX_PAIRS, scalar_group
 from vfi_drake.core.primitives import Line, Plane, Point, Primitive
@@ -139,6 +139,7 @@ class DistanceBatch:
         order: list[int] = []
         # Per kind: (kernel, first internal row, last+1).
         self._groups: list[tuple] = []
+        self._curvature_kernels: list = []
         for kind, members in by_kind.items():
             r0 = len(order)
             for i in members:
@@ -147,6 +148,7 @@ class DistanceBatch:
                 add_rows(b)
                 order.append(i)
             self._groups.append((_group_kernel(kind, len(members)), r0, len(order)))
+            self._curvature_kernels.append(_group_curvature(kind, len(members)))
         self._slots = np.array(slots, dtype=np.intp)
         self._vecs = np.array(vecs, dtype=float).reshape(-1, 3)
         self._is_point = np.array(is_point, dtype=bool)
@@ -211,7 +213,7 @@ class DistanceBatch:
         X, grad = self._last
         _, xd, a = kin.vector_motion(self._plan, rates=True, motion=kin.motion_along(context, v))
         Xd = xd.reshape(k, 12)
-        curv = np.concatenate([kernel(X[r0:r1], Xd[r0:r1])[2] for kernel, r0, r1 in self._groups])
+        curv = np.concatenate([ck(X[r0:r1], Xd[r0:r1]) for ck, (_, r0, r1) in zip(self._curvature_kernels, self._groups)])
         out = vecdot(grad, a.reshape(k, 12)) + curv
         return out if self._unsort is None else out[self._unsort]
 
@@ -222,6 +224,14 @@ def _group_kernel(kind: str, size: int):
     if size <= SCALAR_MAX_PAIRS[kind]:
         return functools.partial(scalar_group, kind)
     return PAIR_KERNELS[kind]
+
+
+def _group_curvature(kind: str, size: int):
+    """The curvature alone for a group (the kernel's own expression where geometry has it)."""
+    if size > SCALAR_MAX_PAIRS[kind] and kind in CURVATURE_KERNELS:
+        return CURVATURE_KERNELS[kind]
+    kernel = _group_kernel(kind, size)
+    return lambda X, Xd: kernel(X, Xd)[2]
 
 
 def _one_pair(kind: str, plant: Any, context: Any, a: Any, b: Any) -> DistanceEvaluation:

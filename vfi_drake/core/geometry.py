@@ -247,6 +247,28 @@ def _k_line_to_line(X: np.ndarray, Xd: np.ndarray | None):
     return value, grad, (None if Xd is None else curv)
 
 
+def _c_point_to_point(X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
+    dd = Xd[:, 0:3] - Xd[:, 6:9]
+    return 2.0 * vecdot(dd, dd)
+
+
+def _c_point_to_plane(X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
+    return 2.0 * vecdot(Xd[:, 9:12], Xd[:, 0:3] - Xd[:, 6:9])
+
+
+def _c_line_to_line_angle(X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
+    ed = Xd[:, 3:6] - Xd[:, 9:12]
+    return 2.0 * vecdot(ed, ed)
+
+
+#: Pair kind -> the curvature alone (``kernel(X, Xd)[2]``, the same operations) for the kinds whose
+#: curvature needs nothing else of the kernel: what DistanceBatch.curvature_along needs.
+CURVATURE_KERNELS: dict[str, Callable[[np.ndarray, np.ndarray], np.ndarray]] = {
+    "point_to_point": _c_point_to_point,
+    "point_to_plane": _c_point_to_plane,
+    "line_to_line_angle": _c_line_to_line_angle,
+}
+
 #: Pair kind -> fused kernel on the 12-column layout.
 PAIR_KERNELS: dict[str, Kernel] = {
     "point_to_point": _k_point_to_point,
@@ -443,6 +465,7 @@ def hessian(kind: str, xa: np.ndarray, xb: np.ndarray) -> np.ndarray:
 
 
 __all__ = [
+    "CURVATURE_KERNELS",
     "LAYOUT_COLUMNS",
     "PAIR_DIMS",
     "PAIR_FUNCTIONS",
