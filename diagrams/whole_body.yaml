@@ -2,8 +2,8 @@
 # collision-geometry pair protected by SceneGraph-driven VFIs (kind: scene_collision).
 # The left hand carries the cup down to the table (as in cup_on_table.yaml); the right hand
 # reaches across the body to a point in front of the left hip, under the left arm: the straight
-# path runs through the abdomen, and the target lies where the left arm comes down, so without
-# the collision rows the right forearm cuts through the torso and hits the left arm
+# path runs through the abdomen, and the target lies where the left forearm comes down, so
+# without the collision rows the right forearm cuts through the torso and hits the left arm
 # (tests/test_whole_body.py checks both). Torque variant: whole_body_torque.yaml.
 #
 # Frames: pelvis frame = world; +z up, +x the robot's left, -y forward. Units: m, rad, s.
@@ -39,10 +39,10 @@ controller:
         point: {frame: l_cup, p: [0.0, 0.0, -0.05]}
         plane: {frame: world, normal: [0.0, 0.0, 1.0], p: [0.0, 0.0, 0.0]}
         target_distance: 0.02
-      # Right: across the body, in front of the left hip.
+      # Right: across the body, in front of the left hip, up where the left forearm comes down.
       - kind: point_position
         point: {frame: r_hand}
-        target: [0.10, -0.10, 0.02]
+        target: [0.12, -0.12, 0.06]
   constraints:
     - {kind: cone, name: cup_cone, line: {frame: l_cup, direction: [0, 0, 1]}, reference: {frame: world, direction: [0, 0, 1]}, phi_safe: 0.1}
     - {kind: joint_limits, name: joint_limits}

@@ -7,9 +7,11 @@ Usage (from the repository root)::
 
 The json (default ``tests/data/poppy_upper_body.json``, a copy of the Poppy data with its attribution) holds numbers read out of the
 Poppy Humanoid URDF, its STL meshes and the pypot motor configuration. This script turns those
-numbers into an SDFormat 1.9 model with primitive geometry only, so that the project never needs
-the meshes or the json at run time. See ``models/README.md`` for how every number is derived and
-for the CC BY-SA 4.0 attribution the Poppy numbers require.
+numbers into an SDFormat 1.9 model whose links show the Poppy visual meshes and collide as the
+convex hulls of its collision ("respondable") meshes — the OBJ files in ``models/meshes/`` that
+``models/convert_meshes.py`` writes from the STL originals — so that the project never needs the
+STL files or the json at run time. See ``models/README.md`` for how every number is derived and
+for the CC BY-SA 4.0 attribution the Poppy data require.
 
 Only numpy and the standard library are used (no Drake), so regeneration is deterministic and
 fast; ``tests/test_model.py`` checks the output with Drake.
@@ -32,35 +34,22 @@ DEFAULT_JSON = REPO_ROOT / "tests" / "data" / "poppy_upper_body.json"
 DEFAULT_OUT = REPO_ROOT / "models" / "poppy_upper_body.sdf"
 
 MODEL_NAME = "poppy"
+#: Where the link meshes are, relative to the SDF (``models/convert_meshes.py`` writes them).
+MESH_DIR = "meshes"
 
 # Links whose collision geometry is filtered against each other. The torso is a stack of
 # nested motor housings (two 2-DoF "universal" joints, abs_y/abs_x and bust_y/bust_x, whose
 # links interpenetrate by design), plus neck and head; their mutual motion is bounded by the
 # joint limits, and the controller only needs arm-vs-body and arm-vs-arm distances.
 TORSO_FILTER_GROUP = ("pelvis", "abs_motors", "abdomen", "spine", "bust_motors", "chest", "neck", "head")
-# The shoulder_x motor housing sits in a notch of the chest (1.7 mm from the chest's shoulder band
-# at the pypot zero pose); its boxy collision stand-in would graze the chest box during ordinary
-# abduction, so each shoulder mount (l_/r_shoulder, l_/r_shoulder_motor) is filtered against the
-# chest only. Upper arm and forearm still collide with the chest.
+# The shoulder_x motor housing sits in a notch of the chest: their hulls overlap at every pose
+# (the hull of the chest fills the notch), so each shoulder mount (l_/r_shoulder,
+# l_/r_shoulder_motor) is filtered against the chest only. Upper arm and forearm still collide
+# with the chest.
 SHOULDER_MOUNT_FILTER_GROUPS = {
     "l_shoulder_mount": ("l_shoulder", "l_shoulder_motor"),
     "r_shoulder_mount": ("r_shoulder", "r_shoulder_motor"),
 }
-
-# Chest geometry (chest link frame: +x robot's left, +y up, +z forward at q = 0).
-# The chest mesh bbox spans the full shoulder width (+-0.0845 m) from y = -0.012 to 0.084, but the
-# upper arms hang right below the shoulder housings (upper-arm top at chest y ~ 0.0133 at the
-# pypot zero pose), so a single bbox box would overlap them. The chest is therefore two boxes:
-# a full-width shoulder band above CHEST_SHOULDER_BAND_BOTTOM_Y (the MX-28 shoulder_y motors,
-# axis at y = 0.05, are 35.6 mm tall, so their housing ends ~0.032 m) and a narrower lower part
-# whose half-width equals the bust_motors half-width plus the shell wall.
-CHEST_SHOULDER_BAND_BOTTOM_Y = 0.025
-CHEST_LOWER_HALF_WIDTH_X = 0.060
-
-# Forearms (and hands, which are part of the forearm link) become one capsule along the long
-# axis of the bbox, radius = the larger cross-section half-extent, so the capsule covers the bbox
-# in both principal cross-section directions.
-CAPSULE_LINKS = ("l_forearm", "r_forearm")
 
 CUP_FRAME_COMMENT = (
     "z-axis = cup axis. It is perpendicular to the forearm and points to pelvis/world +z (up) "
@@ -114,17 +103,6 @@ def transform(rot: np.ndarray, xyz: Sequence[float]) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 # Model data.
 # --------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Shape:
-    """One primitive, posed in its link frame. ``kind`` is box | capsule | cylinder | sphere."""
-
-    name: str
-    kind: str
-    xyz: tuple[float, float, float]
-    rpy: tuple[float, float, float]
-    size: tuple[float, ...]  # box: (x, y, z); capsule/cylinder: (radius, length); sphere: (r,)
-
-
 def _bbox(link: dict) -> tuple[np.ndarray, np.ndarray]:
     mesh = link["collision"]["mesh"]
     if link["collision"]["origin"]["xyz"] != [0.0, 0.0, 0.0] or link["collision"]["origin"]["rpy"] != [0.0, 0.0, 0.0]:
@@ -132,41 +110,11 @@ def _bbox(link: dict) -> tuple[np.ndarray, np.ndarray]:
     return np.array(mesh["bbox_min_m"], dtype=float), np.array(mesh["bbox_max_m"], dtype=float)
 
 
-def _r(xs: np.ndarray | Sequence[float]) -> tuple[float, ...]:
-    """Round to 0.1 um: the bbox data are given to 1 um, the rest is float noise."""
-    return tuple(round(float(x), 7) + 0.0 for x in xs)
-
-
-def _box(name: str, lo: np.ndarray, hi: np.ndarray) -> Shape:
-    return Shape(name, "box", _r((lo + hi) / 2), (0.0, 0.0, 0.0), _r(hi - lo))
-
-
-def capsule_of_bbox(name: str, lo: np.ndarray, hi: np.ndarray) -> Shape:
-    """Capsule along the bbox's longest axis that spans the bbox exactly along that axis."""
-    size = hi - lo
-    long_axis = int(np.argmax(size))
-    if long_axis != 1:
-        raise ValueError(f"{name}: expected the long axis along link y, got axis {long_axis}")
-    radius = float(max(size[0], size[2]) / 2)
-    length = float(size[1] - 2 * radius)
-    # SDF capsules lie along their local z; Rx(-pi/2) maps local z to link +y.
-    return Shape(name, "capsule", _r((lo + hi) / 2), (-math.pi / 2, 0.0, 0.0), _r((radius, length)))
-
-
-def collision_shapes(link: dict) -> list[Shape]:
-    """Primitive collision geometry of one link, sized from its collision-mesh bbox."""
-    name = link["name"]
-    lo, hi = _bbox(link)
-    if name in CAPSULE_LINKS:
-        return [capsule_of_bbox(f"{name}_capsule", lo, hi)]
-    if name == "chest":
-        band_lo = lo.copy()
-        band_lo[1] = CHEST_SHOULDER_BAND_BOTTOM_Y
-        lower_lo, lower_hi = lo.copy(), hi.copy()
-        lower_hi[1] = CHEST_SHOULDER_BAND_BOTTOM_Y
-        lower_lo[0], lower_hi[0] = -CHEST_LOWER_HALF_WIDTH_X, CHEST_LOWER_HALF_WIDTH_X
-        return [_box("chest_shoulder_band", band_lo, hi), _box("chest_lower", lower_lo, lower_hi)]
-    return [_box(f"{name}_box", lo, hi)]
+def mesh_uri(link: dict, role: str) -> str:
+    """``meshes/<link>_visual.obj`` or ``meshes/<link>_respondable.obj`` (``role``: visual | collision)."""
+    if link[role]["origin"]["xyz"] != [0.0, 0.0, 0.0] or link[role]["origin"]["rpy"] != [0.0, 0.0, 0.0]:
+        raise ValueError(f"{link['name']}: non-identity {role} origin is not supported")
+    return f"{MESH_DIR}/{link['name']}_{'visual' if role == 'visual' else 'respondable'}.obj"
 
 
 def pypot_zero_q(joint: dict) -> float:
@@ -278,18 +226,6 @@ def _v(xs: Sequence[float]) -> str:
     return " ".join(_f(x) for x in xs)
 
 
-def _geometry_xml(shape: Shape, indent: str) -> str:
-    if shape.kind == "box":
-        inner = f"<box><size>{_v(shape.size)}</size></box>"
-    elif shape.kind in ("capsule", "cylinder"):
-        inner = f"<{shape.kind}><radius>{_f(shape.size[0])}</radius><length>{_f(shape.size[1])}</length></{shape.kind}>"
-    elif shape.kind == "sphere":
-        inner = f"<sphere><radius>{_f(shape.size[0])}</radius></sphere>"
-    else:
-        raise ValueError(shape.kind)
-    return f"{indent}<geometry>{inner}</geometry>\n"
-
-
 def _link_xml(link: dict, joint: dict | None, rgba: Sequence[float]) -> str:
     name = link["name"]
     inertial = link["inertial"]
@@ -306,16 +242,16 @@ def _link_xml(link: dict, joint: dict | None, rgba: Sequence[float]) -> str:
     out.append("".join(f"<{k}>{_f(inertia[k])}</{k}>" for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")))
     out.append("</inertia>\n")
     out.append("      </inertial>\n")
-    for shape in collision_shapes(link):
-        out.append(f'      <collision name="{shape.name}">\n')
-        out.append(f"        <pose>{_v(shape.xyz)} {_v(shape.rpy)}</pose>\n")
-        out.append(_geometry_xml(shape, "        "))
-        out.append("      </collision>\n")
-        out.append(f'      <visual name="{shape.name}_visual">\n')
-        out.append(f"        <pose>{_v(shape.xyz)} {_v(shape.rpy)}</pose>\n")
-        out.append(_geometry_xml(shape, "        "))
-        out.append(f"        <material><diffuse>{_v(rgba)}</diffuse></material>\n")
-        out.append("      </visual>\n")
+    # Declared convex, the respondable mesh is a Convex shape in SceneGraph, which every proximity
+    # query supports: its hull, which is the mesh itself for all links but the chest and the
+    # abdomen, whose concave notches the hull fills.
+    out.append(f'      <collision name="{name}_collision">\n')
+    out.append(f"        <geometry><mesh><uri>{mesh_uri(link, 'collision')}</uri><drake:declare_convex/></mesh></geometry>\n")
+    out.append("      </collision>\n")
+    out.append(f'      <visual name="{name}_visual">\n')
+    out.append(f"        <geometry><mesh><uri>{mesh_uri(link, 'visual')}</uri></mesh></geometry>\n")
+    out.append(f"        <material><diffuse>{_v(rgba)}</diffuse></material>\n")
+    out.append("      </visual>\n")
     out.append("    </link>\n")
     return "".join(out)
 
@@ -372,15 +308,17 @@ def _filter_group_xml(name: str, members: Sequence[str], ignored: str | None) ->
 
 HEADER = """<?xml version="1.0"?>
 <!--
-  Poppy Humanoid upper body (pelvis welded to the world, 15 revolute joints), primitive geometry.
+  Poppy Humanoid upper body (pelvis welded to the world, 15 revolute joints): the Poppy visual
+  meshes, and the convex hulls of its collision ("respondable") meshes for proximity.
   GENERATED by models/build_poppy_model.py from poppy_upper_body.json - do not edit by hand.
 
   Adapted Material under CC BY-SA 4.0 (https://creativecommons.org/licenses/by-sa/4.0/):
   "Poppy Humanoid" by the Poppy Project (Inria Flowers, www.poppy-project.org; authors listed in
   the poppy-humanoid repository's doc/authors.md), from github.com/poppy-project/poppy-humanoid
   hardware/URDF/robots/Poppy_Humanoid.URDF (commit {commit}). Changes: lower body removed, pelvis
-  welded to the world, meshes replaced by primitives sized from the mesh bounding boxes, actuators
-  and named frames added, r_shoulder_x limits expressed in the URDF coordinate. See models/README.md.
+  welded to the world, meshes converted to OBJ (visual ones decimated, models/convert_meshes.py),
+  actuators, collision filters and named frames added, r_shoulder_x limits expressed in the URDF
+  coordinate. See models/README.md.
 
   Frames: pelvis +z up, +x robot's left, -y forward.
 -->

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pydrake.geometry import Box, SceneGraph
+from pydrake.geometry import Box, Convex, Mesh, Role, SceneGraph
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import RevoluteJoint, WeldJoint
@@ -205,10 +205,28 @@ def test_no_self_collision_at_pypot_zero(scene_objects: Scene) -> None:
     closest = min(distances, key=lambda d: d.distance)
     pair = (scene_objects.body_name(query, closest.id_A), scene_objects.body_name(query, closest.id_B))
     print(f"min clearance at pypot zero: {closest.distance * 1e3:.1f} mm between {pair}")
-    assert closest.distance > 0.005  # tight but with a few mm of margin
+    # The hulls of the respondable meshes (models/README.md quotes this figure).
+    assert closest.distance == pytest.approx(0.0220, abs=5e-5) and set(pair) == {"chest", "l_upper_arm"}
     # The table is in the scene and checked against the robot.
     names = {scene_objects.body_name(query, d.id_A) for d in distances} | {scene_objects.body_name(query, d.id_B) for d in distances}
     assert {"table_top", "cup"} <= names
+
+
+@pytest.mark.parametrize("pose", ["at_urdf_zero", "at_pypot_zero"])
+def test_the_shoulder_mounts_are_filtered_against_the_chest_because_their_hulls_overlap(scene: Scene, pose: str) -> None:
+    from vfi_drake.constraints.scene_geometry import convex_core
+    from vfi_drake.core.shape_features import pair_features
+
+    scene.set_q({} if pose == "at_urdf_zero" else vm.PYPOT_ZERO_Q)
+    inspector = scene.scene_graph.model_inspector()
+
+    def hull(body):
+        (gid,) = scene.plant.GetCollisionGeometriesForBody(scene.plant.GetBodyByName(body))
+        return convex_core(inspector.GetShape(gid)), scene.pose(body).multiply(inspector.GetPoseInFrame(gid)).GetAsMatrix4()
+
+    for s in ("l", "r"):
+        assert pair_features(*hull("chest"), *hull(f"{s}_shoulder")).d.min() < 0.0
+        assert 0.0 < pair_features(*hull("chest"), *hull(f"{s}_shoulder_motor")).d.min() < 0.01
 
 
 def test_no_self_collision_at_urdf_zero(scene: Scene) -> None:
@@ -320,3 +338,86 @@ def test_poppy_q_and_errors(scene: Scene) -> None:
         vm.joint_limits(scene.plant, ["nope"])
     with pytest.raises(ValueError, match="nope"):
         vm.joint_velocity_indices(scene.plant, ["nope"])
+
+
+# --------------------------------------------------------------------------- the Poppy meshes
+
+
+def _converter():
+    spec = importlib.util.spec_from_file_location("convert_meshes", REPO / "models" / "convert_meshes.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _obj_vertices(path: Path) -> np.ndarray:
+    return np.array([[float(x) for x in line.split()[1:4]] for line in path.read_text().splitlines() if line.startswith("v ")])
+
+
+def test_links_show_the_visual_meshes_and_collide_as_their_respondable_hulls(scene: Scene, data: dict) -> None:
+    inspector = scene.scene_graph.model_inspector()
+    for link in data["links"]:
+        body = scene.plant.GetBodyByName(link["name"])
+        (collision,) = scene.plant.GetCollisionGeometriesForBody(body)
+        shape = inspector.GetShape(collision)
+        assert isinstance(shape, Convex), link["name"]
+        path = Path(str(shape.source().path()))
+        assert path == vm.MODELS_DIR / "meshes" / f"{link['name']}_respondable.obj"
+        # SceneGraph takes the hull of the respondable mesh: its corners are mesh vertices (all of
+        # them but for the chest's and the abdomen's concave notches), its box the mesh's.
+        hull = shape.GetConvexHull()
+        V = _obj_vertices(path)
+        H = np.array([hull.vertex(i) for i in range(hull.num_vertices())])
+        assert np.min(np.linalg.norm(H[:, None] - V[None], axis=2), axis=1).max() < 1e-6
+        assert (len(H) == len(V)) == (link["name"] not in ("chest", "abdomen")), (link["name"], len(H), len(V))
+        np.testing.assert_allclose(H.min(axis=0), link["collision"]["mesh"]["bbox_min_m"], atol=2e-6)
+        np.testing.assert_allclose(H.max(axis=0), link["collision"]["mesh"]["bbox_max_m"], atol=2e-6)
+        visuals = scene.plant.GetVisualGeometriesForBody(body)
+        (visual,) = [g for g in visuals if inspector.GetProperties(g, Role.kIllustration) is not None]
+        mesh = inspector.GetShape(visual)
+        assert isinstance(mesh, Mesh) and Path(str(mesh.source().path())).name == f"{link['name']}_visual.obj"
+        # Decimated (vertex clustering pulls corners in by up to half a cell), it still spans the
+        # original's bounding box to a few millimetres.
+        W = _obj_vertices(vm.MODELS_DIR / "meshes" / f"{link['name']}_visual.obj")
+        np.testing.assert_allclose(W.min(axis=0), link["visual"]["mesh"]["bbox_min_m"], atol=5e-3)
+        np.testing.assert_allclose(W.max(axis=0), link["visual"]["mesh"]["bbox_max_m"], atol=5e-3)
+
+
+def test_the_shipped_meshes_stay_small() -> None:
+    meshes = sorted((vm.MODELS_DIR / "meshes").glob("*.obj"))
+    assert len(meshes) == 32
+    assert sum(p.stat().st_size for p in meshes) < 1_000_000
+    limit = _converter().MAX_VISUAL_TRIANGLES
+    for p in meshes:
+        faces = sum(1 for line in p.read_text().splitlines() if line.startswith("f "))
+        assert faces <= (limit if p.stem.endswith("_visual") else 400), p.name
+
+
+def test_the_stl_converter_reads_binary_and_ascii_and_decimates(tmp_path: Path) -> None:
+    conv = _converter()
+    # A closed tetrahedron-like fan: a sphere sampled as an STL soup (repeated vertices).
+    phi, theta = np.meshgrid(np.linspace(0, np.pi, 40), np.linspace(0, 2 * np.pi, 80))
+    P = 0.05 * np.stack([np.sin(phi) * np.cos(theta), np.sin(phi) * np.sin(theta), np.cos(phi)], -1)
+    tris = np.concatenate([np.stack([P[:-1, :-1], P[1:, :-1], P[1:, 1:]], 2).reshape(-1, 3, 3),
+                           np.stack([P[:-1, :-1], P[1:, 1:], P[:-1, 1:]], 2).reshape(-1, 3, 3)]).astype(np.float32)
+    binary = tmp_path / "src" / "ball_visual.STL"
+    binary.parent.mkdir()
+    header = b"binary stl".ljust(80, b" ")
+    rec = np.zeros(len(tris), dtype=np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")]))
+    rec["v"] = tris
+    binary.write_bytes(header + np.uint32(len(tris)).tobytes() + rec.tobytes())
+    ascii_stl = tmp_path / "src" / "ball_respondable.stl"
+    body = "".join("facet normal 0 0 0\n outer loop\n" + "".join(f"  vertex {float(x)!r} {float(y)!r} {float(z)!r}\n" for x, y, z in t)
+                   + " endloop\nendfacet\n" for t in tris[:200])
+    ascii_stl.write_text("solid ball\n" + body + "endsolid ball\n")
+    np.testing.assert_array_equal(conv.read_stl(binary), tris.astype(np.float64))
+    np.testing.assert_allclose(conv.read_stl(ascii_stl), tris[:200], atol=1e-7)
+    written = conv.convert(binary.parent, tmp_path / "out")
+    assert sorted(p.name for p in written) == ["ball_respondable.obj", "ball_visual.obj"]
+    V = _obj_vertices(tmp_path / "out" / "ball_visual.obj")
+    faces = [line for line in (tmp_path / "out" / "ball_visual.obj").read_text().splitlines() if line.startswith("f ")]
+    assert len(tris) > conv.MAX_VISUAL_TRIANGLES >= len(faces) > 0.5 * conv.MAX_VISUAL_TRIANGLES
+    np.testing.assert_allclose(np.linalg.norm(V, axis=1), 0.05, atol=2e-3)  # still the ball
+    with pytest.raises(ValueError, match="neither a binary STL"):
+        (tmp_path / "bad.stl").write_bytes(b"\x00" * 100)
+        conv.read_stl(tmp_path / "bad.stl")

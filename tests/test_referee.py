@@ -213,7 +213,7 @@ def test_simulate_scores_scene_collision_against_a_wall(tmp_path):
     collide = {"kind": "scene_collision", "name": "scene", "d_safe": 0.01, "influence_distance": 0.06,
                "tunnelling_check": "off"}
     data = scene("wall", [collide], (0.105, -0.60, 0.15), duration=2.5,
-                 table={"pose": {"xyz": [0.105, -0.52, 0.0]}, "size": [0.40, 0.02, 0.50]})
+                 table={"pose": {"xyz": [0.105, -0.47, 0.15]}, "size": [0.40, 0.02, 0.50]})
     code, s = run_cli(tmp_path, data)
     assert code == 0 and s["scenegraph_collisions"] == 0 and s["constraint_margins"]["scene"] >= -1e-3
     code, s = run_cli(tmp_path, data, "--qp")
@@ -225,7 +225,7 @@ def test_rows_are_logged_in_long_format_when_they_change_every_step(tmp_path):
     collide = {"kind": "scene_collision", "name": "scene", "d_safe": 0.01, "influence_distance": 0.06,
                "tunnelling_check": "off"}
     data = scene("wall_rows", [collide], (0.105, -0.60, 0.15), duration=1.0,
-                 table={"pose": {"xyz": [0.105, -0.52, 0.0]}, "size": [0.40, 0.02, 0.50]})
+                 table={"pose": {"xyz": [0.105, -0.47, 0.15]}, "size": [0.40, 0.02, 0.50]})
     run_cli(tmp_path, data)
     lines = (tmp_path / "out" / "wall_rows_rows.csv").read_text().splitlines()
     assert lines[0] == "t,row,measure,limit,slack"

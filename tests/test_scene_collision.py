@@ -318,31 +318,26 @@ def test_feature_rows_are_exact_distances_of_the_pair(scenario, evaluator):
     for q, v, _ in _random_states(scenario, 6, 5):
         live = evaluator._live_terms(q, v)
         for i in [i for i in live if i in evaluator.features.featured and live[i][0] > 1e-4]:
-            feats = evaluator.features.features([i], np.inf)
+            feats = evaluator.features.features([i], 0.1)
             assert feats[0][0] <= live[i][0] + 1e-9 and feats[0][0] >= live[i][0] - 1e-4
             checked += 1
     assert checked > 20
 
 
-def test_feature_rows_stop_the_box_on_box_creep():
-    # Campaign episode 460889627 (velocity): the left upper arm's box rocks on the chest box
-    # between a vertex–face and an edge–edge witness. With SceneGraph's single witness row per
-    # pair the distance crept 1.9 mm below d_safe = 5 mm; with the feature rows it holds.
-    import dataclasses
-
+def test_feature_rows_hold_the_campaign_episode_that_crept():
+    # Campaign episode 460889627 (velocity): with box stand-ins for the links, the left upper
+    # arm's box rocked on the chest box between a vertex–face and an edge–edge witness and, with
+    # SceneGraph's single witness row per pair, crept 1.9 mm below d_safe = 5 mm. The links are
+    # the hulls of their collision meshes now, and the episode no longer rocks box on box (the
+    # creep of a single witness row is tests/test_shape_pairs.py's cup against a wall); with the
+    # feature rows it holds d_safe.
     from vfi_drake.runs.campaign import make_episode
     from vfi_drake.runs.closed_loop import run_closed_loop
     from vfi_drake.runs.referee import Referee
 
-    worst = {}
-    for k in (0, 16):
-        sc, extra = make_episode(460889627, "both")
-        sc.controller.constraints[:] = [dataclasses.replace(c, feature_rows=k) if c.kind == "scene_collision" else c
-                                        for c in sc.controller.constraints]
-        sc = sc.replace(duration=4.0)
-        loop, _ = run_closed_loop(sc, initial_velocity=extra["v0"])
-        rows = loop.logger.rows
-        verdict = Referee(sc).score(np.array([r[0] for r in rows]), np.array([r[1][:15] for r in rows]))
-        worst[k] = verdict.worst["scene_collision"]
-    assert worst[0] < -1e-3
-    assert worst[16] > -1e-4
+    sc, extra = make_episode(460889627, "both")
+    sc = sc.replace(duration=4.0)
+    loop, _ = run_closed_loop(sc, initial_velocity=extra["v0"])
+    rows = loop.logger.rows
+    verdict = Referee(sc).score(np.array([r[0] for r in rows]), np.array([r[1][:15] for r in rows]))
+    assert verdict.worst["scene_collision"] > -1e-4

@@ -226,8 +226,10 @@ def test_a_cylinder_is_its_circumscribed_prism_within_the_excess(r, length):
     assert np.all(d <= exact + 1e-12) and np.all(d >= exact - core.excess - 1e-12)
     np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0)
     np.testing.assert_allclose(np.linalg.norm(P[outside] - c[outside], axis=1), d[outside], atol=1e-12)
-    # The prism's corners are on the circle of radius r + excess... at most.
+    # The prism's corners are on the circle of radius r + excess.
     assert np.hypot(core.vertices[:, 0], core.vertices[:, 1]).max() == pytest.approx(r + core.excess)
+    if r == 0.025:  # the cup (docs/collisions.md): 16 sides
+        assert len(core.vertices) == 32
 
 
 def test_closest_points_on_triangles_against_brute_force():

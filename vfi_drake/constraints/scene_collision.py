@@ -221,7 +221,7 @@ class SceneCollisionConstraint(Constraint):
         # Feature rows (shape_features): the slots of two shapes with corners between plant
         # bodies, whose distance is a minimum over several smooth features; SceneGraph's witness
         # row sees one.
-        cores = {g: convex_core(inspector.GetShape(g)) for r in rows for g in r[:2] if g not in self._obstacle}
+        cores = {g: convex_core(inspector.GetShape(g)) for g in {g for r in rows for g in r[:2]} if g not in self._obstacle}
         featured = {i: (r[0], r[1]) for i, r in enumerate(rows)
                     if r[0] in cores and r[1] in cores and is_featured((cores[r[0]], cores[r[1]]))}
         self.features = FeatureRows(plant, self._plant_context, featured, self._gid_body, cores,

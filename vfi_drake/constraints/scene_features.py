@@ -128,8 +128,14 @@ class FeatureRows:
 
 def is_featured(cores: tuple[ConvexCore | None, ConvexCore | None]) -> bool:
     """Whether a pair's distance needs feature rows: both shapes have a feature description and
-    neither is a sphere (a sphere's distance to a convex shape is its centre's, already C¹)."""
-    return all(c is not None and c.kind != "point" for c in cores)
+    neither is a sphere — a sphere's distance to a convex shape is its centre's, C¹ already, and
+    SceneGraph computes it in closed form — unless the other is a polytope (a convex mesh, a
+    cylinder's prism), whose distance SceneGraph iterates to (GJK): its witness jitters, the
+    sphere centre's feature is exact."""
+    if any(c is None for c in cores):
+        return False
+    points = sum(c.kind == "point" for c in cores)
+    return points == 0 or (points == 1 and any(c.kind == "polytope" for c in cores))
 
 
 __all__ = ["FeatureRows", "SCENEGRAPH_TOLERANCE", "is_featured"]

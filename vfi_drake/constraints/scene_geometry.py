@@ -3,6 +3,8 @@ jumps, body look-up and the tunnelling guard's bounds (see :mod:`vfi_drake.const
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from pydrake.geometry import Box, Capsule, Convex, Cylinder, Mesh, Sphere
 from pydrake.multibody.plant import MultibodyPlant
@@ -34,11 +36,23 @@ def convex_core(shape) -> ConvexCore | None:
     if isinstance(shape, Cylinder):
         return cylinder_core(shape.radius(), shape.length())
     if isinstance(shape, (Convex, Mesh)):
-        hull = shape.GetConvexHull()
-        V = np.array([hull.vertex(i) for i in range(hull.num_vertices())])
-        faces = [[hull.element(f).vertex(k) for k in range(hull.element(f).num_vertices())] for f in range(hull.num_faces())]
-        return polytope_core(V, faces, "convex")
+        if shape.source().is_path():
+            return _mesh_file_core(str(shape.source().path()), tuple(float(x) for x in shape.scale3()))
+        return _hull_core(shape)
     return None
+
+
+@functools.lru_cache(maxsize=256)
+def _mesh_file_core(path: str, scale: tuple[float, float, float]) -> ConvexCore:
+    """The hull core of a mesh file (cached: every scene model of a scenario loads the same meshes)."""
+    return _hull_core(Convex(path, np.array(scale)))
+
+
+def _hull_core(shape) -> ConvexCore:
+    hull = shape.GetConvexHull()
+    V = np.array([hull.vertex(i) for i in range(hull.num_vertices())])
+    faces = [[hull.element(f).vertex(k) for k in range(hull.element(f).num_vertices())] for f in range(hull.num_faces())]
+    return polytope_core(V, faces, "convex")
 
 
 def robot_body(plant: MultibodyPlant, name: str, robot_model: str):

@@ -54,7 +54,7 @@ class ConvexCore:
     of the core, in G; for a polytope ``triangles`` (T, 3, 3) of its boundary and
     ``planes`` (F, 4) ``[n, b]`` with outward unit ``n`` (inside: ``n·p ≤ b`` for all).
     ``excess``: how far the core's surface may lie outside the true shape (a cylinder's prism);
-    ``name``: the shape's name in feature labels.
+    ``name``: the shape's name in feature labels; ``edge_index`` (E, 2): each edge's vertices.
     """
 
     kind: Literal["box", "segment", "point", "polytope"]
@@ -66,6 +66,7 @@ class ConvexCore:
     triangles: np.ndarray | None = None
     planes: np.ndarray | None = None
     excess: float = 0.0
+    edge_index: np.ndarray | None = None
 
     @property
     def bounding_radius(self) -> float:
@@ -83,9 +84,8 @@ def box_core(size) -> ConvexCore:
     signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
     vertices = signs * half
     # Edges join vertices differing in exactly one sign: 12 of them.
-    edges = [(vertices[i], vertices[j]) for i in range(8) for j in range(i + 1, 8)
-             if np.count_nonzero(signs[i] != signs[j]) == 1]
-    return ConvexCore("box", half, 0.0, vertices, np.array(edges), "box")
+    index = np.array([(i, j) for i in range(8) for j in range(i + 1, 8) if np.count_nonzero(signs[i] != signs[j]) == 1])
+    return ConvexCore("box", half, 0.0, vertices, vertices[index], "box", edge_index=index)
 
 
 def capsule_core(radius: float, length: float) -> ConvexCore:
@@ -94,7 +94,8 @@ def capsule_core(radius: float, length: float) -> ConvexCore:
         raise ValueError(f"capsule radius = {radius}, length = {length}: need radius > 0 and length ≥ 0")
     hl = 0.5 * float(length)
     ends = np.array([[0.0, 0.0, -hl], [0.0, 0.0, hl]])
-    return ConvexCore("segment", np.array([0.0, 0.0, hl]), float(radius), ends, ends[None, :, :], "capsule")
+    return ConvexCore("segment", np.array([0.0, 0.0, hl]), float(radius), ends, ends[None, :, :], "capsule",
+                      edge_index=np.array([[0, 1]]))
 
 
 def sphere_core(radius: float) -> ConvexCore:
@@ -126,9 +127,9 @@ def polytope_core(vertices, faces, name: str = "convex", excess: float = 0.0) ->
         planes.append([*n, b])
         tris += [(V[f[0]], V[f[k]], V[f[k + 1]]) for k in range(1, len(f) - 1)]
         edges |= {tuple(sorted((f[k], f[(k + 1) % len(f)]))) for k in range(len(f))}
-    E = np.array([(V[i], V[j]) for i, j in sorted(edges)])
+    index = np.array(sorted(edges))
     half = np.abs(V).max(axis=0)
-    return ConvexCore("polytope", half, 0.0, V, E, name, np.array(tris), np.array(planes), float(excess))
+    return ConvexCore("polytope", half, 0.0, V, V[index], name, np.array(tris), np.array(planes), float(excess), index)
 
 
 def cylinder_core(radius: float, length: float, excess: float = CYLINDER_EXCESS) -> ConvexCore:
@@ -343,6 +344,14 @@ def _point_segment_distance(p: np.ndarray, e: np.ndarray) -> np.ndarray:
     return np.linalg.norm(w - t[:, None] * u, axis=1)
 
 
+def _edge_lower_bound(core: ConvexCore, d_vertices: np.ndarray) -> np.ndarray:
+    """A lower bound of each edge's feature distances from its end vertices' (module docstring)."""
+    if core.edge_index is None:
+        return np.full(len(core.edges), -np.inf)
+    length = np.linalg.norm(core.edges[:, 1] - core.edges[:, 0], axis=1)
+    return 0.5 * (d_vertices[core.edge_index[:, 0]] + d_vertices[core.edge_index[:, 1]] - length)
+
+
 def pair_features(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB: np.ndarray,
                   max_distance: float = np.inf, ids: np.ndarray | None = None) -> Features:
     """All feature distances of the pair (module docstring) up to ``max_distance``, or only the
@@ -370,6 +379,10 @@ def pair_features(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB
                 # feature within range: drop it before the pairwise solve.
                 near_A = _point_segment_distance(oB, eA) - core_B.bounding_radius - core_A.radius < max_distance
                 near_B = _point_segment_distance(oA, eB) - core_A.bounding_radius - core_B.radius < max_distance
+                # Distances are 1-Lipschitz: along an edge of length L whose ends are d₀ and d₁
+                # away, no point is closer than (d₀ + d₁ − L)/2.
+                near_A &= _edge_lower_bound(core_A, dA) < max_distance
+                near_B &= _edge_lower_bound(core_B, dB) < max_distance
                 keep = near_A[ia] & near_B[ib]
                 ia, ib = ia[keep], ib[keep]
         if len(ia):
