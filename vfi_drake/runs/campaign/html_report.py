@@ -168,6 +168,8 @@ def render_html(report: dict, records: list[dict], recordings: dict[int, dict] |
            f"--workers {params['workers']} --executor {params.get('executor', 'local')}"
            + (f" --duration {params['duration']}" if params.get("duration") is not None else "")
            + (f" --solver {params['solver']}" if params.get("solver") is not None else ""))
+    moving = "".join(f"; seed {v['seed']} ({_esc(v['mode'])}, {v['worst_margin_m'] * 1e3:+.1f} mm, "
+                     f"<code>{_esc(v['replay'])}</code>)" for v in report["moving_obstacles"]["violations"])
     missing = (f"; <b>{stream['episodes_missing']} of the {params['episodes']} planned episodes not run</b>"
                if stream.get("episodes_missing") else "")
     head = "".join(f"<th>{_esc(v)}</th>" for v in VERDICTS)
@@ -188,9 +190,12 @@ def render_html(report: dict, records: list[dict], recordings: dict[int, dict] |
             rec = {"path": str(candidate), "identical": None} if candidate.exists() else None
         link = "—"
         if rec is not None:
-            rel = os.path.relpath(rec["path"], page_dir) if page_dir is not None else rec["path"]
             same = {True: " (bit-identical replay)", False: " (replay DIFFERS)", None: ""}[rec["identical"]]
-            link = f"<a href='{_esc(rel)}'>recording</a>{same}"
+            if rec.get("path") is None:  # replayed and checked, its recording not kept with the page
+                link = f"recording not kept: its replay command writes it{same}"
+            else:
+                rel = os.path.relpath(rec["path"], page_dir) if page_dir is not None else rec["path"]
+                link = f"<a href='{_esc(rel)}'>recording</a>{same}"
         rows.append(f"<tr><td>{r['seed']}</td><td>{_esc(r['mode'])}</td><td>{_esc(r.get('verdict', ''))}</td>"
                     f"<td>{_esc(kind)}</td><td>{tol:+.4f}</td><td>{r.get('fallback_steps', '')}</td>"
                     f"<td><code>{_esc(replay_command(params, r['seed']))}</code></td><td>{link}</td></tr>")
@@ -209,7 +214,7 @@ td,th{{border:1px solid #bbb;padding:2px 8px;text-align:right}}.fail,.crash{{bac
 <h2>Verdicts</h2><table><tr><th>mode</th>{head}</tr>{body}</table>
 <p>Inside Lemma 1's guarantee: {w['episodes']} episodes, {w['with_violations']} with a violation beyond
 1 mm / 1 mrad, {w['with_penetrations']} with a SceneGraph penetration; crashes {report['crashes']}.
-Moving spheres (beyond Lemma 1, reported apart): {mv['with_violations']} of {mv['episodes']} episodes violated.</p>
+Moving spheres (beyond Lemma 1, reported apart): {mv['with_violations']} of {mv['episodes']} episodes violated{moving}.</p>
 <h3>Smallest margin by constraint kind (inside the guarantee)</h3><table>{margins}</table>
 <h2>Worst margin per constraint kind</h2>{img(hist)}
 <h2>Margin against difficulty</h2>{img(diff)}
