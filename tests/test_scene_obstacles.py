@@ -152,6 +152,17 @@ def test_bad_obstacles_are_rejected_naming_the_field(entry, match):
         scenario_from_dict({"obstacles": [entry]})
 
 
+def test_obstacle_scenarios_round_trip_through_yaml(obj):
+    import yaml
+
+    from vfi_drake.core.config import to_dict
+    from vfi_drake.robot.scenario import scenario_to_yaml
+
+    scenario = scenario_from_dict({"obstacles": every_shape(obj), "table": {}, "cup": {}})
+    again = scenario_from_dict(yaml.safe_load(scenario_to_yaml(scenario)))
+    assert to_dict(again) == to_dict(scenario) and [o.name for o in again.scene_obstacles()][:2] == ["table_top", "shelf"]
+
+
 def test_obstacle_names_are_unique_and_free():
     ball = {"name": "ball", "shape": {"sphere": {"radius": 0.05}}, "pose": {"xyz": [0.5, 0.0, 0.0]}}
     with pytest.raises(ConfigError, match=r"obstacles = \['ball'\]: obstacle names must be unique"):
