@@ -14,6 +14,7 @@ from vfi_drake.constraints.moving_plane import MovingPlaneConstraintConfig
 from vfi_drake.constraints.moving_sphere import MovingSphereConstraintConfig
 from vfi_drake.constraints.plane import PlaneConstraintConfig
 from vfi_drake.constraints.registry import KINDS as CONSTRAINT_KINDS
+from vfi_drake.constraints.moving_scene_collision import MovingSceneCollisionConstraintConfig
 from vfi_drake.constraints.scene_collision import SceneCollisionConstraintConfig
 from vfi_drake.constraints.sphere import SphereConstraintConfig
 from vfi_drake.constraints.torso_arm import TorsoArmConstraintConfig
@@ -38,6 +39,7 @@ from vfi_drake.core.primitives import Line, Plane, Point
 from vfi_drake.control.qp import QpConfig, VfiQp
 from vfi_drake.robot.scenario import Scenario, load_scenario, scenario_from_dict
 from vfi_drake.robot.scene import make_controller_plant
+from vfi_drake.robot.obstacles import ObstacleConfig
 from vfi_drake.robot.scene import make_controller
 from vfi_drake.robot.station import MakePoppyStation
 from vfi_drake.control.config import TASK_KINDS
@@ -87,6 +89,8 @@ __all__ = [
     "JointBoundsConstraintConfig",
     "TorsoArmConstraintConfig",
     "SceneCollisionConstraintConfig",
+    "MovingSceneCollisionConstraintConfig",
+    "ObstacleConfig",
     "MovingSphereConstraintConfig",
     "MovingPlaneConstraintConfig",
     "TASK_KINDS",
