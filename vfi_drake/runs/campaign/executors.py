@@ -113,8 +113,9 @@ class RayExecutor(Executor):
         if address is not None:
             ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False)
         else:
-            # A small object store: results are a few kB each, and the machine may be shared.
-            ray.init(num_cpus=workers, include_dashboard=False, logging_level=logging.WARNING, log_to_driver=False,
+            # address="local": a new instance of our own, even where `ray start` left a cluster that
+            # a bare ray.init() would join. A small object store: results are a few kB each.
+            ray.init(address="local", num_cpus=workers, include_dashboard=False, logging_level=logging.WARNING, log_to_driver=False,
                      object_store_memory=100 * 1024 * 1024)
         self._task = ray.remote(num_cpus=1, max_retries=1)(episode_task)
         self._pending: list = []
