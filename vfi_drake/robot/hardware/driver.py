@@ -147,7 +147,7 @@ class DxlLink:
                 if len(self.io.get_present_position(self.ids)) == len(self.ids):
                     return True
             except self.DxlError:
-                pass
+                pass  # a garbled or missing answer: the next try decides
         return False
 
     def check_eeprom(self) -> None:
@@ -414,7 +414,7 @@ class SyncLoop:
                 try:
                     self.conn.send(("closed", report))
                 except (OSError, BrokenPipeError):
-                    pass
+                    pass  # the control process is gone: nobody is left to tell
 
     def finish(self, hold: bool, torque_off: bool, retries: int) -> dict:
         """Hold the present pose, then release torque with read-back retries; stop the loop."""
@@ -448,7 +448,7 @@ def driver_main(conn, readings, commands, settings: DriverSettings) -> None:
         # CAP_SYS_NICE); an ordinary user keeps the normal priority.
         os.nice(NICE)
     except OSError:
-        pass
+        pass  # not allowed here: the normal priority it is
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("%(levelname)s vfi-drake bus driver: %(message)s"))
     logging.getLogger().addHandler(handler)
