@@ -87,7 +87,7 @@ def _inertial(body) -> dict[str, str] | None:
             "fullinertia": _fmt([I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]])}
 
 
-def _hull_vertices(shape) -> np.ndarray:
+def hull_vertices(shape) -> np.ndarray:
     hull = shape.GetConvexHull()
     return np.array([hull.vertex(i) for i in range(hull.num_vertices())])
 
@@ -108,7 +108,7 @@ def _geom(shape, name: str, X_BG: RigidTransform, assets: ET.Element) -> ET.Elem
         attrs.update(type="plane", size="0 0 1")
     elif isinstance(shape, (Convex, Mesh)):
         # SceneGraph takes both as their convex hull for distances; so does MuJoCo's collision.
-        V = _hull_vertices(shape)
+        V = hull_vertices(shape)
         ET.SubElement(assets, "mesh", {"name": name, "vertex": _fmt(V), "inertia": "convex"})
         attrs.update(type="mesh", mesh=name)
     else:

@@ -385,7 +385,7 @@ def measure(duration: float | None, solvers: list[str], mink_solvers: list[str],
     if duration is not None:
         scenario = scenario.replace(duration=duration)
     cfg = scene_constraint(scenario)
-    mjcf, scene = scenario_mjcf(scenario, _task_points(scenario))
+    mjcf, scene = scenario_mjcf(scenario, task_points(scenario))
     pairs = protected_pairs(scenario, mjcf)
     runs: list = []
     ours = [OursRun(scenario, s) for s in available(solvers, False)]
@@ -411,10 +411,53 @@ def measure(duration: float | None, solvers: list[str], mink_solvers: list[str],
             "runs": scored, "goals": goals(scored, [r.name for r in ours], peer)}
 
 
-def _task_points(scenario: Scenario) -> dict:
+def task_points(scenario: Scenario) -> dict:
     ctrl = scenario.controller
     tasks = ctrl.task.tasks if ctrl.task.kind == "multi" else [ctrl.task]
     return {f"task{i}": (t.point.frame, tuple(t.point.p)) for i, t in enumerate(tasks)}
+
+
+#: How the mink side differs from ours, beyond what the MJCF export carries over unchanged (the
+#: joint tree, axes and limits, FK pinned to 1e-9 by tests/test_benchmark_whole_body.py; the
+#: convex hulls of the collision meshes, the cup cylinder, the table box; the protected pairs).
+MODEL_DIFFERENCES = [
+    "cup task: a mink.Task subclass (1-D point-to-plane distance, e = n^T(p - o) - target, J = n^T J_p) with our "
+    "weight, gain eta*dt and damping lambda^2; mink's FrameTask is 3-D/6-D and cannot express a 1-D plane task",
+    "right-hand task: mink.FrameTask, position cost = our weight, orientation cost 0, target rotation reset to the "
+    "current one each step (its error is then our position error)",
+    "cup cone (phi_safe 0.1 rad): ours only, mink has no cone limit; the referee scores it for both",
+    "collision: mink's CollisionAvoidanceLimit (first-order, G dq <= gain*(d - d_min)/dt, MuJoCo mj_geomDistance "
+    "witness normals) over our protected pairs (mink's own weld/parent filters would drop some), d_min = our d_safe, "
+    "detection distance = our influence distance; its gain is mink's default 0.85 (run 'mink/*') or, in "
+    "'mink_matched/*', eta*dt^2 (the same approach rate as our VFI); ours are the scenario's scene_collision VFIs as "
+    "'vfi-drake whole-body' runs them (every safety feature of its controller on)",
+    "joint limits: mink ConfigurationLimit (gain 0.95, or eta*dt matched) vs our joint_limits VFI; velocity limits "
+    "the same numbers (mink VelocityLimit)",
+    "distances: MuJoCo's convex CCD (ccd_tolerance 1e-9) on mink's side, SceneGraph on ours; the referee replays "
+    "both trajectories through SceneGraph",
+    "on QP failure mink commands zero velocity (counted in qp_failures); ours runs its fallback",
+]
+
+
+def uptime() -> dict:
+    """``uptime``'s numbers: seconds since boot and the 1/5/15-minute load averages."""
+    try:
+        up_s = float(Path("/proc/uptime").read_text().split()[0])
+    except OSError:
+        up_s = float("nan")
+    return {"up_s": up_s, "loadavg": list(os.getloadavg())}
+
+
+def versions() -> dict:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for pkg in ("drake", "mink", "mujoco", "qpsolvers", "daqp", "quadprog", "osqp", "numpy"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = None
+    return out
 
 
 def print_result(rep: dict) -> None:
@@ -448,13 +491,16 @@ def main(argv=None) -> dict:
     ap.add_argument("--json", type=Path, default=None, help="write the result to this file")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
-    m0, avg0 = machine(), os.getloadavg()
+    m0, up0 = machine(), uptime()
     rep = measure(args.duration, args.solvers, args.mink_solvers, args.matched)
-    avg1 = os.getloadavg()
+    up1 = uptime()
     argv_used = argv if argv is not None else sys.argv[1:]
     result = {"command": " ".join(["python benchmarks/whole_body.py", *argv_used]), "commit": git_commit(),
               "machine": {"cpu": m0["cpu"], "nproc": m0["nproc"], "python": m0["python"],
-                          "loadavg_before": list(avg0), "loadavg_after": list(avg1)},
+                          "uptime_before": up0, "uptime_after": up1,
+                          "loadavg_before": up0["loadavg"],
+                          "loadavg_after": up1["loadavg"]},
+              "versions": versions(), "model_differences": MODEL_DIFFERENCES,
               **rep}
     if not args.quiet:
         print_result(result)
