@@ -33,25 +33,79 @@ def test_every_block_in_the_docs_has_a_renderer_and_every_renderer_a_block(rende
     assert used == set(render.BLOCKS)
 
 
-def test_a_changed_figure_makes_its_block_stale(render, monkeypatch):
-    original = render.load_json
-
-    def changed(rel):
-        data = copy.deepcopy(original(rel))
-        first = next(iter(data.values())) if isinstance(data, dict) else None
-        if isinstance(first, dict):
-            for key, value in first.items():
-                if isinstance(value, float):
-                    first[key] = value * 1.5 + 1.0
-                    break
+def shifted(data):
+    """``data`` with every number (not bools) moved far enough to change any rendering of it, and
+    every string changed."""
+    if isinstance(data, dict):
+        return {k: shifted(v) for k, v in data.items()}
+    if isinstance(data, list):
+        return [shifted(v) for v in data]
+    if isinstance(data, str):
+        return data + "*"
+    if isinstance(data, bool) or not isinstance(data, (int, float)):
         return data
+    return type(data)(data * 3 + 7) if isinstance(data, int) else data * 3.0 + 7.0
 
-    monkeypatch.setattr(render, "load_json", changed)
-    stale = render.stale()
-    json_blocks = [name for name, fn in render.BLOCKS.items() if "load_json" in fn.__code__.co_names]
+
+def test_a_changed_figure_makes_its_block_and_its_spans_stale(render, monkeypatch):
+    """Every block rendered from JSON, and every inline figure, follows its artefact: with every
+    number of every artefact changed, each of them is out of date."""
+    original = render.load_json
+    monkeypatch.setattr(render, "load_json", lambda rel: shifted(original(rel)))
+    stale = set(render.stale())
+    json_blocks = {name for name, fn in render.BLOCKS.items() if name != "bad-inputs"}
     assert json_blocks, "no block is rendered from a JSON artefact"
-    for name in json_blocks:
-        assert any(s.endswith(f":{name}") for s in stale), f"{name} does not follow its JSON"
+    for rel in render.FILES:
+        path = ROOT / rel
+        if not path.exists():
+            continue
+        text = path.read_text()
+        for m in render.BLOCK.finditer(text):
+            name = m.group("name")
+            if name in json_blocks and not m.group("body").startswith("_Not measured yet"):
+                assert f"{rel}:{name}" in stale, f"{rel}: block {name} does not follow its JSON"
+        for m in render.INLINE.finditer(text):
+            if not render.exists(render.ARTEFACTS[m.group("spec").split()[0]]):
+                continue  # "not yet measured" until its artefact is committed
+            line = text.count("\n", 0, m.start()) + 1
+            assert f"{rel}:{line}:v {m.group('spec')}" in stale, f"{rel}:{line}: {m.group('spec')} does not follow its JSON"
+
+
+def test_every_inline_figure_names_a_known_artefact(render):
+    for rel in render.FILES:
+        path = ROOT / rel
+        if path.exists():
+            for m in render.INLINE.finditer(path.read_text()):
+                assert m.group("spec").split()[0] in render.ARTEFACTS, m.group("spec")
+
+
+SYNTHETIC_GOALS = {
+    "command": "python benchmarks/whole_body.py --json x.json", "commit": "abc1234", "machine": {"load_avg_1min": 1.25},
+    "goals": [{"goal": "whole body ≤ 1× mink", "run": "velocity/daqp", "ours_median_us": 310.4, "peer_median_us": 350.0,
+               "ratio": 0.8869, "target": 1.0, "status": "met", "ours_min_distance_mm": 9.02,
+               "peer_min_distance_mm": -13.1, "ours_penetrations": 0, "peer_penetrations": 41}],
+}
+
+
+def test_a_goals_table_takes_its_columns_from_the_file(render, monkeypatch, tmp_path):
+    """A benchmark JSON that appears later (here a synthetic one) renders with the columns its
+    goals have, before → after where a *_before.json exists, and a missing one says so."""
+    (tmp_path / "docs" / "results").mkdir(parents=True)
+    monkeypatch.setattr(render, "ROOT", tmp_path)
+    assert render.goals_table("whole_body_benchmark").startswith("_Not measured yet")
+    import json
+    (tmp_path / "docs/results/whole_body_benchmark.json").write_text(json.dumps(SYNTHETIC_GOALS))
+    table = render.goals_table("whole_body_benchmark")
+    assert table.splitlines()[0] == ("| goal | run | ours median (µs) | peer median (µs) | ratio | target | status | "
+                                     "ours min distance (mm) | peer min distance (mm) | ours penetrations | peer penetrations |")
+    assert "| whole body ≤ 1× mink | velocity/daqp | 310 | 350 | 0.89× | 1.00× | met | 9.0 | -13.1 | 0 | 41 |" in table
+    assert "at abc1234, 1-min load 1.2" in table or "at abc1234, 1-min load 1.3" in table
+    before = json.loads(json.dumps(SYNTHETIC_GOALS))
+    before["goals"][0].update(ours_median_us=7200.0, ratio=20.6, status="not met")
+    (tmp_path / "docs/results/whole_body_benchmark_before.json").write_text(json.dumps(before))
+    table = render.goals_table("whole_body_benchmark")
+    assert "| 7200 → 310 | 350 | 20.60× → 0.89× | 1.00× | met |" in table
+    assert table.splitlines()[-1].startswith("Before: `python benchmarks/whole_body.py")
 
 
 def test_the_bad_input_table_shows_the_asserted_messages(render):

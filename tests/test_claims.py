@@ -1,0 +1,77 @@
+"""The docs' numeric claims that are neither rendered from an artefact (``docs/render.py``) nor
+pinned by the test of the behaviour they describe: each test here names the claim it pins, and
+its tolerance is the claim's own rounding.
+
+Cheap by design: model queries and arithmetic on the scenarios' configuration, no closed-loop run.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from vfi_drake.constraints.scene_collision import SceneCollisionConstraintConfig
+from vfi_drake.constraints.scene_geometry import max_closing_speed_bound, tunnelling_margin
+from vfi_drake.robot.scenario import load_scenario
+from vfi_drake.robot.scene import build_context, build_scene_model, make_controller_plant
+from vfi_drake.runs.campaign import params
+from vfi_drake.runs.campaign.world import get_world
+
+
+@pytest.fixture(scope="module")
+def whole_body():
+    scenario = load_scenario("whole_body")
+    return scenario, make_controller_plant(scenario)
+
+
+def test_the_whole_body_scene_has_113_candidate_pairs(whole_body):
+    """docs/collisions.md: "one row per candidate geometry pair (113 in the Poppy scene)"."""
+    scenario, plant = whole_body
+    cfg = next(c for c in scenario.controller.constraints if c.kind == "scene_collision")
+    constraint = cfg.build(plant, build_context(scenario))
+    assert len(constraint.body_pairs) == 113
+
+
+def test_max_closing_speed_bound_is_the_documented_figure(whole_body):
+    """docs/collisions.md: ``max_closing_speed_bound`` gives "27 m/s at 2 rad/s per joint for Poppy
+    (all 15 joints)" — to the claim's rounding, 26.5 to 27.5 m/s."""
+    scenario, plant = whole_body
+    model = build_scene_model(scenario)
+    inspector = model.query_object().inspector()
+    bound = max_closing_speed_bound(model.plant, inspector, scenario.controlled_joints, 2.0)
+    assert len(scenario.controlled_joints) == 15
+    assert round(bound) == 27, bound
+
+
+def test_the_campaign_safety_envelope_figures():
+    """docs/reliability.md, "Safety envelope": "At the paper's pose the closest pairs are 22.2 mm
+    apart (chest vs held right upper arm)", "the tunnelling margin is 0.045 m per period, i.e.
+    2.25 m/s of closing speed at 50 Hz" and "The 13 body pairs that no controlled joint moves
+    relative to each other"."""
+    world = get_world()
+    assert len(world.rigid_pairs) == 13
+    base = world.base["velocity"]
+    model = world.scene_model
+    model.set_positions(base.initial_q())
+    query = model.query_object()
+    inspector = query.inspector()
+    pairs = sorted((r.distance, sorted(inspector.GetName(inspector.GetFrameId(g)).split("::")[-1]
+                                       for g in (r.id_A, r.id_B)))
+                   for r in query.ComputeSignedDistancePairwiseClosestPoints(params.SCENE_INFLUENCE_M))
+    distance, bodies = pairs[0]
+    assert round(distance * 1e3, 1) == 22.2 and bodies == ["chest", "r_upper_arm"], pairs[:3]
+    margin = params.SCENE_INFLUENCE_M - params.SCENE_D_SAFE_M
+    assert round(margin, 4) == 0.045
+    assert base.time_step == 0.02 and round(margin / base.time_step, 3) == 2.25
+    # the constraint's own check agrees: 2.25 m/s and no acceleration leaves exactly no margin
+    assert tunnelling_margin(params.SCENE_INFLUENCE_M, params.SCENE_D_SAFE_M, base.time_step, 2.25) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_a_drift_error_shifts_the_held_distance_by_e_over_eta2():
+    """docs/collisions.md: with the paper's ``eta2 = 0.3`` a drift error shifts the held distance by
+    "3.3 mm per 0.001 m/s²", and "the slow root (≈ 0.24 /s)"."""
+    gains = load_scenario("cup_on_table_torque").controller.vfi
+    assert (gains.eta1, gains.eta2) == (1.5, 0.3)
+    assert round(1e-3 / gains.eta2 * 1e3, 1) == 3.3
+    assert round((gains.eta1 - math.sqrt(gains.eta1 ** 2 - 4 * gains.eta2)) / 2, 2) == 0.24
