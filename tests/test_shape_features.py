@@ -302,3 +302,75 @@ def test_cylinder_and_convex_features_are_the_distance_of_their_cores(a, b, tmp_
     assert errors.max() <= 1e-9 and np.median(np.abs(errors)) < 1e-6 and errors.min() >= -1e-3
     excess = core_a.excess + core_b.excess
     assert to_cylinder.max() <= 1e-9 and np.mean(to_cylinder >= -excess - 1e-4) > 0.9
+
+
+def _brute_polytope_distance(core, P):
+    """The un-culled reference: the closest point over every boundary triangle (outside)."""
+    T = core.triangles
+    cp = closest_on_triangles(P, T[:, 0], T[:, 1], T[:, 2])
+    dist2 = np.einsum("ntk,ntk->nt", P[:, None, :] - cp, P[:, None, :] - cp)
+    best = cp[np.arange(len(P)), np.argmin(dist2, axis=1)]
+    return np.linalg.norm(P - best, axis=1), best
+
+
+def _test_polytopes(tmp_path):
+    import glob
+    from pathlib import Path
+
+    rng = np.random.default_rng(21)
+    cores = [cylinder_core(0.025, 0.08), convex_core(Convex(write_convex_obj(tmp_path / "rock.obj", (0.04, 0.02, 0.03))))]
+    meshes = sorted(glob.glob(str(Path(__file__).parent.parent / "models" / "meshes" / "*respondable*.obj")))
+    cores += [convex_core(Convex(m)) for m in meshes[:: max(1, len(meshes) // 4)]]
+    # A random hull: many small faces, coplanar-free.
+    from scipy.spatial import ConvexHull
+    pts = rng.normal(size=(60, 3)) * np.array([0.03, 0.05, 0.02])
+    hull = ConvexHull(pts)
+    index = {int(v): i for i, v in enumerate(hull.vertices)}
+    cores.append(polytope_core(pts[hull.vertices], [[index[int(v)] for v in f] for f in hull.simplices]))
+    return rng, cores
+
+
+def test_culled_polytope_distance_is_the_unculled_one(tmp_path):
+    """The face cull (only triangles of faces the point sees, no farther than its nearest
+    vertex) gives the closest point over every triangle, and ``max_distance`` only replaces
+    distances beyond it by a lower bound that is itself beyond it."""
+    rng, cores = _test_polytopes(tmp_path)
+    assert len(cores) >= 4
+    for core in cores:
+        scale = np.abs(core.vertices).max()
+        P = rng.normal(size=(600, 3)) * scale * 1.5
+        d, n, c = point_core_distance(core, P)
+        s = P @ core.planes[:, :3].T - core.planes[:, 3]
+        out = s.max(axis=1) > 0.0
+        assert out.sum() > 100
+        ref, best = _brute_polytope_distance(core, P[out])
+        np.testing.assert_allclose(d[out], ref, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(c[out], best, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(n[out], (P[out] - best) / ref[:, None], rtol=0, atol=1e-9)
+        limit = float(np.median(ref))
+        db, nb, cb = point_core_distance(core, P, max_distance=limit)
+        near = d < limit
+        np.testing.assert_array_equal(db[near], d[near])
+        np.testing.assert_array_equal(cb[near], c[near])
+        assert np.all(db[~near] >= limit) and np.all(db[~near] <= d[~near] + 1e-12)
+
+
+def test_pair_features_with_polytopes_are_range_and_id_exact(tmp_path):
+    """Range pruning and id subsets on polytope pairs give the features of the full evaluation."""
+    rng, cores = _test_polytopes(tmp_path)
+    box = box_core([0.05, 0.03, 0.08])
+    for core in cores:
+        for other in (core, box, capsule_core(0.015, 0.09)):
+            for _ in range(15):
+                X_A, X_B = _random_pose(rng).GetAsMatrix4(), _random_pose(rng).GetAsMatrix4()
+                full = pair_features(core, X_A, other, X_B)
+                near = pair_features(core, X_A, other, X_B, max_distance=0.02)
+                expect = full.d < 0.02
+                np.testing.assert_array_equal(near.ids, full.ids[expect])
+                np.testing.assert_allclose(near.d, full.d[expect], rtol=0, atol=1e-12)
+                np.testing.assert_allclose(near.p_B, full.p_B[expect], rtol=0, atol=1e-12)
+                if len(near):
+                    sub = pair_features(core, X_A, other, X_B, ids=near.ids[::2])
+                    np.testing.assert_array_equal(sub.ids, near.ids[::2])
+                    np.testing.assert_allclose(sub.d, near.d[::2], rtol=0, atol=1e-12)
+                    np.testing.assert_allclose(sub.p_A, near.p_A[::2], rtol=0, atol=1e-12)

@@ -54,7 +54,8 @@ class ConvexCore:
     of the core, in G; for a polytope ``triangles`` (T, 3, 3) of its boundary and
     ``planes`` (F, 4) ``[n, b]`` with outward unit ``n`` (inside: ``n·p ≤ b`` for all).
     ``excess``: how far the core's surface may lie outside the true shape (a cylinder's prism);
-    ``name``: the shape's name in feature labels; ``edge_index`` (E, 2): each edge's vertices.
+    ``name``: the shape's name in feature labels; ``edge_index`` (E, 2): each edge's vertices;
+    ``triangle_face`` (T,): the face (row of ``planes``) each triangle lies in.
     """
 
     kind: Literal["box", "segment", "point", "polytope"]
@@ -67,6 +68,7 @@ class ConvexCore:
     planes: np.ndarray | None = None
     excess: float = 0.0
     edge_index: np.ndarray | None = None
+    triangle_face: np.ndarray | None = None
 
     @property
     def bounding_radius(self) -> float:
@@ -112,7 +114,7 @@ def polytope_core(vertices, faces, name: str = "convex", excess: float = 0.0) ->
     if len(V) < 4 or not np.all(np.isfinite(V)):
         raise ValueError(f"polytope: need ≥ 4 finite vertices, got {len(V)}")
     centre = V.mean(axis=0)
-    tris, planes, edges = [], [], set()
+    tris, planes, edges, tri_face = [], [], set(), []
     for face in faces:
         f = [int(i) for i in face]
         if len(f) < 3:
@@ -126,10 +128,12 @@ def polytope_core(vertices, faces, name: str = "convex", excess: float = 0.0) ->
             n, b = -n, -b
         planes.append([*n, b])
         tris += [(V[f[0]], V[f[k]], V[f[k + 1]]) for k in range(1, len(f) - 1)]
+        tri_face += [len(planes) - 1] * (len(f) - 2)
         edges |= {tuple(sorted((f[k], f[(k + 1) % len(f)]))) for k in range(len(f))}
     index = np.array(sorted(edges))
     half = np.abs(V).max(axis=0)
-    return ConvexCore("polytope", half, 0.0, V, V[index], name, np.array(tris), np.array(planes), float(excess), index)
+    return ConvexCore("polytope", half, 0.0, V, V[index], name, np.array(tris), np.array(planes), float(excess), index,
+                      np.array(tri_face))
 
 
 def cylinder_core(radius: float, length: float, excess: float = CYLINDER_EXCESS) -> ConvexCore:
@@ -150,17 +154,21 @@ def cylinder_core(radius: float, length: float, excess: float = CYLINDER_EXCESS)
     return polytope_core(V, faces, "cylinder", excess=float(R - radius))
 
 
-def point_core_distance(core: ConvexCore, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def point_core_distance(core: ConvexCore, p: np.ndarray, max_distance: float = np.inf
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Signed distance from points ``p`` (N, 3, in G) to the shape (core ⊕ ball).
 
     Returns ``(d, n, c)``: ``d`` (N,) the distance (negative inside), ``n`` (N, 3) the unit
     gradient of ``d`` with respect to ``p``, ``c`` (N, 3) the closest point of the core, so the
     closest surface point is ``c + radius·n``. Outside the core the gradient is
     ``(p − c)/‖p − c‖``; inside a box core it is the normal of the nearest face.
+    A polytope's points provably farther than ``max_distance`` get only a lower bound
+    ``d ≥ max_distance`` (their farthest face plane), ``n`` that plane's normal and ``c`` the
+    point's projection on it: the exact closest point is never needed there.
     """
     p = np.atleast_2d(np.asarray(p, dtype=float))
     if core.kind == "polytope":
-        return _point_polytope_distance(core, p)
+        return _point_polytope_distance(core, p, max_distance)
     c = np.clip(p, -core.half, core.half)
     r = p - c
     dist = np.linalg.norm(r, axis=1)
@@ -185,46 +193,77 @@ def point_core_distance(core: ConvexCore, p: np.ndarray) -> tuple[np.ndarray, np
     return d - core.radius, n, c
 
 
-def _point_polytope_distance(core: ConvexCore, p: np.ndarray):
+# Slack (m) on the face tests of the polytope distance below: rounding must not drop the face
+# that holds the closest point.
+_FACE_SLACK = 1e-9
+
+
+def _point_polytope_distance(core: ConvexCore, p: np.ndarray, max_distance: float = np.inf):
     """:func:`point_core_distance` for a polytope core: outside, the closest point over its
     boundary triangles; inside, the depth below the nearest face plane (the core point is the
-    point itself, as for a box)."""
+    point itself, as for a box).
+
+    Outside, the largest face-plane distance ``s_max`` bounds the distance from below (the
+    polytope lies in every face's half-space) and the nearest vertex ``u`` from above. The
+    closest point lies on a face the point sees (``s_f > 0``: ``p − c`` is in the normal cone
+    at ``c``) and a triangle is no closer than its plane, so only the triangles with
+    ``0 < s_f ≤ u`` can hold it: the others are skipped, exactly."""
     planes = core.planes
     s = p @ planes[:, :3].T - planes[:, 3]  # (N, F) signed plane distances
-    inside = s.max(axis=1) <= 0.0
-    d = np.empty(len(p))
-    n = np.zeros_like(p)
-    c = np.empty_like(p)
-    if np.any(inside):
-        f = np.argmax(s[inside], axis=1)
-        d[inside] = s[inside, f]
-        n[inside] = planes[f, :3]
-        c[inside] = p[inside]
-    out = ~inside
-    if np.any(out):
-        po = p[out]
+    f = np.argmax(s, axis=1)
+    rows = np.arange(len(p))
+    s_max = s[rows, f]
+    inside = s_max <= 0.0
+    d = s_max.copy()
+    n = planes[f, :3].copy()
+    c = p - s_max[:, None] * n
+    c[inside] = p[inside]
+    exact = ~inside & (s_max - core.radius < max_distance)
+    if np.any(exact):
+        po = p[exact]
+        V = core.vertices
+        diff = po[:, None, :] - V[None, :, :]
+        upper = np.sqrt(np.min(np.einsum("nvk,nvk->nv", diff, diff), axis=1))
+        s_t = s[exact][:, core.triangle_face]  # (Ne, T)
+        k, t = np.nonzero((s_t > -_FACE_SLACK) & (s_t <= upper[:, None] + _FACE_SLACK))
         T = core.triangles
-        cp = closest_on_triangles(po, T[:, 0], T[:, 1], T[:, 2])  # (No, T, 3)
-        dist2 = np.einsum("ntk,ntk->nt", po[:, None, :] - cp, po[:, None, :] - cp)
-        j = np.argmin(dist2, axis=1)
-        best = cp[np.arange(len(po)), j]
+        cp = closest_on_triangle_pairs(po[k], T[t, 0], T[t, 1], T[t, 2])
+        r = po[k] - cp
+        dist2 = np.einsum("ij,ij->i", r, r)
+        # The closest candidate of each point (the first triangle among equals).
+        order = np.lexsort((dist2, k))
+        first = order[np.flatnonzero(np.r_[True, k[order][1:] != k[order][:-1]])]
+        best = cp[first]
         r = po - best
         dist = np.linalg.norm(r, axis=1)
-        d[out] = dist
-        n[out] = r / np.maximum(dist, 1e-300)[:, None]
-        c[out] = best
+        d[exact] = dist
+        n[exact] = r / np.maximum(dist, 1e-300)[:, None]
+        c[exact] = best
     return d - core.radius, n, c
+
+
+def closest_on_triangle_pairs(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Closest point (M, 3) of triangle ``(a[i], b[i], c[i])`` to ``p[i]`` (all (M, 3)):
+    :func:`closest_on_triangles` for given point–triangle pairs."""
+    return _closest_on_triangles(p, a, b, c)
 
 
 def closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Closest points (N, T, 3) of the triangles ``(a, b, c)`` (each (T, 3)) to the points ``p``
     (N, 3), by the Voronoi regions of the triangle (Ericson, Real-Time Collision Detection §5.1.5)."""
-    P = p[:, None, :]
+    return _closest_on_triangles(p[:, None, :], a, b, c)
+
+
+def _closest_on_triangles(P: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Ericson's closest point on triangles, broadcast over the leading axes of ``P, a, b, c``."""
+    def dot(x, y):
+        return np.einsum("...k,...k->...", x, y)
+
     ab, ac = b - a, c - a
     ap, bp, cp = P - a, P - b, P - c
-    d1, d2 = np.einsum("tk,ntk->nt", ab, ap), np.einsum("tk,ntk->nt", ac, ap)
-    d3, d4 = np.einsum("tk,ntk->nt", ab, bp), np.einsum("tk,ntk->nt", ac, bp)
-    d5, d6 = np.einsum("tk,ntk->nt", ab, cp), np.einsum("tk,ntk->nt", ac, cp)
+    d1, d2 = dot(ab, ap), dot(ac, ap)
+    d3, d4 = dot(ab, bp), dot(ac, bp)
+    d5, d6 = dot(ab, cp), dot(ac, cp)
     va = d3 * d6 - d5 * d4
     vb = d5 * d2 - d1 * d6
     vc = d1 * d4 - d3 * d2
@@ -318,11 +357,14 @@ class Features:
 
 
 def _vertices_against(core_v: ConvexCore, R_v: np.ndarray, o_v: np.ndarray,
-                      core_s: ConvexCore, R_s: np.ndarray, o_s: np.ndarray):
-    """Vertices of ``core_v`` (pose R_v, o_v) against the solid ``core_s``: world d, n (from s
-    to v), vertex points, core points."""
-    v_W = core_v.vertices @ R_v.T + o_v
-    d, n_S, c_S = point_core_distance(core_s, (v_W - o_s) @ R_s)
+                      core_s: ConvexCore, R_s: np.ndarray, o_s: np.ndarray, max_distance: float = np.inf,
+                      which: np.ndarray | None = None):
+    """Vertices of ``core_v`` (pose R_v, o_v; only those indexed by ``which`` if given) against
+    the solid ``core_s``: world d, n (from s to v), vertex points, core points; beyond
+    ``max_distance``, d is a lower bound (:func:`point_core_distance`)."""
+    V = core_v.vertices if which is None else core_v.vertices[which]
+    v_W = V @ R_v.T + o_v
+    d, n_S, c_S = point_core_distance(core_s, (v_W - o_s) @ R_s, max_distance + core_v.radius)
     return d - core_v.radius, n_S @ R_s.T, v_W, c_S @ R_s.T + o_s
 
 
@@ -361,10 +403,19 @@ def pair_features(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB
     """
     RA, oA = X_WA[:3, :3], X_WA[:3, 3]
     RB, oB = X_WB[:3, :3], X_WB[:3, 3]
-    dA, nA, vA, cB = _vertices_against(core_A, RA, oA, core_B, RB, oB)  # n from B to A's vertex
-    dB, nB, vB, cA = _vertices_against(core_B, RB, oB, core_A, RA, oA)  # n from A to B's vertex
-    VA, VB = len(dA), len(dB)
-    ds, ns, pAs, pBs, idl = [dA, dB], [nA, -nB], [vA, cA], [cB, vB], [np.arange(VA + VB)]
+    VA, VB = len(core_A.vertices), len(core_B.vertices)
+    if ids is None:
+        which_A = which_B = None
+        id_vertices = np.arange(VA + VB)
+    else:
+        ids = np.asarray(ids)
+        which_A = np.unique(ids[ids < VA])
+        which_B = np.unique(ids[(ids >= VA) & (ids < VA + VB)]) - VA
+        id_vertices = np.concatenate([which_A, VA + which_B])
+    # n from B to A's vertex, and from A to B's vertex.
+    dA, nA, vA, cB = _vertices_against(core_A, RA, oA, core_B, RB, oB, max_distance, which_A)
+    dB, nB, vB, cA = _vertices_against(core_B, RB, oB, core_A, RA, oA, max_distance, which_B)
+    ds, ns, pAs, pBs, idl = [dA, dB], [nA, -nB], [vA, cA], [cB, vB], [id_vertices]
     EA, EB = len(core_A.edges), len(core_B.edges)
     if EA and EB:
         eA = core_A.edges @ RA.T + oA  # (EA, 2, 3)
@@ -409,4 +460,5 @@ def pair_features(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB
 
 
 __all__ = ["ConvexCore", "box_core", "capsule_core", "sphere_core", "polytope_core", "cylinder_core",
-           "CYLINDER_EXCESS", "point_core_distance", "closest_on_triangles", "segment_segment", "Features", "pair_features"]
+           "CYLINDER_EXCESS", "point_core_distance", "closest_on_triangles", "closest_on_triangle_pairs",
+           "segment_segment", "Features", "pair_features"]
