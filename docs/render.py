@@ -9,7 +9,7 @@ artefact disagree.
 
 Single figures in prose are inline spans, ``<!-- v ALIAS PATH FORMAT [SCALE] -->text<!-- /v -->``:
 the value at ``PATH`` (keys joined by ``.``, list indices as integers) of the artefact ``ALIAS``
-(:data:`ARTEFACTS`), times ``SCALE``, formatted with ``FORMAT`` (``format(x, FORMAT)``; ``e1``
+(:data:`ARTEFACTS`; ``quietest.`` starts at a benchmark's quietest repetition), times ``SCALE``, formatted with ``FORMAT`` (``format(x, FORMAT)``; ``e1``
 writes ``4·10⁻⁴``). The comments are invisible in rendered Markdown.
 
     python docs/render.py           # rewrite every block
@@ -95,7 +95,13 @@ def inline_value(spec: str) -> str:
     alias, path, form, *scale = spec.split()
     if not exists(ARTEFACTS[alias]):
         return NOT_MEASURED
-    value = lookup(load_json(ARTEFACTS[alias]), path)
+    data = load_json(ARTEFACTS[alias])
+    if path.startswith("quietest."):  # a benchmark's quietest repetition, whichever it is
+        path = f"repetitions.{data['quietest']}.{path[len('quietest.'):]}"
+    try:
+        value = lookup(data, path)
+    except (KeyError, IndexError, TypeError):  # a file of another schema: tests/test_docs.py flags it
+        return NOT_MEASURED
     if scale and value is not None:
         value = value * float(scale[0])
     if form == "d":
@@ -175,7 +181,7 @@ def goals_table(stem: str, section: str = "goals") -> str:
     method and run."""
     rel, before_rel = f"docs/results/{stem}.json", f"docs/results/{stem}_before.json"
     if not exists(rel):
-        return f"_Not measured yet: `{rel}` does not exist._\n"
+        return missing(rel)
     after = load_json(rel)
     before = load_json(before_rel) if exists(before_rel) else None
     rows = after.get(section) or []
@@ -201,6 +207,64 @@ def goals_table(stem: str, section: str = "goals") -> str:
         lines.append(run_line("Before", before) + "; after: " + run_line("", after)[2:] + ".")
     else:
         lines.append(run_line("Measured", after) + ".")
+    return "\n".join(lines) + "\n"
+
+
+def missing(rel: str) -> str:
+    return f"_Not measured yet: `{rel}` does not exist._\n"
+
+
+STAGES = [("step_us", "step"), ("kinematics_us", "kinematics"), ("rows_us", "rows"), ("solve_us", "solve"),
+          ("post_us", "post")]
+
+
+def step_breakdown() -> str:
+    """Each run of ``step_latency.json``'s quietest repetition: the step's median, p90 and p99 and
+    the median of each stage (``VfiDiagnostics.timings_s``), µs, and the ratio to DQ's step."""
+    rel = ARTEFACTS["step_latency"]
+    if not exists(rel):
+        return missing(rel)
+    d = load_json(rel)
+    reps = d.get("repetitions") or [{}]
+    rep = reps[d.get("quietest", 0)] if isinstance(d.get("quietest"), int) and d["quietest"] < len(reps) else reps[0]
+    lines = ["| run | DOF | rows | median | p90 | p99 | kinematics | rows | solve | post | ours / DQ (paper's way) |",
+             "|---" * 11 + "|"]
+    med = lambda r, k: (r.get(k) or {}).get("median")
+    for run, r in (rep.get("ours") or {}).items():
+        step = r.get("step_us") or {}
+        cells = [str(r.get("dof", "–")), str(r.get("rows", "–")), fmt(step.get("median"), ".0f"),
+                 fmt(step.get("p90"), ".0f"), fmt(step.get("p99"), ".0f")]
+        cells += [fmt(med(r, k), ".0f") for k, _ in STAGES[1:]]
+        ratio = r.get("ratio_to_dq_paper")
+        cells.append("–" if ratio is None else fmt(ratio, ".2f") + "×")
+        lines.append(f"| {run} | " + " | ".join(cells) + " |")
+    for name, r in (rep.get("dq") or {}).items():
+        if isinstance(r, dict) and "step_us" in r:
+            step = r["step_us"]
+            lines.append(f"| DQ Robotics, {name} | | 15 | {fmt(step.get('median'), '.0f')} | {fmt(step.get('p90'), '.0f')} | "
+                         f"{fmt(step.get('p99'), '.0f')} | | | | | |")
+    load = rep.get("load_before")
+    lines += ["", run_line("Measured", d) + (f"; this repetition's 1-min load before it {fmt(load, '.1f')}" if isinstance(load, (int, float)) else "")
+              + ". Times in µs; p90/p99 on a shared machine include other jobs' preemptions."]
+    return "\n".join(lines) + "\n"
+
+
+def step_floor() -> str:
+    """``step_floor.json``: the velocity step's Drake calls and daqp solve alone, against DQ."""
+    rel = ARTEFACTS["step_floor"]
+    if not exists(rel):
+        return missing(rel)
+    d = load_json(rel)
+    t = d.get("timings") or {}
+    labels = {"drake": "the step's Drake calls alone", "qp": "its daqp solve alone", "step": "the whole velocity step (daqp)",
+              "dq": "DQ Robotics' step"}
+    lines = ["| timed | median (µs) | p90 (µs) |", "|---|---|---|"]
+    for k, v in t.items():
+        lines.append(f"| {labels.get(k, k)} | {fmt(v.get('median'), '.0f')} | {fmt(v.get('p90'), '.0f')} |")
+    ratio = lambda k: "–" if d.get(k) is None else fmt(d[k], ".2f") + "×"
+    lines += ["", f"Floor (Drake calls + solve) {fmt(d.get('floor_us'), '.0f')} µs = {ratio('floor_to_dq')} DQ's step; "
+              f"the whole step {ratio('step_to_dq')}; numpy and Python glue {fmt(d.get('numpy_and_python_us'), '.0f')} µs. "
+              + run_line("Measured", d) + "."]
     return "\n".join(lines) + "\n"
 
 
@@ -293,6 +357,8 @@ BLOCKS: dict[str, Callable[[], str]] = {
     **{f"goals-{stem}": (lambda stem=stem: goals_table(stem))
        for stem in ("step_latency", "sim_speed", "whole_body_benchmark", "campaign_speed")},
     "goals-step_latency-interleaved": lambda: goals_table("step_latency", "goals_interleaved"),
+    "step-breakdown": step_breakdown,
+    "step-floor": step_floor,
 }
 
 FILES = ["README.md", "docs/reliability.md", "docs/collisions.md", "docs/hardware.md", "benchmarks/README.md"]

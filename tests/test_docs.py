@@ -71,6 +71,17 @@ def test_a_changed_figure_makes_its_block_and_its_spans_stale(render, monkeypatc
             assert f"{rel}:{line}:v {m.group('spec')}" in stale, f"{rel}:{line}: {m.group('spec')} does not follow its JSON"
 
 
+def test_every_inline_figure_whose_artefact_exists_is_found_in_it(render):
+    """"not yet measured" only while the artefact is absent: a path the file does not have (a
+    typo, or a schema that changed) fails here instead of rendering silently."""
+    for rel in render.FILES:
+        path = ROOT / rel
+        if path.exists():
+            for m in render.INLINE.finditer(path.read_text()):
+                if render.exists(render.ARTEFACTS[m.group("spec").split()[0]]):
+                    assert render.inline_value(m.group("spec")) != render.NOT_MEASURED, f"{rel}: {m.group('spec')}"
+
+
 def test_every_inline_figure_names_a_known_artefact(render):
     for rel in render.FILES:
         path = ROOT / rel
