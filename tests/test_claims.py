@@ -75,3 +75,29 @@ def test_a_drift_error_shifts_the_held_distance_by_e_over_eta2():
     assert (gains.eta1, gains.eta2) == (1.5, 0.3)
     assert round(1e-3 / gains.eta2 * 1e3, 1) == 3.3
     assert round((gains.eta1 - math.sqrt(gains.eta1 ** 2 - 4 * gains.eta2)) / 2, 2) == 0.24
+
+
+def test_the_prism_of_a_cylinder_lies_at_most_half_a_millimetre_outside_it():
+    """README ("Beyond the paper"): a cylinder's prism on its circumscribed polygon is "≤ 0.5 mm
+    outside it"; ``tests/test_shape_features.py::test_a_cylinder_is_its_circumscribed_prism_within_the_excess``
+    checks the prism against this bound."""
+    from vfi_drake.core.shape_features import CYLINDER_EXCESS
+
+    assert CYLINDER_EXCESS <= 0.5e-3
+
+
+def test_the_cup_tilted_to_the_cone_puts_its_rim_2_5_mm_below_its_base():
+    """README ("The experiment, as set up here"): the cup stops 5 mm above the table, since
+    "touching within the 0.1 rad cone would otherwise put the tilted rim 2.5 mm into it" — the
+    cup's radius times sin(φ_safe), to the claim's rounding."""
+    from pydrake.geometry import Cylinder
+
+    scenario = load_scenario("cup_on_table")
+    model = build_scene_model(scenario)
+    inspector = model.query_object().inspector()
+    cup = model.plant.GetBodyByName("cup")
+    shapes = [inspector.GetShape(g) for g in model.plant.GetCollisionGeometriesForBody(cup)]
+    radius = next(s.radius() for s in shapes if isinstance(s, Cylinder))
+    phi_safe = next(c.phi_safe for c in scenario.controller.constraints if c.kind == "cone")
+    assert phi_safe == 0.1
+    assert round(radius * math.sin(phi_safe) * 1e3, 1) == 2.5
