@@ -70,6 +70,7 @@ class Trajectory:
     t: list = field(default_factory=list)
     q: list = field(default_factory=list)
     step_s: list = field(default_factory=list)
+    cpu_s: list = field(default_factory=list)
     inner_step_s: list = field(default_factory=list)
     breakdown_s: list = field(default_factory=list)
     failures: int = 0
@@ -97,11 +98,12 @@ class OursRun:
         self._state.FixValue(self.context, np.concatenate([self.q, self.v]))
         return np.array(self._command.Eval(self.context))
 
-    def record(self, t: float, cmd: np.ndarray, elapsed: float) -> None:
+    def record(self, t: float, cmd: np.ndarray, elapsed: float, cpu: float) -> None:
         diag = self._diagnostics.Eval(self.context)
         self.log.t.append(t)
         self.log.q.append(self.q.copy())
         self.log.step_s.append(elapsed)
+        self.log.cpu_s.append(cpu)
         self.log.inner_step_s.append(diag.step_time_s)
         self.log.breakdown_s.append(dict(diag.timings_s))
         self.log.failures += int(diag.fallback)
@@ -249,23 +251,26 @@ class MinkRun:
             self._failed = True
         return v[self.qi]
 
-    def record(self, t: float, cmd: np.ndarray, elapsed: float) -> None:
+    def record(self, t: float, cmd: np.ndarray, elapsed: float, cpu: float) -> None:
         self.log.t.append(t)
         self.log.q.append(self.q.copy())
         self.log.step_s.append(elapsed)
+        self.log.cpu_s.append(cpu)
         self.log.failures += int(self._failed)
         self.q = self.q + self.dt * cmd
 
 
 def run_interleaved(runs: list, steps: int, dt: float) -> None:
-    """Step every run once per control period, one after the other, timing each step."""
+    """Step every run once per control period, one after the other, timing each step: wall time
+    (the goal's figure) and this process's CPU time (less sensitive to the other jobs of a shared
+    machine, which preempt a long step more often than a short one)."""
     for k in range(steps):
         t = k * dt
         for r in runs:
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             cmd = r.step(t)
-            elapsed = time.perf_counter() - t0
-            r.record(t, cmd, elapsed)
+            elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
+            r.record(t, cmd, elapsed, cpu)
     for r in runs:  # the state after the last step, as the closed loop's log ends
         r.log.t.append(steps * dt)
         r.log.q.append(r.q.copy())
@@ -331,6 +336,7 @@ def score(run, scenario: Scenario, referee: Referee, scene: SceneModel, model, m
     worst = verdict.worst
     errors = task_errors(scenario, scene, run.q)
     out = {"step_us": stats_us(run.log.step_s[1:]),  # the first step includes one-off setup
+           "step_cpu_us": stats_us(run.log.cpu_s[1:]),
            "steps": len(t), "qp_failures": run.log.failures,
            "min_distance_mm": 1e3 * (worst[cfg.name] + cfg.d_safe),
            "min_distance_pair": verdict.closest.get(cfg.name, ""),
@@ -360,23 +366,29 @@ def available(solvers: list[str], mink_side: bool) -> list[str]:
     return [s for s in solvers if s not in mods or importlib.util.find_spec(mods[s])]
 
 
-def goals(runs: dict, ours: list[str], peer: str) -> list[dict]:
-    """Issue 16's whole-body goal, per our backend against ``peer``: ratio of medians ≤ 1 and no
-    penetration of ours (with mink's penetrations reported next to it)."""
+def goals(runs: dict, ours: list[str], peers: list[str]) -> list[dict]:
+    """Issue 16's whole-body goal, per our backend against each of ``peers``: ratio of wall-time
+    medians ≤ 1 and no penetration of ours (with the peer's penetrations next to it); the CPU-time
+    ratio and each side's violated constraints (the referee's) alongside."""
     out = []
-    p = runs.get(peer)
-    for key in ours:
-        o = runs[key]
-        if p is None:
-            out.append({"goal": GOAL, "run": f"{key} vs {peer}", "status": "not measured"})
-            continue
-        ratio = o["step_us"]["median"] / p["step_us"]["median"]
-        ok = ratio <= 1.0 and o["penetration_steps"] == 0 and o["min_distance_mm"] >= 0.0
-        out.append({"goal": GOAL, "run": f"{key} vs {peer}", "ours_median_us": o["step_us"]["median"],
-                    "peer_median_us": p["step_us"]["median"], "ratio": ratio, "target": 1.0,
-                    "status": "met" if ok else "not met",
-                    "ours_min_distance_mm": o["min_distance_mm"], "peer_min_distance_mm": p["min_distance_mm"],
-                    "ours_penetrations": o["penetration_steps"], "peer_penetrations": p["penetration_steps"]})
+    for peer in peers:
+        p = runs.get(peer)
+        for key in ours:
+            o = runs[key]
+            if p is None:
+                out.append({"goal": GOAL, "run": f"{key} vs {peer}", "status": "not measured"})
+                continue
+            ratio = o["step_us"]["median"] / p["step_us"]["median"]
+            ok = ratio <= 1.0 and o["penetration_steps"] == 0 and o["min_distance_mm"] >= 0.0
+            out.append({"goal": GOAL, "run": f"{key} vs {peer}", "ours_median_us": o["step_us"]["median"],
+                        "peer_median_us": p["step_us"]["median"], "ratio": ratio, "target": 1.0,
+                        "status": "met" if ok else "not met",
+                        "ours_min_distance_mm": o["min_distance_mm"], "peer_min_distance_mm": p["min_distance_mm"],
+                        "ours_penetrations": o["penetration_steps"], "peer_penetrations": p["penetration_steps"],
+                        "ours_median_cpu_us": o["step_cpu_us"]["median"],
+                        "peer_median_cpu_us": p["step_cpu_us"]["median"],
+                        "cpu_ratio": o["step_cpu_us"]["median"] / p["step_cpu_us"]["median"],
+                        "ours_violated": o["violated"], "peer_violated": p["violated"]})
     return out
 
 
@@ -403,12 +415,14 @@ def measure(duration: float | None, solvers: list[str], mink_solvers: list[str],
     referee = Referee(scenario)
     model = mjcf.model()
     scored = {r.name: score(r, scenario, referee, scene, model, mjcf, pairs) for r in runs}
-    peer = next((r.name for r in peers if r.name == "mink/daqp"), peers[0].name if peers else "mink/daqp")
+    # The goal's peer: mink with daqp (its fastest here) and its own gains; then with ours.
+    first = next((r.name for r in peers if r.name == "mink/daqp"), peers[0].name if peers else "mink/daqp")
+    compared = [first] + [r.name for r in peers if r.name.startswith("mink_matched/")]
     return {"scenario": scenario.name, "dof": len(scenario.controlled_joints), "protected_pairs": len(pairs),
             "d_safe_m": cfg.d_safe, "influence_distance_m": cfg.influence_distance,
             "duration_s": scenario.duration, "time_step_s": scenario.time_step,
             "load_before": load_before, "load_after": load_after, "wall_s": wall,
-            "runs": scored, "goals": goals(scored, [r.name for r in ours], peer)}
+            "runs": scored, "goals": goals(scored, [r.name for r in ours], compared)}
 
 
 def task_points(scenario: Scenario) -> dict:
@@ -479,7 +493,7 @@ def print_result(rep: dict) -> None:
         print(f"  {g['run']}: {g['ours_median_us']:.0f} / {g['peer_median_us']:.0f} µs = {g['ratio']:.2f}× "
               f"(target ≤ {g['target']:g}×); min distance {g['ours_min_distance_mm']:.2f} / "
               f"{g['peer_min_distance_mm']:.2f} mm; penetrating steps {g['ours_penetrations']} / "
-              f"{g['peer_penetrations']}: {g['status']}")
+              f"{g['peer_penetrations']}: {g['status']}  (CPU time {g['cpu_ratio']:.2f}×)")
 
 
 def main(argv=None) -> dict:

@@ -185,7 +185,8 @@ def test_smoke_run_writes_the_json_with_both_sides_scored(tmp_path):
         assert abs(r["min_distance_mm"] - r["mujoco_min_distance_mm"]) < 1e-2
         assert r["penetration_steps"] >= 0
     (g,) = rep["goals"]
-    assert set(g) == GOAL_KEYS
+    assert GOAL_KEYS <= set(g)
+    assert g["cpu_ratio"] == pytest.approx(g["ours_median_cpu_us"] / g["peer_median_cpu_us"])
     assert g["run"] == "ours/daqp vs mink/daqp" and g["status"] in {"met", "not met"}
     assert g["ratio"] == pytest.approx(g["ours_median_us"] / g["peer_median_us"])
     assert g["ours_min_distance_mm"] == rep["runs"]["ours/daqp"]["min_distance_mm"]
