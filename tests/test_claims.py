@@ -101,3 +101,13 @@ def test_the_cup_tilted_to_the_cone_puts_its_rim_2_5_mm_below_its_base():
     phi_safe = next(c.phi_safe for c in scenario.controller.constraints if c.kind == "cone")
     assert phi_safe == 0.1
     assert round(radius * math.sin(phi_safe) * 1e3, 1) == 2.5
+
+
+def test_the_cups_prism_has_16_sides():
+    """docs/collisions.md: the cylinder's prism within ``CYLINDER_EXCESS`` = 0.5 mm has "16 sides
+    for the cup" (radius 25 mm, length 80 mm, ``models/cup.sdf``)."""
+    from vfi_drake.core.shape_features import CYLINDER_EXCESS, cylinder_core
+
+    assert CYLINDER_EXCESS == 0.5e-3
+    core = cylinder_core(0.025, 0.08)
+    assert len(core.vertices) == 2 * 16
