@@ -163,6 +163,19 @@ def test_mink_collision_limit_covers_our_protected_pairs(exported):
     assert run.collision.collision_detection_distance == cfg.influence_distance
 
 
+def test_our_side_is_the_closed_loop_of_vfi_drake_whole_body():
+    """The benchmark steps our controller through its ports and integrates as the station does:
+    the same trajectory as the closed loop ``vfi-drake whole-body`` simulates."""
+    from vfi_drake.runs.closed_loop import simulate
+
+    scenario = load_scenario("whole_body").replace(duration=0.1)
+    log = simulate(scenario)
+    ours = whole_body.OursRun(scenario, scenario.controller.qp.solver)
+    whole_body.run_interleaved([ours], scenario.num_steps, scenario.time_step)
+    np.testing.assert_allclose(np.array(ours.log.t), np.asarray(log.t), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.array(ours.log.q), np.asarray(log.q), rtol=0, atol=1e-12)
+
+
 GOAL_KEYS = {"goal", "run", "ours_median_us", "peer_median_us", "ratio", "target", "status",
              "ours_min_distance_mm", "peer_min_distance_mm", "ours_penetrations", "peer_penetrations"}
 
