@@ -5,7 +5,8 @@ catalogue table of docs/reliability.md from the same cases, so the documented me
 asserted one. Scenario cases start from the paper's ``diagrams/cup_on_table.yaml`` and break
 one thing; loaded from a file, a message starts with the file's name instead of ``scenario``
 (the catalogue's "names the file" case). ``expected`` is the exact message, or a regular expression (``pattern=True``) for
-messages that carry machine-dependent text (paths, Drake's system names).
+messages that carry machine-dependent text (paths, Drake's system names). ``error`` is the
+exception's type, or ``"exit code 2"`` for a command line that prints the message on stderr.
 """
 
 from __future__ import annotations
@@ -115,6 +116,8 @@ CASES: list[Case] = [
          call="controller_config_type"),
     Case("an error in a scenario file names the file", "`my_scene.yaml`: `controller: {eta: -1}`",
          "my_scene.controller.eta = -1.0: must be > 0", call="file_root"),
+    Case("the same through the command line", "`vfi-drake simulate my_scene.yaml`, `controller: {eta: -1}`",
+         "vfi-drake simulate: error: my_scene.controller.eta = -1.0: must be > 0", call="cli_file_root", error="exit code 2"),
     Case("missing `base:` file", "`base: nonexistent.yaml`", "scenario file 'nonexistent\\.yaml' not found \\(looked for .*/nonexistent\\.yaml\\)", call="missing_base", error="FileNotFoundError", pattern=True),
     Case("invalid YAML", "`time_step: [1`", '.*/b\\.yaml: not valid YAML: while parsing a flow sequence\\n.*line 1, column 12:\\n    time_step: \\[1\\n.*', call="invalid_yaml", pattern=True),
     Case("wrong-size state connected to a controller", "20-vector into `state` (30)", 'DiagramBuilder::Connect: Mismatched vector sizes while connecting output port y0 of System \\S+ \\(size 20\\) to input port state of System \\S+ \\(size 30\\)\\.?', call="state_connect",

@@ -54,6 +54,21 @@ def missing_required_key(tmp_path):
     from_dict(Needs, {}, "cfg")
 
 
+def cli_file_root(tmp_path) -> tuple[int, str]:
+    """``vfi-drake simulate`` on the file of ``file_root``: its exit code and what it printed."""
+    import contextlib
+    import io
+
+    from vfi_drake.runs.cli import main
+
+    (tmp_path / "cup_on_table.yaml").write_text((DIAGRAMS_DIR / "cup_on_table.yaml").read_text())
+    (tmp_path / "my_scene.yaml").write_text("base: cup_on_table.yaml\ncontroller: {eta: -1}\n")
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        rc = main(["simulate", str(tmp_path / "my_scene.yaml"), "--no-html", "--out", str(tmp_path / "out")])
+    return rc, err.getvalue()
+
+
 def missing_base(tmp_path):
     (tmp_path / "a.yaml").write_text("base: nonexistent.yaml\n")
     load_scenario(tmp_path / "a.yaml")
@@ -97,6 +112,7 @@ CALLS = {
     "qp_max_iter_zero": lambda tmp_path: QpConfig(max_iter=0),
     "controller_config_type": lambda tmp_path: from_dict(ControllerConfig, {"kd": "high"}),
     "file_root": file_root,
+    "cli_file_root": cli_file_root,
     "missing_base": missing_base,
     "invalid_yaml": invalid_yaml,
     "state_connect": state_connect,
@@ -106,7 +122,13 @@ CALLS = {
 
 
 def raise_case(case: Case, tmp_path) -> str:
-    """Make the case's bad input; return the message of the error it raises."""
+    """Make the case's bad input; return the message of the error it raises (or, for the command
+    line, the one line it prints, after checking its exit code)."""
+    if case.error.startswith("exit code "):
+        rc, err = CALLS[case.call](tmp_path)
+        assert rc == int(case.error.split()[-1]), err
+        assert err.endswith("\n") and err.count("\n") == 1, err
+        return err[:-1]
     with pytest.raises(ERRORS[case.error]) as e:
         if case.call is not None:
             CALLS[case.call](tmp_path)
