@@ -60,6 +60,23 @@ class MjcfScene:
         """For each Drake joint in q order, its MuJoCo qpos address."""
         return np.array([model.jnt_qposadr[model.joint(name).id] for name in self.joints], dtype=int)
 
+    def min_distance(self, model, pairs, qs, max_distance: float = 0.2) -> float:
+        """MuJoCo's minimum ``mj_geomDistance`` over the geom-name ``pairs`` along the Drake-order
+        positions ``qs`` (capped at ``max_distance``)."""
+        import mujoco
+
+        data = mujoco.MjData(model)
+        qi = self.qpos_index(model)
+        ids = [(model.geom(a).id, model.geom(b).id) for a, b in pairs]
+        fromto = np.zeros(6)
+        best = max_distance
+        for q in qs:
+            data.qpos[qi] = q
+            mujoco.mj_kinematics(model, data)
+            for a, b in ids:
+                best = min(best, mujoco.mj_geomDistance(model, data, a, b, max_distance, fromto))
+        return float(best)
+
     def write(self, path: Path) -> Path:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)

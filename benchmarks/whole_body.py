@@ -12,19 +12,10 @@ same machine load:
   of the closed loop) evaluated through its ports, exactly as the simulator does (``state`` fixed,
   ``command`` evaluated), per QP backend (daqp, the fastest; osqp, the default);
 * **mink** on an MJCF of the same scene written from our model at run time (``mjcf_export.py``:
-  the same joint tree, limits and convex collision hulls, the table as a box): the cup task as a
-  ``mink.Task`` (a point-to-plane distance: mink has no 1-D frame task) and the right hand as a
-  position-only ``FrameTask`` (target rotation reset to the current one each step, so its error is
-  the position error), both with our task gain and damping (``gain = η·Δt``, ``damping = λ²``:
-  mink's objective in Δq is ours in q̇ scaled by Δt²); ``ConfigurationLimit``, ``VelocityLimit``
-  (our speed limits) and ``CollisionAvoidanceLimit`` over **our** protected geometry pairs (mink's
-  own pair filters would drop two of them: a link whose weld's parent is the world against the
-  table, and the cup against the upper arm its forearm hangs from), ``minimum_distance = d_safe``,
-  ``collision_detection_distance = influence_distance``; solved with daqp (and quadprog, osqp).
-  Its gains: mink's defaults (collision 0.85, configuration 0.95: ``mink``) and, with
-  ``--matched``, ours (``mink_matched``: collision ``η·Δt²``, since mink bounds the displacement
-  by ``gain·(d − d_min)/Δt``; configuration ``η·Δt``). mink has no cone limit: the cup cone is
-  ours only (the referee scores it for both).
+  the same joint tree, limits and convex collision hulls, the table as a box), with tasks and
+  limits matched to ours as far as mink can express them: :data:`MODEL_DIFFERENCES` says where
+  it cannot (it goes into the JSON). Its gains: mink's defaults (``mink/*``) and, with
+  ``--matched``, ours (``mink_matched/*``).
 
 A mink step is ``Configuration.update(q)`` + the target update + ``solve_ik``; ours is the
 controller's cache evaluation from the state. Both trajectories are then replayed through our
@@ -309,23 +300,6 @@ def task_errors(scenario: Scenario, scene: SceneModel, q: np.ndarray) -> np.ndar
     return np.array(out)
 
 
-def mujoco_min_distance(model, mjcf: MjcfScene, pairs, qs, max_distance: float = 0.2) -> float:
-    """MuJoCo's minimum ``mj_geomDistance`` over ``pairs`` along a trajectory (cross-check)."""
-    import mujoco
-
-    data = mujoco.MjData(model)
-    qi = mjcf.qpos_index(model)
-    ids = [(model.geom(a).id, model.geom(b).id) for a, b in pairs]
-    fromto = np.zeros(6)
-    best = max_distance
-    for q in qs:
-        data.qpos[qi] = q
-        mujoco.mj_kinematics(model, data)
-        for a, b in ids:
-            best = min(best, mujoco.mj_geomDistance(model, data, a, b, max_distance, fromto))
-    return float(best)
-
-
 def score(run, scenario: Scenario, referee: Referee, scene: SceneModel, model, mjcf, pairs) -> dict:
     """The referee's verdict of one run's trajectory (replayed through our plant) and its timings."""
     t = np.array(run.log.t)
@@ -344,7 +318,7 @@ def score(run, scenario: Scenario, referee: Referee, scene: SceneModel, model, m
            "penetrating_bodies": verdict.penetrating_bodies,
            "max_penetration_mm": 1e3 * verdict.max_penetration_m,
            "worst_margins": worst, "violated": verdict.violated,
-           "mujoco_min_distance_mm": 1e3 * mujoco_min_distance(model, mjcf, pairs, q),
+           "mujoco_min_distance_mm": 1e3 * mjcf.min_distance(model, pairs, q),
            "final_task_errors_m": errors.tolist()}
     if run.log.inner_step_s:
         out["controller_step_us"] = stats_us(run.log.inner_step_s[1:])
@@ -385,10 +359,9 @@ def goals(runs: dict, ours: list[str], peers: list[str]) -> list[dict]:
                         "status": "met" if ok else "not met",
                         "ours_min_distance_mm": o["min_distance_mm"], "peer_min_distance_mm": p["min_distance_mm"],
                         "ours_penetrations": o["penetration_steps"], "peer_penetrations": p["penetration_steps"],
-                        "ours_median_cpu_us": o["step_cpu_us"]["median"],
-                        "peer_median_cpu_us": p["step_cpu_us"]["median"],
                         "cpu_ratio": o["step_cpu_us"]["median"] / p["step_cpu_us"]["median"],
-                        "ours_violated": o["violated"], "peer_violated": p["violated"]})
+                        "ours_violated": ", ".join(o["violated"]) or "none",
+                        "peer_violated": ", ".join(p["violated"]) or "none"})
     return out
 
 
@@ -407,11 +380,9 @@ def measure(duration: float | None, solvers: list[str], mink_solvers: list[str],
     # Alternate ours and mink in the step order.
     for i in range(max(len(ours), len(peers))):
         runs += ours[i:i + 1] + peers[i:i + 1]
-    load_before = machine()["load_avg_1min"]
     start = time.perf_counter()
     run_interleaved(runs, scenario.num_steps, scenario.time_step)
     wall = time.perf_counter() - start
-    load_after = machine()["load_avg_1min"]
     referee = Referee(scenario)
     model = mjcf.model()
     scored = {r.name: score(r, scenario, referee, scene, model, mjcf, pairs) for r in runs}
@@ -421,7 +392,7 @@ def measure(duration: float | None, solvers: list[str], mink_solvers: list[str],
     return {"scenario": scenario.name, "dof": len(scenario.controlled_joints), "protected_pairs": len(pairs),
             "d_safe_m": cfg.d_safe, "influence_distance_m": cfg.influence_distance,
             "duration_s": scenario.duration, "time_step_s": scenario.time_step,
-            "load_before": load_before, "load_after": load_after, "wall_s": wall,
+            "wall_s": wall,
             "runs": scored, "goals": goals(scored, [r.name for r in ours], compared)}
 
 
@@ -436,7 +407,8 @@ def task_points(scenario: Scenario) -> dict:
 #: convex hulls of the collision meshes, the cup cylinder, the table box; the protected pairs).
 MODEL_DIFFERENCES = [
     "cup task: a mink.Task subclass (1-D point-to-plane distance, e = n^T(p - o) - target, J = n^T J_p) with our "
-    "weight, gain eta*dt and damping lambda^2; mink's FrameTask is 3-D/6-D and cannot express a 1-D plane task",
+    "weight, gain eta*dt and damping lambda^2 (mink's objective in dq is ours in qdot times dt^2); mink's "
+    "FrameTask is 3-D/6-D and cannot express a 1-D plane task",
     "right-hand task: mink.FrameTask, position cost = our weight, orientation cost 0, target rotation reset to the "
     "current one each step (its error is then our position error)",
     "cup cone (phi_safe 0.1 rad): ours only, mink has no cone limit; the referee scores it for both",
@@ -477,7 +449,8 @@ def versions() -> dict:
 def print_result(rep: dict) -> None:
     print(f"\n{rep['scenario']}: {rep['dof']} DOF, {rep['protected_pairs']} protected pairs, d_safe "
           f"{1e3 * rep['d_safe_m']:.0f} mm, {rep['duration_s']:g} s at {1 / rep['time_step_s']:.0f} Hz; "
-          f"load average (1 min) {rep['load_before']:.2f} before, {rep['load_after']:.2f} after")
+          f"load average (1 min) {rep['machine']['loadavg_before'][0]:.2f} before, "
+          f"{rep['machine']['loadavg_after'][0]:.2f} after")
     print(f"{'run':22s} {'median':>8s} {'p90':>8s} {'p99':>8s} µs  {'min d':>8s} mm {'(MuJoCo)':>9s}  "
           f"{'pen. steps':>10s} {'max pen':>8s}  fails  task errors [m]")
     for key, r in rep["runs"].items():
@@ -511,6 +484,7 @@ def main(argv=None) -> dict:
     argv_used = argv if argv is not None else sys.argv[1:]
     result = {"command": " ".join(["python benchmarks/whole_body.py", *argv_used]), "commit": git_commit(),
               "machine": {"cpu": m0["cpu"], "nproc": m0["nproc"], "python": m0["python"],
+                          "load_avg_1min": m0["load_avg_1min"],
                           "uptime_before": up0, "uptime_after": up1,
                           "loadavg_before": up0["loadavg"],
                           "loadavg_after": up1["loadavg"]},

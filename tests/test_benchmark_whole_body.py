@@ -188,7 +188,7 @@ def test_smoke_run_writes_the_json_with_both_sides_scored(tmp_path):
     rep = json.loads(out.read_text())
     assert rep["command"].startswith("python benchmarks/whole_body.py")
     assert rep["commit"]
-    assert {"cpu", "uptime_before", "uptime_after", "loadavg_before", "loadavg_after"} <= set(rep["machine"])
+    assert {"cpu", "load_avg_1min", "uptime_before", "uptime_after", "loadavg_before", "loadavg_after"} <= set(rep["machine"])
     assert rep["model_differences"]
     assert set(rep["runs"]) == {"ours/daqp", "mink/daqp"}
     for r in rep["runs"].values():
@@ -199,7 +199,9 @@ def test_smoke_run_writes_the_json_with_both_sides_scored(tmp_path):
         assert r["penetration_steps"] >= 0
     (g,) = rep["goals"]
     assert GOAL_KEYS <= set(g)
-    assert g["cpu_ratio"] == pytest.approx(g["ours_median_cpu_us"] / g["peer_median_cpu_us"])
+    cpu = [rep["runs"][k]["step_cpu_us"]["median"] for k in ("ours/daqp", "mink/daqp")]
+    assert g["cpu_ratio"] == pytest.approx(cpu[0] / cpu[1])
+    assert isinstance(g["ours_violated"], str) and isinstance(g["peer_violated"], str)
     assert g["run"] == "ours/daqp vs mink/daqp" and g["status"] in {"met", "not met"}
     assert g["ratio"] == pytest.approx(g["ours_median_us"] / g["peer_median_us"])
     assert g["ours_min_distance_mm"] == rep["runs"]["ours/daqp"]["min_distance_mm"]
