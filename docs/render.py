@@ -144,17 +144,21 @@ def reproduce_table() -> str:
 
 
 # Column formats of the benchmarks' goals tables, by key (a key not listed is shown as it is).
-GOAL_FORMATS = {"ratio": (".2f", "×"), "target": (".2f", "×"), "realtime_factor": (".2f", "×"),
+GOAL_FORMATS = {"ratio": (".2f", "×"), "cpu_ratio": (".2f", "×"), "target": (".2f", "×"), "realtime_factor": (".2f", "×"),
                 "baseline_episodes_per_min": (".1f", ""), "ours_episodes_per_min": (".1f", "")}
 GOAL_HEADERS = {"ours_median_us": "ours median (µs)", "dq_median_us": "DQ median (µs)",
                 "peer_median_us": "peer median (µs)", "realtime_factor": "real-time factor",
                 "ours_min_distance_mm": "ours min distance (mm)", "peer_min_distance_mm": "peer min distance (mm)",
                 "ours_penetrations": "ours penetrations", "peer_penetrations": "peer penetrations",
-                "baseline_episodes_per_min": "baseline episodes/min", "ours_episodes_per_min": "ours episodes/min"}
+                "baseline_episodes_per_min": "baseline episodes/min", "ours_episodes_per_min": "ours episodes/min",
+                "ours_median_cpu_us": "ours median CPU (µs)", "peer_median_cpu_us": "peer median CPU (µs)",
+                "cpu_ratio": "CPU ratio", "ours_violated": "ours violated", "peer_violated": "peer violated"}
 GOAL_KEY = ("goal", "method", "run")
 
 
 def goal_cell(key: str, value) -> str:
+    if isinstance(value, list):
+        return ", ".join(map(str, value)) or "none"
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return "–" if value is None else str(value)
     if key in GOAL_FORMATS:
