@@ -341,3 +341,43 @@ def test_feature_rows_hold_the_campaign_episode_that_crept():
     rows = loop.logger.rows
     verdict = Referee(sc).score(np.array([r[0] for r in rows]), np.array([r[1][:15] for r in rows]))
     assert verdict.worst["scene_collision"] > -1e-4
+
+
+def test_batched_point_rows_are_drakes_per_body_jacobians(scenario, evaluator):
+    """SceneKinematics' rows ``Σ n̂ᵀ J_p`` and ``Σ n̂ᵀ a_p`` (one Jacobian per branch, one bias
+    call) equal Drake's per-body translational Jacobians and bias accelerations of the points,
+    and its point rates equal ``n̂ᵀ(J_pA − J_pB) v``."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    plant, ctx, kin = evaluator.plant, evaluator._plant_context, evaluator.kinematics
+    bodies = sorted({b for b in evaluator._gid_body.values() if b is not None}, key=lambda b: int(b.index()))
+    rng = np.random.default_rng(8)
+    W, jw = plant.world_frame(), JacobianWrtVariable.kV
+    for q, v, _ in _random_states(scenario, 3, 5):
+        evaluator.set_state(q, v)
+        m = 40
+        which = rng.integers(0, len(bodies), m)
+        p_B = rng.normal(scale=0.05, size=(m, 3))
+        n = rng.normal(size=(m, 3))
+        rows = rng.integers(0, 12, m)
+        slots = np.array([kin.slot(bodies[i]) for i in which])
+        J, bias = kin.normal_rows(rows, slots, p_B, n, 12, with_bias=True)
+        J0, _ = kin.normal_rows(rows, slots, p_B, n, 12)
+        J_ref, bias_ref = np.zeros_like(J), np.zeros(12)
+        for e in range(m):
+            frame = bodies[which[e]].body_frame()
+            Jp = plant.CalcJacobianTranslationalVelocity(ctx, jw, frame, p_B[e], W, W)
+            ap = plant.CalcBiasTranslationalAcceleration(ctx, jw, frame, p_B[e], W, W)[:, 0]
+            J_ref[rows[e]] += n[e] @ Jp
+            bias_ref[rows[e]] += n[e] @ ap
+        np.testing.assert_allclose(J, J_ref, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(J0, J_ref, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(bias, bias_ref, rtol=1e-9, atol=1e-12)
+        X = [kin.pose(bodies[i]) for i in which]
+        p_W = np.array([Xe[:3, :3] @ p + Xe[:3, 3] for Xe, p in zip(X, p_B)])
+        np.testing.assert_allclose(kin.to_body(slots, p_W), p_B, atol=1e-14)
+        half = m // 2
+        rate = kin.point_rates(slots[:half], p_W[:half], slots[half:], p_W[half:], n[:half])
+        J_A, _ = kin.normal_rows(np.arange(half), slots[:half], p_B[:half], n[:half], half)
+        J_B, _ = kin.normal_rows(np.arange(half), slots[half:], p_B[half:], n[:half], half)
+        np.testing.assert_allclose(rate, (J_A - J_B) @ v, rtol=0, atol=1e-12)

@@ -60,7 +60,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 
 from vfi_drake.constraints.base import BuildContext, Constraint, PairData, RowBlock, StepState, assemble_rows
 from vfi_drake.constraints.scene_features import FeatureRows, is_featured
-from vfi_drake.constraints.scene_geometry import convex_core, robot_body, tunnelling_margin, witness_jump
+from vfi_drake.constraints.scene_geometry import SceneKinematics, convex_core, robot_body, tunnelling_margin, witness_jump
 from vfi_drake.core.config import ConfigError, require, require_nonnegative, require_positive
 from vfi_drake.core.vfi import VfiGains
 
@@ -209,6 +209,8 @@ class SceneCollisionConstraint(Constraint):
             rows.append((ga, gb, na, nb))
         rows.sort(key=lambda r: (r[2], r[3], inspector.GetName(r[0]), inspector.GetName(r[1])))
         self._slot = {frozenset((r[0], r[1])): i for i, r in enumerate(rows)}
+        # The same look-up by ordered id pair, both orders (cheaper than a frozenset per query pair).
+        self._slot_of = {**{(r[0], r[1]): i for i, r in enumerate(rows)}, **{(r[1], r[0]): i for i, r in enumerate(rows)}}
         self._slot_gids = [(r[0], r[1]) for r in rows]
         self.body_pairs: list[tuple[str, str]] = [(r[2], r[3]) for r in rows]
         counts: dict[tuple[str, str], int] = {}
@@ -218,15 +220,21 @@ class SceneCollisionConstraint(Constraint):
             counts[(a, b)] = k + 1
             self.row_names.append(f"{self.name}[{a}|{b}]" + (f"#{k}" if k else ""))
         self._X_BG = {g: inspector.GetPoseInFrame(g) for r in rows for g in r[:2]}
+        self._R_BG = {g: X.rotation().matrix() for g, X in self._X_BG.items()}
+        self._p_BG = {g: X.translation() for g, X in self._X_BG.items()}
+        self.kinematics = SceneKinematics(plant, self._plant_context,
+                                          [b for b in self._gid_body.values() if b is not None])
+        #: Per geometry of a plant body: (its body's kinematics slot, R_BG, p_BG).
+        self._point_info = {g: (self.kinematics.slot(self._gid_body[g]), self._R_BG[g], self._p_BG[g])
+                            for g in self._X_BG if g not in self._obstacle}
         # Feature rows (shape_features): the slots of two shapes with corners between plant
         # bodies, whose distance is a minimum over several smooth features; SceneGraph's witness
         # row sees one.
         cores = {g: convex_core(inspector.GetShape(g)) for g in {g for r in rows for g in r[:2]} if g not in self._obstacle}
         featured = {i: (r[0], r[1]) for i, r in enumerate(rows)
                     if r[0] in cores and r[1] in cores and is_featured((cores[r[0]], cores[r[1]]))}
-        self.features = FeatureRows(plant, self._plant_context, featured, self._gid_body, cores,
-                                    {g: X.GetAsMatrix4() for g, X in self._X_BG.items()}, self._normal_jacobians,
-                                    self.set_state)
+        self.features = FeatureRows(self.kinematics, featured, self._gid_body, cores,
+                                    {g: X.GetAsMatrix4() for g, X in self._X_BG.items()}, self.set_state)
         self._n_pair_rows = len(self.row_names)
         k_feat = config.feature_rows if featured else 0
         self.row_names += [f"{self.name}[feature#{j}]" for j in range(k_feat)]
@@ -247,23 +255,34 @@ class SceneCollisionConstraint(Constraint):
         moving obstacles, its time."""
         self.plant.SetPositions(self._plant_context, q)
         self.plant.SetVelocities(self._plant_context, np.zeros(self.plant.num_velocities()) if v is None else v)
+        self.kinematics.invalidate()
         if t is not None and self._obstacle:
             self._scene.set_time(t)
 
     def query(self, max_distance: float | None = None):
         """SceneGraph's signed-distance pairs at the current state, within ``max_distance``."""
-        qo = self.plant.get_geometry_query_input_port().Eval(self._plant_context)
         d = self.config.influence_distance if max_distance is None else max_distance
-        return [p for p in qo.ComputeSignedDistancePairwiseClosestPoints(d)
-                if frozenset((p.id_A, p.id_B)) in self._slot]
+        return [p for _, p in self._query_slots(d)]
+
+    def _query_slots(self, max_distance: float) -> list:
+        """``(slot, pair)`` of SceneGraph's signed-distance pairs within ``max_distance``."""
+        qo = self.plant.get_geometry_query_input_port().Eval(self._plant_context)
+        slot_of = self._slot_of
+        out = []
+        for p in qo.ComputeSignedDistancePairwiseClosestPoints(max_distance):
+            i = slot_of.get((p.id_A, p.id_B))
+            if i is not None:
+                out.append((i, p))
+        return out
 
     def distances(self, q: np.ndarray, max_distance: float = 1.0, t: float | None = None) -> np.ndarray:
         """Signed distance of every row's pair at ``q`` (and time ``t``; ``inf`` beyond ``max_distance``)."""
         self.set_state(q, t=t)
         out = np.full(self.num_rows, np.inf)
-        for p in self.query(max_distance):
-            i = self._slot[frozenset((p.id_A, p.id_B))]
-            out[i] = min(out[i], p.distance)
+        for i, p in self._query_slots(max_distance):
+            d = p.distance
+            if d < out[i]:
+                out[i] = d
         return out
 
     # ------------------------------------------------------------------ rows
@@ -274,8 +293,7 @@ class SceneCollisionConstraint(Constraint):
         ``witness``, if given, receives per slot ``(id_A, p_ACa, p_BCb, nhat_BA_W)``."""
         self.set_state(q, v, t)
         best: dict[int, object] = {}
-        for p in self.query(max_distance):
-            i = self._slot[frozenset((p.id_A, p.id_B))]
+        for i, p in self._query_slots(self.config.influence_distance if max_distance is None else max_distance):
             if i not in best or p.distance < best[i].distance:
                 best[i] = p
         if witness is not None:
@@ -286,17 +304,25 @@ class SceneCollisionConstraint(Constraint):
 
     def _batched_witness_terms(self, best: dict) -> dict:
         """``(d, J_d, drift)`` of every slot's pair (``J_d = n̂ᵀ(J_A − J_B)`` and the fixed-normal drift
-        ``n̂ᵀ(a_A − a_B)`` of the witness points), with one Jacobian and one bias call per
-        body; a moving obstacle's witness point adds nothing here (:meth:`obstacle_terms`)."""
+        ``n̂ᵀ(a_A − a_B)`` of the witness points), all points in one batch
+        (:class:`~vfi_drake.constraints.scene_geometry.SceneKinematics`); a moving obstacle's
+        witness point adds nothing here (:meth:`obstacle_terms`)."""
         slots = list(best)
-        entries = []
+        rows, bodies, points, normals = [], [], [], []
+        info = self._point_info
         for j, i in enumerate(slots):
             p = best[i]
-            n = np.asarray(p.nhat_BA_W, float)
-            for gid, p_G, sgn in ((p.id_A, p.p_ACa, 1.0), (p.id_B, p.p_BCb, -1.0)):
-                if gid not in self._obstacle:
-                    entries.append((j, self._gid_body[gid], self._X_BG[gid] @ np.asarray(p_G, float), sgn * n))
-        J, drift = self._normal_jacobians(entries, len(slots), with_bias=True)
+            n = p.nhat_BA_W
+            for gid, p_G, n_G in ((p.id_A, p.p_ACa, n), (p.id_B, p.p_BCb, -n)):
+                g = info.get(gid)
+                if g is not None:  # None: a moving obstacle's point
+                    rows.append(j)
+                    bodies.append(g[0])
+                    points.append(g[1] @ p_G + g[2])
+                    normals.append(n_G)
+        J, drift = self.kinematics.normal_rows(np.array(rows, dtype=np.intp), np.array(bodies, dtype=np.intp),
+                                               np.array(points).reshape(-1, 3), np.array(normals).reshape(-1, 3),
+                                               len(slots), with_bias=True)
         return {i: (float(best[i].distance), J[j], float(drift[j])) for j, i in enumerate(slots)}
 
     def obstacle_terms(self, witness: dict, t: float) -> dict:
@@ -311,25 +337,6 @@ class SceneCollisionConstraint(Constraint):
                     tr = self._obstacle[gid].trajectory
                     out[i] = (sgn * float(n @ tr.velocity_at(t)), sgn * float(n @ tr.acceleration(t)))
         return out
-
-    def _normal_jacobians(self, entries, k: int, with_bias: bool = False):
-        """Rows ``Σ n̂ᵀ J_p`` (and ``Σ n̂ᵀ a_p``, the bias accelerations) over ``entries`` =
-        ``(row, body, p in the body frame, n̂ in the world)``, one Drake call per body."""
-        plant, ctx, W, jw = self.plant, self._plant_context, self._W, self._jw
-        per_body: dict = {}
-        for j, body, p_B, n in entries:
-            per_body.setdefault(body, []).append((j, p_B, n))
-        J = np.zeros((k, plant.num_velocities()))
-        bias = np.zeros(k)
-        for body, items in per_body.items():
-            P = np.array([p for _, p, _ in items]).T  # (3, m)
-            Jp = plant.CalcJacobianTranslationalVelocity(ctx, jw, body.body_frame(), P, W, W)  # (3m, nv)
-            ap = plant.CalcBiasTranslationalAcceleration(ctx, jw, body.body_frame(), P, W, W) if with_bias else None
-            for m, (j, _, n) in enumerate(items):
-                J[j] += n @ Jp[3 * m:3 * m + 3]
-                if with_bias:
-                    bias[j] += float(n @ ap[:, m])
-        return J, bias
 
     def drift_finite_difference(self, q, v, live: dict, witness: dict | None = None) -> dict:
         """``J̇_d v ≈ (J_d(q + h v) − J_d(q)) v / h`` per slot of ``live`` (module docstring).

@@ -13,16 +13,10 @@ of the feature rate along ``h v`` (each feature is C¹ with a Lipschitz gradient
 from __future__ import annotations
 
 import numpy as np
-from pydrake.multibody.plant import MultibodyPlant
-
 from vfi_drake.core.shape_features import ConvexCore, pair_features
 
 # SceneGraph's box/capsule distances can exceed the exact value by this much (tests/test_shape_features.py).
 SCENEGRAPH_TOLERANCE = 1e-4
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 class FeatureRows:
@@ -30,15 +24,15 @@ class FeatureRows:
     model: ``bodies`` maps each geometry to its body, ``cores`` to its
     :class:`~vfi_drake.core.shape_features.ConvexCore` and ``X_BG`` to its 4×4 pose in the body.
 
-    ``normal_jacobians(entries, k)`` is the scene constraint's ``Σ n̂ᵀ J_p`` over entries
-    ``(row, body, p_B, n̂)``; ``set_state(q, v)`` sets the scene model."""
+    ``kinematics`` is the scene constraint's
+    :class:`~vfi_drake.constraints.scene_geometry.SceneKinematics` (body poses, point Jacobians
+    and velocities); ``set_state(q, v)`` sets the scene model."""
 
-    def __init__(self, plant: MultibodyPlant, plant_context, featured: dict, bodies: dict, cores: dict,
-                 X_BG: dict, normal_jacobians, set_state) -> None:
-        self.plant, self.context = plant, plant_context
+    def __init__(self, kinematics, featured: dict, bodies: dict, cores: dict, X_BG: dict, set_state) -> None:
+        self.kinematics = kinematics
         self.featured = featured
         self.bodies, self.cores, self.X_BG = bodies, cores, X_BG
-        self.normal_jacobians, self.set_state = normal_jacobians, set_state
+        self.set_state = set_state
 
     def features(self, slots, max_distance: float, count: int | None = None,
                  pair_distance: dict | None = None, ids: dict | None = None) -> list[tuple]:
@@ -50,7 +44,7 @@ class FeatureRows:
         its features up to SceneGraph's tolerance), pairs are visited closest first and the
         search stops once ``count`` features are closer than every pair not yet visited. With
         ``ids`` (per slot), only those features are evaluated."""
-        plant, ctx = self.plant, self.context
+        kin = self.kinematics
         order = sorted(slots, key=lambda i: pair_distance[i]) if pair_distance is not None else list(slots)
         out: list[tuple] = []
         for i in order:
@@ -62,51 +56,47 @@ class FeatureRows:
                 if out[count - 1][0] < pair_distance[i] - slack:
                     break
             A, B = self.bodies[ga], self.bodies[gb]
-            X_WA = plant.EvalBodyPoseInWorld(ctx, A).GetAsMatrix4() @ self.X_BG[ga]
-            X_WB = plant.EvalBodyPoseInWorld(ctx, B).GetAsMatrix4() @ self.X_BG[gb]
+            X_WA = kin.pose(A) @ self.X_BG[ga]
+            X_WB = kin.pose(B) @ self.X_BG[gb]
             f = pair_features(self.cores[ga], X_WA, self.cores[gb], X_WB, max_distance, None if ids is None else ids[i])
             out.extend((float(f.d[j]), f.n[j], f.p_A[j], f.p_B[j], A, B, (i, int(f.ids[j])), f) for j in range(len(f)))
         out.sort(key=lambda e: e[0])
         return out if count is None else out[:count]
 
+    def _batch(self, feats: list[tuple]):
+        """Per feature: body slots of A and B, the points p_A, p_B and the normal, as arrays."""
+        kin = self.kinematics
+        sA = np.array([kin.slot(f[4]) for f in feats], dtype=np.intp)
+        sB = np.array([kin.slot(f[5]) for f in feats], dtype=np.intp)
+        n = np.array([f[1] for f in feats]).reshape(-1, 3)
+        pA = np.array([f[2] for f in feats]).reshape(-1, 3)
+        pB = np.array([f[3] for f in feats]).reshape(-1, 3)
+        return sA, sB, pA, pB, n
+
     def rates(self, feats: list[tuple]) -> np.ndarray:
         """``n̂ᵀ(v_pA − v_pB)`` of each feature from the bodies' spatial velocities."""
-        plant, ctx = self.plant, self.context
-        twist = {}
-        rates = np.empty(len(feats))
-        for j, (_, n, pA, pB, A, B, *_rest) in enumerate(feats):
-            vel = []
-            for body, p in ((A, pA), (B, pB)):
-                if body not in twist:
-                    V = plant.EvalBodySpatialVelocityInWorld(ctx, body)
-                    twist[body] = (V.translational(), V.rotational(), plant.EvalBodyPoseInWorld(ctx, body).translation())
-                v_o, w, o = twist[body]
-                vel.append(v_o + _cross(w, p - o))
-            rates[j] = float(n @ (vel[0] - vel[1]))
-        return rates
+        sA, sB, pA, pB, n = self._batch(feats)
+        return self.kinematics.point_rates(sA, pA, sB, pB, n)
 
     def terms(self, q, v, slots, count: int, with_drift: bool, zone: float, fd_step: float,
               pair_distance: dict | None = None):
         """``(d, J_d, drift, labels, slots)`` of the ``count`` closest features within ``zone``
         of the featured ``slots`` at ``(q, v)``; the drift ``J̇_d v`` is the finite difference of
         the feature rate along ``h v``, ``h = fd_step/‖v‖``."""
-        plant, ctx = self.plant, self.context
+        kin = self.kinematics
         self.set_state(q, v)
         feats = self.features(slots, zone, count, pair_distance)
         k = len(feats)
         d = np.array([f[0] for f in feats])
-        X_BW = {}
-        entries = []
-        for j, (_, n, pA, pB, A, B, *_rest) in enumerate(feats):
-            for body, p, n_j in ((A, pA, n), (B, pB, -n)):
-                if body not in X_BW:
-                    X_BW[body] = plant.EvalBodyPoseInWorld(ctx, body).inverse()
-                entries.append((j, body, X_BW[body] @ p, n_j))
-        J, _ = self.normal_jacobians(entries, k)
+        sA, sB, pA, pB, n = self._batch(feats)
+        rows = np.concatenate([np.arange(k), np.arange(k)])
+        body_slots = np.concatenate([sA, sB])
+        J, _ = kin.normal_rows(rows, body_slots, kin.to_body(body_slots, np.concatenate([pA, pB])),
+                               np.concatenate([n, -n]), k)
         drift = np.zeros(k)
         speed = float(np.linalg.norm(v))
         if with_drift and k and speed > 0.0:
-            rate0 = self.rates(feats)
+            rate0 = kin.point_rates(sA, pA, sB, pB, n)
             h = fd_step / speed
             self.set_state(q + h * v, v)
             wanted: dict = {}

@@ -1,5 +1,6 @@
 """Geometry helpers of the scene-collision kind: shape descriptions for the feature rows, witness
-jumps, body look-up and the tunnelling guard's bounds (see :mod:`vfi_drake.constraints.scene_collision`)."""
+jumps, body look-up, the per-state kinematics of the bodies carrying collision geometry and the
+tunnelling guard's bounds (see :mod:`vfi_drake.constraints.scene_collision`)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from pydrake.geometry import Box, Capsule, Convex, Cylinder, Mesh, Sphere
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex
 
+from vfi_drake.core.kinematics import FrameKinematics
 from vfi_drake.core.shape_features import ConvexCore, box_core, capsule_core, cylinder_core, polytope_core, sphere_core
 
 
@@ -53,6 +55,87 @@ def _hull_core(shape) -> ConvexCore:
     V = np.array([hull.vertex(i) for i in range(hull.num_vertices())])
     faces = [[hull.element(f).vertex(k) for k in range(hull.element(f).num_vertices())] for f in range(hull.num_faces())]
     return polytope_core(V, faces, "convex")
+
+
+class SceneKinematics:
+    """Poses, Jacobians and bias accelerations of the bodies carrying collision geometry, for
+    the rows of many points at once (:class:`~vfi_drake.core.kinematics.FrameKinematics`: one
+    Drake Jacobian per kinematic branch and one bias call per state, instead of one of each per
+    body and query). Refreshed on first use after :meth:`invalidate` (the owner calls it
+    whenever it sets the plant's state)."""
+
+    def __init__(self, plant: MultibodyPlant, context, bodies) -> None:
+        self.context = context
+        bodies = sorted({int(b.index()): b for b in bodies}.values(), key=lambda b: int(b.index()))
+        self._kin = FrameKinematics(plant, [b.body_frame() for b in bodies])
+        self._slot = {int(b.index()): self._kin.slot(b.body_frame()) for b in bodies}
+        self._fresh = False
+
+    def invalidate(self) -> None:
+        self._fresh = False
+
+    def _cache(self) -> FrameKinematics:
+        if not self._fresh:
+            self._kin.update(self.context, bias=False)
+            self._fresh = True
+        return self._kin
+
+    def slot(self, body) -> int:
+        """The row of ``body`` in the stacked per-body arrays."""
+        return self._slot[int(body.index())]
+
+    def pose(self, body) -> np.ndarray:
+        """4×4 pose of ``body`` in the world."""
+        kin, i = self._cache(), self._slot[int(body.index())]
+        X = np.eye(4)
+        X[:3, :3], X[:3, 3] = kin.R[i], kin.p[i]
+        return X
+
+    def to_body(self, slots: np.ndarray, p_W: np.ndarray) -> np.ndarray:
+        """World points ``p_W`` (m, 3) in the frames of the bodies ``slots`` (m,)."""
+        kin = self._cache()
+        return np.einsum("mji,mj->mi", kin.R[slots], p_W - kin.p[slots])
+
+    def normal_rows(self, rows: np.ndarray, slots: np.ndarray, p_B: np.ndarray, n: np.ndarray, k: int,
+                    with_bias: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """``J[j] = Σ n̂ᵀ J_p`` and ``bias[j] = Σ n̂ᵀ a_p`` (k rows) over the entries ``(rows[e],
+        body slot slots[e], point p_B[e] in that body, world direction n[e])``: the translational
+        Jacobian ``J_p`` and bias acceleration ``a_p`` of each point fixed in its body."""
+        kin = self._cache()
+        nv = kin.nv
+        J = np.zeros((k, nv))
+        bias = np.zeros(k)
+        if not len(rows):
+            return J, bias
+        _, Jp, ap = kin.vector_states(slots, p_B, np.ones(len(slots), bool)) if with_bias else (
+            None, self._point_jacobians(kin, slots, p_B), None)
+        np.add.at(J, rows, np.einsum("mk,mkv->mv", n, Jp))
+        if with_bias:
+            np.add.at(bias, rows, np.einsum("mk,mk->m", n, ap))
+        return J, bias
+
+    @staticmethod
+    def _point_jacobians(kin: FrameKinematics, slots: np.ndarray, p_B: np.ndarray) -> np.ndarray:
+        """``J_p = J_v − [r]× J_ω`` (``r = R p_B``) without the bias accelerations."""
+        r = np.einsum("mij,mj->mi", kin.R[slots], p_B)
+        Jb = kin.J[slots]
+        Jw, Jv = Jb[:, :3], Jb[:, 3:]
+        rx = np.zeros((len(r), 3, 3))
+        rx[:, 0, 1], rx[:, 0, 2], rx[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
+        rx[:, 1, 0], rx[:, 2, 0], rx[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
+        return Jv - rx @ Jw
+
+    def point_rates(self, slots_A: np.ndarray, p_A: np.ndarray, slots_B: np.ndarray, p_B: np.ndarray,
+                    n: np.ndarray) -> np.ndarray:
+        """``n̂ᵀ(v_pA − v_pB)`` of world points ``p_A`` (fixed in bodies ``slots_A``) and ``p_B``."""
+        kin = self._cache()
+
+        def velocity(slots, p):
+            w, v_o = kin.V[slots, :3], kin.V[slots, 3:]
+            r = p - kin.p[slots]
+            return v_o + np.cross(w, r)
+
+        return np.einsum("mk,mk->m", n, velocity(slots_A, p_A) - velocity(slots_B, p_B))
 
 
 def robot_body(plant: MultibodyPlant, name: str, robot_model: str):
@@ -136,5 +219,5 @@ def bounding_radius(inspector, gid) -> float:
     return r + float(np.linalg.norm(X_BG.translation()))
 
 
-__all__ = ["witness_jump", "convex_core", "robot_body", "tunnelling_margin", "displacement_bound_rhs",
+__all__ = ["witness_jump", "convex_core", "SceneKinematics", "robot_body", "tunnelling_margin", "displacement_bound_rhs",
            "max_closing_speed_bound", "bounding_radius"]

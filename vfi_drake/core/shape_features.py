@@ -423,19 +423,20 @@ def pair_features(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB
         if ids is not None:
             pair = np.asarray(ids)[np.asarray(ids) >= VA + VB] - VA - VB
             ia, ib = pair // EB, pair % EB
+        elif np.isfinite(max_distance):
+            # An edge farther than max_distance from the other shape's bounding ball has no
+            # feature within range: drop it before the pairwise solve.
+            near_A = _point_segment_distance(oB, eA) - core_B.bounding_radius - core_A.radius < max_distance
+            near_B = _point_segment_distance(oA, eB) - core_A.bounding_radius - core_B.radius < max_distance
+            # Distances are 1-Lipschitz: along an edge of length L whose ends are d₀ and d₁
+            # away, no point is closer than (d₀ + d₁ − L)/2.
+            near_A &= _edge_lower_bound(core_A, dA) < max_distance
+            near_B &= _edge_lower_bound(core_B, dB) < max_distance
+            # The pairs of near edges only, in the order of the full grid (A's edge major).
+            ia, ib = np.meshgrid(np.flatnonzero(near_A), np.flatnonzero(near_B), indexing="ij")
+            ia, ib = ia.ravel(), ib.ravel()
         else:
             ia, ib = _edge_pairs(EA, EB)
-            if np.isfinite(max_distance):
-                # An edge farther than max_distance from the other shape's bounding ball has no
-                # feature within range: drop it before the pairwise solve.
-                near_A = _point_segment_distance(oB, eA) - core_B.bounding_radius - core_A.radius < max_distance
-                near_B = _point_segment_distance(oA, eB) - core_A.bounding_radius - core_B.radius < max_distance
-                # Distances are 1-Lipschitz: along an edge of length L whose ends are d₀ and d₁
-                # away, no point is closer than (d₀ + d₁ − L)/2.
-                near_A &= _edge_lower_bound(core_A, dA) < max_distance
-                near_B &= _edge_lower_bound(core_B, dB) < max_distance
-                keep = near_A[ia] & near_B[ib]
-                ia, ib = ia[keep], ib[keep]
         if len(ia):
             a0, a1, b0, b1 = eA[ia, 0], eA[ia, 1], eB[ib, 0], eB[ib, 1]
             dist, s, t, pa, pb = segment_segment(a0, a1, b0, b1)
