@@ -9,9 +9,11 @@ A constraint kind is one module (``vfi_drake/constraints/<kind>.py``) holding a 
   by the controller's :class:`~vfi_drake.core.distances.DistanceBatch`;
 - one row specification: either :meth:`~Constraint.row_spec` (one plain VFI row per pair, with
   fixed ``D_safe``, side and limit — the controller then assembles the rows of consecutive such
-  constraints together) or its own :meth:`~Constraint.rows` for rows that change with the state
-  (a switching pair, rows computed from SceneGraph queries, moving obstacles). Both paths end in
-  :func:`assemble_rows`, the only code that turns distances into ``A u ≤ b`` (eqs. 5–7);
+  constraints together; a kind whose row switches between its pairs adds
+  :meth:`~Constraint.choose`, which names the pair each row takes now) or its own
+  :meth:`~Constraint.rows` for rows that change otherwise with the state (rows computed from
+  SceneGraph queries, moving obstacles). Both paths end in :func:`assemble_rows`, the only code
+  that turns distances into ``A u ≤ b`` (eqs. 5–7);
 - :meth:`~Constraint.margin`: its true distance to its boundary recomputed from the plant state
   with its own geometry (numpy from frame poses, or SceneGraph), never from the controller's
   rows — the referee scores every constraint by it;
@@ -221,9 +223,13 @@ class Constraint(ABC):
     spec_rows: ClassVar[bool] = True
     name: str
 
+    #: Whether the rows are the :meth:`row_spec` rows of pairs chosen every step (:meth:`choose`).
+    chooses_pairs: ClassVar[bool] = False
+
     def __init_subclass__(cls, **kwargs) -> None:
         super().__init_subclass__(**kwargs)
         cls.spec_rows = cls.rows is Constraint.rows
+        cls.chooses_pairs = cls.choose is not Constraint.choose
 
     @abstractmethod
     def pairs(self) -> list[Pair]:
@@ -233,6 +239,13 @@ class Constraint(ABC):
         """The rows' fixed data if they are the plain VFI rows of :meth:`pairs` (one row per
         pair); ``None`` for kinds that build their rows in :meth:`rows`."""
         return None
+
+    def choose(self, data: PairData) -> tuple[tuple[int, ...], list[str]]:
+        """For a kind whose rows are plain VFI rows of pairs it picks every step (a switching
+        pair): per :meth:`row_spec` row, the index (into :meth:`pairs`) of the pair that defines
+        it now, and the rows' names. Its :meth:`row_spec` then gives the rows' fixed data, and
+        the controller assembles them with those of the neighbouring spec kinds."""
+        raise NotImplementedError(f"{type(self).__name__} does not choose its pairs")
 
     def rows(self, data: PairData, step: StepState) -> RowBlock:
         """Rows for the current step (default: :meth:`row_spec` applied to the pairs)."""

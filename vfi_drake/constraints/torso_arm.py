@@ -87,6 +87,10 @@ class TorsoArmConstraint(Constraint):
     def pairs(self):
         return self._pairs
 
+    def row_spec(self) -> RowSpec:
+        # The three modes' rows differ only in their names (choose).
+        return self._specs[0]
+
     def select(self, data) -> int:
         """Index of the pair that defines the row now (0 line–line, 1 hand, 2 elbow)."""
         # Plain-float arithmetic on 3-vectors: ~10× cheaper than numpy at this size, and this
@@ -113,9 +117,13 @@ class TorsoArmConstraint(Constraint):
                 return 0
         return 1 if data.values[1] <= data.values[2] else 2
 
-    def rows(self, data, step):
+    def choose(self, data) -> tuple[tuple[int, ...], list[str]]:
         i = self.select(data)
         self.mode = MODES[i]
+        return (i,), self._specs[i].names
+
+    def rows(self, data, step):
+        (i,), _ = self.choose(data)
         sl = slice(i, i + 1)
         return self._specs[i].rows(data.values[sl], data.jacobians[sl], data.biases[sl], step)
 

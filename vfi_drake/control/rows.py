@@ -3,8 +3,9 @@
 The task's pairs and every constraint's pairs are evaluated in one
 :class:`~vfi_drake.core.distances.DistanceBatch` pass. Consecutive constraints whose rows come from their
 :meth:`~vfi_drake.constraints.base.Constraint.row_spec` alone (``spec_rows``) form one segment whose rows are built
-together — their specs concatenated, one :meth:`RowSpec.rows` call, a handful of numpy
-operations for all rows; any other constraint's :meth:`rows` is called on its slice of the
+together — their specs concatenated, one :func:`~vfi_drake.constraints.base.assemble_rows`
+call, a handful of numpy operations for all rows (a kind that chooses its pairs every step, e.g.
+``torso_arm``, joins them with the pairs it chose); any other constraint's :meth:`rows` is called on its slice of the
 batch. Both paths end in the same :func:`~vfi_drake.constraints.base.assemble_rows`.
 """
 
@@ -16,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
-from vfi_drake.constraints.base import Constraint, PairData, RowBlock, RowSpec, StepState
+from vfi_drake.constraints.base import Constraint, PairData, RowBlock, RowSpec, StepState, assemble_rows
 from vfi_drake.core.distances import DistanceBatch
 from vfi_drake.core.vfi import vfi_rhs
 
@@ -33,22 +34,66 @@ class Stacked:
 
 
 class _SpecSegment:
-    """Consecutive constraints whose rows are the plain VFI rows of their pairs."""
+    """Consecutive constraints whose rows are the plain VFI rows of their pairs: one row per pair,
+    or, for a kind with :meth:`~vfi_drake.constraints.base.Constraint.choose`, of the pairs it
+    picks this step."""
 
-    def __init__(self, members: list[tuple[slice, RowSpec]]) -> None:
+    def __init__(self, members: list[tuple[slice, RowSpec, Constraint | None]]) -> None:
         self.slice = slice(members[0][0].start, members[-1][0].stop)
-        self.spec = RowSpec.concatenate([spec for _, spec in members])
+        self.spec = RowSpec.concatenate([spec for _, spec, _ in members])
+        # Per row, its pair in the batch; the rows of choosing kinds are filled in every step.
+        index: list[int] = []
+        self._choosers: list[tuple[int, int, Constraint, slice]] = []
+        for sl, spec, chooser in members:
+            if chooser is not None:
+                self._choosers.append((len(index), len(spec.names), chooser, sl))
+                index.extend([sl.start] * len(spec.names))
+            else:
+                index.extend(range(sl.start, sl.stop))
+        self._index = np.array(index, dtype=np.intp)
+        self._names = list(self.spec.names)
+        self._chosen: tuple | None = None
+        self._chosen_for = None
+
+    def pair_index(self, ev):
+        """The batch index (a slice when fixed) of each row's pair, and the rows' names, at the
+        evaluation ``ev`` (chosen once per evaluation: the re-check's screen reuses the choice
+        of the step's rows)."""
+        if not self._choosers:
+            return self.slice, self._names
+        if ev is self._chosen_for:
+            return self._index, self._names
+        chosen = []
+        for _, _, c, sl in self._choosers:
+            data = PairData(ev.values[sl], ev.jacobians[sl], ev.biases[sl] if ev.biases is not None else None,
+                            ev.xa[sl], ev.xb[sl])
+            chosen.append(c.choose(data))
+        key = tuple(pairs for pairs, _ in chosen)
+        if key != self._chosen:
+            # A new choice: new arrays (blocks of earlier steps keep theirs).
+            index, names = self._index.copy(), list(self.spec.names)
+            for (start, count, _, sl), (pairs, nm) in zip(self._choosers, chosen):
+                index[start:start + count] = sl.start + np.asarray(pairs, dtype=np.intp)
+                names[start:start + count] = nm
+            self._index, self._names, self._chosen = index, names, key
+        self._chosen_for = ev
+        return self._index, self._names
 
     def rows(self, ev, step: StepState, reuse: RowBlock | None) -> RowBlock:
-        sl = self.slice
-        return self.spec.rows(ev.values[sl], ev.jacobians[sl], ev.biases[sl] if ev.biases is not None else None, step)
+        idx, names = self.pair_index(ev)
+        spec = self.spec
+        return assemble_rows(ev.values[idx], ev.jacobians[idx], ev.biases[idx] if ev.biases is not None else None,
+                             step, names=names, D_safe=spec.D_safe, keep_in=spec.keep_in, sign=spec.sign,
+                             limit=spec.limit, spec=spec)
 
     def curvature_terms(self, ev, kappa, cmd, step: StepState, first: RowBlock):
         """``(σκ, b0)`` of these rows (A = σJ): the rows' second-order term along the command and
-        their right-hand sides without the discrete-time correction (``step.dt = 0``)."""
-        spec, sl = self.spec, self.slice
-        b0 = vfi_rhs(step.order, spec.keep_in, ev.values[sl] - spec.D_safe, step.gains, dt=step.dt)
-        return spec.sign * kappa[sl], b0
+        their right-hand sides without the discrete-time correction (``step.dt = 0``), for the
+        pairs the first pass ``first`` chose."""
+        spec = self.spec
+        idx, _ = self.pair_index(ev)
+        b0 = vfi_rhs(step.order, spec.keep_in, first.D - spec.D_safe, step.gains, dt=step.dt)
+        return spec.sign * kappa[idx], b0
 
 
 class _OwnSegment:
@@ -84,14 +129,17 @@ class RowStack:
         pairs = list(task_pairs)
         self.task_slice = slice(0, len(pairs))
         self.segments: list = []
-        run: list[tuple[slice, RowSpec]] = []
+        run: list[tuple[slice, RowSpec, Constraint | None]] = []
         for c in constraints:
             start = len(pairs)
             pairs.extend(c.pairs())
             sl = slice(start, len(pairs))
-            spec = c.row_spec() if c.spec_rows else None
-            if spec is not None and len(spec.names) == sl.stop - sl.start:
-                run.append((sl, spec))
+            spec = c.row_spec() if (c.spec_rows or c.chooses_pairs) else None
+            if spec is not None and c.chooses_pairs and not c.moving:
+                run.append((sl, spec, c))
+                continue
+            if spec is not None and c.spec_rows and len(spec.names) == sl.stop - sl.start:
+                run.append((sl, spec, None))
                 continue
             if run:
                 self.segments.append(_SpecSegment(run))
