@@ -434,7 +434,13 @@ class SceneCollisionConstraint(Constraint):
     def margin(self, plant, context) -> np.ndarray:
         """SceneGraph's signed distance of the closest of this constraint's pairs (its own
         filters and exclusions), minus ``d_safe``, at the positions of ``context``."""
-        d = self.distances(plant.GetPositions(context), self.MARGIN_RANGE, context.get_time())
+        q, t = plant.GetPositions(context), context.get_time()
+        # The closest pair is the closest of those within any range that holds one: look near
+        # first (SceneGraph reports far fewer pairs), then out to MARGIN_RANGE.
+        near = min(self.config.influence_distance, self.MARGIN_RANGE)
+        d = self.distances(q, near, t)
+        if near < self.MARGIN_RANGE and not np.any(np.isfinite(d)):
+            d = self.distances(q, self.MARGIN_RANGE, t)
         if not len(d):
             self._closest = ""
             return np.array([self.MARGIN_RANGE - self.config.d_safe])

@@ -36,12 +36,18 @@ def convex_core(shape) -> ConvexCore | None:
     if isinstance(shape, Sphere):
         return sphere_core(shape.radius())
     if isinstance(shape, Cylinder):
-        return cylinder_core(shape.radius(), shape.length())
+        return _cylinder_core(float(shape.radius()), float(shape.length()))
     if isinstance(shape, (Convex, Mesh)):
         if shape.source().is_path():
             return _mesh_file_core(str(shape.source().path()), tuple(float(x) for x in shape.scale3()))
         return _hull_core(shape)
     return None
+
+
+@functools.lru_cache(maxsize=256)
+def _cylinder_core(radius: float, length: float) -> ConvexCore:
+    """A cylinder's prism core (cached: it is rebuilt for every scene model otherwise)."""
+    return cylinder_core(radius, length)
 
 
 @functools.lru_cache(maxsize=256)

@@ -363,6 +363,9 @@ def _vertices_against(core_v: ConvexCore, R_v: np.ndarray, o_v: np.ndarray,
     the solid ``core_s``: world d, n (from s to v), vertex points, core points; beyond
     ``max_distance``, d is a lower bound (:func:`point_core_distance`)."""
     V = core_v.vertices if which is None else core_v.vertices[which]
+    if not len(V):
+        empty = np.zeros((0, 3))
+        return np.zeros(0), empty, empty, empty
     v_W = V @ R_v.T + o_v
     d, n_S, c_S = point_core_distance(core_s, (v_W - o_s) @ R_s, max_distance + core_v.radius)
     return d - core_v.radius, n_S @ R_s.T, v_W, c_S @ R_s.T + o_s
@@ -432,9 +435,17 @@ def pair_features(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB
             # away, no point is closer than (d₀ + d₁ − L)/2.
             near_A &= _edge_lower_bound(core_A, dA) < max_distance
             near_B &= _edge_lower_bound(core_B, dB) < max_distance
-            # The pairs of near edges only, in the order of the full grid (A's edge major).
+            # The pairs of near edges only, in the order of the full grid (A's edge major), and of
+            # those only the pairs whose edges' bounding balls (about the midpoints, radius half
+            # the length) come within range.
             ia, ib = np.meshgrid(np.flatnonzero(near_A), np.flatnonzero(near_B), indexing="ij")
             ia, ib = ia.ravel(), ib.ravel()
+            mA, mB = 0.5 * (eA[:, 0] + eA[:, 1]), 0.5 * (eB[:, 0] + eB[:, 1])
+            hA = 0.5 * np.linalg.norm(eA[:, 1] - eA[:, 0], axis=1) + core_A.radius
+            hB = 0.5 * np.linalg.norm(eB[:, 1] - eB[:, 0], axis=1) + core_B.radius
+            gap = mA[ia] - mB[ib]
+            keep = np.sqrt(np.einsum("ij,ij->i", gap, gap)) - hA[ia] - hB[ib] < max_distance
+            ia, ib = ia[keep], ib[keep]
         else:
             ia, ib = _edge_pairs(EA, EB)
         if len(ia):
