@@ -37,15 +37,24 @@ def measure(solvers: list[str], torque_duration: float | None) -> dict:
                 s = s.replace(duration=torque_duration)
             log = simulate(s)
             step_us = float(np.median(log.step_time_s[1:])) * 1e6
+            # The controller's own share of the wall time (its diagnostics' step_time_s, every
+            # step); the rest is the plant's discrete step, SceneGraph, the logger and the
+            # diagram: a floor no controller speed-up goes below.
+            controller_s = float(np.sum(log.step_time_s))
+            rest_s = log.wall_time_s - controller_s
             rep["runs"][f"{name}/{solver}"] = {"sim_s": s.duration, "wall_s": log.wall_time_s,
                                                "realtime_factor": s.duration / log.wall_time_s,
-                                               "steps": len(log.t), "controller_step_us_median": step_us}
+                                               "steps": len(log.t), "controller_step_us_median": step_us,
+                                               "controller_wall_s": controller_s, "rest_wall_s": rest_s,
+                                               "rest_us_per_step": 1e6 * rest_s / max(len(log.t), 1),
+                                               "realtime_factor_without_controller": s.duration / rest_s}
     torque = {k: r for k, r in rep["runs"].items() if k.startswith("cup_on_table_torque/")}
     best = max(torque, key=lambda k: torque[k]["realtime_factor"])
     rtf = torque[best]["realtime_factor"]
     rep["goals"] = [{"goal": f"torque experiment ≥ {TORQUE_GOAL:g}× real time, fastest backend", "run": best,
                      "realtime_factor": rtf, "target": TORQUE_GOAL,
-                     "status": "met" if rtf >= TORQUE_GOAL else "not met"}]
+                     "status": "met" if rtf >= TORQUE_GOAL else "not met",
+                     "realtime_factor_without_controller": torque[best]["realtime_factor_without_controller"]}]
     rep["load_after"] = machine()["load_avg_1min"]
     return rep
 
@@ -72,10 +81,14 @@ def main(argv=None) -> dict:
         print(f"\n=== repetition {i + 1}/{len(reps)}{' (quietest)' if i == quietest else ''}: load average "
               f"{rep['load_before']:.2f} before, {rep['load_after']:.2f} after")
         for key, r in rep["runs"].items():
-            print(f"{key:36s} {r['sim_s']:6.1f} s sim / {r['wall_s']:6.2f} s wall = {r['realtime_factor']:6.2f}× real time")
+            print(f"{key:36s} {r['sim_s']:6.1f} s sim / {r['wall_s']:6.2f} s wall = {r['realtime_factor']:6.2f}× real time"
+                  f"; controller {r['controller_wall_s']:6.2f} s ({r['controller_step_us_median']:.0f} µs median step),"
+                  f" the rest {r['rest_wall_s']:6.2f} s ({r['rest_us_per_step']:.0f} µs a step):"
+                  f" {r['realtime_factor_without_controller']:6.2f}× real time at most with a free controller")
     print(f"\nGoal (issue 16), quietest repetition {quietest + 1}:")
     for g in out["goals"]:
-        print(f"  {g['goal']}: {g['run']} {g['realtime_factor']:.2f}× (target ≥ {g['target']:g}×): {g['status']}")
+        print(f"  {g['goal']}: {g['run']} {g['realtime_factor']:.2f}× (target ≥ {g['target']:g}×): {g['status']}"
+              f" (without the controller's time: {g['realtime_factor_without_controller']:.2f}×)")
     if args.json is not None:
         write_json(args.json, out)
         print(f"\nwrote {args.json}")
