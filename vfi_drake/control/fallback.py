@@ -40,6 +40,7 @@ Drake systems.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -286,7 +287,7 @@ def curvature_at_command(qp: StepQp, attempt: Attempt) -> Attempt | None:
     if not (attempt.solved and qp.constrained and qp.dt > 0.0 and qp.A.shape[0] and cfg.curvature_at_command):
         return None
     u1 = attempt.result.u
-    speed = float(np.linalg.norm(u1))
+    speed = math.sqrt(float(u1 @ u1))  # np.linalg.norm's arithmetic, without its dispatch
     if speed == 0.0:
         return None
     A, b, dt = qp.A, qp.b, qp.dt

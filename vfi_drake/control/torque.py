@@ -12,6 +12,7 @@ state commands gravity compensation at the last finite state with status 2.
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -87,7 +88,8 @@ class VfiTorqueController(VfiControllerBase):
         lb = ub = None
         if self.constrained:
             # Eq. (3): γ = k(±1·g − q̇), g = ‖x̃̇‖ (+ g_error_gain·‖x̃‖, see ControllerConfig).
-            g = float(np.linalg.norm(x_rate)) + cfg.g_error_gain * float(np.linalg.norm(x_err))
+            # ‖·‖ as sqrt(x·x): np.linalg.norm's own arithmetic, without its ~3 µs of dispatch.
+            g = math.sqrt(float(x_rate @ x_rate)) + cfg.g_error_gain * math.sqrt(float(x_err @ x_err))
             if moving:
                 # Eq. (3) about the motion the target asks for (q̇_ff, q̈_ff: its damped
                 # least-squares joint motion), so that it damps the rest and not the tracking.
