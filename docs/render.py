@@ -34,7 +34,7 @@ ARTEFACTS = {
     "bad_inputs": "tests/bad_input_cases.py",
     "whole_body": "docs/results/whole_body/summary.json",
     "campaign": "docs/results/campaign/campaign.json",
-    "campaign_200": "docs/results/campaign_200/campaign.json",
+    "campaign_head": "docs/results/campaign_head/campaign.json",
     "step_latency": "docs/results/step_latency.json",
     "step_latency_before": "docs/results/step_latency_before.json",
     "sim_speed": "docs/results/sim_speed.json",
@@ -357,7 +357,7 @@ BLOCKS: dict[str, Callable[[], str]] = {
     "reproduce": reproduce_table,
     "whole-body": whole_body_table,
     "campaign": lambda: campaign_summary("campaign"),
-    "campaign-200": lambda: campaign_summary("campaign_200"),
+    "campaign-head": lambda: campaign_summary("campaign_head"),
     **{f"goals-{stem}": (lambda stem=stem: goals_table(stem))
        for stem in ("step_latency", "sim_speed", "whole_body_benchmark", "campaign_speed")},
     "goals-step_latency-interleaved": lambda: goals_table("step_latency", "goals_interleaved"),
