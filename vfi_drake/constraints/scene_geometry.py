@@ -11,6 +11,7 @@ from pydrake.geometry import Box, Capsule, Convex, Cylinder, Mesh, Sphere
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex
 
+from vfi_drake.core.geometry import cross
 from vfi_drake.core.kinematics import FrameKinematics
 from vfi_drake.core.shape_features import ConvexCore, box_core, capsule_core, cylinder_core, polytope_core, sphere_core
 
@@ -115,9 +116,13 @@ class SceneKinematics:
             return J, bias
         _, Jp, ap = kin.vector_states(slots, p_B, np.ones(len(slots), bool)) if with_bias else (
             None, self._point_jacobians(kin, slots, p_B), None)
-        np.add.at(J, rows, np.einsum("mk,mkv->mv", n, Jp))
+        # Σ over each row's entries as one product with the (k, m) incidence matrix (np.add.at
+        # costs more than the whole product at these sizes).
+        S = np.zeros((k, len(rows)))
+        S[rows, np.arange(len(rows))] = 1.0
+        J = S @ np.einsum("mk,mkv->mv", n, Jp)
         if with_bias:
-            np.add.at(bias, rows, np.einsum("mk,mk->m", n, ap))
+            bias = S @ np.einsum("mk,mk->m", n, ap)
         return J, bias
 
     @staticmethod
@@ -139,7 +144,7 @@ class SceneKinematics:
         def velocity(slots, p):
             w, v_o = kin.V[slots, :3], kin.V[slots, 3:]
             r = p - kin.p[slots]
-            return v_o + np.cross(w, r)
+            return v_o + cross(w, r)
 
         return np.einsum("mk,mk->m", n, velocity(slots_A, p_A) - velocity(slots_B, p_B))
 
