@@ -55,7 +55,10 @@ class ConvexCore:
     ``planes`` (F, 4) ``[n, b]`` with outward unit ``n`` (inside: ``n·p ≤ b`` for all).
     ``excess``: how far the core's surface may lie outside the true shape (a cylinder's prism);
     ``name``: the shape's name in feature labels; ``edge_index`` (E, 2): each edge's vertices;
-    ``triangle_face`` (T,): the face (row of ``planes``) each triangle lies in.
+    ``triangle_face`` (T,): the face (row of ``planes``) each triangle lies in; ``face_edges``
+    (F, K, 4): per face, the in-plane inward normals ``m`` and offsets ``o`` of its K boundary
+    edges (padded with rows that always hold), a point x of the face's plane lying in the face
+    iff ``m·x ≥ o`` for all of them.
     """
 
     kind: Literal["box", "segment", "point", "polytope"]
@@ -69,6 +72,7 @@ class ConvexCore:
     excess: float = 0.0
     edge_index: np.ndarray | None = None
     triangle_face: np.ndarray | None = None
+    face_edges: np.ndarray | None = None
 
     @property
     def bounding_radius(self) -> float:
@@ -114,7 +118,7 @@ def polytope_core(vertices, faces, name: str = "convex", excess: float = 0.0) ->
     if len(V) < 4 or not np.all(np.isfinite(V)):
         raise ValueError(f"polytope: need ≥ 4 finite vertices, got {len(V)}")
     centre = V.mean(axis=0)
-    tris, planes, edges, tri_face = [], [], set(), []
+    tris, planes, edges, tri_face, face_edges = [], [], set(), [], []
     for face in faces:
         f = [int(i) for i in face]
         if len(f) < 3:
@@ -129,11 +133,25 @@ def polytope_core(vertices, faces, name: str = "convex", excess: float = 0.0) ->
         planes.append([*n, b])
         tris += [(V[f[0]], V[f[k]], V[f[k + 1]]) for k in range(1, len(f) - 1)]
         tri_face += [len(planes) - 1] * (len(f) - 2)
+        mid = V[f].mean(axis=0)
+        rims = []
+        for k in range(len(f)):
+            a, b = V[f[k]], V[f[(k + 1) % len(f)]]
+            m = np.cross(n, b - a)
+            m /= np.linalg.norm(m)
+            if m @ (mid - a) < 0.0:
+                m = -m
+            rims.append([*m, float(m @ a)])
+        face_edges.append(rims)
         edges |= {tuple(sorted((f[k], f[(k + 1) % len(f)]))) for k in range(len(f))}
     index = np.array(sorted(edges))
     half = np.abs(V).max(axis=0)
+    K = max(len(r) for r in face_edges)
+    rims = np.tile(np.array([0.0, 0.0, 0.0, -1.0]), (len(face_edges), K, 1))  # padding: 0 ≥ −1
+    for i, r in enumerate(face_edges):
+        rims[i, :len(r)] = r
     return ConvexCore("polytope", half, 0.0, V, V[index], name, np.array(tris), np.array(planes), float(excess), index,
-                      np.array(tri_face))
+                      np.array(tri_face), rims)
 
 
 def cylinder_core(radius: float, length: float, excess: float = CYLINDER_EXCESS) -> ConvexCore:
@@ -207,7 +225,9 @@ def _point_polytope_distance(core: ConvexCore, p: np.ndarray, max_distance: floa
     polytope lies in every face's half-space) and the nearest vertex ``u`` from above. The
     closest point lies on a face the point sees (``s_f > 0``: ``p − c`` is in the normal cone
     at ``c``) and a triangle is no closer than its plane, so only the triangles with
-    ``0 < s_f ≤ u`` can hold it: the others are skipped, exactly."""
+    ``0 < s_f ≤ u`` can hold it: the others are skipped, exactly. And where the projection of the
+    point on the plane of ``s_max`` lies in that face, it is a point of the polytope at the lower
+    bound's distance: the closest point, with no triangle search."""
     planes = core.planes
     s = p @ planes[:, :3].T - planes[:, 3]  # (N, F) signed plane distances
     f = np.argmax(s, axis=1)
@@ -218,8 +238,12 @@ def _point_polytope_distance(core: ConvexCore, p: np.ndarray, max_distance: floa
     n = planes[f, :3].copy()
     c = p - s_max[:, None] * n
     c[inside] = p[inside]
-    exact = ~inside & (s_max - core.radius < max_distance)
-    if np.any(exact):
+    exact = np.flatnonzero(~inside & (s_max - core.radius < max_distance))
+    if len(exact):
+        rims = core.face_edges[f[exact]]  # (Ne, K, 4)
+        on_face = np.all(np.einsum("nkj,nj->nk", rims[:, :, :3], c[exact]) >= rims[:, :, 3], axis=1)
+        exact = exact[~on_face]
+    if len(exact):
         po = p[exact]
         V = core.vertices
         diff = po[:, None, :] - V[None, :, :]
