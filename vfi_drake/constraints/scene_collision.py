@@ -287,22 +287,26 @@ class SceneCollisionConstraint(Constraint):
 
     # ------------------------------------------------------------------ rows
 
-    def _live_terms(self, q, v, max_distance=None, witness: dict | None = None, t: float | None = None) -> dict:
-        """Per row slot ``(d, J_d, fixed-normal drift)`` of the closest pair of that slot.
+    def _live_terms(self, q, v, max_distance=None, witness: dict | None = None, t: float | None = None,
+                    slots=None, with_bias: bool = True) -> dict:
+        """Per row slot ``(d, J_d, fixed-normal drift)`` of the closest pair of that slot (only of
+        ``slots`` if given; drift 0 without ``with_bias``).
 
         ``witness``, if given, receives per slot ``(id_A, p_ACa, p_BCb, nhat_BA_W)``."""
         self.set_state(q, v, t)
         best: dict[int, object] = {}
         for i, p in self._query_slots(self.config.influence_distance if max_distance is None else max_distance):
+            if slots is not None and i not in slots:
+                continue
             if i not in best or p.distance < best[i].distance:
                 best[i] = p
         if witness is not None:
             for i, p in best.items():
                 witness[i] = (p.id_A, np.asarray(p.p_ACa, float), np.asarray(p.p_BCb, float),
                               np.asarray(p.nhat_BA_W, float))
-        return self._batched_witness_terms(best)
+        return self._batched_witness_terms(best, with_bias)
 
-    def _batched_witness_terms(self, best: dict) -> dict:
+    def _batched_witness_terms(self, best: dict, with_bias: bool = True) -> dict:
         """``(d, J_d, drift)`` of every slot's pair (``J_d = n̂ᵀ(J_A − J_B)`` and the fixed-normal drift
         ``n̂ᵀ(a_A − a_B)`` of the witness points), all points in one batch
         (:class:`~vfi_drake.constraints.scene_geometry.SceneKinematics`); a moving obstacle's
@@ -322,7 +326,7 @@ class SceneCollisionConstraint(Constraint):
                     normals.append(n_G)
         J, drift = self.kinematics.normal_rows(np.array(rows, dtype=np.intp), np.array(bodies, dtype=np.intp),
                                                np.array(points).reshape(-1, 3), np.array(normals).reshape(-1, 3),
-                                               len(slots), with_bias=True)
+                                               len(slots), with_bias=with_bias)
         return {i: (float(best[i].distance), J[j], float(drift[j])) for j, i in enumerate(slots)}
 
     def obstacle_terms(self, witness: dict, t: float) -> dict:
@@ -353,8 +357,9 @@ class SceneCollisionConstraint(Constraint):
         h = self.config.fd_step / speed
         # A pair may leave the influence zone over h: look a little further.
         shifted_witness: dict = {}
+        # Only the Jacobians of the live slots are needed there.
         shifted = self._live_terms(q + h * v, v, self.config.influence_distance + 2 * self.config.fd_step + 1e-3,
-                                   shifted_witness if witness is not None else None)
+                                   shifted_witness if witness is not None else None, slots=live, with_bias=False)
         out = {}
         tol = self.config.jump_tolerance
         for i, (_, J, bias) in live.items():
