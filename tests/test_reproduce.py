@@ -74,7 +74,8 @@ def test_reproduce_gives_the_committed_summary(tmp_path):
             if key in timing or (run in CHAOTIC_RUNS and key not in VERDICT_KEYS):
                 continue
             got = summary[run][key]
-            if isinstance(value, float):
+            if isinstance(value, float) or (isinstance(value, dict) and all(isinstance(v, float) for v in value.values())):
+                # Per-constraint margins are floats too: pinned to rounding like the scalars.
                 assert got == pytest.approx(value, rel=1e-9, abs=1e-12), (run, key)
             else:
                 assert got == value, (run, key)
