@@ -119,7 +119,11 @@ CASES: list[Case] = [
     Case("the same through the command line", "`vfi-drake simulate my_scene.yaml`, `controller: {eta: -1}`",
          "vfi-drake simulate: error: my_scene.controller.eta = -1.0: must be > 0", call="cli_file_root", error="exit code 2"),
     Case("missing `base:` file", "`base: nonexistent.yaml`", "scenario file 'nonexistent\\.yaml' not found \\(looked for .*/nonexistent\\.yaml\\)", call="missing_base", error="FileNotFoundError", pattern=True),
-    Case("invalid YAML", "`time_step: [1`", '.*/b\\.yaml: not valid YAML: while parsing a flow sequence\\n.*line 1, column 12:\\n    time_step: \\[1\\n.*', call="invalid_yaml", pattern=True),
+    Case("invalid YAML", "`time_step: [1`",
+         r"/\S+/b\.yaml: not valid YAML: while parsing a flow sequence\n  in \"<unicode string>\", line 1, column 12:\n"
+         r"    time_step: \[1\n               \^\nexpected ',' or '\]', but got '<stream end>'\n"
+         r"  in \"<unicode string>\", line 2, column 1:\n    \n    \^",
+         call="invalid_yaml", pattern=True),
     Case("wrong-size state connected to a controller", "20-vector into `state` (30)", 'DiagramBuilder::Connect: Mismatched vector sizes while connecting output port y0 of System \\S+ \\(size 20\\) to input port state of System \\S+ \\(size 30\\)\\.?', call="state_connect",
          error="RuntimeError", pattern=True),
     Case("wrong-size state fixed on a controller", "`FixValue(state, 20)`", "System::FixInputPortTypeCheck\\(\\): expected value of type drake::systems::BasicVector<double> with size=30 for input port 'state' \\(index 0\\) but the actual type was drake::systems::BasicVector<double> with size=20\\. \\(System \\S*\\)", call="state_fix", error="RuntimeError", pattern=True),
