@@ -111,3 +111,48 @@ def test_the_cups_prism_has_16_sides():
     assert CYLINDER_EXCESS == 0.5e-3
     core = cylinder_core(0.025, 0.08)
     assert len(core.vertices) == 2 * 16
+
+
+def test_the_campaign_defaults_reliability_md_states():
+    """docs/reliability.md, "Randomized campaign": "velocity episodes 5 s at 50 Hz; torque episodes
+    2 s at 2 ms"; "in 35 % of the episodes a moving sphere"; starts "at least d_safe + 2 mm"
+    from every scene pair; a moving start "scaled down where needed to 0.9 of the largest one that
+    meets Lemma 1's premise"; "judged at 1 mm / 1e-3 rad"; the slow root "at least 1/s" with a
+    moving obstacle; the soft stage's static rows "2" times faster (``softened_static_gain_scale``)."""
+    from vfi_drake.control.config import ControllerConfig
+
+    world = get_world()
+    assert params.VELOCITY_DURATION_S == 5.0 and world.base["velocity"].time_step == 0.02
+    assert params.TORQUE_DURATION_S == 2.0 and params.TORQUE_TIME_STEP_S == 0.002
+    assert params.MOVING_FRACTION == 0.35
+    assert params.SCENE_START_CLEARANCE_M == 0.002
+    assert params.PREMISE_SAFETY == 0.9
+    assert params.TOL_M == 1e-3 and params.TOL_RAD == 1e-3
+    assert params.MOVING_SLOW_ROOT == 1.0
+    assert ControllerConfig().softened_static_gain_scale == 2.0
+
+
+def test_the_campaign_draws_within_the_ranges_reliability_md_states():
+    """docs/reliability.md, "Random part": "1–4 random planes/spheres/cylinders", a moving sphere's
+    "0.03–0.2 m/s mean speed" (its path's length over its duration, which is at least 50 ms), a moving torque start "up to
+    0.5 rad/s a joint" — checked on the first 12 seeds of ``--seed 0 --mode both``, which draw
+    both modes, moving spheres and moving starts."""
+    from vfi_drake.runs.campaign.sampling import episode_seed, make_episode
+
+    modes, speeds, starts = set(), [], []
+    for index in range(12):
+        scenario, drawn = make_episode(episode_seed(0, index), "both")
+        info = drawn["info"]
+        modes.add(info["mode"])
+        static = sum(n for kind, n in info["obstacles"].items() if kind in ("plane", "sphere", "cylinder"))
+        assert 1 <= static <= 4, info
+        for c in scenario.controller.constraints:
+            if c.kind == "moving_sphere":
+                (t0, t1), (c0, c1) = c.trajectory.times, c.trajectory.positions
+                speeds.append((math.dist(c0, c1), math.dist(c0, c1) / (t1 - t0)))
+        if info["initial_speed_rad_s"] > 0:
+            starts.append(max(abs(v) for v in drawn["v0"]))
+    assert modes == {"velocity", "torque"} and speeds and starts
+    # the path takes at least 50 ms, so only a path shorter than 0.2 m/s · 50 ms = 1 cm can be slower
+    assert all(s <= 0.2 + 1e-9 and (s >= 0.03 - 1e-9 or length < 0.01) for length, s in speeds), speeds
+    assert max(starts) <= 0.5 + 1e-9, starts
