@@ -227,6 +227,12 @@ class SceneCollisionConstraint(Constraint):
         #: Per geometry of a plant body: (its body's kinematics slot, R_BG, p_BG).
         self._point_info = {g: (self.kinematics.slot(self._gid_body[g]), self._R_BG[g], self._p_BG[g])
                             for g in self._X_BG if g not in self._obstacle}
+        # The same as stacked arrays, indexed by a geometry's position (-1: a moving obstacle's).
+        plant_gids = list(self._point_info)
+        self._gidx = {g: j for j, g in enumerate(plant_gids)}
+        self._g_slot = np.array([self._point_info[g][0] for g in plant_gids], dtype=np.intp)
+        self._g_R = np.array([self._point_info[g][1] for g in plant_gids]).reshape(-1, 3, 3)
+        self._g_p = np.array([self._point_info[g][2] for g in plant_gids]).reshape(-1, 3)
         # Feature rows (shape_features): the slots of two shapes with corners between plant
         # bodies, whose distance is a minimum over several smooth features; SceneGraph's witness
         # row sees one.
@@ -295,8 +301,12 @@ class SceneCollisionConstraint(Constraint):
         ``witness``, if given, receives per slot ``(id_A, p_ACa, p_BCb, nhat_BA_W)``."""
         self.set_state(q, v, t)
         best: dict[int, object] = {}
-        for i, p in self._query_slots(self.config.influence_distance if max_distance is None else max_distance):
-            if slots is not None and i not in slots:
+        qo = self.plant.get_geometry_query_input_port().Eval(self._plant_context)
+        slot_of = self._slot_of
+        for p in qo.ComputeSignedDistancePairwiseClosestPoints(
+                self.config.influence_distance if max_distance is None else max_distance):
+            i = slot_of.get((p.id_A, p.id_B))
+            if i is None or slots is not None and i not in slots:
                 continue
             if i not in best or p.distance < best[i].distance:
                 best[i] = p
@@ -312,22 +322,23 @@ class SceneCollisionConstraint(Constraint):
         (:class:`~vfi_drake.constraints.scene_geometry.SceneKinematics`); a moving obstacle's
         witness point adds nothing here (:meth:`obstacle_terms`)."""
         slots = list(best)
-        rows, bodies, points, normals = [], [], [], []
-        info = self._point_info
-        for j, i in enumerate(slots):
-            p = best[i]
-            n = p.nhat_BA_W
-            for gid, p_G, n_G in ((p.id_A, p.p_ACa, n), (p.id_B, p.p_BCb, -n)):
-                g = info.get(gid)
-                if g is not None:  # None: a moving obstacle's point
-                    rows.append(j)
-                    bodies.append(g[0])
-                    points.append(g[1] @ p_G + g[2])
-                    normals.append(n_G)
-        J, drift = self.kinematics.normal_rows(np.array(rows, dtype=np.intp), np.array(bodies, dtype=np.intp),
-                                               np.array(points).reshape(-1, 3), np.array(normals).reshape(-1, 3),
-                                               len(slots), with_bias=with_bias)
-        return {i: (float(best[i].distance), J[j], float(drift[j])) for j, i in enumerate(slots)}
+        n_s = len(slots)
+        if not n_s:
+            return {}
+        ps = [best[i] for i in slots]
+        gidx = self._gidx
+        # Entries: every pair's A point (rows 0..n−1) then its B point, obstacle points dropped.
+        g = np.array([gidx.get(p.id_A, -1) for p in ps] + [gidx.get(p.id_B, -1) for p in ps], dtype=np.intp)
+        p_G = np.array([p.p_ACa for p in ps] + [p.p_BCb for p in ps], dtype=float).reshape(-1, 3)
+        n = np.array([p.nhat_BA_W for p in ps], dtype=float).reshape(-1, 3)
+        n = np.concatenate((n, -n))
+        rows = np.concatenate((np.arange(n_s), np.arange(n_s)))
+        ok = g >= 0
+        if not ok.all():
+            g, p_G, n, rows = g[ok], p_G[ok], n[ok], rows[ok]
+        points = np.einsum("mij,mj->mi", self._g_R[g], p_G) + self._g_p[g]
+        J, drift = self.kinematics.normal_rows(rows, self._g_slot[g], points, n, n_s, with_bias=with_bias)
+        return {i: (float(p.distance), J[j], float(drift[j])) for j, (i, p) in enumerate(zip(slots, ps))}
 
     def obstacle_terms(self, witness: dict, t: float) -> dict:
         """Per slot with a moving obstacle, ``(ζ, ζ̇)``: the obstacle's part of the distance's
@@ -382,7 +393,8 @@ class SceneCollisionConstraint(Constraint):
         live = np.zeros(k, bool)
         measure = np.full(k, np.nan)
         witness: dict = {}
-        want_witness = cfg.drift == "hybrid" or self.covers_moving
+        # The witness geometry serves the second-order drift's jump test and the moving obstacles' terms.
+        want_witness = cfg.drift == "hybrid" and step.order == 2 or self.covers_moving
         terms = self._live_terms(step.q, step.v, witness=witness if want_witness else None, t=step.t)
         # Rows of moving obstacles keep the fixed-normal drift: the finite difference along v
         # would hold the obstacle still.

@@ -33,18 +33,21 @@ class FeatureRows:
         self.featured = featured
         self.bodies, self.cores, self.X_BG = bodies, cores, X_BG
         self.set_state = set_state
+        self._slot_of = kinematics.slot
 
     def features(self, slots, max_distance: float, count: int | None = None,
                  pair_distance: dict | None = None, ids: dict | None = None) -> list[tuple]:
         """Feature distances of the featured ``slots`` at the current state, closest first:
-        ``(d, n, p_A, p_B, body_A, body_B, key, features)`` in world coordinates,
-        ``key = (slot, id)``.
+        ``(d, n, p_A, p_B, body_A, body_B, key, features, j, slot_A, slot_B)`` in world
+        coordinates, ``key = (slot, id)``, ``j`` the feature's index in ``features`` and
+        ``slot_A``, ``slot_B`` the bodies' kinematics slots.
 
         With ``count`` and ``pair_distance`` (SceneGraph's distance per slot, a lower bound of
         its features up to SceneGraph's tolerance), pairs are visited closest first and the
         search stops once ``count`` features are closer than every pair not yet visited. With
         ``ids`` (per slot), only those features are evaluated."""
         kin = self.kinematics
+        slot_of = self._slot_of
         order = sorted(slots, key=lambda i: pair_distance[i]) if pair_distance is not None else list(slots)
         out: list[tuple] = []
         for i in order:
@@ -59,15 +62,16 @@ class FeatureRows:
             X_WA = kin.pose(A) @ self.X_BG[ga]
             X_WB = kin.pose(B) @ self.X_BG[gb]
             f = pair_features(self.cores[ga], X_WA, self.cores[gb], X_WB, max_distance, None if ids is None else ids[i])
-            out.extend((float(f.d[j]), f.n[j], f.p_A[j], f.p_B[j], A, B, (i, int(f.ids[j])), f) for j in range(len(f)))
+            sA, sB = slot_of(A), slot_of(B)
+            out.extend((d_j, n_j, pA_j, pB_j, A, B, (i, id_j), f, j, sA, sB)
+                       for j, (d_j, n_j, pA_j, pB_j, id_j) in enumerate(zip(f.d.tolist(), f.n, f.p_A, f.p_B, f.ids.tolist())))
         out.sort(key=lambda e: e[0])
         return out if count is None else out[:count]
 
     def _batch(self, feats: list[tuple]):
         """Per feature: body slots of A and B, the points p_A, p_B and the normal, as arrays."""
-        kin = self.kinematics
-        sA = np.array([kin.slot(f[4]) for f in feats], dtype=np.intp)
-        sB = np.array([kin.slot(f[5]) for f in feats], dtype=np.intp)
+        sA = np.array([f[9] for f in feats], dtype=np.intp)
+        sB = np.array([f[10] for f in feats], dtype=np.intp)
         n = np.array([f[1] for f in feats]).reshape(-1, 3)
         pA = np.array([f[2] for f in feats]).reshape(-1, 3)
         pB = np.array([f[3] for f in feats]).reshape(-1, 3)
@@ -112,7 +116,7 @@ class FeatureRows:
                 for (j, _), r1 in zip(moved, rate1):
                     drift[j] = (r1 - rate0[j]) / h
             self.set_state(q, v)
-        labels = [f"{f[4].name()}|{f[5].name()}: {f[7].label(int(np.flatnonzero(f[7].ids == f[6][1])[0]))}" for f in feats]
+        labels = [f"{f[4].name()}|{f[5].name()}: {f[7].label(f[8])}" for f in feats]
         return d, J, drift, labels, [f[6][0] for f in feats]
 
 
