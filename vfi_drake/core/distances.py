@@ -26,7 +26,7 @@ import numpy as np
 
 from vfi_drake.core.geometry import CURVATURE_KERNELS, PAIR_KERNELS, PAIR_KINDS, cross, vecdot
 from vfi_drake.core.kinematics import FrameKinematics, check_frame_in_plant
-from vfi_drake.core.pair_scalar import SCALAR_MAX_PAIRS, scalar_group
+from vfi_drake.core.pair_scalar import SCALAR_KERNELS, SCALAR_MAX_PAIRS, scalar_rows
 from vfi_drake.core.primitives import Line, Plane, Point, Primitive
 
 #: Pair kind -> required (type of a, type of b).
@@ -137,18 +137,37 @@ class DistanceBatch:
         for i, (kind, _, _) in enumerate(checked):
             by_kind.setdefault(kind, []).append(i)
         order: list[int] = []
-        # Per kind: (kernel, first internal row, last+1).
+        # Per group: (kernel, first internal row, last+1). A kind with more pairs than
+        # SCALAR_MAX_PAIRS is one vectorised group; the small kinds come last, as one group
+        # evaluated pair by pair in plain floats (one list conversion and one array per output
+        # for all of them, instead of one set per kind).
         self._groups: list[tuple] = []
         self._curvature_kernels: list = []
+        small = [(kind, members) for kind, members in by_kind.items() if len(members) <= SCALAR_MAX_PAIRS[kind]]
         for kind, members in by_kind.items():
+            if len(members) <= SCALAR_MAX_PAIRS[kind]:
+                continue
             r0 = len(order)
             for i in members:
                 _, a, b = checked[i]
                 add_rows(a)
                 add_rows(b)
                 order.append(i)
-            self._groups.append((_group_kernel(kind, len(members)), r0, len(order)))
-            self._curvature_kernels.append(_group_curvature(kind, len(members)))
+            self._groups.append((PAIR_KERNELS[kind], r0, len(order)))
+            self._curvature_kernels.append(_vector_curvature(kind))
+        if small:
+            r0 = len(order)
+            kinds: list[str] = []
+            for kind, members in small:
+                for i in members:
+                    _, a, b = checked[i]
+                    add_rows(a)
+                    add_rows(b)
+                    order.append(i)
+                    kinds.append(kind)
+            kernel = functools.partial(scalar_rows, tuple(SCALAR_KERNELS[kind] for kind in kinds))
+            self._groups.append((kernel, r0, len(order)))
+            self._curvature_kernels.append(lambda X, Xd, kernel=kernel: kernel(X, Xd)[2])
         self._slots = np.array(slots, dtype=np.intp)
         self._vecs = np.array(vecs, dtype=float).reshape(-1, 3)
         self._is_point = np.array(is_point, dtype=bool)
@@ -218,19 +237,12 @@ class DistanceBatch:
         return out if self._unsort is None else out[self._unsort]
 
 
-def _group_kernel(kind: str, size: int):
-    """The kernel for a group of ``size`` pairs of ``kind``: plain floats for small groups
-    (:mod:`vfi_drake.core.pair_scalar`), else the vectorised one."""
-    if size <= SCALAR_MAX_PAIRS[kind]:
-        return functools.partial(scalar_group, kind)
-    return PAIR_KERNELS[kind]
-
-
-def _group_curvature(kind: str, size: int):
-    """The curvature alone for a group (the kernel's own expression where geometry has it)."""
-    if size > SCALAR_MAX_PAIRS[kind] and kind in CURVATURE_KERNELS:
+def _vector_curvature(kind: str):
+    """The curvature alone for a vectorised group (the kernel's own expression where geometry
+    has it)."""
+    if kind in CURVATURE_KERNELS:
         return CURVATURE_KERNELS[kind]
-    kernel = _group_kernel(kind, size)
+    kernel = PAIR_KERNELS[kind]
     return lambda X, Xd: kernel(X, Xd)[2]
 
 

@@ -10,7 +10,8 @@ the same formulas in the same operation order as the vectorised kernels; they ag
 them on random input, the parallel branch of line–line included).
 
 :func:`scalar_group` evaluates a group of pairs through them and returns the arrays the
-vectorised kernels return.
+vectorised kernels return; :func:`scalar_rows` does the same for pairs of several kinds at once
+(the batch evaluates all its small groups in one such call).
 """
 
 from __future__ import annotations
@@ -177,4 +178,15 @@ def scalar_group(kind: str, X: np.ndarray, Xd: np.ndarray | None):
     return np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.array([o[2] for o in out])
 
 
-__all__ = ["SCALAR_KERNELS", "SCALAR_MAX_PAIRS", "scalar_group"]
+def scalar_rows(kernels: tuple[Callable, ...], X: np.ndarray, Xd: np.ndarray | None):
+    """:func:`scalar_group` for rows of mixed kinds: row ``i`` of ``X`` (and ``Xd``) through
+    ``kernels[i]`` (a :data:`SCALAR_KERNELS` entry)."""
+    rows = X.tolist()
+    if Xd is None:
+        out = [fn(x, None) for fn, x in zip(kernels, rows)]
+        return np.array([o[0] for o in out]), np.array([o[1] for o in out]), None
+    out = [fn(x, xd) for fn, x, xd in zip(kernels, rows, Xd.tolist())]
+    return np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.array([o[2] for o in out])
+
+
+__all__ = ["SCALAR_KERNELS", "SCALAR_MAX_PAIRS", "scalar_group", "scalar_rows"]
