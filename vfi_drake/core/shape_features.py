@@ -31,6 +31,7 @@ numpy and vectorised over the points or edge pairs.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Literal
 
@@ -74,12 +75,17 @@ class ConvexCore:
     triangle_face: np.ndarray | None = None
     face_edges: np.ndarray | None = None
 
-    @property
+    @functools.cached_property
     def bounding_radius(self) -> float:
         """Radius of a ball about G's origin containing the shape."""
         if self.kind == "polytope":
             return float(np.linalg.norm(self.vertices, axis=1).max()) + self.radius
         return float(np.linalg.norm(self.half)) + self.radius
+
+    @functools.cached_property
+    def edge_lengths(self) -> np.ndarray:
+        """(E,) lengths of the core's edges."""
+        return np.linalg.norm(self.edges[:, 1] - self.edges[:, 0], axis=1)
 
 
 def box_core(size) -> ConvexCore:
@@ -417,8 +423,7 @@ def _edge_lower_bound(core: ConvexCore, d_vertices: np.ndarray) -> np.ndarray:
     """A lower bound of each edge's feature distances from its end vertices' (module docstring)."""
     if core.edge_index is None:
         return np.full(len(core.edges), -np.inf)
-    length = np.linalg.norm(core.edges[:, 1] - core.edges[:, 0], axis=1)
-    return 0.5 * (d_vertices[core.edge_index[:, 0]] + d_vertices[core.edge_index[:, 1]] - length)
+    return 0.5 * (d_vertices[core.edge_index[:, 0]] + d_vertices[core.edge_index[:, 1]] - core.edge_lengths)
 
 
 def pair_features(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB: np.ndarray,
@@ -445,35 +450,42 @@ def pair_features(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB
     ds, ns, pAs, pBs, idl = [dA, dB], [nA, -nB], [vA, cA], [cB, vB], [id_vertices]
     EA, EB = len(core_A.edges), len(core_B.edges)
     if EA and EB:
-        eA = core_A.edges @ RA.T + oA  # (EA, 2, 3)
-        eB = core_B.edges @ RB.T + oB
-        if ids is not None:
-            pair = np.asarray(ids)[np.asarray(ids) >= VA + VB] - VA - VB
-            ia, ib = pair // EB, pair % EB
-        elif np.isfinite(max_distance):
-            # An edge farther than max_distance from the other shape's bounding ball has no
-            # feature within range: drop it before the pairwise solve.
-            near_A = _point_segment_distance(oB, eA) - core_B.bounding_radius - core_A.radius < max_distance
-            near_B = _point_segment_distance(oA, eB) - core_A.bounding_radius - core_B.radius < max_distance
+        if ids is None and np.isfinite(max_distance):
             # Distances are 1-Lipschitz: along an edge of length L whose ends are d₀ and d₁
-            # away, no point is closer than (d₀ + d₁ − L)/2.
-            near_A &= _edge_lower_bound(core_A, dA) < max_distance
-            near_B &= _edge_lower_bound(core_B, dB) < max_distance
+            # away, no point is closer than (d₀ + d₁ − L)/2 — the cheapest test, first. Then an
+            # edge farther than max_distance from the other shape's bounding ball has no feature
+            # within range. Only the edges left are placed in the world.
+            near_A = np.flatnonzero(_edge_lower_bound(core_A, dA) < max_distance)
+            near_B = np.flatnonzero(_edge_lower_bound(core_B, dB) < max_distance)
+            eA = core_A.edges[near_A] @ RA.T + oA  # (nA, 2, 3)
+            eB = core_B.edges[near_B] @ RB.T + oB
+            kA = np.flatnonzero(_point_segment_distance(oB, eA) - core_B.bounding_radius - core_A.radius < max_distance)
+            kB = np.flatnonzero(_point_segment_distance(oA, eB) - core_A.bounding_radius - core_B.radius < max_distance)
+            near_A, eA = near_A[kA], eA[kA]
+            near_B, eB = near_B[kB], eB[kB]
             # The pairs of near edges only, in the order of the full grid (A's edge major), and of
             # those only the pairs whose edges' bounding balls (about the midpoints, radius half
             # the length) come within range.
-            ia, ib = np.meshgrid(np.flatnonzero(near_A), np.flatnonzero(near_B), indexing="ij")
-            ia, ib = ia.ravel(), ib.ravel()
+            la, lb = np.meshgrid(np.arange(len(near_A)), np.arange(len(near_B)), indexing="ij")
+            la, lb = la.ravel(), lb.ravel()
             mA, mB = 0.5 * (eA[:, 0] + eA[:, 1]), 0.5 * (eB[:, 0] + eB[:, 1])
-            hA = 0.5 * np.linalg.norm(eA[:, 1] - eA[:, 0], axis=1) + core_A.radius
-            hB = 0.5 * np.linalg.norm(eB[:, 1] - eB[:, 0], axis=1) + core_B.radius
-            gap = mA[ia] - mB[ib]
-            keep = np.sqrt(np.einsum("ij,ij->i", gap, gap)) - hA[ia] - hB[ib] < max_distance
-            ia, ib = ia[keep], ib[keep]
+            hA = 0.5 * core_A.edge_lengths[near_A] + core_A.radius
+            hB = 0.5 * core_B.edge_lengths[near_B] + core_B.radius
+            gap = mA[la] - mB[lb]
+            keep = np.sqrt(np.einsum("ij,ij->i", gap, gap)) - hA[la] - hB[lb] < max_distance
+            la, lb = la[keep], lb[keep]
+            ia, ib = near_A[la], near_B[lb]
         else:
-            ia, ib = _edge_pairs(EA, EB)
+            eA = core_A.edges @ RA.T + oA  # (EA, 2, 3)
+            eB = core_B.edges @ RB.T + oB
+            if ids is not None:
+                pair = np.asarray(ids)[np.asarray(ids) >= VA + VB] - VA - VB
+                ia, ib = pair // EB, pair % EB
+            else:
+                ia, ib = _edge_pairs(EA, EB)
+            la, lb = ia, ib
         if len(ia):
-            a0, a1, b0, b1 = eA[ia, 0], eA[ia, 1], eB[ib, 0], eB[ib, 1]
+            a0, a1, b0, b1 = eA[la, 0], eA[la, 1], eB[lb, 0], eB[lb, 1]
             dist, s, t, pa, pb = segment_segment(a0, a1, b0, b1)
             ua, ub = a1 - a0, b1 - b0
             sin = np.linalg.norm(_cross(ua, ub), axis=1) / np.maximum(
