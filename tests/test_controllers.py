@@ -191,12 +191,59 @@ def test_constraints_added_and_removed_without_rebuilding():
         ctrl.add_constraint(ConeConstraintConfig(name="cup_cone"))
 
 
-def test_lemma1_report_and_solver_accuracy():
+def _kkt_residuals(cfg, H, f, A, b, lb, ub, u):
+    """Independent optimality check of ``u`` for ``min ½uᵀHu + fᵀu s.t. A u ≤ b, lb ≤ u ≤ ub``:
+    the rows (bounds included) active to ``cfg.tolerance``, their least-squares multipliers
+    ``λ`` for ``Hu + f + G_actᵀλ = 0``, and OSQP's dual-residual scale
+    ``max(|Hu|∞, |G_actᵀλ|∞, |f|∞)``. Returns ``(worst scaled slack, stationarity residual,
+    min λ, scale)``."""
+    G, h = A, b
+    if lb is not None:
+        n = len(u)
+        G, h = np.vstack([A, np.eye(n), -np.eye(n)]), np.concatenate([b, ub, -lb])
+    finite = np.isfinite(h)
+    G, h = G[finite], h[finite]
+    slack = (h - G @ u) / (1.0 + np.abs(h))
+    act = slack <= cfg.tolerance
+    g = H @ u + f
+    lam = np.linalg.lstsq(G[act].T, -g, rcond=None)[0] if act.any() else np.zeros(0)
+    pull = G[act].T @ lam
+    scale = max(np.abs(H @ u).max(), np.abs(pull).max(initial=0.0), np.abs(f).max())
+    return float(slack.min(initial=np.inf)), float(np.abs(g + pull).max()), float(lam.min(initial=0.0)), scale
+
+
+def test_lemma1_report_and_solver_accuracy(monkeypatch):
+    from vfi_drake.control import qp as qp_module
+
+    solves = []
+    solve = qp_module.VfiQp.solve
+
+    def recording(self, H, f, A, b, lb=None, ub=None, description="VFI rows"):
+        result = solve(self, H, f, A, b, lb, ub, description)
+        solves.append((self.config, *(None if m is None else np.array(m, float) for m in (H, f, A, b, lb, ub)),
+                       result.u.copy(), result.success))
+        return result
+
+    monkeypatch.setattr(qp_module.VfiQp, "solve", recording)
     s = load_scenario("cup_on_table_torque").replace(duration=0.05)
     log = simulate(s)
     assert log.lemma1 and all(isinstance(v, bool) for v in log.lemma1.values())
     assert len(log.lemma1) == 15
     assert np.all(log.status == STATUS_OK)
+    # Accuracy: every QP the controller solved (at least one a step) is solved to the solver
+    # settings, checked here from the QP data alone — H convex, A u ≤ b and the bounds met to
+    # ``tolerance``, and the KKT conditions to OSQP's own dual-residual criterion
+    # ``eps_abs + eps_rel·scale`` (``eps_abs = eps_rel = eps``): stationarity with multipliers
+    # λ ≥ 0 on the active rows, so the solution is the (convex) QP's optimum.
+    assert len(solves) >= len(log.status)
+    for cfg, H, f, A, b, lb, ub, u, success in solves:
+        assert success
+        np.testing.assert_allclose(H, H.T, rtol=0, atol=1e-12 * np.abs(H).max())
+        assert np.linalg.eigvalsh(H).min() >= -1e-12 * np.abs(H).max()
+        worst_slack, stationarity, lam_min, scale = _kkt_residuals(cfg, H, f, A, b, lb, ub, u)
+        assert worst_slack >= -cfg.tolerance
+        assert stationarity <= cfg.eps * (1.0 + scale)
+        assert lam_min >= -cfg.eps * (1.0 + scale)
 
 
 def test_qp_only_mode_drops_every_row():
