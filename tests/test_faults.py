@@ -110,8 +110,18 @@ def test_non_finite_state_gives_status_2_and_finite_command(paper, mode, bad):
     assert np.all(np.isfinite(cmd))
     if mode == "velocity":
         assert np.all(cmd == 0.0)
-    else:  # gravity compensation at the last finite configuration
-        assert np.linalg.norm(cmd) > 0
+    else:
+        # Gravity compensation at the last finite configuration (control/torque.py): the
+        # actuator torques u with B u = −τ_g(q_last), so that at rest there M v̇ = τ_g + B u = 0.
+        plant = make_controller_plant(s)
+        pctx = plant.CreateDefaultContext()
+        plant.SetPositions(pctx, s.initial_q())
+        tau_g = plant.CalcGravityGeneralizedForces(pctx)
+        assert np.linalg.norm(tau_g) > 0  # the command is not trivially zero
+        B = plant.MakeActuationMatrix()
+        np.testing.assert_allclose(B @ cmd, -tau_g, rtol=1e-12, atol=1e-12 * np.abs(tau_g).max())
+        vdot = np.linalg.solve(plant.CalcMassMatrix(pctx), tau_g + B @ cmd - plant.CalcBiasTerm(pctx))
+        np.testing.assert_allclose(vdot, 0.0, atol=1e-9)
     c.GetInputPort("state").FixValue(ctx, x)  # the state comes back: normal operation
     np.testing.assert_allclose(c.GetOutputPort("command").Eval(ctx), good)
 
