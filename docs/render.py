@@ -290,7 +290,7 @@ def whole_body_table() -> str:
             continue
         dt = r["control_period_s"]
         lines.append(f"| {label} | {fmt((r['steps'] - 1) * dt, '.0f')} s at {fmt(1 / dt, '.0f')} Hz | "
-                     f"{fmt(1e3 * r['min_protected_distance_m'], '.2f')} mm ({r['min_protected_pair']}) | "
+                     f"{fmt(1e3 * r['min_protected_distance_m'], '.2f')} mm ({r['min_protected_pair'].replace('|', chr(92) + '|')}) | "
                      f"{r['scenegraph_collisions']} of {r['steps']} | {r['qp_failures']} | "
                      f"{fmt(1e3 * r['final_task_error_m'], '.1f')} mm | {fmt(r['max_cup_angle_rad'], '.4f')} | "
                      f"{fmt(r['max_joint_limit_violation_rad'], '.4f')} | {fmt(1e-3 * r['step_time_us_median'], '.1f')} ms | "
