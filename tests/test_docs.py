@@ -41,7 +41,7 @@ def shifted(data):
     if isinstance(data, list):
         return [shifted(v) for v in data]
     if isinstance(data, str):
-        return data + "*"
+        return "*" + data + "*"  # both ends: a truncated rendering (``.7s``) changes too
     if isinstance(data, bool) or not isinstance(data, (int, float)):
         return data
     return type(data)(data * 3 + 7) if isinstance(data, int) else data * 3.0 + 7.0
