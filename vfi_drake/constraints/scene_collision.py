@@ -418,7 +418,7 @@ class SceneCollisionConstraint(Constraint):
             with_drift = step.order == 2 or step.dt > 0.0
             fd, fJ, fdrift, labels, fslots = self.features.terms(step.q, step.v, featured, n_feat, with_drift,
                                                                  cfg.d_safe + cfg.feature_zone, cfg.fd_step,
-                                                                 {i: terms[i][0] for i in featured})
+                                                                 {i: terms[i][0] for i in featured}, state_is_set=True)
             sl = slice(self._n_pair_rows, self._n_pair_rows + len(fd))
             D[sl], J[sl], bias[sl], live[sl], measure[sl] = fd, fJ, fdrift, True, fd
             # A separated pair whose closest feature has a row needs no witness row: the features

@@ -36,7 +36,7 @@ class FeatureRows:
         self._slot_of = kinematics.slot
 
     def features(self, slots, max_distance: float, count: int | None = None,
-                 pair_distance: dict | None = None, ids: dict | None = None) -> list[tuple]:
+                 pair_distance: dict | None = None, ids: dict | None = None, poses: dict | None = None) -> list[tuple]:
         """Feature distances of the featured ``slots`` at the current state, closest first:
         ``(d, n, p_A, p_B, body_A, body_B, key, features, j, slot_A, slot_B)`` in world
         coordinates, ``key = (slot, id)``, ``j`` the feature's index in ``features`` and
@@ -45,7 +45,8 @@ class FeatureRows:
         With ``count`` and ``pair_distance`` (SceneGraph's distance per slot, a lower bound of
         its features up to SceneGraph's tolerance), pairs are visited closest first and the
         search stops once ``count`` features are closer than every pair not yet visited. With
-        ``ids`` (per slot), only those features are evaluated."""
+        ``ids`` (per slot), only those features are evaluated. ``poses`` (body index → 4×4, from
+        ``kinematics.body_motion``) replace the kinematics cache's."""
         kin = self.kinematics
         slot_of = self._slot_of
         order = sorted(slots, key=lambda i: pair_distance[i]) if pair_distance is not None else list(slots)
@@ -59,8 +60,12 @@ class FeatureRows:
                 if out[count - 1][0] < pair_distance[i] - slack:
                     break
             A, B = self.bodies[ga], self.bodies[gb]
-            X_WA = kin.pose(A) @ self.X_BG[ga]
-            X_WB = kin.pose(B) @ self.X_BG[gb]
+            if poses is None:
+                X_WA = kin.pose(A) @ self.X_BG[ga]
+                X_WB = kin.pose(B) @ self.X_BG[gb]
+            else:
+                X_WA = poses[int(A.index())] @ self.X_BG[ga]
+                X_WB = poses[int(B.index())] @ self.X_BG[gb]
             f = pair_features(self.cores[ga], X_WA, self.cores[gb], X_WB, max_distance, None if ids is None else ids[i])
             sA, sB = slot_of(A), slot_of(B)
             out.extend((d_j, n_j, pA_j, pB_j, A, B, (i, id_j), f, j, sA, sB)
@@ -83,12 +88,14 @@ class FeatureRows:
         return self.kinematics.point_rates(sA, pA, sB, pB, n)
 
     def terms(self, q, v, slots, count: int, with_drift: bool, zone: float, fd_step: float,
-              pair_distance: dict | None = None):
+              pair_distance: dict | None = None, state_is_set: bool = False):
         """``(d, J_d, drift, labels, slots)`` of the ``count`` closest features within ``zone``
         of the featured ``slots`` at ``(q, v)``; the drift ``J̇_d v`` is the finite difference of
-        the feature rate along ``h v``, ``h = fd_step/‖v‖``."""
+        the feature rate along ``h v``, ``h = fd_step/‖v‖``. ``state_is_set``: the scene model
+        already holds ``(q, v)`` (its kinematics, if computed there, are reused)."""
         kin = self.kinematics
-        self.set_state(q, v)
+        if not state_is_set:
+            self.set_state(q, v)
         feats = self.features(slots, zone, count, pair_distance)
         k = len(feats)
         d = np.array([f[0] for f in feats])
@@ -100,19 +107,31 @@ class FeatureRows:
         drift = np.zeros(k)
         speed = float(np.linalg.norm(v))
         if with_drift and k and speed > 0.0:
-            rate0 = kin.point_rates(sA, pA, sB, pB, n)
+            # Both rates from the plant's own body poses and twists of the few bodies involved
+            # (the same arithmetic on both sides of the difference; no cache update at q + h v).
+            bodies = [f[4] for f in feats] + [f[5] for f in feats]
+            iA = [int(f[4].index()) for f in feats]
+            iB = [int(f[5].index()) for f in feats]
+            pose0, twist0 = kin.body_motion(bodies)
+            rate0 = kin.direct_point_rates(pose0, twist0, iA, pA, iB, pB, n)
             h = fd_step / speed
             self.set_state(q + h * v, v)
+            pose1, twist1 = kin.body_motion(bodies)
             wanted: dict = {}
             for f in feats:
                 wanted.setdefault(f[6][0], []).append(f[6][1])
             ids = {i: np.array(feature_ids) for i, feature_ids in wanted.items()}
-            shifted = {f[6]: f for f in self.features(wanted, np.inf, ids=ids)}
+            shifted = {f[6]: f for f in self.features(wanted, np.inf, ids=ids, poses=pose1)}
             moved = [(j, shifted[f[6]]) for j, f in enumerate(feats) if f[6] in shifted]
             # A feature that ends over h (an edge crossing reaching an edge's end, where the
             # vertex features take over) keeps drift 0.
             if moved:
-                rate1 = self.rates([g for _, g in moved])
+                g = [g for _, g in moved]
+                rate1 = kin.direct_point_rates(pose1, twist1, [int(e[4].index()) for e in g],
+                                               np.array([e[2] for e in g]).reshape(-1, 3),
+                                               [int(e[5].index()) for e in g],
+                                               np.array([e[3] for e in g]).reshape(-1, 3),
+                                               np.array([e[1] for e in g]).reshape(-1, 3))
                 for (j, _), r1 in zip(moved, rate1):
                     drift[j] = (r1 - rate0[j]) / h
             self.set_state(q, v)

@@ -73,6 +73,7 @@ class SceneKinematics:
 
     def __init__(self, plant: MultibodyPlant, context, bodies) -> None:
         self.context = context
+        self.plant = plant
         bodies = sorted({int(b.index()): b for b in bodies}.values(), key=lambda b: int(b.index()))
         self._kin = FrameKinematics(plant, [b.body_frame() for b in bodies])
         self._slot = {int(b.index()): self._kin.slot(b.body_frame()) for b in bodies}
@@ -135,6 +136,33 @@ class SceneKinematics:
         rx[:, 0, 1], rx[:, 0, 2], rx[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
         rx[:, 1, 0], rx[:, 2, 0], rx[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
         return Jv - rx @ Jw
+
+    def body_motion(self, bodies) -> tuple[dict, dict]:
+        """``(pose, twist)`` of ``bodies`` straight from the plant at the context's current state,
+        without the per-branch Jacobians of the cache (for a few bodies at a state visited once):
+        per body index its 4×4 pose in the world and ``(ω, v_Bo)`` in the world."""
+        plant, ctx = self.plant, self.context
+        pose, twist = {}, {}
+        for b in bodies:
+            i = int(b.index())
+            if i not in pose:
+                pose[i] = plant.EvalBodyPoseInWorld(ctx, b).GetAsMatrix4()
+                V = plant.EvalBodySpatialVelocityInWorld(ctx, b)
+                twist[i] = (np.asarray(V.rotational()), np.asarray(V.translational()))
+        return pose, twist
+
+    @staticmethod
+    def direct_point_rates(pose: dict, twist: dict, bodies_A, p_A: np.ndarray, bodies_B, p_B: np.ndarray,
+                           n: np.ndarray) -> np.ndarray:
+        """:meth:`point_rates` from :meth:`body_motion`'s poses and twists (``bodies_*``: body
+        indices per point)."""
+        def velocity(bodies, p):
+            w = np.array([twist[i][0] for i in bodies]).reshape(-1, 3)
+            v_o = np.array([twist[i][1] for i in bodies]).reshape(-1, 3)
+            o = np.array([pose[i][:3, 3] for i in bodies]).reshape(-1, 3)
+            return v_o + cross(w, p - o)
+
+        return np.einsum("mk,mk->m", n, velocity(bodies_A, p_A) - velocity(bodies_B, p_B))
 
     def point_rates(self, slots_A: np.ndarray, p_A: np.ndarray, slots_B: np.ndarray, p_B: np.ndarray,
                     n: np.ndarray) -> np.ndarray:

@@ -475,15 +475,17 @@ def pair_features(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB
             keep = np.sqrt(np.einsum("ij,ij->i", gap, gap)) - hA[la] - hB[lb] < max_distance
             la, lb = la[keep], lb[keep]
             ia, ib = near_A[la], near_B[lb]
+        elif ids is not None:
+            # Only the edges of the wanted crossings, placed in the world.
+            pair = ids[ids >= VA + VB] - VA - VB
+            ia, ib = pair // EB, pair % EB
+            eA = core_A.edges[ia] @ RA.T + oA
+            eB = core_B.edges[ib] @ RB.T + oB
+            la = lb = np.arange(len(ia))
         else:
             eA = core_A.edges @ RA.T + oA  # (EA, 2, 3)
             eB = core_B.edges @ RB.T + oB
-            if ids is not None:
-                pair = np.asarray(ids)[np.asarray(ids) >= VA + VB] - VA - VB
-                ia, ib = pair // EB, pair % EB
-            else:
-                ia, ib = _edge_pairs(EA, EB)
-            la, lb = ia, ib
+            ia, ib = la, lb = _edge_pairs(EA, EB)
         if len(ia):
             a0, a1, b0, b1 = eA[la, 0], eA[la, 1], eB[lb, 0], eB[lb, 1]
             dist, s, t, pa, pb = segment_segment(a0, a1, b0, b1)
