@@ -156,3 +156,36 @@ def test_the_campaign_draws_within_the_ranges_reliability_md_states():
     # the path takes at least 50 ms, so only a path shorter than 0.2 m/s · 50 ms = 1 cm can be slower
     assert all(s <= 0.2 + 1e-9 and (s >= 0.03 - 1e-9 or length < 0.01) for length, s in speeds), speeds
     assert max(starts) <= 0.5 + 1e-9, starts
+
+
+def test_the_experiment_as_the_readme_sets_it_up():
+    """README, "The experiment, as set up here" and "Results": the chain is "5 torso joints + 4
+    left-arm joints (9 DOF)"; the start has the "elbow 2° flexed, 3° from its 1° hyper-extension
+    limit" and the shoulder at 2°; "the cup stops 5 mm above the table"; "Cup cone φ_safe = 0.1 rad;
+    four lateral planes around a 10 cm × 10 cm target region, d_π,safe = 0.01 m"; "torso–forearm
+    d_safe = 0.07 m"; velocity inputs "η = 0.36, λ = 0.01, 50 Hz"; torque "1 kHz, kd = η₁ = 1.5,
+    kp = η₂ = 0.3", eq. 3's k = 10; the 15 rows of Sec. VI-D."""
+    velocity, torque = load_scenario("cup_on_table"), load_scenario("cup_on_table_torque")
+    torso = ("abs_y", "abs_x", "abs_z", "bust_y", "bust_x")
+    joints = velocity.controlled_joints
+    assert len(joints) == 9 and tuple(joints[:5]) == torso and all(j.startswith("l_") for j in joints[5:])
+    plant = make_controller_plant(velocity)
+    elbow = plant.GetJointByName("l_elbow_y")
+    q0 = velocity.initial_positions
+    assert round(math.degrees(q0["l_elbow_y"]), 6) == -2.0 and round(math.degrees(q0["l_shoulder_y"]), 6) == 2.0
+    assert round(math.degrees(elbow.position_upper_limits()[0]), 6) == 1.0
+    c = velocity.controller
+    assert c.task.target_distance == 0.005
+    by_name = {k.name: k for k in c.constraints}
+    assert by_name["cup_cone"].phi_safe == 0.1 and by_name["torso_arm"].d_safe == 0.07
+    planes = [by_name[f"lateral_{i}"] for i in range(1, 5)]
+    assert all(p.d_safe == 0.01 for p in planes)
+    xs = sorted(p.plane.p[0] for p in planes if p.plane.normal[0] != 0)
+    ys = sorted(p.plane.p[1] for p in planes if p.plane.normal[1] != 0)
+    assert round(xs[1] - xs[0], 6) == 0.1 and round(ys[1] - ys[0], 6) == 0.1
+    assert (c.eta, c.damping, velocity.time_step) == (0.36, 0.01, 0.02)
+    t = torque.controller
+    assert torque.time_step == 0.001 and (t.kd, t.kp) == (1.5, 0.3) == (t.vfi.eta1, t.vfi.eta2) and t.k == 10.0
+    # the 15 rows: the cone, four planes, one joint-limit row per controlled joint, torso–arm
+    assert set(by_name) == {"cup_cone", "lateral_1", "lateral_2", "lateral_3", "lateral_4", "joint_limits", "torso_arm"}
+    assert 1 + 4 + len(joints) + 1 == 15 and velocity.collision_protection is None
