@@ -175,7 +175,11 @@ def run_line(label: str, data: dict) -> str:
     """``label``: the command, commit and load of one benchmark JSON."""
     load = (data.get("machine") or {}).get("load_avg_1min")
     load = f", 1-min load {load:.1f}" if isinstance(load, (int, float)) else ""
-    commit = str(data.get("commit", "?"))[:12]
+    commit = data.get("commit", "?")
+    if isinstance(commit, dict):  # a benchmark of two trees (campaign_speed.py): each side's commit
+        commit = ", ".join(f"{side} {str(c)[:12]}" for side, c in commit.items())
+    else:
+        commit = str(commit)[:12]
     return f"{label}: `{data.get('command', '?')}` at {commit}{load}"
 
 

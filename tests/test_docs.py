@@ -122,3 +122,9 @@ def test_a_goals_table_takes_its_columns_from_the_file(render, monkeypatch, tmp_
 def test_the_bad_input_table_shows_the_asserted_messages(render):
     text = (ROOT / "docs" / "reliability.md").read_text()
     assert "`scenario.controller.eta = -0.36: must be > 0`" in text
+
+
+def test_a_two_tree_benchmark_names_both_commits(render):
+    """campaign_speed.py measures this tree against a baseline tree: its ``commit`` is one per side."""
+    data = {"command": "python benchmarks/campaign_speed.py", "commit": {"ours": "a" * 40, "baseline": "b" * 40}}
+    assert render.run_line("Measured", data) == f"Measured: `python benchmarks/campaign_speed.py` at ours {'a' * 12}, baseline {'b' * 12}"
