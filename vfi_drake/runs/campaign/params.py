@@ -22,8 +22,8 @@ TORSO = ("abs_y", "abs_x", "abs_z", "bust_y", "bust_x")
 CUP_TOP = (0.0, 0.0, 0.03)  # in l_cup: base at −0.05, 0.08 m long
 #: The envelope's scene-collision constraint: every non-filtered collision-geometry pair
 #: (robot–robot, robot–table) within SCENE_INFLUENCE_M gets a VFI row keeping SCENE_D_SAFE_M.
-#: At the paper's pose the closest pairs (chest–right upper arm, head–right shoulder, both held
-#: fixed relative to each other) are 10.5 mm apart, so d_safe must stay below that.
+#: At the paper's pose the closest pair (chest–right upper arm, held fixed relative to each
+#: other) is 22.2 mm apart (pinned by tests/test_claims.py), so d_safe must stay below that.
 SCENE_INFLUENCE_M = 0.05
 SCENE_D_SAFE_M = 0.005
 #: Starts must clear every scene pair by d_safe plus this much.
