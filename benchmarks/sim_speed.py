@@ -39,8 +39,10 @@ def measure(solvers: list[str], torque_duration: float | None) -> dict:
             step_us = float(np.median(log.step_time_s[1:])) * 1e6
             # The controller's own share of the wall time (its diagnostics' step_time_s, every
             # step); the rest is the plant's discrete step, SceneGraph, the logger and the
-            # diagram: a floor no controller speed-up goes below.
-            controller_s = float(np.sum(log.step_time_s))
+            # diagram: a floor no controller speed-up goes below. The first step (warm-up included)
+            # runs in Simulator.Initialize, outside the timed window, so it is left out here as
+            # it is from the median.
+            controller_s = float(np.sum(log.step_time_s[1:]))
             rest_s = log.wall_time_s - controller_s
             rep["runs"][f"{name}/{solver}"] = {"sim_s": s.duration, "wall_s": log.wall_time_s,
                                                "realtime_factor": s.duration / log.wall_time_s,
