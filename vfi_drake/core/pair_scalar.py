@@ -169,13 +169,7 @@ SCALAR_MAX_PAIRS: dict[str, int] = {
 def scalar_group(kind: str, X: np.ndarray, Xd: np.ndarray | None):
     """A vectorised kernel's result ``(value (k,), gradient (k, 12), curvature (k,) | None)`` for
     the rows ``X`` (k, 12) (and ``Xd``) of one kind, computed pair by pair in plain floats."""
-    fn = SCALAR_KERNELS[kind]
-    rows = X.tolist()
-    if Xd is None:
-        out = [fn(x, None) for x in rows]
-        return np.array([o[0] for o in out]), np.array([o[1] for o in out]), None
-    out = [fn(x, xd) for x, xd in zip(rows, Xd.tolist())]
-    return np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.array([o[2] for o in out])
+    return scalar_rows((SCALAR_KERNELS[kind],) * len(X), X, Xd)
 
 
 def scalar_rows(kernels: tuple[Callable, ...], X: np.ndarray, Xd: np.ndarray | None):
