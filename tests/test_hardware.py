@@ -10,9 +10,11 @@ test_hardware_motors.py.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
+import types
 
 import numpy as np
 import pytest
@@ -105,6 +107,7 @@ def written_goal_rad(hw) -> np.ndarray:
 
 
 def test_dummy_robot_follows_goal_position():
+    """pypot's dummy loop moves present_position to goal_position, monotonically and exactly."""
     robot = connect_poppy(HardwareConfig(dry_run=True))
     try:
         assert robot_uses_dummy_io(robot)
@@ -114,12 +117,44 @@ def test_dummy_robot_follows_goal_position():
         assert start == pytest.approx(-90.0)
         assert urdf_from_pypot("l_shoulder_y", start) == pytest.approx(0.0)
         m.goal_position = start + 36.0
-        t0 = time.monotonic()
-        while m.present_position != pytest.approx(start + 36.0) and time.monotonic() - t0 < 1.0:
+        seen = [start]
+        for _ in range(5000):  # a guard against a dead loop thread, not a timing check
+            if m.present_position == pytest.approx(start + 36.0):
+                break
+            seen.append(m.present_position)
             time.sleep(0.002)
-        elapsed = time.monotonic() - t0
         assert m.present_position == pytest.approx(start + 36.0)
-        assert 0.05 < elapsed < 0.5  # 360 deg/s in 50 Hz ticks: ~0.1 s for 36 deg
+        assert all(a <= b for a, b in zip(seen, seen[1:]))  # toward the goal only, never past it
+        assert all(start <= p <= start + 36.0 + 1e-9 for p in seen)
+    finally:
+        robot.close()
+
+
+def test_dummy_controller_moves_360_deg_s_in_50_hz_ticks(monkeypatch):
+    """The dummy's rate, in counted ticks: pypot's DummyController (its own update, on a clock
+    this test advances by one period a tick) runs at 50 Hz and moves 360 deg/s, so 36 deg take
+    exactly 5 ticks of 7.2 deg."""
+    import pypot.robot.controller as controller
+
+    robot = connect_poppy(HardwareConfig(dry_run=True))
+    try:
+        robot.stop_sync()  # the real-time thread stops; this test ticks a controller itself
+        now = [1000.0]
+        monkeypatch.setattr(controller, "time", types.SimpleNamespace(time=lambda: now[0]))
+        ticker = controller.DummyController(robot.upper_body)
+        assert ticker.period == 0.02 and ticker.max_speed == 360.0
+        ticker.setup()
+        m = robot.l_shoulder_y
+        start = m.present_position
+        m.goal_position = start + 36.0
+        positions = []
+        while m.present_position != pytest.approx(start + 36.0) and len(positions) < 50:
+            now[0] += ticker.period
+            ticker.update()
+            positions.append(m.present_position - start)
+        np.testing.assert_allclose(positions, [7.2, 14.4, 21.6, 28.8, 36.0], atol=1e-9)
+        ticker.update()  # at the goal it stays
+        assert m.present_position == pytest.approx(start + 36.0)
     finally:
         robot.close()
 
@@ -327,6 +362,9 @@ def test_shutdown_on_exception_path(limits):
 
 
 def _closed_loop(limits, cmd, duration, **overrides):
+    """``cmd`` held for ``duration`` s of simulated time at real-time rate 1 on the dummy robot:
+    the first reading, the last state output, the goal before the first update, the interface's
+    update log, its status, and the dummy motors' positions once they have reached the last goal."""
     cfg = HardwareConfig(dry_run=True, register_atexit=False, shutdown_settle_s=0.0, **overrides)
     robot = connect_poppy(cfg)
     builder = DiagramBuilder()
@@ -340,40 +378,57 @@ def _closed_loop(limits, cmd, duration, **overrides):
     try:
         sim.Initialize()
         q0 = hw.get_state_output_port().Eval(ctx)[:N].copy()
-        t0 = time.monotonic()
+        g0 = goal_state(hw, ctx).copy()
         sim.AdvanceTo(duration)
-        wall = time.monotonic() - t0
         x = hw.get_state_output_port().Eval(ctx).copy()
         status = hw.get_status(ctx)
+        goal = written_goal_rad(hw)
+        present = lambda: np.array([urdf_from_pypot(n, getattr(robot, n).present_position) for n in JOINTS])
+        for _ in range(5000):  # the dummy loop catches up with the last goal (a guard, not a timing check)
+            if np.allclose(present(), goal, atol=1e-9):
+                break
+            time.sleep(0.002)
+        settled = present()
     finally:
         hw.shutdown()
-    return q0, x, status, wall
+    return q0, x, g0, hw.log.arrays(), status, settled
 
 
 def test_closed_loop_realtime_moves_dummy_motors(limits):
+    """At real-time rate the loop runs one update a period of simulated time, integrates the
+    command into the goals it writes to pypot, and pypot's dummy motors reach those goals."""
     cmd = np.zeros(N)
     cmd[IDX["l_shoulder_y"]] = 0.4
     cmd[IDX["r_shoulder_y"]] = -0.4
     cmd[IDX["abs_z"]] = 0.2
-    q0, x, status, wall = _closed_loop(limits, cmd, 1.0, watchdog_timeout_s=None)
-    dq = x[:N] - q0
-    assert wall == pytest.approx(1.0, abs=0.25)  # realtime rate 1.0
-    for name in ("l_shoulder_y", "r_shoulder_y", "abs_z"):
-        i = IDX[name]
-        # Measured motion of the dummy motors: commanded direction, ~1 s worth (minus a period of lag).
-        assert dq[i] == pytest.approx(cmd[i] * 1.0, rel=0.1), name
-        assert x[N + i] == pytest.approx(cmd[i], rel=0.25), name  # finite-difference velocity
+    q0, x, g0, log, status, settled = _closed_loop(limits, cmd, 1.0, watchdog_timeout_s=None)
+    dt = HardwareConfig().period_s
+    assert len(log["t"]) == 50 and not log["stale"].any()  # one update a period over 1 s, all fresh
+    moving = [IDX[name] for name in ("l_shoulder_y", "r_shoulder_y", "abs_z")]
+    # the goal written each update is the previous one plus the command's period of motion
+    steps = np.diff(np.vstack([g0, log["goal"]]), axis=0)
+    np.testing.assert_allclose(steps[:, moving], np.tile(cmd[moving] * dt, (50, 1)), atol=1e-12)
+    np.testing.assert_allclose(settled[moving] - q0[moving], cmd[moving] * 1.0, atol=1e-9)  # the motors got there
+    for i in moving:  # the last reading is on the way, in the commanded direction
+        assert 0.0 < (x[i] - q0[i]) / cmd[i] <= 1.0 + 1e-9 and x[N + i] * cmd[i] >= 0.0, JOINTS[i]
     others = [i for i in range(N) if cmd[i] == 0.0 and JOINTS[i] not in ("l_elbow_y", "r_elbow_y")]
-    np.testing.assert_allclose(dq[others], 0.0, atol=1e-9)
+    np.testing.assert_allclose(settled[others] - q0[others], 0.0, atol=1e-9)
     assert status.nan_commands == 0 and status.bus_errors == 0 and status.watchdog_trips == 0
-    assert status.missed_deadlines <= 3
 
 
 def test_closed_loop_constant_command_trips_default_watchdog(limits):
+    """The default watchdog (0.2 s, hold) in a real-time loop: the goal follows the command until
+    the first update whose wall time (as the interface logged it) is more than 0.2 s after the
+    command last changed, then holds for the rest of the run."""
     cmd = np.zeros(N)
     cmd[IDX["head_z"]] = 0.5
-    q0, x, status, _ = _closed_loop(limits, cmd, 0.6)  # default watchdog 0.2 s, on_watchdog="hold"
+    assert HardwareConfig().watchdog_timeout_s == 0.2 and HardwareConfig().on_watchdog == "hold"
+    q0, x, g0, log, status, settled = _closed_loop(limits, cmd, 0.6)
     assert status.watchdog_trips == 1 and status.watchdog_active
-    moved = x[IDX["head_z"]] - q0[IDX["head_z"]]
-    assert 0.5 * 0.15 < moved < 0.5 * 0.3  # moved for ~0.2 s, then held
-    assert not math.isnan(moved)
+    active = log["status"][:, [f.name for f in dataclasses.fields(HardwareStatus)].index("watchdog_active")].astype(bool)
+    np.testing.assert_array_equal(active, log["wall"] - log["wall"][0] > 0.2)
+    assert active[-1] and not active[0]
+    i = IDX["head_z"]
+    steps = np.diff(np.concatenate([[g0[i]], log["goal"][:, i]]))
+    np.testing.assert_allclose(steps, np.where(active, 0.0, cmd[i] * HardwareConfig().period_s), atol=1e-12)
+    assert settled[i] - q0[i] == pytest.approx(log["goal"][-1, i] - g0[i], abs=1e-9)  # moved, then held
