@@ -420,4 +420,6 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
+    if str(ROOT) not in sys.path:  # run as a script from any directory: the bad-input cases import vfi_drake
+        sys.path.insert(0, str(ROOT))
     sys.exit(main(sys.argv[1:]))

@@ -133,29 +133,85 @@ def test_the_campaign_defaults_reliability_md_states():
 
 
 def test_the_campaign_draws_within_the_ranges_reliability_md_states():
-    """docs/reliability.md, "Random part": "1–4 random planes/spheres/cylinders", a moving sphere's
-    "0.03–0.2 m/s mean speed" (its path's length over its duration, which is at least 50 ms), a moving torque start "up to
-    0.5 rad/s a joint" — checked on the first 12 seeds of ``--seed 0 --mode both``, which draw
-    both modes, moving spheres and moving starts."""
-    from vfi_drake.runs.campaign.sampling import episode_seed, make_episode
+    """docs/reliability.md, "Random part": "1–4 random planes/spheres/cylinders near the hand, cup
+    or elbow"; a moving sphere that "starts at rest 2–12 cm beyond a robot point's safe distance",
+    moves "at 0.03–0.2 m/s mean speed" (its path's length over its duration, which is at least
+    50 ms) "stopping up to 6 cm past the point's initial safe boundary"; a moving torque start "up
+    to 0.5 rad/s a joint" before its scaling into the premise. Every drawn value must lie in its
+    stated range and the draws must come within a tenth of the range of both ends (of the upper
+    one for "up to"), so a sampler constant that changes fails here.
 
-    modes, speeds, starts = set(), [], []
-    for index in range(12):
-        scenario, drawn = make_episode(episode_seed(0, index), "both")
+    The obstacles and moving spheres are drawn 300 times by the sampler's own functions
+    (``sample_obstacles``, ``sample_moving_sphere``, which ``make_episode`` calls), from generators
+    seeded with the first 300 episode seeds of ``--seed 0``, at the paper's start pose (the ranges
+    do not depend on the start); the start velocities from whole episodes (``make_episode``): the
+    torque ones among the first 40 of ``--seed 0``, whose obstacle counts are checked too."""
+    import numpy as np
+
+    from vfi_drake.runs.campaign.params import ROBOT_POINTS
+    from vfi_drake.runs.campaign.sampling import (episode_mode, episode_seed, make_episode, sample_moving_sphere,
+                                                  sample_obstacles)
+
+    def spans(values, lo, hi, upper_only=False):
+        """Inside [lo, hi] and within a tenth of the range of hi (and of lo)."""
+        tenth = (hi - lo) / 10
+        return (min(values) >= lo - 1e-9 and max(values) <= hi + 1e-9 and max(values) >= hi - tenth
+                and (upper_only or min(values) <= lo + tenth))
+
+    world = get_world()
+    q0 = world.base["velocity"].initial_q()
+    seeds = [episode_seed(0, index) for index in range(300)]
+    counts, kinds, points = [], set(), set()
+    for seed in seeds:
+        obstacles = sample_obstacles(np.random.default_rng([seed, 2]), world, q0)
+        counts.append(len(obstacles))
+        kinds |= {o["kind"] for o in obstacles}
+        points |= {o["point"]["frame"] for o in obstacles}
+    assert set(counts) == {1, 2, 3, 4} and kinds == {"plane", "sphere", "cylinder"}
+    assert points == {"l_hand", "l_cup", "l_elbow"} == {frame for frame, _, _ in ROBOT_POINTS.values()}
+
+    frames = {(frame, tuple(p)): (frame, p) for frame, p, _ in ROBOT_POINTS.values()}
+    gaps, pushes, speeds = [], [], []
+    for seed in seeds:
+        rng = np.random.default_rng([seed, 3])
+        rng.random()  # the draw that decides whether the episode gets the sphere (MOVING_FRACTION)
+        (sphere,) = sample_moving_sphere(rng, world, q0, params.VELOCITY_DURATION_S)
+        x0 = world.frame_point(q0, *frames[(sphere["point"]["frame"], tuple(sphere["point"]["p"]))])
+        (t0, t1), (c0, c1) = sphere["trajectory"]["times"], sphere["trajectory"]["positions"]
+        c0, c1 = np.asarray(c0), np.asarray(c1)
+        safe = sphere["radius"] + sphere["point_radius"] + sphere["d_safe"]
+        u = (c0 - x0) / np.linalg.norm(c0 - x0)
+        gaps.append(np.linalg.norm(c0 - x0) - safe)
+        pushes.append(safe - (c1 - x0) @ u)
+        np.testing.assert_allclose(np.cross(c1 - x0, u), 0.0, atol=1e-12)  # straight toward the point
+        assert t1 - t0 >= 0.05 - 1e-12
+        if t1 - t0 > 0.05 + 1e-9:  # the speed drawn; a path held to 50 ms is slower
+            speeds.append(np.linalg.norm(c1 - c0) / (t1 - t0))
+    assert spans(gaps, 0.02, 0.12), (min(gaps), max(gaps))
+    assert spans(pushes, 0.0, 0.06), (min(pushes), max(pushes))
+    assert spans(speeds, 0.03, 0.2), (min(speeds), max(speeds))
+
+    starts = []
+    for seed in (s for s in seeds[:40] if episode_mode(s, "both") == "torque"):
+        _, drawn = make_episode(seed, "both")
         info = drawn["info"]
-        modes.add(info["mode"])
-        static = sum(n for kind, n in info["obstacles"].items() if kind in ("plane", "sphere", "cylinder"))
-        assert 1 <= static <= 4, info
-        for c in scenario.controller.constraints:
-            if c.kind == "moving_sphere":
-                (t0, t1), (c0, c1) = c.trajectory.times, c.trajectory.positions
-                speeds.append((math.dist(c0, c1), math.dist(c0, c1) / (t1 - t0)))
+        assert 1 <= sum(n for kind, n in info["obstacles"].items() if kind in ("plane", "sphere", "cylinder")) <= 4
         if info["initial_speed_rad_s"] > 0:
-            starts.append(max(abs(v) for v in drawn["v0"]))
-    assert modes == {"velocity", "torque"} and speeds and starts
-    # the path takes at least 50 ms, so only a path shorter than 0.2 m/s · 50 ms = 1 cm can be slower
-    assert all(s <= 0.2 + 1e-9 and (s >= 0.03 - 1e-9 or length < 0.01) for length, s in speeds), speeds
-    assert max(starts) <= 0.5 + 1e-9, starts
+            shrink = min(1.0, params.PREMISE_SAFETY * info["initial_velocity_premise_scale"])
+            assert np.max(np.abs(drawn["v0"])) <= 0.5 * shrink + 1e-9
+            starts.append(np.max(np.abs(drawn["v0"])) / shrink)  # the joint velocity as drawn
+    assert len(starts) >= 3 and spans(starts, 0.0, 0.5, upper_only=True), starts
+
+
+def test_the_campaign_draws_half_of_each_mode_and_half_the_torque_starts_moving():
+    """docs/reliability.md: with ``--mode both`` "each episode's mode is drawn from its seed
+    (about half each)" — 45–55 % velocity over the first 2000 seeds of ``--seed 0`` — and "half the
+    torque episodes start moving" (``MOVING_START_FRACTION``)."""
+    from vfi_drake.runs.campaign.sampling import episode_mode, episode_seed
+
+    velocity = sum(episode_mode(episode_seed(0, index), "both") == "velocity" for index in range(2000))
+    assert 0.45 <= velocity / 2000 <= 0.55, velocity
+    assert params.MOVING_START_FRACTION == 0.5
 
 
 def test_the_experiment_as_the_readme_sets_it_up():

@@ -32,6 +32,9 @@ SCENE_START_CLEARANCE_M = 0.002
 SCENE_REFEREE_RANGE_M = 0.2
 #: Fraction of episodes that get a moving sphere (constraint kind ``moving_sphere``).
 MOVING_FRACTION = 0.35
+#: Fraction of torque episodes that start moving (a random joint velocity, scaled into Lemma 1's
+#: premise by PREMISE_SAFETY).
+MOVING_START_FRACTION = 0.5
 #: Constraint kinds of moving obstacles: outside Lemma 1, judged and reported on their own.
 MOVING_KINDS = ("moving_sphere", "moving_plane")
 #: A moving torque start is scaled to at most this fraction of the largest initial velocity
@@ -45,6 +48,6 @@ MOVING_SLOW_ROOT = 1.0
 ETA2_MAX_FRACTION = 0.95
 
 __all__ = ["ANGLE_KINDS", "CUP_RADIUS", "CUP_TOP", "ETA2_MAX_FRACTION", "MAX_START_ATTEMPTS", "MOVING_FRACTION",
-           "MOVING_KINDS", "MOVING_SLOW_ROOT", "PREMISE_SAFETY", "ROBOT_POINTS", "SCENE_D_SAFE_M", "SCENE_INFLUENCE_M",
+           "MOVING_KINDS", "MOVING_SLOW_ROOT", "MOVING_START_FRACTION", "PREMISE_SAFETY", "ROBOT_POINTS", "SCENE_D_SAFE_M", "SCENE_INFLUENCE_M",
            "SCENE_REFEREE_RANGE_M", "SCENE_START_CLEARANCE_M", "TOL_M", "TOL_RAD", "TORQUE_DURATION_S",
            "TORQUE_TIME_STEP_S", "TORSO", "VELOCITY_DURATION_S"]

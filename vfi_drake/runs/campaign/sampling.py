@@ -20,6 +20,7 @@ from vfi_drake.runs.campaign.params import (
     MAX_START_ATTEMPTS,
     MOVING_FRACTION,
     MOVING_SLOW_ROOT,
+    MOVING_START_FRACTION,
     PREMISE_SAFETY,
     ROBOT_POINTS,
     SCENE_D_SAFE_M,
@@ -129,8 +130,10 @@ def _sample_start(rng: np.random.Generator, world: World, base, phi_cone: float 
     raise RuntimeError(f"no admissible start in {MAX_START_ATTEMPTS} attempts")
 
 
-def _obstacles(rng: np.random.Generator, world: World, q0: np.ndarray) -> list[dict]:
-    """1–4 planes/spheres/cylinders next to robot points, each on the admissible side of q0."""
+def sample_obstacles(rng: np.random.Generator, world: World, q0: np.ndarray) -> list[dict]:
+    """1–4 planes/spheres/cylinders next to robot points (``ROBOT_POINTS``), each on the admissible
+    side of q0: ``gap`` (the clearance beyond its safe distance at q0) 2 mm–15 cm, ``d_safe`` 0–3 cm,
+    a sphere's or cylinder's radius 1–12 cm."""
     out: list[dict] = []
     for i in range(int(rng.integers(1, 5))):
         key = str(rng.choice(list(ROBOT_POINTS)))
@@ -169,11 +172,12 @@ def _obstacles(rng: np.random.Generator, world: World, q0: np.ndarray) -> list[d
     return out
 
 
-def _moving_obstacles(rng: np.random.Generator, world: World, q0: np.ndarray, duration: float) -> list[dict]:
-    """A moving sphere (kind ``moving_sphere``) that starts at rest ``gap`` beyond a robot
-    point's safe distance, then — from ``t0`` — moves straight toward where the point was and
-    stops ``push`` past the point's safe boundary: the point must get out of the way by up to
-    ``push``. The path is a cubic with zero end velocities (PiecewisePolynomial), so the
+def sample_moving_sphere(rng: np.random.Generator, world: World, q0: np.ndarray, duration: float) -> list[dict]:
+    """A moving sphere (kind ``moving_sphere``, as a one-element list) that starts at rest ``gap``
+    (2–12 cm) beyond a robot point's safe distance, then — from ``t0`` (5–40 % of ``duration``)
+    — moves straight toward where the point was at 0.03–0.2 m/s mean speed (its path takes at
+    least 50 ms) and stops ``push`` (0–6 cm) past the point's safe boundary: the point must get
+    out of the way by up to ``push``. Radius 2–8 cm, d_safe 0–2 cm. The path is a cubic with zero end velocities (PiecewisePolynomial), so the
     obstacle's velocity is continuous and it starts at rest (Lemma 1's premise holds at t = 0)."""
     key = str(rng.choice(list(ROBOT_POINTS)))
     frame, p, body_r = ROBOT_POINTS[key]
@@ -257,12 +261,12 @@ def make_episode(seed: int, mode: str, duration: float | None = None, solver: st
     if phi is not None:
         cons.insert(0, {"kind": "cone", "name": "cup_cone", "line": {"frame": "l_cup", "direction": [0, 0, 1]},
                         "reference": {"frame": "world", "direction": [0, 0, 1]}, "phi_safe": phi})
-    obstacles = _obstacles(rng, world, q0)
+    obstacles = sample_obstacles(rng, world, q0)
     task, task_label = _task(rng, world, base, q0, obstacles)
     dur = float(duration if duration is not None else (VELOCITY_DURATION_S if mode == "velocity" else TORQUE_DURATION_S))
     # Its own random stream: the rest of the episode does not depend on whether it gets one.
     mrng = np.random.default_rng([int(seed), 3])
-    moving = _moving_obstacles(mrng, world, q0, dur) if mrng.random() < MOVING_FRACTION else []
+    moving = sample_moving_sphere(mrng, world, q0, dur) if mrng.random() < MOVING_FRACTION else []
     data = to_dict(base)
     data.pop("hardware", None)
     data["name"] = f"campaign_{seed}"
@@ -279,7 +283,7 @@ def make_episode(seed: int, mode: str, duration: float | None = None, solver: st
     scenario = scenario_from_dict(data, f"campaign[{seed}]")
     v0 = np.zeros(len(POPPY_JOINTS))
     premise_scale = 1.0
-    if mode == "torque" and rng.random() < 0.5:
+    if mode == "torque" and rng.random() < MOVING_START_FRACTION:
         idx = [POPPY_JOINTS.index(j) for j in base.controlled_joints]
         v0[idx] = rng.uniform(-0.5, 0.5, len(idx))
         premise_scale = lemma1_velocity_scale(scenario, q0, v0)
@@ -294,4 +298,5 @@ def make_episode(seed: int, mode: str, duration: float | None = None, solver: st
     return scenario, {"info": info, "v0": v0}
 
 
-__all__ = ["episode_mode", "episode_seed", "lemma1_velocity_scale", "make_episode", "sample_gains"]
+__all__ = ["episode_mode", "episode_seed", "lemma1_velocity_scale", "make_episode", "sample_gains", "sample_moving_sphere",
+           "sample_obstacles"]
