@@ -9,7 +9,8 @@ artefact disagree.
 
 Single figures in prose are inline spans, ``<!-- v ALIAS PATH FORMAT [SCALE] -->text<!-- /v -->``:
 the value at ``PATH`` (keys joined by ``.``, list indices as integers) of the artefact ``ALIAS``
-(:data:`ARTEFACTS`; ``quietest.`` starts at a benchmark's quietest repetition), times ``SCALE``, formatted with ``FORMAT`` (``format(x, FORMAT)``; ``e1``
+(:data:`ARTEFACTS`; ``quietest.`` starts at a benchmark's quietest repetition; ``command`` of a
+campaign report is its command, :func:`campaign_command`), times ``SCALE``, formatted with ``FORMAT`` (``format(x, FORMAT)``; ``e1``
 writes ``4·10⁻⁴``). The comments are invisible in rendered Markdown.
 
     python docs/render.py           # rewrite every block
@@ -99,7 +100,7 @@ def inline_value(spec: str) -> str:
     if path.startswith("quietest."):  # a benchmark's quietest repetition, whichever it is
         path = f"repetitions.{data['quietest']}.{path[len('quietest.'):]}"
     try:
-        value = lookup(data, path)
+        value = campaign_command(data) if path == "command" and "command" not in data and "params" in data else lookup(data, path)
     except (KeyError, IndexError, TypeError):  # a file of another schema: tests/test_docs.py flags it
         return NOT_MEASURED
     if scale and value is not None:
@@ -313,6 +314,16 @@ def margin_text(kind: str, value: float) -> str:
     return f"{signed(1e3 * value, '+.3g')} {'mrad' if kind in ANGLE_KINDS else 'mm'}"
 
 
+CAMPAIGN_FLAGS = ("episodes", "mode", "seed", "workers", "duration", "executor", "solver")
+
+
+def campaign_command(c: dict) -> str:
+    """The ``vfi-drake campaign`` command of a campaign's report, from its ``params`` (the flags
+    that set the episodes; ``--out`` and the report flags, which do not, are in its ``run.md``)."""
+    p = c["params"]
+    return "vfi-drake campaign " + " ".join(f"--{k} {p[k]}" for k in CAMPAIGN_FLAGS if p.get(k) is not None)
+
+
 def campaign_summary(alias: str) -> str:
     """A campaign's report (``campaign.json``): verdicts per mode, the smallest margins inside the
     guarantee, moving obstacles, fallbacks and throughput."""
@@ -339,9 +350,8 @@ def campaign_summary(alias: str) -> str:
     t = c.get("timing", {})
     steps = "; ".join(f"{m} median step {fmt(t[m]['median_step_ms'], '.1f')} ms" for m in modes if m in t)
     lines += ["",
-              f"{c['episodes']} episodes (`--episodes {c['params']['episodes']} --mode {c['params']['mode']} "
-              f"--seed {c['params']['seed']} --workers {c['params']['workers']} --executor {c['params']['executor']}`) "
-              f"at commit {c['machine']['git_commit']}: **{c['crashes']} crashes, {g['with_penetrations']} episodes with a "
+              f"{c['episodes']} episodes of `{campaign_command(c)}` at commit {c['machine']['git_commit']} "
+              f"({c['machine']['cpu']}, {c['machine']['cpus']} cores): **{c['crashes']} crashes, {g['with_penetrations']} episodes with a "
               f"SceneGraph penetration, {g['with_violations']} with a violation beyond 1 mm / 1 mrad** of the constraints "
               f"Lemma 1 covers ({g['episodes']} episodes within its premise). Smallest margins by kind: {margins}; "
               f"closest scene pair {fmt(1e3 * g['scene_min_distance_m'], '.5f')} mm apart "
