@@ -8,6 +8,7 @@ Cheap by design: model queries and arithmetic on the scenarios' configuration, n
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 
@@ -245,3 +246,118 @@ def test_the_experiment_as_the_readme_sets_it_up():
     # the 15 rows: the cone, four planes, one joint-limit row per controlled joint, torso–arm
     assert set(by_name) == {"cup_cone", "lateral_1", "lateral_2", "lateral_3", "lateral_4", "joint_limits", "torso_arm"}
     assert 1 + 4 + len(joints) + 1 == 15 and velocity.collision_protection is None
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def markdown_table(rel: str, heading: str) -> list[list[str]]:
+    """The cells of the first table after ``heading`` in ``rel`` (header row and rule dropped)."""
+    text = (ROOT / rel).read_text()
+    rows = []
+    for line in text[text.index(heading):].splitlines()[1:]:
+        if line.startswith("|"):
+            rows.append([c.strip() for c in line.strip().strip("|").split("|")])
+        elif rows:
+            break
+    return rows[2:]
+
+
+def test_the_hardware_config_table_in_hardware_md_is_hardware_configs_defaults():
+    """docs/hardware.md, "`HardwareConfig` fields (defaults)": every field of ``HardwareConfig``
+    is listed, in order, with its default; the servos' no-load speeds "MX-64 8.2, MX-28 7.0,
+    AX-12 6.2 rad/s" are ``SERVO_MAX_SPEED_RAD_S``; "(80 ms at 50 Hz)" is ``stale_after_s``."""
+    import dataclasses
+
+    from vfi_drake.robot.hardware.config import HardwareConfig
+    from vfi_drake.robot.hardware.motors import SERVO_MAX_SPEED_RAD_S
+
+    rows = markdown_table("docs/hardware.md", "### `HardwareConfig` fields (defaults)")
+    fields = [f for f in dataclasses.fields(HardwareConfig) if f.init]
+    assert [r[0].strip("`") for r in rows] == [f.name for f in fields]
+    cfg = HardwareConfig()
+    for (name, default, meaning), f in zip(rows, fields):
+        value = getattr(cfg, f.name)
+        if isinstance(value, str):
+            assert default == f'`"{value}"`', name
+        elif isinstance(value, bool) or value is None:
+            assert default == str(value), name
+        else:
+            assert float(default) == value, name
+    assert SERVO_MAX_SPEED_RAD_S == {"MX-64": 8.2, "MX-28": 7.0, "AX-12": 6.2}
+    assert round(cfg.stale_after_s * 1e3) == 80 and cfg.control_rate_hz == 50
+
+
+def test_the_controller_defaults_the_readme_states():
+    """README: "`g_error_gain = 0.3 = k_p` by default"; "`max_joint_acceleration·Δt` (50 rad/s²
+    by default)"; `controller.discrete_correction` and `vfi.braking` "default on"; the static rows
+    "at twice their gains" in the soft stage; "Failure behaviour": every solve checked to
+    "≤ 1e-6 relative", the retry solver Clarabel and the default solver "Drake's OSQP"; "below
+    `‖l_a × l_b‖ < 1e-6` the parallel formula"; live page: amber within "3 cm for metres, 0.05 rad
+    for angles"; the torque experiment's "30 s run"; "the default 5 mm protection" (and
+    docs/collisions.md's influence 3 cm)."""
+    from vfi_drake.control.config import ControllerConfig
+    from vfi_drake.control.qp import QpConfig
+    from vfi_drake.core.geometry import PARALLEL_EPS
+    from vfi_drake.core.vfi import VfiGains
+    from vfi_drake.robot.scenario import CollisionProtectionConfig
+    from vfi_drake.runs.drawing import INFLUENCE_BY_UNIT
+
+    c = ControllerConfig()
+    assert c.g_error_gain == 0.3 == c.kp
+    assert c.max_joint_acceleration == 50.0
+    assert c.discrete_correction is True and VfiGains(eta1=1.5, eta2=0.3).braking is True
+    assert c.softened_static_gain_scale == 2.0 and c.soften_moving_on_infeasible and c.relax_eq3_on_infeasible
+    qp = QpConfig()
+    assert qp.tolerance == 1e-6 and qp.retry_solver == "clarabel" and qp.solver == "osqp"
+    assert PARALLEL_EPS == 1e-6
+    assert INFLUENCE_BY_UNIT == {"m": 0.03, "rad": 0.05}
+    assert load_scenario("cup_on_table_torque").duration == 30.0
+    protection = CollisionProtectionConfig()
+    assert (protection.d_safe, protection.influence_distance) == (0.005, 0.03)
+
+
+def test_the_whole_body_scenario_as_the_docs_state_it():
+    """README ("Whole upper body") and docs/collisions.md ("Whole upper body"): "all 15
+    joints", d_safe = 10 mm, influence 6 cm, one `multi` task, the cup "to 2 cm above the table",
+    the right-hand target "(0.12, −0.12, 0.06) m", "12 s" runs, velocity at 50 Hz and the torque
+    variant "1 kHz, `drift: hybrid`, `eta1: 20`, `eta2: 80` on the collision rows", the paper's
+    gains 1.5/0.3 elsewhere. (``tests/test_whole_body.py`` pins its "6 s torque" run and the "2 cm"
+    of the hands.)"""
+    velocity, torque = load_scenario("whole_body"), load_scenario("whole_body_torque")
+    assert len(velocity.controlled_joints) == 15 and (velocity.duration, velocity.time_step) == (12.0, 0.02)
+    assert (torque.duration, torque.time_step) == (12.0, 0.001)
+    task = velocity.controller.task
+    assert task.kind == "multi"
+    table, hand = task.tasks
+    assert table.target_distance == 0.02 and tuple(hand.target) == (0.12, -0.12, 0.06)
+    for scenario in (velocity, torque):
+        scene = next(c for c in scenario.controller.constraints if c.kind == "scene_collision")
+        assert (scene.d_safe, scene.influence_distance) == (0.01, 0.06)
+    scene = next(c for c in torque.controller.constraints if c.kind == "scene_collision")
+    assert (scene.drift, scene.eta1, scene.eta2) == ("hybrid", 20.0, 80.0)
+    assert (torque.controller.vfi.eta1, torque.controller.vfi.eta2) == (1.5, 0.3)
+
+
+def test_the_scene_collision_defaults_collisions_md_states():
+    """docs/collisions.md: "`hybrid` (default)" drift, `jump_tolerance` "(1e-4 m / rad)", `feature_zone` "(default 1 cm: what
+    another feature can close in a period at 0.5 m/s and 50 Hz)", `feature_rows` "(default 16)",
+    `max_closing_speed` "(m/s, default 0.5)", and a half-space as "a box 2 m wide and 1 m deep"."""
+    from vfi_drake.robot.obstacles import HALF_SPACE_EXTENT
+
+    c = SceneCollisionConstraintConfig(name="x")
+    assert c.drift == "hybrid"
+    assert c.jump_tolerance == 1e-4 and c.feature_rows == 16 and c.max_closing_speed == 0.5
+    assert c.feature_zone == 0.01 == round(0.5 * 0.02, 12)
+    assert HALF_SPACE_EXTENT == 2.0  # depth: half of it
+
+
+def test_the_requirements_the_docs_state():
+    """README: "Python ≥ 3.11"; docs/reliability.md: Ray "(Ray ≥ 2.61)"; docs/hardware.md: the
+    `poppy` extra `pypot>=5.0.2,<6`."""
+    import tomllib
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert project["requires-python"] == ">=3.11"
+    extras = project["optional-dependencies"]
+    assert extras["cluster"] == ["ray>=2.61"] and extras["poppy"] == ["pypot>=5.0.2,<6"]
