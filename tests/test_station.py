@@ -105,3 +105,45 @@ def test_scenegraph_referee_sees_a_forearm_through_the_torso():
 def test_hardware_station_needs_velocity_mode():
     with pytest.raises(ValueError, match="velocity"):
         MakePoppyStation(load_scenario("cup_on_table_torque"), hardware=True)
+
+
+def _torque_trajectory(make_plant, steps: int = 300):
+    """States of the torque scenario's plant under zero torque (the robot slumps under gravity
+    into itself and the table, so contact forces act), one row per 1 ms step; and the plant
+    with its context at the end."""
+    scenario = load_scenario("cup_on_table_torque")
+    builder = DiagramBuilder()
+    plant = make_plant(scenario, builder)
+    source = builder.AddSystem(ConstantVectorSource(np.zeros(15)))
+    builder.Connect(source.get_output_port(), plant.get_actuation_input_port())
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    ctx = plant.GetMyContextFromRoot(sim.get_context())
+    out = []
+    for k in range(1, steps + 1):
+        sim.AdvanceTo(k * scenario.time_step)
+        out.append(plant.GetPositionsAndVelocities(ctx).copy())
+    return np.array(out), plant, plant.GetMyContextFromRoot(sim.get_context())
+
+
+def test_unsampled_output_ports_step_the_same_physics_as_drakes_default():
+    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+
+    from vfi_drake.robot.scene import add_scene
+    from vfi_drake.robot.station import physics_config
+
+    def plant_with(config):
+        def make(scenario, builder):
+            plant, _ = AddMultibodyPlant(config(scenario.time_step), builder)
+            add_scene(plant, scenario, joint_limits=scenario.plant_joint_limits)
+            plant.Finalize()
+            plant.SetDefaultPositions(scenario.initial_q())
+            return plant
+        return make
+
+    ours, plant, ctx = _torque_trajectory(plant_with(physics_config))
+    default, _, _ = _torque_trajectory(plant_with(lambda dt: MultibodyPlantConfig(time_step=dt)))
+    assert not physics_config(0.001).use_sampled_output_ports and MultibodyPlantConfig().use_sampled_output_ports
+    # Contact acted during the fall (else the comparison would not cover the contact solver).
+    assert plant.get_contact_results_output_port().Eval(ctx).num_point_pair_contacts() > 0
+    np.testing.assert_array_equal(ours, default)

@@ -53,6 +53,16 @@ class CollisionPair:
     depth: float
 
 
+def physics_config(time_step: float) -> MultibodyPlantConfig:
+    """The torque backend's discrete plant: Drake's defaults (SAP, hydroelastic with point-contact
+    fallback) except ``use_sampled_output_ports=False``. Sampled output ports make every step
+    store the plant's outputs as state (contact results, reaction forces, ...), through an
+    unrestricted update; the station exports only the state, which is the same either way, and
+    nothing reads the others, so the step computes the same ``x_{n+1}`` bit for bit without that
+    work (tests/test_station.py holds both)."""
+    return MultibodyPlantConfig(time_step=time_step, use_sampled_output_ports=False)
+
+
 class KinematicJointIntegrator(LeafSystem):
     """Velocity-mode backend: ``q ← q + Δt·q̇_cmd`` every ``time_step``; ``v`` = the last command.
 
@@ -165,7 +175,7 @@ class PoppyStation(Diagram):
         self.scenario = scenario
         self.hardware_interface = None
         if scenario.mode == "torque" and not hardware:
-            plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=scenario.time_step), builder)
+            plant, scene_graph = AddMultibodyPlant(physics_config(scenario.time_step), builder)
             add_scene(plant, scenario, joint_limits=scenario.plant_joint_limits)
             plant.Finalize()
             check_joint_order(plant)
@@ -232,4 +242,5 @@ __all__ = [
     "CollisionReferee",
     "CollisionPainter",
     "KinematicJointIntegrator",
+    "physics_config",
 ]
