@@ -266,7 +266,8 @@ def markdown_table(rel: str, heading: str) -> list[list[str]]:
 def test_the_hardware_config_table_in_hardware_md_is_hardware_configs_defaults():
     """docs/hardware.md, "`HardwareConfig` fields (defaults)": every field of ``HardwareConfig``
     is listed, in order, with its default; the servos' no-load speeds "MX-64 8.2, MX-28 7.0,
-    AX-12 6.2 rad/s" are ``SERVO_MAX_SPEED_RAD_S``; "(80 ms at 50 Hz)" is ``stale_after_s``."""
+    AX-12 6.2 rad/s" are ``SERVO_MAX_SPEED_RAD_S``; "(80 ms at 50 Hz)" is ``stale_after_s``; the
+    bus's "50 Hz loop" (README) runs at ``control_rate_hz``."""
     import dataclasses
 
     from vfi_drake.robot.hardware.config import HardwareConfig
@@ -285,6 +286,10 @@ def test_the_hardware_config_table_in_hardware_md_is_hardware_configs_defaults()
         else:
             assert float(default) == value, name
     assert SERVO_MAX_SPEED_RAD_S == {"MX-64": 8.2, "MX-28": 7.0, "AX-12": 6.2}
+    # README and hardware.md: "15 Dynamixel servos" (the emulator's too: it builds them from this table)
+    from vfi_drake.robot.hardware.motors import POPPY_UPPER_BODY_MOTORS
+
+    assert len(POPPY_UPPER_BODY_MOTORS) == 15
     assert round(cfg.stale_after_s * 1e3) == 80 and cfg.control_rate_hz == 50
 
 
@@ -361,3 +366,38 @@ def test_the_requirements_the_docs_state():
     assert project["requires-python"] == ">=3.11"
     extras = project["optional-dependencies"]
     assert extras["cluster"] == ["ray>=2.61"] and extras["poppy"] == ["pypot>=5.0.2,<6"]
+
+
+@pytest.mark.parametrize("rel, heading", [("README.md", "3. **Read the outcome**"),
+                                          ("docs/hardware.md", "### Outcomes and exit codes")])
+def test_the_hardware_outcome_tables_give_the_runs_exit_codes(rel, heading):
+    """README ("Hardware") and docs/hardware.md ("Outcomes and exit codes"): each outcome's exit
+    code is ``hardware_run.EXIT_CODES``'s (1 instead where a constraint was violated: completed,
+    degraded, bus_lost); "older than 4 periods" / "1 s" are ``HardwareConfig``'s
+    ``stale_after_periods`` and ``bus_lost_after_s``."""
+    import re
+
+    from vfi_drake.robot.hardware.config import HardwareConfig
+    from vfi_drake.runs.hardware_run import EXIT_CODES
+
+    rows = markdown_table(rel, heading)
+    codes = {r[0].strip("`"): r[-1] for r in rows}
+    assert set(codes) == set(EXIT_CODES)
+    for outcome, cell in codes.items():
+        numbers = [int(n) for n in re.findall(r"\d+", cell)]
+        assert numbers[0] == EXIT_CODES[outcome], (outcome, cell)
+        assert numbers[1:] == ([1] if outcome in ("completed", "degraded", "bus_lost") else []), (outcome, cell)
+    cfg = HardwareConfig()
+    assert cfg.stale_after_periods == 4.0 and cfg.bus_lost_after_s == 1.0 and cfg.control_rate_hz == 50.0
+
+
+def test_the_models_meshes_are_as_the_readme_counts_them():
+    """README ("Models and attribution"): "the 16 links' visual meshes (decimated to ≤ 1500
+    triangles) and their low-poly collision ("respondable") meshes"."""
+    meshes = ROOT / "models" / "meshes"
+    visual = sorted(meshes.glob("*_visual.obj"))
+    respondable = sorted(meshes.glob("*_respondable.obj"))
+    assert len(visual) == 16 == len(respondable)
+    assert [p.name.replace("_visual", "") for p in visual] == [p.name.replace("_respondable", "") for p in respondable]
+    for path in visual:
+        assert sum(line.startswith("f ") for line in path.read_text().splitlines()) <= 1500, path.name
