@@ -401,3 +401,41 @@ def test_the_models_meshes_are_as_the_readme_counts_them():
     assert [p.name.replace("_visual", "") for p in visual] == [p.name.replace("_respondable", "") for p in respondable]
     for path in visual:
         assert sum(line.startswith("f ") for line in path.read_text().splitlines()) <= 1500, path.name
+
+
+def test_the_hardware_figures_hardware_md_states():
+    """docs/hardware.md: the hardware scenario is "`base: cup_on_table.yaml` (the velocity CQP at
+    50 Hz)" and `--duration` "overrides the scenario's (20 s)"; the ports `command` (15), `state`
+    (30) and the 7-vector `status`; the driver "sets niceness −10"; the start-up line "is sampled
+    every 0.02 rad"; connect tries SYNC_READ "3 tries"; the emulator's
+    "4096 ticks over 360° for the MX, 1024 over 300° for the AX-12" and its "time constant 30 ms";
+    and "The CQP moves both joints (−0.20 and −0.15 rad in the first 5 s)" (abs_x, bust_x) —
+    the first 5 s of the hardware scenario, simulated."""
+    import inspect
+    import sys
+
+    import numpy as np
+
+    from vfi_drake.robot.hardware.config import HardwareStatus
+    from vfi_drake.robot.hardware.driver import NICE, DxlLink
+    from vfi_drake.robot.hardware.path import PathChecker
+    from vfi_drake.robot.model import POPPY_JOINTS
+    from vfi_drake.runs.closed_loop import simulate
+
+    hardware = load_scenario("cup_on_table_hardware")
+    assert hardware.mode == "velocity" and hardware.controller.constrained and hardware.time_step == 0.02
+    assert hardware.duration == 20.0 and HardwareStatus.SIZE == 7 and len(POPPY_JOINTS) == 15
+    assert NICE == -10 and inspect.signature(DxlLink.sync_read_works).parameters["tries"].default == 3
+    assert inspect.signature(PathChecker.new_contacts).parameters["max_step_rad"].default == 0.02
+    sys.path.insert(0, str(ROOT / "tests"))
+    try:
+        from dynamixel_emulator import MODELS, Servo
+    finally:
+        sys.path.remove(str(ROOT / "tests"))
+    assert (MODELS["MX-28"].ticks, MODELS["MX-28"].range_deg) == (4096, 360.0) == (MODELS["MX-64"].ticks, MODELS["MX-64"].range_deg)
+    assert (MODELS["AX-12"].ticks, MODELS["AX-12"].range_deg) == (1024, 300.0)
+    assert inspect.signature(Servo).parameters["tau_s"].default == 0.03
+    log = simulate(hardware.replace(duration=5.0))
+    moved = {j: log.q[-1, POPPY_JOINTS.index(j)] - log.q[0, POPPY_JOINTS.index(j)] for j in ("abs_x", "bust_x")}
+    assert {j: round(float(v), 2) for j, v in moved.items()} == {"abs_x": -0.20, "bust_x": -0.15}, moved
+    assert np.all(np.isfinite(log.q))
