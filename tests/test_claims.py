@@ -46,10 +46,11 @@ def test_max_closing_speed_bound_is_the_documented_figure(whole_body):
 
 
 def test_the_campaign_safety_envelope_figures():
-    """docs/reliability.md, "Safety envelope": "At the paper's pose the closest pairs are 22.2 mm
+    """docs/reliability.md, "Safety envelope": "torso–forearm with d_safe 0.07 m", every pair
+    "within 0.05 m" keeping "d_safe = 5 mm"; "At the paper's pose the closest pairs are 22.2 mm
     apart (chest vs held right upper arm)", "the tunnelling margin is 0.045 m per period, i.e.
     2.25 m/s of closing speed at 50 Hz" and "The 13 body pairs that no controlled joint moves
-    relative to each other"."""
+    relative to each other"; the HTML report's "ten episodes closest to a violation"."""
     world = get_world()
     assert len(world.rigid_pairs) == 13
     base = world.base["velocity"]
@@ -63,8 +64,17 @@ def test_the_campaign_safety_envelope_figures():
     distance, bodies = pairs[0]
     assert round(distance * 1e3, 1) == 22.2 and bodies == ["chest", "r_upper_arm"], pairs[:3]
     margin = params.SCENE_INFLUENCE_M - params.SCENE_D_SAFE_M
+    assert (params.SCENE_INFLUENCE_M, params.SCENE_D_SAFE_M) == (0.05, 0.005)  # "within 0.05 m", "d_safe = 5 mm"
     assert round(margin, 4) == 0.045
     assert base.time_step == 0.02 and round(margin / base.time_step, 3) == 2.25
+    from vfi_drake.runs.campaign.html_report import WORST_LISTED
+    from vfi_drake.runs.campaign.sampling import episode_seed, make_episode
+
+    scenario, _ = make_episode(episode_seed(0, 0), "both")
+    by_kind = {c.kind: c for c in scenario.controller.constraints}
+    assert by_kind["torso_arm"].d_safe == 0.07
+    assert (by_kind["scene_collision"].influence_distance, by_kind["scene_collision"].d_safe) == (0.05, 0.005)
+    assert WORST_LISTED == 10  # "The HTML report": "the ten episodes closest to a violation"
     # the constraint's own check agrees: 2.25 m/s and no acceleration leaves exactly no margin
     assert tunnelling_margin(params.SCENE_INFLUENCE_M, params.SCENE_D_SAFE_M, base.time_step, 2.25) == pytest.approx(0.0, abs=1e-12)
 
