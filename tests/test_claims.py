@@ -449,3 +449,35 @@ def test_the_hardware_figures_hardware_md_states():
     moved = {j: log.q[-1, POPPY_JOINTS.index(j)] - log.q[0, POPPY_JOINTS.index(j)] for j in ("abs_x", "bust_x")}
     assert {j: round(float(v), 2) for j, v in moved.items()} == {"abs_x": -0.20, "bust_x": -0.15}, moved
     assert np.all(np.isfinite(log.q))
+
+
+def test_the_readme_task_table_gives_each_kinds_rows():
+    """README, "Tasks": the table's "rows" column — `point_to_plane` 1, `point_position` 3, `pose`
+    6, `orientation` 3, `relative_pose` 6, `posture` n (one per named joint), `com` 3, `line` 1, and
+    the stacks Σ of their members — and every kind the code has is in it."""
+    from vfi_drake import TASK_KINDS
+    from vfi_drake.core.config import from_dict
+    from vfi_drake.control.tasks.registry import KINDS
+
+    rows = {r[0].strip("`"): r[1] for r in markdown_table("README.md", "\n## Tasks\n")}
+    assert set(rows) == set(TASK_KINDS)
+    plant = make_controller_plant(load_scenario("cup_on_table"))
+    point = {"frame": "l_cup", "p": [0.0, 0.0, -0.05]}
+    examples = {
+        "point_to_plane": {"point": point, "plane": {"frame": "world", "normal": [0, 0, 1], "p": [0, 0, 0]},
+                           "target_distance": 0.0},
+        "point_position": {"point": {"frame": "r_hand"}, "target": [0.1, -0.2, 0.1]},
+        "pose": {"frame": "l_cup", "xyz": [0.1, -0.3, 0.1], "rpy": [0, 0, 0]},
+        "orientation": {"frame": "l_hand", "rpy": [0, 0, 0]},
+        "relative_pose": {"frame": "r_hand", "relative_to": "l_cup", "xyz": [0, -0.15, 0.02], "rpy": [0, 0, 0]},
+        "posture": {"positions": {"abs_y": 0.0, "bust_x": 0.0}},
+        "com": {"xyz": [0.0, 0.0, 0.2]},
+        "line": {"frame": "l_cup", "axis": [0, 0, 1], "direction": [0, 0, 1]},
+    }
+    assert set(examples) == set(KINDS)
+    for kind, data in examples.items():
+        size = from_dict(KINDS[kind], data, kind).build(plant).size
+        assert rows[kind] == ("n" if kind == "posture" else str(size)), (kind, size)
+        if kind == "posture":
+            assert size == len(data["positions"])
+    assert rows["multi"] == rows["priorities"] == "Σ"
