@@ -374,3 +374,58 @@ def test_pair_features_with_polytopes_are_range_and_id_exact(tmp_path):
                     np.testing.assert_array_equal(sub.ids, near.ids[::2])
                     np.testing.assert_allclose(sub.d, near.d[::2], rtol=0, atol=1e-12)
                     np.testing.assert_allclose(sub.p_A, near.p_A[::2], rtol=0, atol=1e-12)
+
+
+def test_feature_cache_along_a_motion_is_the_full_search(tmp_path):
+    """The cached candidates (shape_cache) give, at every pose of a slow random motion, exactly
+    the features of the full search, and the shifted query of the same batch the features of a
+    separate evaluation at the shifted poses (those that still exist there); the cache is reused (hits) and re-searched when the
+    motion bound runs out (misses)."""
+    from vfi_drake.core.shape_cache import FeatureCache, motion_bound, relative_pose
+    from vfi_drake.core.shape_features import features_at
+
+    rng, cores = _test_polytopes(tmp_path)
+    box, capsule = box_core([0.05, 0.03, 0.08]), capsule_core(0.015, 0.09)
+    zone = 0.02
+    for core_a, core_b in [(cores[1], cores[2]), (cores[-1], box), (capsule, cores[0]), (box, capsule)]:
+        cache = FeatureCache(margin=2e-3)
+        X_B = np.eye(4)
+        # Start A just outside B, then drift and turn it slowly (well under 1 mm per step).
+        X_A = _random_pose(rng, spread=0.0).GetAsMatrix4()
+        X_A[:3, 3] = [core_a.bounding_radius + core_b.bounding_radius + 0.01, 0.0, 0.0]
+        for _ in range(8):  # slide it in along x until its closest feature is ~5 mm away
+            X_A[0, 3] -= pair_features(core_a, X_A, core_b, X_B).d.min() - 0.005
+        w, u = rng.normal(size=3) * 5e-4, rng.normal(size=3) * 5e-5
+        seen = 0
+        for step in range(60):
+            R = RotationMatrix(RollPitchYaw_from(w * step)).matrix() @ X_A[:3, :3]
+            X = np.eye(4)
+            X[:3, :3], X[:3, 3] = R, X_A[:3, 3] + u * step - np.array([1e-4, 0.0, 0.0]) * step
+            X1 = X.copy()
+            X1[:3, 3] += 1e-5
+            full = pair_features(core_a, X, core_b, X_B, zone)
+            got, shifted = cache.pair_features("pair", core_a, X, core_b, X_B, zone, (X1, X_B))
+            np.testing.assert_array_equal(got.ids, full.ids)
+            np.testing.assert_allclose(got.d, full.d, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(got.p_A, full.p_A, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(got.n, full.n, rtol=0, atol=1e-12)
+            alone = pair_features(core_a, X1, core_b, X_B, ids=got.ids)  # those that still exist there
+            at = np.searchsorted(shifted.ids, alone.ids)
+            np.testing.assert_array_equal(shifted.ids[at], alone.ids)
+            np.testing.assert_allclose(shifted.d[at], alone.d, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(shifted.p_B[at], alone.p_B, rtol=0, atol=1e-12)
+            (two,) = features_at(core_a, X[None], core_b, X_B[None], got.ids, zone)
+            np.testing.assert_array_equal(two.ids, got.ids)
+            seen += len(full)
+        assert seen > 0 and cache.hits > cache.misses >= 1
+    pose0 = relative_pose(np.eye(4), np.eye(4))
+    X = np.eye(4)
+    X[:3, 3] = [1e-3, 0.0, 0.0]
+    assert motion_bound(box, pose0, relative_pose(X, np.eye(4))) == pytest.approx(1e-3)
+    with pytest.raises(ValueError, match="finite"):
+        FeatureCache().pair_features("k", box, X, box, np.eye(4), np.inf)
+
+
+def RollPitchYaw_from(rpy):
+    from pydrake.math import RollPitchYaw
+    return RollPitchYaw(rpy)

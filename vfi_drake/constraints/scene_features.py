@@ -13,6 +13,7 @@ of the feature rate along ``h v`` (each feature is C¹ with a Lipschitz gradient
 from __future__ import annotations
 
 import numpy as np
+from vfi_drake.core.shape_cache import FeatureCache
 from vfi_drake.core.shape_features import ConvexCore, pair_features
 
 # SceneGraph's box/capsule distances can exceed the exact value by this much (tests/test_shape_features.py).
@@ -34,9 +35,13 @@ class FeatureRows:
         self.bodies, self.cores, self.X_BG = bodies, cores, X_BG
         self.set_state = set_state
         self._slot_of = kinematics.slot
+        #: Candidate features per slot (:mod:`vfi_drake.core.shape_cache`), kept between calls.
+        self.cache = FeatureCache()
+        self.last_shifted: dict = {}
 
     def features(self, slots, max_distance: float, count: int | None = None,
-                 pair_distance: dict | None = None, ids: dict | None = None, poses: dict | None = None) -> list[tuple]:
+                 pair_distance: dict | None = None, ids: dict | None = None, poses: dict | None = None,
+                 shifted_poses: dict | None = None) -> list[tuple]:
         """Feature distances of the featured ``slots`` at the current state, closest first:
         ``(d, n, p_A, p_B, body_A, body_B, key, features, j, slot_A, slot_B)`` in world
         coordinates, ``key = (slot, id)``, ``j`` the feature's index in ``features`` and
@@ -46,10 +51,16 @@ class FeatureRows:
         its features up to SceneGraph's tolerance), pairs are visited closest first and the
         search stops once ``count`` features are closer than every pair not yet visited. With
         ``ids`` (per slot), only those features are evaluated. ``poses`` (body index → 4×4, from
-        ``kinematics.body_motion``) replace the kinematics cache's."""
+        ``kinematics.body_motion``) replace the kinematics cache's. A finite ``max_distance``
+        without ``ids`` searches from the candidates of :attr:`cache`
+        (:mod:`vfi_drake.core.shape_cache`); ``shifted_poses`` (body index → 4×4, a second
+        state) then also fill :attr:`last_shifted`: per visited slot, its candidates' features at
+        the second state (any distance), from the same evaluation."""
         kin = self.kinematics
         slot_of = self._slot_of
         order = sorted(slots, key=lambda i: pair_distance[i]) if pair_distance is not None else list(slots)
+        cached = ids is None and np.isfinite(max_distance)
+        self.last_shifted = {}
         out: list[tuple] = []
         for i in order:
             ga, gb = self.featured[i]
@@ -66,7 +77,15 @@ class FeatureRows:
             else:
                 X_WA = poses[int(A.index())] @ self.X_BG[ga]
                 X_WB = poses[int(B.index())] @ self.X_BG[gb]
-            f = pair_features(self.cores[ga], X_WA, self.cores[gb], X_WB, max_distance, None if ids is None else ids[i])
+            if not cached:
+                f = pair_features(self.cores[ga], X_WA, self.cores[gb], X_WB, max_distance,
+                                  None if ids is None else ids[i])
+            elif shifted_poses is None:
+                f = self.cache.pair_features(i, self.cores[ga], X_WA, self.cores[gb], X_WB, max_distance)
+            else:
+                f, self.last_shifted[i] = self.cache.pair_features(
+                    i, self.cores[ga], X_WA, self.cores[gb], X_WB, max_distance,
+                    (shifted_poses[int(A.index())] @ self.X_BG[ga], shifted_poses[int(B.index())] @ self.X_BG[gb]))
             sA, sB = slot_of(A), slot_of(B)
             out.extend((d_j, n_j, pA_j, pB_j, A, B, (i, id_j), f, j, sA, sB)
                        for j, (d_j, n_j, pA_j, pB_j, id_j) in enumerate(zip(f.d.tolist(), f.n, f.p_A, f.p_B, f.ids.tolist())))
@@ -96,7 +115,16 @@ class FeatureRows:
         kin = self.kinematics
         if not state_is_set:
             self.set_state(q, v)
-        feats = self.features(slots, zone, count, pair_distance)
+        speed = float(np.linalg.norm(v))
+        shift = with_drift and speed > 0.0
+        pose1 = twist1 = None
+        if shift:
+            # The bodies' poses and twists at q + h v, on a context of their own (the scene
+            # model and its kinematics cache stay at (q, v)).
+            h = fd_step / speed
+            bodies = [self.bodies[g] for i in slots for g in self.featured[i]]
+            pose1, twist1 = kin.body_motion_at(bodies, q + h * v, v)
+        feats = self.features(slots, zone, count, pair_distance, shifted_poses=pose1)
         k = len(feats)
         d = np.array([f[0] for f in feats])
         sA, sB, pA, pB, n = self._batch(feats)
@@ -105,36 +133,31 @@ class FeatureRows:
         J, _ = kin.normal_rows(rows, body_slots, kin.to_body(body_slots, np.concatenate([pA, pB])),
                                np.concatenate([n, -n]), k)
         drift = np.zeros(k)
-        speed = float(np.linalg.norm(v))
-        if with_drift and k and speed > 0.0:
+        if shift and k:
             # Both rates from the plant's own body poses and twists of the few bodies involved
-            # (the same arithmetic on both sides of the difference; no cache update at q + h v).
-            bodies = [f[4] for f in feats] + [f[5] for f in feats]
+            # (the same arithmetic on both sides of the difference).
+            pose0, twist0 = kin.body_motion([f[4] for f in feats] + [f[5] for f in feats])
             iA = [int(f[4].index()) for f in feats]
             iB = [int(f[5].index()) for f in feats]
-            pose0, twist0 = kin.body_motion(bodies)
             rate0 = kin.direct_point_rates(pose0, twist0, iA, pA, iB, pB, n)
-            h = fd_step / speed
-            self.set_state(q + h * v, v)
-            pose1, twist1 = kin.body_motion(bodies)
-            wanted: dict = {}
-            for f in feats:
-                wanted.setdefault(f[6][0], []).append(f[6][1])
-            ids = {i: np.array(feature_ids) for i, feature_ids in wanted.items()}
-            shifted = {f[6]: f for f in self.features(wanted, np.inf, ids=ids, poses=pose1)}
-            moved = [(j, shifted[f[6]]) for j, f in enumerate(feats) if f[6] in shifted]
-            # A feature that ends over h (an edge crossing reaching an edge's end, where the
-            # vertex features take over) keeps drift 0.
+            # Each feature at q + h v, from the same evaluation as at q. One that ends over h
+            # (an edge crossing reaching an edge's end, where the vertex features take over)
+            # keeps drift 0.
+            moved, g1 = [], []
+            where = {i: dict(zip(f1.ids.tolist(), range(len(f1)))) for i, f1 in self.last_shifted.items()}
+            for j, f in enumerate(feats):
+                i, fid = f[6]
+                m = where[i].get(fid)
+                if m is not None:
+                    moved.append(j)
+                    g1.append((self.last_shifted[i], m))
             if moved:
-                g = [g for _, g in moved]
-                rate1 = kin.direct_point_rates(pose1, twist1, [int(e[4].index()) for e in g],
-                                               np.array([e[2] for e in g]).reshape(-1, 3),
-                                               [int(e[5].index()) for e in g],
-                                               np.array([e[3] for e in g]).reshape(-1, 3),
-                                               np.array([e[1] for e in g]).reshape(-1, 3))
-                for (j, _), r1 in zip(moved, rate1):
-                    drift[j] = (r1 - rate0[j]) / h
-            self.set_state(q, v)
+                rate1 = kin.direct_point_rates(pose1, twist1, [iA[j] for j in moved],
+                                               np.array([f1.p_A[m] for f1, m in g1]).reshape(-1, 3),
+                                               [iB[j] for j in moved],
+                                               np.array([f1.p_B[m] for f1, m in g1]).reshape(-1, 3),
+                                               np.array([f1.n[m] for f1, m in g1]).reshape(-1, 3))
+                drift[moved] = (rate1 - rate0[moved]) / h
         labels = [f"{f[4].name()}|{f[5].name()}: {f[7].label(f[8])}" for f in feats]
         return d, J, drift, labels, [f[6][0] for f in feats]
 

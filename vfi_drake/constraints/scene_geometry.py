@@ -78,6 +78,7 @@ class SceneKinematics:
         self._kin = FrameKinematics(plant, [b.body_frame() for b in bodies])
         self._slot = {int(b.index()): self._kin.slot(b.body_frame()) for b in bodies}
         self._fresh = False
+        self._other = None
 
     def invalidate(self) -> None:
         self._fresh = False
@@ -137,11 +138,20 @@ class SceneKinematics:
         rx[:, 1, 0], rx[:, 2, 0], rx[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
         return Jv - rx @ Jw
 
-    def body_motion(self, bodies) -> tuple[dict, dict]:
+    def body_motion_at(self, bodies, q: np.ndarray, v: np.ndarray) -> tuple[dict, dict]:
+        """:meth:`body_motion` at the state ``(q, v)``, on a context of its own: the owner's
+        context and this cache keep their state (a finite difference's shifted state)."""
+        if self._other is None:
+            self._other = self.plant.CreateDefaultContext()
+        self.plant.SetPositions(self._other, q)
+        self.plant.SetVelocities(self._other, v)
+        return self.body_motion(bodies, self._other)
+
+    def body_motion(self, bodies, context=None) -> tuple[dict, dict]:
         """``(pose, twist)`` of ``bodies`` straight from the plant at the context's current state,
         without the per-branch Jacobians of the cache (for a few bodies at a state visited once):
         per body index its 4×4 pose in the world and ``(ω, v_Bo)`` in the world."""
-        plant, ctx = self.plant, self.context
+        plant, ctx = self.plant, self.context if context is None else context
         pose, twist = {}, {}
         for b in bodies:
             i = int(b.index())

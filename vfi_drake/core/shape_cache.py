@@ -1,0 +1,89 @@
+"""Temporal coherence for :func:`~vfi_drake.core.shape_features.pair_features`: the features of a
+pair within range, from a cached candidate set re-validated by a bound on the relative motion.
+
+Every feature distance is 1-Lipschitz in the motion of either shape: if every point of A moves
+by at most δ relative to B (in B's frame), a vertex's distance to the other solid and a pair of
+edges' segment distance change by at most δ. So the features within ``max_distance`` at a pose
+are among the *candidates* found within ``max_distance + margin`` at an earlier pose from which
+the shapes have moved by δ ≤ ``margin``: every vertex, and every edge pair whose segments come
+that close, crossing or not (an edge pair can become a crossing as it moves). With
+``A``'s relative pose ``(R, p)`` in B's frame, a point ``x`` of A's core (``‖x‖ ≤ r_A``, A's bounding radius) moves by
+``‖(R' − R) x + p' − p‖ ≤ ‖R' − R‖_F r_A + ‖p' − p‖ = δ``.
+
+:class:`FeatureCache` keeps, per key (a pair of the scene), the candidates and the pose they were
+found at; while the bound holds it evaluates only the candidates (exact: the same features as the
+full search, ``tests/test_shape_features.py``), else it searches again. A pair of two convex
+hulls has hundreds of vertices and thousands of edge pairs; a dozen to a few dozen are
+candidates.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vfi_drake.core.shape_features import ConvexCore, features_at, pair_features
+
+#: Default margin (m): the relative motion a candidate set stays valid for. Near contact the
+#: scene's pairs move by well under a millimetre per control period.
+MARGIN = 2e-3
+
+
+def relative_pose(X_WA: np.ndarray, X_WB: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(R, p)``: A's geometry frame in B's."""
+    RB = X_WB[:3, :3]
+    return RB.T @ X_WA[:3, :3], RB.T @ (X_WA[:3, 3] - X_WB[:3, 3])
+
+
+def motion_bound(core_A: ConvexCore, pose0: tuple, pose1: tuple) -> float:
+    """δ: how far any point of A's core moves relative to B between the relative poses
+    ``pose0`` and ``pose1`` (:func:`relative_pose`; module docstring)."""
+    (R0, p0), (R1, p1) = pose0, pose1
+    # The bounding radius (ball included) bounds the core's points' distance from G's origin.
+    return float(np.linalg.norm(R1 - R0) * core_A.bounding_radius + np.linalg.norm(p1 - p0))
+
+
+class FeatureCache:
+    """Candidate features per key, re-validated by the motion bound (module docstring).
+
+    ``hits``/``misses`` count the calls answered from the cache and those that searched."""
+
+    def __init__(self, margin: float = MARGIN) -> None:
+        if not (np.isfinite(margin) and margin > 0.0):
+            raise ValueError(f"margin = {margin}: must be a positive number")
+        self.margin = float(margin)
+        self._entries: dict = {}
+        self.hits = 0
+        self.misses = 0
+
+    def clear(self) -> None:
+        self._entries.clear()
+
+    def pair_features(self, key, core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB: np.ndarray,
+                      max_distance: float, shifted: tuple[np.ndarray, np.ndarray] | None = None):
+        """:func:`~vfi_drake.core.shape_features.pair_features` within ``max_distance``
+        (finite), from the candidates cached under ``key`` when still valid.
+
+        With ``shifted`` (a second pose pair ``(X_WA', X_WB')``), returns ``(features,
+        shifted_features)``: the latter every candidate that exists at the second poses, at any
+        distance (every feature of the first that still exists there among them), from the same
+        batch of array operations."""
+        if not np.isfinite(max_distance):
+            raise ValueError("FeatureCache: max_distance must be finite (the candidates lie within it)")
+        pose = relative_pose(X_WA, X_WB)
+        entry = self._entries.get(key)
+        if (entry is not None and entry[0] is core_A and entry[1] is core_B and entry[2] == max_distance
+                and motion_bound(core_A, entry[3], pose) <= self.margin):
+            self.hits += 1
+            ids = entry[4]
+        else:
+            self.misses += 1
+            ids = pair_features(core_A, X_WA, core_B, X_WB, max_distance + self.margin, candidates=True).ids
+            self._entries[key] = (core_A, core_B, max_distance, pose, ids)
+        if shifted is None:
+            return features_at(core_A, X_WA, core_B, X_WB, ids, max_distance)[0]
+        f0, f1 = features_at(core_A, np.stack([X_WA, shifted[0]]), core_B, np.stack([X_WB, shifted[1]]), ids,
+                             [max_distance, np.inf])
+        return f0, f1
+
+
+__all__ = ["FeatureCache", "MARGIN", "relative_pose", "motion_bound"]
