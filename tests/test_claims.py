@@ -417,7 +417,9 @@ def test_the_hardware_figures_hardware_md_states():
     """docs/hardware.md: the hardware scenario is "`base: cup_on_table.yaml` (the velocity CQP at
     50 Hz)" and `--duration` "overrides the scenario's (20 s)"; the ports `command` (15), `state`
     (30) and the 7-vector `status`; the driver "sets niceness −10"; the start-up line "is sampled
-    every 0.02 rad"; connect tries SYNC_READ "3 tries"; the emulator's
+    every 0.02 rad"; connect tries SYNC_READ "3 tries"; the driver retries a silent servo and
+    reads the torque state back "every 10 cycles"; "`r_elbow_y = 0` is 1° from its stop, so it
+    starts at 0.0025 rad"; the emulator's
     "4096 ticks over 360° for the MX, 1024 over 300° for the AX-12" and its "time constant 30 ms";
     and "The CQP moves both joints (−0.20 and −0.15 rad in the first 5 s)" (abs_x, bust_x) —
     the first 5 s of the hardware scenario, simulated."""
@@ -435,6 +437,18 @@ def test_the_hardware_figures_hardware_md_states():
     hardware = load_scenario("cup_on_table_hardware")
     assert hardware.mode == "velocity" and hardware.controller.constrained and hardware.time_step == 0.02
     assert hardware.duration == 20.0 and HardwareStatus.SIZE == 7 and len(POPPY_JOINTS) == 15
+    import dataclasses
+
+    from vfi_drake.robot.hardware.exchange import DriverSettings
+
+    defaults = {f.name: f.default for f in dataclasses.fields(DriverSettings)}
+    assert defaults["probe_every"] == 10 == defaults["verify_every"]  # "every 10 cycles"
+    plant = make_controller_plant(hardware)
+    lower = plant.GetJointByName("r_elbow_y").position_lower_limits()[0]
+    assert hardware.initial_positions.get("r_elbow_y", 0.0) == 0.0 and round(math.degrees(lower), 6) == -1.0
+    from vfi_drake.robot.hardware.config import HardwareConfig
+
+    assert round(lower + HardwareConfig().limit_margin_rad, 4) == 0.0025  # "so it starts at 0.0025 rad"
     assert NICE == -10 and inspect.signature(DxlLink.sync_read_works).parameters["tries"].default == 3
     assert inspect.signature(PathChecker.new_contacts).parameters["max_step_rad"].default == 0.02
     sys.path.insert(0, str(ROOT / "tests"))
