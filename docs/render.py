@@ -34,6 +34,7 @@ ARTEFACTS = {
     "reproduce": "docs/figures/summary.json",
     "bad_inputs": "tests/bad_input_cases.py",
     "whole_body": "docs/results/whole_body/summary.json",
+    "whole_body_run": "docs/results/whole_body/run.json",
     "campaign": "docs/results/campaign/campaign.json",
     "campaign_head": "docs/results/campaign_head/campaign.json",
     "step_latency": "docs/results/step_latency.json",
@@ -300,6 +301,14 @@ def whole_body_table() -> str:
                      f"{fmt(1e3 * r['final_task_error_m'], '.1f')} mm | {fmt(r['max_cup_angle_rad'], '.4f')} | "
                      f"{fmt(r['max_joint_limit_violation_rad'], '.4f')} | {fmt(1e-3 * r['step_time_us_median'], '.1f')} ms | "
                      f"{r['constraints_respected']} |")
+    if exists(ARTEFACTS["whole_body_run"]):  # the run's command, commit and machine (runs.reports.provenance)
+        p = load_json(ARTEFACTS["whole_body_run"])
+        m = p.get("machine") or {}
+        modified = f" with {', '.join(p['git_modified'])} modified" if p.get("git_modified") else ""
+        load = m.get("load_avg_1min")
+        lines += ["", f"Run: `{p['command']}` at commit {p['commit']}{modified} ({m.get('cpu')}, {m.get('cpus')} cores, "
+                      f"Drake {m.get('drake')}" + (f", 1-min load {fmt(load, '.1f')} at the start" if isinstance(load, (int, float)) else "")
+                      + f"; started {p.get('started_utc')})."]
     return "\n".join(lines) + "\n"
 
 

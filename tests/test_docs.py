@@ -128,3 +128,26 @@ def test_a_two_tree_benchmark_names_both_commits(render):
     """campaign_speed.py measures this tree against a baseline tree: its ``commit`` is one per side."""
     data = {"command": "python benchmarks/campaign_speed.py", "commit": {"ours": "a" * 40, "baseline": "b" * 40}}
     assert render.run_line("Measured", data) == f"Measured: `python benchmarks/campaign_speed.py` at ours {'a' * 12}, baseline {'b' * 12}"
+
+
+def test_the_whole_body_table_names_its_runs_command_commit_and_machine(render, monkeypatch, tmp_path):
+    """``vfi-drake whole-body`` writes ``run.json`` (``runs.reports.provenance``) beside its
+    summary; the table then says which command, commit and machine its figures come from."""
+    import json
+
+    from vfi_drake.runs.reports import provenance
+    from vfi_drake.runs.whole_body import command_line
+
+    results = tmp_path / "docs" / "results" / "whole_body"
+    results.mkdir(parents=True)
+    (results / "summary.json").write_text((ROOT / render.ARTEFACTS["whole_body"]).read_text())
+    monkeypatch.setattr(render, "ROOT", tmp_path)
+    assert "Run:" not in render.whole_body_table()
+    p = provenance(command_line(["velocity", "torque"], Path("out")))
+    assert p["command"] == "vfi-drake whole-body --mode both --out out" and p["machine"]["cpus"] >= 1
+    p.update(commit="abc1234", git_modified=[])
+    p["machine"].update(cpu="Some CPU", cpus=2, drake="1.51.1", load_avg_1min=0.84)
+    (results / "run.json").write_text(json.dumps(p))
+    last = render.whole_body_table().splitlines()[-1]
+    assert last.startswith("Run: `vfi-drake whole-body --mode both --out out` at commit abc1234 (Some CPU, 2 cores, "
+                           "Drake 1.51.1, 1-min load 0.8 at the start; started "), last

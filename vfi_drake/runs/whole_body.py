@@ -9,7 +9,9 @@ Runs ``diagrams/whole_body.yaml`` (velocity, 50 Hz) and/or ``whole_body_torque.y
   SceneGraph's penetration count and the colliding bodies, the cup angle, every constraint's
   worst margin, the task error, QP failures and timings;
 - ``<run>.csv`` and ``<run>_rows.csv``: the per-step logs of every run;
-- ``whole_body.png``: minimum protected distance and task error over time, QP vs CQP.
+- ``whole_body.png``: minimum protected distance and task error over time, QP vs CQP;
+- ``run.json``: the command, commit and machine of the run
+  (:func:`vfi_drake.runs.reports.provenance`).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from pathlib import Path
 from vfi_drake.robot.scenario import Scenario, load_scenario
 from vfi_drake.runs.closed_loop import RunLog, simulate
 from vfi_drake.runs.referee import Verdict, referee_log
-from vfi_drake.runs.reports import summarize, write_csv, write_rows_csv
+from vfi_drake.runs.reports import provenance, summarize, write_csv, write_rows_csv
 
 SCENARIOS = {"velocity": "whole_body", "torque": "whole_body_torque"}
 
@@ -57,8 +59,15 @@ def plot(path: Path, runs: dict[str, tuple[Scenario, RunLog, Verdict]]) -> None:
     plt.close(fig)
 
 
+def command_line(modes: list[str], out: Path, duration: float | None = None) -> str:
+    """The ``vfi-drake whole-body`` command of a run."""
+    mode = "both" if modes == ["velocity", "torque"] else modes[0]
+    return f"vfi-drake whole-body --mode {mode} --out {out}" + ("" if duration is None else f" --duration {duration:g}")
+
+
 def run(out: Path, modes: list[str], duration: float | None = None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
+    started = provenance(command_line(modes, out, duration))
     summary: dict = {}
     runs: dict = {}
     for mode in modes:
@@ -76,6 +85,7 @@ def run(out: Path, modes: list[str], duration: float | None = None) -> dict:
             runs[key] = (scenario, log, verdict)
     plot(out / "whole_body.png", runs)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, ensure_ascii=False))
+    (out / "run.json").write_text(json.dumps(started, indent=2, ensure_ascii=False))
     return summary
 
 
@@ -93,4 +103,4 @@ def main(args) -> int:
     return 0 if all(s["constraints_respected"] for k, s in summary.items() if k.endswith("cqp")) else 1
 
 
-__all__ = ["main", "run", "plot", "scene_constraint", "SCENARIOS"]
+__all__ = ["main", "run", "plot", "scene_constraint", "command_line", "SCENARIOS"]
