@@ -382,7 +382,7 @@ def test_feature_cache_along_a_motion_is_the_full_search(tmp_path):
     separate evaluation at the shifted poses (those that still exist there); the cache is reused (hits) and re-searched when the
     motion bound runs out (misses)."""
     from vfi_drake.core.shape_cache import FeatureCache, motion_bound, relative_pose
-    from vfi_drake.core.shape_features import features_at
+    from vfi_drake.core.shape_batch import features_at
 
     rng, cores = _test_polytopes(tmp_path)
     box, capsule = box_core([0.05, 0.03, 0.08]), capsule_core(0.015, 0.09)

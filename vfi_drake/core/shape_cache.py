@@ -21,7 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from vfi_drake.core.shape_features import ConvexCore, features_at, pair_features
+from vfi_drake.core.shape_batch import features_at
+from vfi_drake.core.shape_features import ConvexCore, pair_features
 
 #: Default margin (m): the relative motion a candidate set stays valid for. Near contact the
 #: scene's pairs move by well under a millimetre per control period.

@@ -180,7 +180,7 @@ def cylinder_core(radius: float, length: float, excess: float = CYLINDER_EXCESS)
     return polytope_core(V, faces, "cylinder", excess=float(R - radius))
 
 
-def point_core_distance(core: ConvexCore, p: np.ndarray, max_distance: float = np.inf
+def point_core_distance(core: ConvexCore, p: np.ndarray, max_distance: float = np.inf, offsets=None
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Signed distance from points ``p`` (N, 3, in G) to the shape (core ⊕ ball).
 
@@ -190,11 +190,14 @@ def point_core_distance(core: ConvexCore, p: np.ndarray, max_distance: float = n
     ``(p − c)/‖p − c‖``; inside a box core it is the normal of the nearest face.
     A polytope's points provably farther than ``max_distance`` get only a lower bound
     ``d ≥ max_distance`` (their farthest face plane), ``n`` that plane's normal and ``c`` the
-    point's projection on it: the exact closest point is never needed there.
+    point's projection on it: the exact closest point is never needed there. A polytope's
+    ``offsets`` ``(on_planes (N, F), on_vertices (N, V))`` are added to each point's face-plane
+    distances and squared vertex distances: −inf and +inf leave a face or vertex out (a core
+    made of several polytopes, each point measured against one, :mod:`vfi_drake.core.shape_batch`).
     """
     p = np.atleast_2d(np.asarray(p, dtype=float))
     if core.kind == "polytope":
-        return _point_polytope_distance(core, p, max_distance)
+        return _point_polytope_distance(core, p, max_distance, offsets)
     c = np.clip(p, -core.half, core.half)
     r = p - c
     dist = np.linalg.norm(r, axis=1)
@@ -224,7 +227,7 @@ def point_core_distance(core: ConvexCore, p: np.ndarray, max_distance: float = n
 _FACE_SLACK = 1e-9
 
 
-def _point_polytope_distance(core: ConvexCore, p: np.ndarray, max_distance: float = np.inf):
+def _point_polytope_distance(core: ConvexCore, p: np.ndarray, max_distance: float = np.inf, offsets=None):
     """:func:`point_core_distance` for a polytope core: outside, the closest point over its
     boundary triangles; inside, the depth below the nearest face plane (the core point is the
     point itself, as for a box).
@@ -238,6 +241,8 @@ def _point_polytope_distance(core: ConvexCore, p: np.ndarray, max_distance: floa
     bound's distance: the closest point, with no triangle search."""
     planes = core.planes
     s = p @ planes[:, :3].T - planes[:, 3]  # (N, F) signed plane distances
+    if offsets is not None:
+        s += offsets[0]
     f = np.argmax(s, axis=1)
     rows = np.arange(len(p))
     s_max = s[rows, f]
@@ -255,7 +260,8 @@ def _point_polytope_distance(core: ConvexCore, p: np.ndarray, max_distance: floa
         po = p[exact]
         V = core.vertices
         diff = po[:, None, :] - V[None, :, :]
-        upper = np.sqrt(np.min(np.einsum("nvk,nvk->nv", diff, diff), axis=1))
+        d2 = np.einsum("nvk,nvk->nv", diff, diff)
+        upper = np.sqrt(np.min(d2 if offsets is None else d2 + offsets[1][exact], axis=1))
         s_t = s[exact][:, core.triangle_face]  # (Ne, T)
         k, t = np.nonzero((s_t > -_FACE_SLACK) & (s_t <= upper[:, None] + _FACE_SLACK))
         T = core.triangles
@@ -278,6 +284,17 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross product (np.cross's axis handling costs more than the product here)."""
     return np.stack((a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
                      a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), axis=1)
+
+
+def crossing(a0, a1, b0, b1, dist, s, t) -> np.ndarray:
+    """Which closest-point pairs of the segments ``a0–a1``, ``b0–b1`` (with their
+    :func:`segment_segment` results) are edge-crossing features: interior to both edges, the
+    edges not parallel, the segments apart."""
+    ua, ub = a1 - a0, b1 - b0
+    sin = np.linalg.norm(_cross(ua, ub), axis=1) / np.maximum(
+        np.linalg.norm(ua, axis=1) * np.linalg.norm(ub, axis=1), 1e-300)
+    return ((s > _INTERIOR) & (s < 1 - _INTERIOR) & (t > _INTERIOR) & (t < 1 - _INTERIOR)
+            & (sin > _PARALLEL_SIN) & (dist > 1e-12))
 
 
 @dataclass
@@ -314,71 +331,18 @@ class Features:
 
 
 def _vertices_against(core_v: ConvexCore, R_v: np.ndarray, o_v: np.ndarray,
-                      core_s: ConvexCore, R_s: np.ndarray, o_s: np.ndarray, max_distance: float = np.inf):
-    """The vertices of ``core_v`` (pose R_v, o_v) against the solid ``core_s``: world d, n (from
-    s to v), vertex points, core points; beyond ``max_distance``, d is a lower bound
-    (:func:`point_core_distance`)."""
-    v_W = core_v.vertices @ R_v.T + o_v
+                      core_s: ConvexCore, R_s: np.ndarray, o_s: np.ndarray, max_distance: float = np.inf,
+                      which: np.ndarray | None = None):
+    """Vertices of ``core_v`` (pose R_v, o_v; only those indexed by ``which`` if given) against
+    the solid ``core_s``: world d, n (from s to v), vertex points, core points; beyond
+    ``max_distance``, d is a lower bound (:func:`point_core_distance`)."""
+    V = core_v.vertices if which is None else core_v.vertices[which]
+    if not len(V):
+        empty = np.zeros((0, 3))
+        return np.zeros(0), empty, empty, empty
+    v_W = V @ R_v.T + o_v
     d, n_S, c_S = point_core_distance(core_s, (v_W - o_s) @ R_s, max_distance + core_v.radius)
     return d - core_v.radius, n_S @ R_s.T, v_W, c_S @ R_s.T + o_s
-
-
-def _wanted_against(core_v: ConvexCore, which: np.ndarray, R_v: np.ndarray, o_v: np.ndarray,
-                    core_s: ConvexCore, R_s: np.ndarray, o_s: np.ndarray, max_distance: float):
-    """:func:`_vertices_against` for the vertices ``which`` only, at P poses at once (``R_*``
-    (P, 3, 3), ``o_*`` (P, 3)): each result (P, m) or (P, m, 3)."""
-    P, V = len(R_v), core_v.vertices[which]
-    v_W = V @ R_v.transpose(0, 2, 1) + o_v[:, None, :]  # (P, m, 3)
-    if not len(V):
-        return np.zeros((P, 0)), v_W, v_W, v_W
-    d, n_S, c_S = point_core_distance(core_s, ((v_W - o_s[:, None, :]) @ R_s).reshape(-1, 3),
-                                      max_distance + core_v.radius)
-    Rt = R_s.transpose(0, 2, 1)
-    return ((d - core_v.radius).reshape(P, -1), n_S.reshape(P, -1, 3) @ Rt, v_W,
-            c_S.reshape(P, -1, 3) @ Rt + o_s[:, None, :])
-
-
-def features_at(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB: np.ndarray, ids: np.ndarray,
-                max_distance) -> list[Features]:
-    """:func:`pair_features` with ``ids`` at P pose pairs at once (``X_WA``, ``X_WB``: (P, 4, 4);
-    ``max_distance``: one per pose or one for all), in one batch of array operations (the
-    nominal and the shifted query of a finite difference): per pose, the features ``ids`` that
-    exist there within its ``max_distance``, in increasing id order."""
-    X_WA, X_WB = np.asarray(X_WA, float).reshape(-1, 4, 4), np.asarray(X_WB, float).reshape(-1, 4, 4)
-    P = len(X_WA)
-    md = np.broadcast_to(np.asarray(max_distance, float), (P,))
-    RA, oA, RB, oB = X_WA[:, :3, :3], X_WA[:, :3, 3], X_WB[:, :3, :3], X_WB[:, :3, 3]
-    VA, VB, EB = len(core_A.vertices), len(core_B.vertices), len(core_B.edges)
-    ids = np.unique(np.asarray(ids, dtype=np.intp))  # sorted: A's vertices, B's, then the edge pairs
-    nA, nV = np.searchsorted(ids, (VA, VA + VB))
-    far = float(md.max())
-    # n from B to A's vertex, and from A to B's vertex.
-    dA, nA_W, vA, cB = _wanted_against(core_A, ids[:nA], RA, oA, core_B, RB, oB, far)
-    dB, nB_W, vB, cA = _wanted_against(core_B, ids[nA:nV] - VA, RB, oB, core_A, RA, oA, far)
-    d = np.concatenate([dA, dB], axis=1)
-    n, pA, pB = (np.concatenate(x, axis=1) for x in ((nA_W, -nB_W), (vA, cA), (cB, vB)))
-    out_ids = np.broadcast_to(ids[:nV], (P, nV))
-    sel = d < md[:, None]
-    if nV < len(ids):
-        pair = ids[nV:] - VA - VB
-        ia, ib = pair // EB, pair % EB
-        eA = (core_A.edges[ia][None] @ RA.transpose(0, 2, 1)[:, None] + oA[:, None, None]).reshape(-1, 2, 3)
-        eB = (core_B.edges[ib][None] @ RB.transpose(0, 2, 1)[:, None] + oB[:, None, None]).reshape(-1, 2, 3)
-        a0, a1, b0, b1 = eA[:, 0], eA[:, 1], eB[:, 0], eB[:, 1]
-        dist, s, t, pa, pb = segment_segment(a0, a1, b0, b1)
-        ua, ub = a1 - a0, b1 - b0
-        sin = np.linalg.norm(_cross(ua, ub), axis=1) / np.maximum(
-            np.linalg.norm(ua, axis=1) * np.linalg.norm(ub, axis=1), 1e-300)
-        de = (dist - core_A.radius - core_B.radius).reshape(P, -1)
-        keep = ((s > _INTERIOR) & (s < 1 - _INTERIOR) & (t > _INTERIOR) & (t < 1 - _INTERIOR)
-                & (sin > _PARALLEL_SIN) & (dist > 1e-12)).reshape(P, -1) & (de < md[:, None])
-        ne = (pa - pb) / np.maximum(dist, 1e-300)[:, None]
-        d = np.concatenate([d, de], axis=1)
-        n, pA, pB = (np.concatenate([x, y.reshape(P, -1, 3)], axis=1) for x, y in ((n, ne), (pA, pa), (pB, pb)))
-        out_ids = np.concatenate([out_ids, np.broadcast_to(ids[nV:], (P, len(pair)))], axis=1)
-        sel = np.concatenate([sel, keep], axis=1)
-    return [Features(d[k][sel[k]], n[k][sel[k]], pA[k][sel[k]], pB[k][sel[k]], out_ids[k][sel[k]], core_A, core_B)
-            for k in range(P)]
 
 
 _EDGE_PAIRS: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
@@ -409,7 +373,8 @@ def _edge_lower_bound(core: ConvexCore, d_vertices: np.ndarray) -> np.ndarray:
 def pair_features(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB: np.ndarray,
                   max_distance: float = np.inf, ids: np.ndarray | None = None, candidates: bool = False) -> Features:
     """All feature distances of the pair (module docstring) up to ``max_distance``, or only the
-    features ``ids`` (as returned in :attr:`Features.ids`) that still exist.
+    features ``ids`` (as returned in :attr:`Features.ids`) that still exist
+    (:func:`vfi_drake.core.shape_batch.features_at` does the latter at several poses at once).
 
     ``X_WA``, ``X_WB``: 4×4 poses of the geometry frames in the world. ``candidates``: also
     every edge pair whose segments come within ``max_distance``, crossing or not (their ``d`` is
@@ -417,18 +382,24 @@ def pair_features(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB
     ``max_distance − δ`` after the shapes move by δ relative to each other
     (:mod:`vfi_drake.core.shape_cache`).
     """
-    if ids is not None:
-        return features_at(core_A, X_WA, core_B, X_WB, ids, max_distance)[0]
     RA, oA = X_WA[:3, :3], X_WA[:3, 3]
     RB, oB = X_WB[:3, :3], X_WB[:3, 3]
     VA, VB = len(core_A.vertices), len(core_B.vertices)
+    if ids is None:
+        which_A = which_B = None
+        id_vertices = np.arange(VA + VB)
+    else:
+        ids = np.unique(ids)  # sorted: A's vertices, B's, then the edge pairs
+        nA, nV = np.searchsorted(ids, (VA, VA + VB))
+        which_A, which_B = ids[:nA], ids[nA:nV] - VA
+        id_vertices = ids[:nV]
     # n from B to A's vertex, and from A to B's vertex.
-    dA, nA, vA, cB = _vertices_against(core_A, RA, oA, core_B, RB, oB, max_distance)
-    dB, nB, vB, cA = _vertices_against(core_B, RB, oB, core_A, RA, oA, max_distance)
-    ds, ns, pAs, pBs, idl = [dA, dB], [nA, -nB], [vA, cA], [cB, vB], [np.arange(VA + VB)]
+    dA, nA, vA, cB = _vertices_against(core_A, RA, oA, core_B, RB, oB, max_distance, which_A)
+    dB, nB, vB, cA = _vertices_against(core_B, RB, oB, core_A, RA, oA, max_distance, which_B)
+    ds, ns, pAs, pBs, idl = [dA, dB], [nA, -nB], [vA, cA], [cB, vB], [id_vertices]
     EA, EB = len(core_A.edges), len(core_B.edges)
     if EA and EB:
-        if np.isfinite(max_distance):
+        if ids is None and np.isfinite(max_distance):
             # Distances are 1-Lipschitz: along an edge of length L whose ends are d₀ and d₁
             # away, no point is closer than (d₀ + d₁ − L)/2 — the cheapest test, first. Then an
             # edge farther than max_distance from the other shape's bounding ball has no feature
@@ -453,6 +424,13 @@ def pair_features(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB
             keep = np.sqrt(np.einsum("ij,ij->i", gap, gap)) - hA[la] - hB[lb] < max_distance
             la, lb = la[keep], lb[keep]
             ia, ib = near_A[la], near_B[lb]
+        elif ids is not None:
+            # Only the edges of the wanted crossings, placed in the world.
+            pair = ids[nV:] - VA - VB
+            ia, ib = pair // EB, pair % EB
+            eA = core_A.edges[ia] @ RA.T + oA
+            eB = core_B.edges[ib] @ RB.T + oB
+            la = lb = np.arange(len(ia))
         else:
             eA = core_A.edges @ RA.T + oA  # (EA, 2, 3)
             eB = core_B.edges @ RB.T + oB
@@ -462,11 +440,7 @@ def pair_features(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB
             dist, s, t, pa, pb = segment_segment(a0, a1, b0, b1)
             keep = dist - core_A.radius - core_B.radius < max_distance
             if not candidates:
-                ua, ub = a1 - a0, b1 - b0
-                sin = np.linalg.norm(_cross(ua, ub), axis=1) / np.maximum(
-                    np.linalg.norm(ua, axis=1) * np.linalg.norm(ub, axis=1), 1e-300)
-                keep &= ((s > _INTERIOR) & (s < 1 - _INTERIOR) & (t > _INTERIOR) & (t < 1 - _INTERIOR)
-                         & (sin > _PARALLEL_SIN) & (dist > 1e-12))
+                keep &= crossing(a0, a1, b0, b1, dist, s, t)
             if np.any(keep):
                 ds.append(dist[keep] - core_A.radius - core_B.radius)
                 ns.append((pa[keep] - pb[keep]) / np.maximum(dist[keep, None], 1e-300))
@@ -475,11 +449,11 @@ def pair_features(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB
                 idl.append(VA + VB + ia[keep] * EB + ib[keep])
     d = np.concatenate(ds)
     ids_all = np.concatenate(idl)
-    sel = d < max_distance
+    sel = d < max_distance  # with ids, every feature evaluated is one of them
     return Features(d[sel], np.concatenate(ns)[sel], np.concatenate(pAs)[sel], np.concatenate(pBs)[sel],
                     ids_all[sel], core_A, core_B)
 
 
 __all__ = ["ConvexCore", "box_core", "capsule_core", "sphere_core", "polytope_core", "cylinder_core",
            "CYLINDER_EXCESS", "point_core_distance", "closest_on_triangles", "closest_on_triangle_pairs",
-           "segment_segment", "Features", "pair_features", "features_at"]
+           "segment_segment", "Features", "pair_features", "crossing"]
