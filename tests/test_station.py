@@ -1,5 +1,6 @@
 """The Poppy station: same ports in both modes, 2 s simulations from the YAML scenarios with
-Meshcat recordings, the kinematic integrator, and SceneGraph as the collision referee."""
+Meshcat recordings, the kinematic integrator, SceneGraph as the collision referee, and the
+torque backend's physics settings (same steps as Drake's defaults, same pairs as SceneGraph)."""
 
 from __future__ import annotations
 
@@ -147,3 +148,28 @@ def test_unsampled_output_ports_step_the_same_physics_as_drakes_default():
     # Contact acted during the fall (else the comparison would not cover the contact solver).
     assert plant.get_contact_results_output_port().Eval(ctx).num_point_pair_contacts() > 0
     np.testing.assert_array_equal(ours, default)
+
+
+def test_torque_referee_reports_what_scenegraph_reports_at_every_step():
+    # The torque station's referee reads the plant's contact results (the plant's own point-pair
+    # query at the current state); under zero torque the robot slumps into itself and the
+    # table, and at every step the pairs and depths must be SceneGraph's.
+    scenario = load_scenario("cup_on_table_torque")
+    station = MakePoppyStation(scenario)
+    builder = DiagramBuilder()
+    builder.AddSystem(station)
+    src = builder.AddSystem(ConstantVectorSource(np.zeros(15)))
+    builder.Connect(src.get_output_port(), station.GetInputPort("command"))
+    sim = Simulator(builder.Build())
+    ctx = station.GetMyContextFromRoot(sim.get_context())
+    referee = station.referee
+    seen = 0
+    for k in range(1, 301):
+        sim.AdvanceTo(k * scenario.time_step)
+        ours = station.GetOutputPort("collisions").Eval(ctx)
+        query = station.GetOutputPort("query_object").Eval(ctx)
+        truth = [(referee.body_name(p.id_A), referee.body_name(p.id_B), float(p.depth))
+                 for p in query.ComputePointPairPenetration()]
+        assert sorted((p.body_a, p.body_b, p.depth) for p in ours) == sorted(truth)
+        seen += len(truth)
+    assert seen > 0

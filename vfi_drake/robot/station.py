@@ -35,7 +35,7 @@ from pydrake.geometry import (
     Role,
     SceneGraph,
 )
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.plant import AddMultibodyPlant, ContactResults, MultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
@@ -60,7 +60,7 @@ def physics_config(time_step: float) -> MultibodyPlantConfig:
     unrestricted update; the station exports only the state, which is the same either way, and
     nothing reads the others, so the step computes the same ``x_{n+1}`` bit for bit without that
     work (tests/test_station.py holds both)."""
-    return MultibodyPlantConfig(time_step=time_step, use_sampled_output_ports=False)
+    return MultibodyPlantConfig(time_step=time_step, use_sampled_output_ports=False, contact_model="point")
 
 
 class KinematicJointIntegrator(LeafSystem):
@@ -91,13 +91,23 @@ class KinematicJointIntegrator(LeafSystem):
 
 
 class CollisionReferee(LeafSystem):
-    """Reports every penetrating pair of collision geometry (SceneGraph's point-pair query)."""
+    """Reports every penetrating pair of collision geometry (SceneGraph's point-pair query).
 
-    def __init__(self, plant: MultibodyPlant, scene_graph: SceneGraph) -> None:
+    With ``plant_contacts`` (the torque backend) the pairs are read from the discrete plant's
+    contact results instead: the plant (point contact, :func:`physics_config`) runs that same
+    SceneGraph query at the current state for its next step and caches it, so the query runs
+    once a step rather than twice. Every pair SceneGraph reports is one of the plant's: a pair
+    with a geometry the plant does not own (a moving obstacle) stops the plant's step with an
+    error before it could be logged.
+    """
+
+    def __init__(self, plant: MultibodyPlant, scene_graph: SceneGraph, plant_contacts: bool = False) -> None:
         super().__init__()
         self._plant = plant
         self._inspector = scene_graph.model_inspector()
         self._query = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
+        self._contacts = (self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+                          if plant_contacts else None)
         self.DeclareAbstractOutputPort("collisions", lambda: AbstractValue.Make([]), self._calc)
 
     def body_name(self, geometry_id) -> str:
@@ -105,10 +115,12 @@ class CollisionReferee(LeafSystem):
         return body.name() if body is not None else self._inspector.GetName(geometry_id)
 
     def _calc(self, context, output) -> None:
-        query = self._query.Eval(context)
-        pairs = [CollisionPair(self.body_name(p.id_A), self.body_name(p.id_B), float(p.depth))
-                 for p in query.ComputePointPairPenetration()]
-        output.set_value(pairs)
+        if self._contacts is None:
+            found = self._query.Eval(context).ComputePointPairPenetration()
+        else:
+            results = self._contacts.Eval(context)
+            found = [results.point_pair_contact_info(i).point_pair() for i in range(results.num_point_pair_contacts())]
+        output.set_value([CollisionPair(self.body_name(p.id_A), self.body_name(p.id_B), float(p.depth)) for p in found])
 
 
 class CollisionPainter(LeafSystem):
@@ -208,8 +220,11 @@ class PoppyStation(Diagram):
             builder.ExportOutput(backend.GetOutputPort("state"), "state")
             # MultibodyPositionToGeometryPose keeps only a reference: the station owns the plant.
             self._kinematic_plant = plant
-        referee = builder.AddSystem(CollisionReferee(plant, scene_graph))
+        physics = scenario.mode == "torque" and not hardware
+        referee = builder.AddSystem(CollisionReferee(plant, scene_graph, plant_contacts=physics))
         builder.Connect(scene_graph.get_query_output_port(), referee.get_input_port(0))
+        if physics:
+            builder.Connect(plant.get_contact_results_output_port(), referee.GetInputPort("contact_results"))
         builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
         builder.ExportOutput(referee.get_output_port(0), "collisions")
         self.visualizer = None
