@@ -211,6 +211,8 @@ class SceneCollisionConstraint(Constraint):
         self._slot = {frozenset((r[0], r[1])): i for i, r in enumerate(rows)}
         # The same look-up by ordered id pair, both orders (cheaper than a frozenset per query pair).
         self._slot_of = {**{(r[0], r[1]): i for i, r in enumerate(rows)}, **{(r[1], r[0]): i for i, r in enumerate(rows)}}
+        # By the ids' integer values too: hashing a GeometryId costs more than reading its value.
+        self._slot_of_value = {(a.get_value(), b.get_value()): i for (a, b), i in self._slot_of.items()}
         self._slot_gids = [(r[0], r[1]) for r in rows]
         self.body_pairs: list[tuple[str, str]] = [(r[2], r[3]) for r in rows]
         counts: dict[tuple[str, str], int] = {}
@@ -229,7 +231,7 @@ class SceneCollisionConstraint(Constraint):
                             for g in self._X_BG if g not in self._obstacle}
         # The same as stacked arrays, indexed by a geometry's position (-1: a moving obstacle's).
         plant_gids = list(self._point_info)
-        self._gidx = {g: j for j, g in enumerate(plant_gids)}
+        self._gidx = {g.get_value(): j for j, g in enumerate(plant_gids)}
         self._g_slot = np.array([self._point_info[g][0] for g in plant_gids], dtype=np.intp)
         self._g_R = np.array([self._point_info[g][1] for g in plant_gids]).reshape(-1, 3, 3)
         self._g_p = np.array([self._point_info[g][2] for g in plant_gids]).reshape(-1, 3)
@@ -301,22 +303,27 @@ class SceneCollisionConstraint(Constraint):
         ``witness``, if given, receives per slot ``(id_A, p_ACa, p_BCb, nhat_BA_W)``."""
         self.set_state(q, v, t)
         best: dict[int, object] = {}
+        keys: dict[int, tuple] = {}
+        distance: dict[int, float] = {}
         qo = self.plant.get_geometry_query_input_port().Eval(self._plant_context)
-        slot_of = self._slot_of
+        slot_of = self._slot_of_value
         for p in qo.ComputeSignedDistancePairwiseClosestPoints(
                 self.config.influence_distance if max_distance is None else max_distance):
-            i = slot_of.get((p.id_A, p.id_B))
+            key = (p.id_A.get_value(), p.id_B.get_value())
+            i = slot_of.get(key)
             if i is None or slots is not None and i not in slots:
                 continue
-            if i not in best or p.distance < best[i].distance:
-                best[i] = p
+            d = p.distance
+            if i not in best or d < distance[i]:
+                best[i], keys[i], distance[i] = p, key, d
         if witness is not None:
             for i, p in best.items():
                 witness[i] = (p.id_A, np.asarray(p.p_ACa, float), np.asarray(p.p_BCb, float),
                               np.asarray(p.nhat_BA_W, float))
-        return self._batched_witness_terms(best, with_bias)
+        return self._batched_witness_terms(best, with_bias, keys, distance)
 
-    def _batched_witness_terms(self, best: dict, with_bias: bool = True) -> dict:
+    def _batched_witness_terms(self, best: dict, with_bias: bool = True, keys: dict | None = None,
+                               distance: dict | None = None) -> dict:
         """``(d, J_d, drift)`` of every slot's pair (``J_d = n̂ᵀ(J_A − J_B)`` and the fixed-normal drift
         ``n̂ᵀ(a_A − a_B)`` of the witness points), all points in one batch
         (:class:`~vfi_drake.constraints.scene_geometry.SceneKinematics`); a moving obstacle's
@@ -326,9 +333,12 @@ class SceneCollisionConstraint(Constraint):
         if not n_s:
             return {}
         ps = [best[i] for i in slots]
+        keys = keys or {i: (p.id_A.get_value(), p.id_B.get_value()) for i, p in zip(slots, ps)}
+        distance = distance or {i: p.distance for i, p in zip(slots, ps)}
         gidx = self._gidx
         # Entries: every pair's A point (rows 0..n−1) then its B point, obstacle points dropped.
-        g = np.array([gidx.get(p.id_A, -1) for p in ps] + [gidx.get(p.id_B, -1) for p in ps], dtype=np.intp)
+        g = np.array([gidx.get(keys[i][0], -1) for i in slots] + [gidx.get(keys[i][1], -1) for i in slots],
+                     dtype=np.intp)
         p_G = np.array([p.p_ACa for p in ps] + [p.p_BCb for p in ps], dtype=float).reshape(-1, 3)
         n = np.array([p.nhat_BA_W for p in ps], dtype=float).reshape(-1, 3)
         n = np.concatenate((n, -n))
@@ -338,7 +348,7 @@ class SceneCollisionConstraint(Constraint):
             g, p_G, n, rows = g[ok], p_G[ok], n[ok], rows[ok]
         points = np.einsum("mij,mj->mi", self._g_R[g], p_G) + self._g_p[g]
         J, drift = self.kinematics.normal_rows(rows, self._g_slot[g], points, n, n_s, with_bias=with_bias)
-        return {i: (float(p.distance), J[j], float(drift[j])) for j, (i, p) in enumerate(zip(slots, ps))}
+        return {i: (float(distance[i]), J[j], dj) for j, (i, dj) in enumerate(zip(slots, drift.tolist()))}
 
     def obstacle_terms(self, witness: dict, t: float) -> dict:
         """Per slot with a moving obstacle, ``(ζ, ζ̇)``: the obstacle's part of the distance's
@@ -486,10 +496,5 @@ class SceneCollisionConstraint(Constraint):
             warnings.warn(msg, stacklevel=3)
 
 
-__all__ = [
-    "SceneCollisionConstraintConfig",
-    "SceneCollisionConstraint",
-    "tunnelling_margin",
-    "max_closing_speed_bound",
-    "displacement_bound_rhs",
-]
+__all__ = ["SceneCollisionConstraintConfig", "SceneCollisionConstraint", "tunnelling_margin", "max_closing_speed_bound",
+           "displacement_bound_rhs"]
