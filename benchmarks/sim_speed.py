@@ -7,6 +7,11 @@ each requested QP backend. Goal: the torque experiment ≥ 5× real time with th
 ``--repeat N`` measures N times and judges the goal on the quietest repetition (the fastest
 velocity run, a fixed workload); ``--json PATH`` writes every repetition with its load averages.
 
+Each torque run is also replayed without its controller (``station_replay``): the station
+driven by the run's logged torques (a C++ zero-order-hold source), with the closed loop's step
+logger and referee, so the floor the rest of the diagram sets is measured rather than inferred
+from ``wall - controller``; ``max_abs_q_diff`` checks that the replay steps the same physics.
+
     python benchmarks/sim_speed.py [--solvers osqp daqp] [--torque-duration 5] [--repeat 3] [--json out.json]
 """
 
@@ -14,18 +19,62 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import git_commit, machine, with_solver, write_json  # noqa: E402
 from step_latency import available_solvers  # noqa: E402
 
-from vfi_drake.runs.closed_loop import simulate  # noqa: E402
+from vfi_drake.control.diagnostics import VfiDiagnostics  # noqa: E402
+from vfi_drake.robot.model import POPPY_JOINTS  # noqa: E402
 from vfi_drake.robot.scenario import load_scenario  # noqa: E402
+from vfi_drake.robot.station import MakePoppyStation  # noqa: E402
+from vfi_drake.runs.closed_loop import StepLogger, simulate  # noqa: E402
 
 TORQUE_GOAL = 5.0
+
+
+class FixedDiagnostics(LeafSystem):
+    """The logger's diagnostics input for a replay: one object, handed out as the controller's
+    port does (no copy)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._value = VfiDiagnostics()
+        self.DeclareAbstractOutputPort("diagnostics", lambda: AbstractValue.Make(VfiDiagnostics()),
+                                       lambda context, output: output.set_value(self._value))
+
+
+def station_replay(scenario, log) -> dict:
+    """The torque run ``log`` of ``scenario`` replayed without its controller (module docstring)."""
+    n = len(POPPY_JOINTS)
+    builder = DiagramBuilder()
+    station = builder.AddSystem(MakePoppyStation(scenario))
+    source = builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(log.t, log.command.T)))
+    logger = builder.AddSystem(StepLogger(2 * n, n, scenario.time_step))
+    diagnostics = builder.AddSystem(FixedDiagnostics())
+    builder.Connect(source.get_output_port(), station.GetInputPort("command"))
+    builder.Connect(station.GetOutputPort("state"), logger.state)
+    builder.Connect(source.get_output_port(), logger.command)
+    builder.Connect(station.GetOutputPort("collisions"), logger.collisions)
+    builder.Connect(diagnostics.get_output_port(0), logger.diagnostics)
+    simulator = Simulator(builder.Build())
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(scenario.duration)
+    wall = time.perf_counter() - start
+    q = np.array([r[1][:n] for r in logger.rows])
+    m = min(len(q), len(log.q))
+    return {"wall_s": wall, "realtime_factor": scenario.duration / wall, "us_per_step": 1e6 * wall / len(logger.rows),
+            "max_abs_q_diff": float(np.max(np.abs(q[:m] - log.q[:m]))) if m else float("nan")}
 
 
 def measure(solvers: list[str], torque_duration: float | None) -> dict:
@@ -50,6 +99,8 @@ def measure(solvers: list[str], torque_duration: float | None) -> dict:
                                                "controller_wall_s": controller_s, "rest_wall_s": rest_s,
                                                "rest_us_per_step": 1e6 * rest_s / max(len(log.t), 1),
                                                "realtime_factor_without_controller": s.duration / rest_s}
+            if name.endswith("torque"):
+                rep["runs"][f"{name}/{solver}"]["station_replay"] = station_replay(s, log)
     torque = {k: r for k, r in rep["runs"].items() if k.startswith("cup_on_table_torque/")}
     best = max(torque, key=lambda k: torque[k]["realtime_factor"])
     rtf = torque[best]["realtime_factor"]
@@ -87,6 +138,10 @@ def main(argv=None) -> dict:
                   f"; controller {r['controller_wall_s']:6.2f} s ({r['controller_step_us_median']:.0f} µs median step),"
                   f" the rest {r['rest_wall_s']:6.2f} s ({r['rest_us_per_step']:.0f} µs a step):"
                   f" {r['realtime_factor_without_controller']:6.2f}× real time at most with a free controller")
+            if "station_replay" in r:
+                p = r["station_replay"]
+                print(f"{'':36s} replayed without the controller: {p['us_per_step']:.0f} µs a step ="
+                      f" {p['realtime_factor']:6.2f}× real time (max |q - q_run| {p['max_abs_q_diff']:.1e})")
     print(f"\nGoal (issue 16), quietest repetition {quietest + 1}:")
     for g in out["goals"]:
         print(f"  {g['goal']}: {g['run']} {g['realtime_factor']:.2f}× (target ≥ {g['target']:g}×): {g['status']}"
