@@ -243,3 +243,61 @@ def test_curvature_along_a_velocity(make) -> None:
         plant.SetPositions(ctx, q - h * u)
         jm = batch.evaluate(ctx).jacobians
         np.testing.assert_allclose(kappa, (jp - jm) @ u / (2 * h), rtol=0, atol=1e-6 * (1 + np.abs(kappa).max()))
+
+
+@pytest.mark.parametrize("make", ["chain", "poppy"])
+def test_curvature_bounds_hold_and_curvature_at_is_curvature_along(make) -> None:
+    """DistanceBatch.curvature_bounds(‖u‖₁, pairs) bounds |uᵀ∇²D u| for every bounded kind (the
+    screen skips rows it clears), tight for a single joint, at random states and at velocities of
+    every shape — one joint, sign patterns, all joints; curvature_at (plain floats, a few pairs)
+    gives curvature_along's values to rounding."""
+    plant = make_chain_plant() if make == "chain" else _poppy()
+    pairs = _chain_pairs(plant) if make == "chain" else _poppy_pairs(plant)
+    batch = D.DistanceBatch(plant, pairs)
+    assert batch.bounds_curvature
+    ctx = plant.CreateDefaultContext()
+    rng = np.random.default_rng(11)
+    every = np.arange(len(pairs))
+    kinds = [kind for kind, _, _ in pairs]
+    worst = 0.0
+    for trial in range(60):
+        q, v = random_state(plant, rng, scale=1.5)
+        plant.SetPositions(ctx, q)
+        plant.SetVelocities(ctx, v)
+        batch.evaluate(ctx)
+        nv = plant.num_velocities()
+        u = np.zeros(nv)
+        if trial % 3 == 0:
+            u[rng.integers(nv)] = rng.normal()
+        elif trial % 3 == 1:
+            u[:] = np.sign(rng.normal(size=nv)) * rng.uniform(0.1, 2.0)
+        else:
+            u[:] = rng.normal(size=nv)
+        bound = batch.curvature_bounds(float(np.abs(u).sum()), every)
+        exact = batch.curvature_along(ctx, u)
+        np.testing.assert_allclose(batch.curvature_at(ctx, u, every), exact, rtol=1e-12, atol=1e-12 * (1 + np.abs(exact).max()))
+        sub = every[::-2]
+        np.testing.assert_allclose(batch.curvature_at(ctx, u, sub), exact[sub], rtol=1e-12, atol=1e-12 * (1 + np.abs(exact).max()))
+        np.testing.assert_array_equal(batch.curvature_bounds(float(np.abs(u).sum()), sub), bound[sub])
+        for i, kind in enumerate(kinds):
+            if kind == "line_to_line":
+                assert bound[i] == np.inf
+            else:
+                assert abs(exact[i]) <= bound[i]
+                worst = max(worst, abs(exact[i]) / bound[i])
+    assert worst > 0.05  # a bound, not a blanket
+
+
+def test_curvature_bounds_are_infinite_below_a_joint_without_one():
+    """A prismatic joint (v = q̇, but an unbounded reach) leaves the bodies below it unbounded."""
+    from pydrake.multibody.tree import PrismaticJoint, SpatialInertia, UnitInertia
+
+    plant = MultibodyPlant(0.0)
+    body = plant.AddRigidBody("slider", SpatialInertia(1.0, np.zeros(3), UnitInertia(0.1, 0.1, 0.1)))
+    plant.AddJoint(PrismaticJoint("slide", plant.world_frame(), body.body_frame(), [1.0, 0.0, 0.0]))
+    plant.Finalize()
+    batch = D.DistanceBatch(plant, [("point_to_plane", Point(body.body_frame()), Plane(plant.world_frame(), [1, 0, 0]))])
+    assert not batch.bounds_curvature
+    ctx = plant.CreateDefaultContext()
+    batch.evaluate(ctx)
+    assert batch.curvature_bounds(1.0, np.arange(1))[0] == np.inf

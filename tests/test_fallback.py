@@ -265,3 +265,24 @@ def test_curvature_screen_sends_a_command_near_or_past_its_rows_to_the_recheck()
     qp = curvature_qp(kappa=1.0, calls=calls)
     qp.curvature_screen = lambda u1: None  # no screen (moving rows): the re-check as before
     assert fb.curvature_at_command(qp, fb.first_qp(qp)) is not None and len(calls) == 1
+
+
+def test_a_row_the_bound_clears_passes_the_screen_for_every_curvature_within_the_bound():
+    """fb.screen_needs_exact: where it is False, s = 0 and every s in [−bound, bound] give the
+    screen's test (curvature_at_command) the same verdict, pass; inf/NaN bounds need the value."""
+    rng = np.random.default_rng(3)
+    dt, tol = 0.02, 1e-6
+    frac = fb.CURVATURE_SCREEN_FRACTION * tol
+    cleared = 0
+    for _ in range(2000):
+        b0 = rng.normal(size=6) * rng.choice([1e-6, 1e-3, 1.0])
+        Au = b0 - np.abs(rng.normal(size=6)) * rng.choice([0.0, 1e-7, 1e-5, 1e-2]) + rng.normal(size=6) * 1e-7
+        bound = np.abs(rng.normal(size=6)) * rng.choice([1e-6, 1e-3, 1.0])
+        need = fb.screen_needs_exact(Au, b0, bound, dt, tol)
+        for s in (bound, -bound, np.zeros(6), bound * rng.uniform(-1, 1, 6)):
+            half = 0.5 * dt * s
+            fails = Au + half - b0 > frac * (1.0 + np.abs(b0 + half))
+            assert not np.any(fails & ~need)
+        cleared += int((~need).sum())
+    assert cleared > 1000
+    assert fb.screen_needs_exact(np.zeros(2), np.ones(2), np.array([np.inf, np.nan]), dt, tol).all()

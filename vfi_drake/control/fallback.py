@@ -61,6 +61,19 @@ CURVATURE_FD_STEP = 1e-6
 CURVATURE_SCREEN_FRACTION = 0.5
 
 
+def screen_needs_exact(A_u1: np.ndarray, b0: np.ndarray, bound: np.ndarray, dt: float, tolerance: float) -> np.ndarray:
+    """Per row, whether :func:`curvature_at_command`'s screen needs the row's exact curvature
+    ``s``: ``False`` where every ``s`` with ``|s| ≤ bound`` passes the screen's test (``A u₁ +
+    ½dt·s − b0 ≤ CURVATURE_SCREEN_FRACTION·tol·(1 + |b0 + ½dt·s|)``), so that ``s = 0`` gives
+    the same verdict there. The worst case is taken (``s = bound`` on the left, ``|b0| − ½dt·bound``
+    on the right), less a rounding margin; an infinite or NaN bound needs the exact value."""
+    hb = 0.5 * dt * bound
+    lhs = A_u1 + hb - b0
+    rhs = (CURVATURE_SCREEN_FRACTION * tolerance * (1.0 + np.maximum(np.abs(b0) - hb, 0.0))
+           - 1e-12 * (1.0 + np.abs(b0) + np.abs(A_u1) + hb))
+    return ~(lhs <= rhs)
+
+
 class StepSolvers:
     """The QP objects the stages solve with: ``main`` (``config``'s solver) and, built on first
     use, the curvature re-check's (:func:`curvature_at_command`)."""
@@ -412,6 +425,7 @@ __all__ = [
     "first_qp",
     "name_unmet_rows",
     "run_stages",
+    "screen_needs_exact",
     "soften_moving_rows",
     "soften_moving_rows_fast_static",
     "without_acceleration_box",

@@ -96,6 +96,17 @@ class _SpecSegment:
         return spec.sign * kappa[idx], b0
 
 
+    def screen_terms(self, ev, step: StepState, first: RowBlock):
+        """``(pairs, σ, b0)``: each row's pair in the batch (an index array), its sign
+        (A = σJ) and :meth:`curvature_terms`' ``b0``, for the pairs the first pass chose."""
+        spec = self.spec
+        idx, _ = self.pair_index(ev)
+        if isinstance(idx, slice):
+            idx = np.arange(idx.start, idx.stop)
+        b0 = vfi_rhs(step.order, spec.keep_in, first.D - spec.D_safe, step.gains, dt=step.dt)
+        return idx, spec.sign, b0
+
+
 class _OwnSegment:
     """One constraint that builds its own rows."""
 
@@ -174,6 +185,16 @@ class RowStack:
         if len(parts) == 1:
             return parts[0]
         return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+    def screen_terms(self, ev, step: StepState, first: list[RowBlock]):
+        """Per stacked row, ``(pairs, σ, b0)`` (:meth:`_SpecSegment.screen_terms`) when every
+        row is a plain VFI row of one pair (``s = σ·cmdᵀ∇²D_pair cmd``), else ``None``."""
+        if not self.segments or not all(isinstance(seg, _SpecSegment) for seg in self.segments):
+            return None
+        parts = [seg.screen_terms(ev, step, blk) for seg, blk in zip(self.segments, first)]
+        if len(parts) == 1:
+            return parts[0]
+        return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
 
     def stack(self, blocks: list[RowBlock]) -> Stacked:
         if not blocks:

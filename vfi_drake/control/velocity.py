@@ -16,7 +16,8 @@ import numpy as np
 from vfi_drake.constraints.base import StepState
 from vfi_drake.control.base import ControlStep, VfiControllerBase
 from vfi_drake.control.diagnostics import STATUS_NONFINITE, VfiDiagnostics, new_diagnostics
-from vfi_drake.control.fallback import VELOCITY_STAGES, CurvatureRows, CurvatureScreen, StepQp, run_stages
+from vfi_drake.control.fallback import (VELOCITY_STAGES, CurvatureRows, CurvatureScreen, StepQp, run_stages,
+                                        screen_needs_exact)
 
 
 class VfiVelocityController(VfiControllerBase):
@@ -67,7 +68,7 @@ class VfiVelocityController(VfiControllerBase):
             return self._rows_at_command(ev, t, q, blocks, u1, h)
 
         def curvature_screen(u1: np.ndarray) -> CurvatureScreen | None:
-            return self._curvature_screen(ev, t, q, blocks, u1)
+            return self._curvature_screen(ev, t, q, blocks, u1, A)
 
         qp = StepQp(H, f, A, b, names, self._moving_mask(blocks), lb, ub, cfg, self._solvers, diag,
                     constrained=self.constrained, speed_limit=self._speed, dt=self._dt,
@@ -91,7 +92,7 @@ class VfiVelocityController(VfiControllerBase):
         A_h, _, names_h, _, _ = self._stack(self._rows(ev_h, t, q + h * cmd, cmd, dt=0.0, reuse=blocks))
         return CurvatureRows(b0, names0, A_h[:, self._cols], names_h)
 
-    def _curvature_screen(self, ev, t, q, blocks, u1) -> CurvatureScreen | None:
+    def _curvature_screen(self, ev, t, q, blocks, u1, A) -> CurvatureScreen | None:
         """The exact curvature of every row along ``u₁`` for the re-check's screen, from the
         batch's ``vᵀ∇²D v`` per pair (no second kinematics pass; ``RowStack.curvature_terms``).
         Rows of moving obstacles take their Jacobians from the kinematics cache instead: with any
@@ -100,9 +101,20 @@ class VfiVelocityController(VfiControllerBase):
             return None
         cmd = np.zeros(self._nv)
         cmd[self._cols] = u1
-        kappa = self._batch.curvature_along(self._plant_context, cmd)
         step = StepState(t, q, cmd, self.order, self.config.vfi, self._batch.kinematics, 0.0)
-        s, b0 = self._row_stack.curvature_terms(ev, kappa, cmd, step, blocks)
+        terms = self._row_stack.screen_terms(ev, step, blocks) if self._batch.bounds_curvature else None
+        if terms is None:
+            kappa = self._batch.curvature_along(self._plant_context, cmd)
+            s, b0 = self._row_stack.curvature_terms(ev, kappa, cmd, step, blocks)
+            return CurvatureScreen(s, b0)
+        # Only the rows a bound on their curvature cannot clear get the exact value (the
+        # others' s = 0 gives the same verdict, screen_needs_exact); usually a few of them.
+        pairs, sign, b0 = terms
+        bound = self._batch.curvature_bounds(float(np.abs(u1).sum()), pairs)
+        need = np.flatnonzero(screen_needs_exact(A @ u1, b0, bound, self._dt, self.config.qp.tolerance))
+        s = np.zeros(len(b0))
+        if len(need):
+            s[need] = sign[need] * np.array(self._batch.curvature_at(self._plant_context, cmd, pairs[need]))
         return CurvatureScreen(s, b0)
 
     def _nonfinite_step(self, t, q, v) -> ControlStep:

@@ -178,7 +178,57 @@ class DistanceBatch:
         self._unsort: np.ndarray | None = (
             None if np.array_equal(order_arr, np.arange(len(order))) else np.argsort(order_arr)
         )
-        self._last: tuple[np.ndarray, np.ndarray] | None = None
+        self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._plan_bounds(plant, [checked[i][0] for i in order])
+
+    def _plan_bounds(self, plant: Any, kinds: list[str]) -> None:
+        """The constants of :meth:`curvature_bounds`, per pair in the caller's order."""
+        kin = self.kinematics
+        world = kin.world_slot
+        k = len(kinds)
+        # The bound's kinematics (∂²x/∂q_i∂q_j = ω × ∂x/∂q) needs v = q̇ and unit joint axes:
+        # revolute joints and welds only (FrameKinematics.reach_bound is inf otherwise).
+        norms = np.sqrt(vecdot(self._vecs, self._vecs))
+        # τ per vector: max_j ‖∂x/∂q_j‖ ≤ τ_B + ‖r‖ (point), ≤ ‖l‖ (direction); 0 on the world.
+        moving = self._slots != world
+        with np.errstate(invalid="ignore"):  # a direction below an unbounded joint: 0·inf
+            tau = np.where(moving, np.where(self._is_point, kin.reach_bound()[self._slots], 0.0) + norms, 0.0).reshape(k, 4)
+        # Per pair, the bound K = c0 + c1·s + c2·r + c3·s·r + c4·r² on |uᵀ∇²D u|/‖u‖₁², with
+        # s = √D and r = ‖x_a0 − x_b0‖ (curvature_bounds' docstring).
+        C = np.zeros((k, 5))
+        with np.errstate(invalid="ignore"):  # 0·inf below an unbounded joint: NaN, then inf
+            for j, kind in enumerate(kinds):
+                t0, t1, t2, t3 = tau[j]
+                if kind == "line_to_line_angle":
+                    T = t1 + t3
+                    C[j, :2] = 2.0 * T * T, 2.0 * T
+                elif kind == "point_to_point":
+                    T = t0 + t2
+                    C[j, :2] = 2.0 * T * T, 2.0 * T
+                elif kind == "point_to_plane":
+                    tr, tl = t0 + t2, t3
+                    C[j, 0] = norms[4 * j + 3] * tr + 2.0 * tl * tr
+                    C[j, 2] = tl
+                elif kind == "point_to_line":
+                    tr, tl, L = t0 + t2, t3, norms[4 * j + 3]
+                    C[j] = 2.0 * tr * tr * L * L, 2.0 * L * tr + 8.0 * tr * tl, 4.0 * tr * L * tl, 2.0 * tl, 2.0 * tl * tl
+                else:  # line_to_line: no closed-form bound (its 1/‖l_a × l_b‖² grows without one)
+                    C[j, 0] = np.inf
+        C[~np.isfinite(C).all(axis=1)] = np.inf
+        C[:, 1:][np.isinf(C[:, 0])] = 0.0
+        self._internal = np.arange(k) if self._unsort is None else self._unsort
+        self._bound_C = C[self._internal]  # caller order
+        # The pairs whose bound needs r (caller indices), and their rows in X (internal order).
+        self._r_pairs = np.flatnonzero(self._bound_C[:, 2:].any(axis=1))
+        self._r_rows = self._internal[self._r_pairs]
+        self._internal_list = self._internal.tolist()
+        self._scalar_kernels = [SCALAR_KERNELS[kind] for kind in kinds]
+        # Per pair (kernel order), its blocks on moving bodies: (column offset, slot, is point).
+        slots, pts = self._slots.tolist(), self._is_point.tolist()
+        self._moving_blocks = [[(3 * b, slots[4 * j + b], pts[4 * j + b]) for b in range(4) if slots[4 * j + b] != world]
+                               for j in range(k)]
+        #: Whether :meth:`curvature_bounds` bounds any pair (some kinds and joints have no bound).
+        self.bounds_curvature = bool(np.isfinite(self._bound_C[:, 0]).any())
 
     def evaluate(self, context: Any, bias: bool = True) -> BatchEvaluation:
         """Distances, Jacobians and biases of all pairs at ``context`` (one kinematics update).
@@ -210,10 +260,12 @@ class DistanceBatch:
         w = np.concatenate((cross(x, g), self._pt * g), axis=1).reshape(k, 1, 24)
         jacobians = (w @ kin.J_origin[self._slots].reshape(k, 24, nv))[:, 0]
         biases = vecdot(grad, a.reshape(k, 12)) + curv if bias else np.zeros(k)
-        self._last = (X, grad)
+        Xi, gi = X, grad
         u = self._unsort
         if u is not None:
             values, jacobians, biases, X, grad = values[u], jacobians[u], biases[u], X[u], grad[u]
+        # Kernel order for X and the gradients, the caller's for the values.
+        self._last = (Xi, gi, values)
         return BatchEvaluation(values, jacobians, biases, X[:, :6], X[:, 6:], grad[:, :6], grad[:, 6:])
 
 
@@ -229,12 +281,80 @@ class DistanceBatch:
             raise RuntimeError("DistanceBatch.curvature_along: evaluate(context) must be called first")
         kin = self.kinematics
         self.plant.SetVelocities(context, v)
-        X, grad = self._last
+        X, grad, _ = self._last
         _, xd, a = kin.vector_motion(self._plan, rates=True, motion=kin.motion_along(context, v))
         Xd = xd.reshape(k, 12)
         curv = np.concatenate([ck(X[r0:r1], Xd[r0:r1]) for ck, (_, r0, r1) in zip(self._curvature_kernels, self._groups)])
         out = vecdot(grad, a.reshape(k, 12)) + curv
         return out if self._unsort is None else out[self._unsort]
+
+
+    def curvature_bounds(self, speed_l1: float, pairs: np.ndarray) -> np.ndarray:
+        """For the pairs ``pairs`` (caller indices), an upper bound on ``|uᵀ∇²D u|`` over every
+        velocity ``u`` with ``‖u‖₁ ≤ speed_l1``, at the positions of the last :meth:`evaluate`
+        (``inf`` for line–line pairs and below joints other than revolute ones and welds).
+
+        ``D̈ = ∇g·a + ẋᵀ∇²g ẋ`` (v̇ = 0). With unit joint twists and v = q̇, a vector ``x`` fixed
+        in a body has ``∂²x/∂q_i∂q_j = ω_min(i,j) × ∂x/∂q_max(i,j)`` (the proximal joint's axis
+        crossed with the distal one's tangent), so with ``τ ≥ max_j ‖∂x/∂q_j‖``: ``‖ẋ‖ ≤ τ‖u‖₁``
+        and ``‖a‖ ≤ τ‖u‖₁²``. For a point ``τ = τ_B + ‖r‖`` (``τ_B``:
+        :meth:`FrameKinematics.reach_bound`, ``r`` from the body origin), for a direction
+        ``τ = ‖l‖``. Then ``|∇g·a| ≤ Σ_blocks ‖∇g_blk‖ τ_blk ‖u‖₁²``, with the gradients' norms
+        from ``s = √D`` and ``r = ‖x_a0 − x_b0‖`` (point–point ``2s``, angle ``2s`` on each
+        line, point–plane ``‖n‖`` and ``r`` on the normal, point–line ``2s‖l‖`` and ``2s·r``),
+        and the curvature terms from geometry's kernels: point–point ``2‖ṙ‖²``, point–plane
+        ``2‖ṅ‖‖ṙ‖``, angle ``2‖l̇_a − l̇_b‖²``, point–line ``2(‖ṙ‖‖l‖ + r‖l̇‖)² + 8s‖ṙ‖‖l̇‖``
+        (``‖r × l‖ = s``)."""
+        if self._last is None:
+            raise RuntimeError("DistanceBatch.curvature_bounds: evaluate(context) must be called first")
+        X, _, values = self._last
+        C = self._bound_C
+        s = np.sqrt(np.maximum(values[pairs], 0.0))
+        K = C[pairs, 0] + C[pairs, 1] * s
+        if len(self._r_pairs):
+            r = np.zeros(self.num_pairs)
+            d = X[self._r_rows, 0:3] - X[self._r_rows, 6:9]
+            r[self._r_pairs] = np.sqrt(vecdot(d, d))
+            r = r[pairs]
+            K = K + r * (C[pairs, 2] + C[pairs, 3] * s + C[pairs, 4] * r)
+        # (1 + 1e-9): room for the rounding of this bound and of the exact value it stands for.
+        return K * (speed_l1 * speed_l1 * (1.0 + 1e-9))
+
+    def curvature_at(self, context: Any, v: np.ndarray, pairs) -> list[float]:
+        """``vᵀ∇²D v`` (``D̈`` at ``v`` with ``v̇ = 0``) of the pairs ``pairs`` (caller indices),
+        what :meth:`curvature_along` gives them, evaluated pair by pair in plain floats (for a
+        few pairs: no array operation per pair kind). Sets ``context``'s velocities to ``v``; its
+        positions must be those of the last :meth:`evaluate`."""
+        if self._last is None:
+            raise RuntimeError("DistanceBatch.curvature_at: evaluate(context) must be called first")
+        self.plant.SetVelocities(context, v)
+        js = [self._internal_list[i] for i in pairs]
+        blocks = self._moving_blocks
+        motion = self.kinematics.body_motion(context, v, {s for j in js for _, s, _ in blocks[j]})
+        X, grad, _ = self._last
+        out = []
+        for j, x, g in zip(js, X[js].tolist(), grad[js].tolist()):
+            xd = [0.0] * 12
+            ga = 0.0
+            for o, s, point in blocks[j]:
+                p, w, vB, al, aB = motion[s]
+                w0, w1, w2 = w
+                if point:
+                    r0, r1, r2 = x[o] - p[0], x[o + 1] - p[1], x[o + 2] - p[2]
+                else:
+                    r0, r1, r2 = x[o], x[o + 1], x[o + 2]
+                # ẋ = v_B + ω × r,  a = a_B + α × r + ω × (ω × r)  (directions: no v_B, a_B)
+                e0, e1, e2 = w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0
+                a0 = (al[1] * r2 - al[2] * r1) + (w1 * e2 - w2 * e1)
+                a1 = (al[2] * r0 - al[0] * r2) + (w2 * e0 - w0 * e2)
+                a2 = (al[0] * r1 - al[1] * r0) + (w0 * e1 - w1 * e0)
+                if point:
+                    e0, e1, e2 = vB[0] + e0, vB[1] + e1, vB[2] + e2
+                    a0, a1, a2 = aB[0] + a0, aB[1] + a1, aB[2] + a2
+                xd[o], xd[o + 1], xd[o + 2] = e0, e1, e2
+                ga += g[o] * a0 + g[o + 1] * a1 + g[o + 2] * a2
+            out.append(ga + self._scalar_kernels[j](x, xd)[2])
+        return out
 
 
 def _vector_curvature(kind: str):

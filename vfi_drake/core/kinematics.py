@@ -130,6 +130,7 @@ class FrameKinematics:
         self._jw = JacobianWrtVariable.kV
         self._J_body_valid = True
         self._J_origin = np.zeros((m + 1, 6, self.nv))
+        self._reach: np.ndarray | None = None
         self._plan_jacobians()
         self._updated = False
 
@@ -260,6 +261,69 @@ class FrameKinematics:
             accs = self.plant.CalcSpatialAccelerationsFromVdot(context, self._vdot0)
             A[:m] = [accs[i].get_coeffs() for i in self._body_indices]
         return V, A, V[:, :3]
+
+    def reach_bound(self) -> np.ndarray:
+        """Per slot (m+1,), a bound on ``max_j ‖∂p_B/∂q_j‖`` at every configuration: the largest
+        speed one joint at unit rate can give the body's origin (world slot: 0). A revolute
+        joint's is ``‖p_B − o_j‖`` at most (``o_j`` its frame origin, on its unit axis), and that
+        distance at most the sum of the fixed offsets along the tree from B up to the joint
+        (body origin → inboard joint's origin → parent's origin, every offset fixed in one
+        body). ``inf`` for a body below a joint that is neither revolute nor a weld."""
+        if self._reach is None:
+            plant = self.plant
+            inboard = {}
+            for j in plant.GetJointIndices():
+                joint = plant.get_joint(j)
+                inboard[int(joint.child_body().index())] = joint
+            world = int(plant.world_body().index())
+            out = np.zeros(len(self._bodies) + 1)
+            for slot, body in enumerate(self._bodies):
+                d, tau, b = 0.0, 0.0, int(body.index())
+                while b != world:
+                    joint = inboard.get(b)
+                    if joint is None:
+                        tau = np.inf
+                        break
+                    to_joint = float(np.linalg.norm(joint.frame_on_child().GetFixedPoseInBodyFrame().translation()))
+                    if joint.type_name() == "revolute":
+                        tau = max(tau, d + to_joint)
+                        across = 0.0
+                    elif joint.type_name() == "weld":
+                        across = float(np.linalg.norm(joint.X_FM().translation()))
+                    else:
+                        tau = np.inf
+                        break
+                    d += to_joint + across + float(np.linalg.norm(
+                        joint.frame_on_parent().GetFixedPoseInBodyFrame().translation()))
+                    b = int(joint.parent_body().index())
+                out[slot] = tau
+            self._reach = out
+        return self._reach
+
+    def body_motion(self, context: Any, v: np.ndarray, slots: Iterable[int]) -> dict[int, tuple]:
+        """Per body slot in ``slots`` (world excluded), plain floats ``(p, ω, v_B, α, a_B)``:
+        its origin's position, velocity ``J v`` and bias acceleration (``v̇ = 0``) at the velocity
+        ``v`` and the positions of the last :meth:`update`. ``context`` must hold those positions
+        and velocities ``v`` (the caller sets them). Leaves the cache as it was."""
+        out: dict[int, tuple] = {}
+        slots = [s for s in slots if s != self.world_slot]
+        if not slots:
+            return out
+        plant = self.plant
+        if len(slots) <= 4:  # one bias call per body costs less than all bodies' accelerations
+            W = self._world
+            A_all = [plant.CalcBiasSpatialAcceleration(context, self._jw, self._body_frames[s], _ZERO3, W, W).get_coeffs()
+                     .tolist() for s in slots]
+        else:
+            accs = plant.CalcSpatialAccelerationsFromVdot(context, self._vdot0)
+            A_all = [accs[self._body_indices[s]].get_coeffs().tolist() for s in slots]
+        VO = (self._J_origin[slots] @ v).tolist()
+        for s, vo, A in zip(slots, VO, A_all):
+            p0, p1, p2 = self.p[s].tolist()
+            w0, w1, w2 = vo[0], vo[1], vo[2]
+            vB = (vo[3] + (w1 * p2 - w2 * p1), vo[4] + (w2 * p0 - w0 * p2), vo[5] + (w0 * p1 - w1 * p0))
+            out[s] = ((p0, p1, p2), (w0, w1, w2), vB, (A[0], A[1], A[2]), (A[3], A[4], A[5]))
+        return out
 
     def _calc_bias(self) -> None:
         m = len(self._bodies)
