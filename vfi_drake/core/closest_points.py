@@ -61,7 +61,8 @@ def segment_segment(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarr
     points ``pa = a0 + s (a1 − a0)``, ``pb = b0 + t (b1 − b0)``. Parallel (or degenerate)
     segments get one valid closest pair.
     """
-    a0, a1, b0, b1 = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (a0, a1, b0, b1))
+    if not all(type(x) is np.ndarray and x.ndim == 2 and x.dtype == np.float64 for x in (a0, a1, b0, b1)):
+        a0, a1, b0, b1 = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (a0, a1, b0, b1))
     u, w, r = a1 - a0, b1 - b0, a0 - b0
     a = np.einsum("ij,ij->i", u, u)
     e = np.einsum("ij,ij->i", w, w)

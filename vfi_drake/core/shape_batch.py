@@ -17,6 +17,7 @@ import numpy as np
 from vfi_drake.core.shape_features import ConvexCore, Features, crossing, point_core_distance, segment_segment
 
 _MERGED: dict = {}
+_GROUPS = np.array([0, 1], dtype=np.intp)
 
 
 def _merged(core_A: ConvexCore, core_B: ConvexCore):
@@ -59,7 +60,7 @@ def _both_against(core_A, which_A, RA, oA, core_B, which_B, RB, oB, max_distance
     vB = core_B.vertices[which_B] @ RB.transpose(0, 2, 1) + oB[:, None, :]
     # Each side in the other's frame, and the rotation back to the world per point.
     p = np.concatenate([(vA - oB[:, None, :]) @ RB, (vB - oA[:, None, :]) @ RA], axis=1).reshape(-1, 3)
-    group = np.tile(np.r_[np.zeros(mA, np.intp), np.ones(mB, np.intp)], P)
+    group = np.tile(np.repeat(_GROUPS, (mA, mB)), P)
     d, n_S, c_S = point_core_distance(merged, p, max_distance, (on_planes[group], on_vertices[group]))
     R = np.concatenate([np.broadcast_to(RB[:, None], (P, mA, 3, 3)), np.broadcast_to(RA[:, None], (P, mB, 3, 3))],
                        axis=1)
@@ -87,17 +88,18 @@ def _wanted_against(core_v: ConvexCore, which: np.ndarray, R_v: np.ndarray, o_v:
 
 
 def features_at(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB: np.ndarray, ids: np.ndarray,
-                max_distance) -> list[Features]:
+                max_distance, ids_sorted: bool = False) -> list[Features]:
     """:func:`~vfi_drake.core.shape_features.pair_features` with ``ids`` at P pose pairs at
     once (``X_WA``, ``X_WB``: (P, 4, 4); ``max_distance``: one per pose or one for all): per
     pose, the features ``ids`` that exist there within its ``max_distance``, in increasing id
-    order."""
+    order. ``ids_sorted``: ``ids`` is already a sorted array without repeats."""
     X_WA, X_WB = np.asarray(X_WA, float).reshape(-1, 4, 4), np.asarray(X_WB, float).reshape(-1, 4, 4)
     P = len(X_WA)
     md = np.broadcast_to(np.asarray(max_distance, float), (P,))
     RA, oA, RB, oB = X_WA[:, :3, :3], X_WA[:, :3, 3], X_WB[:, :3, :3], X_WB[:, :3, 3]
     VA, VB, EB = len(core_A.vertices), len(core_B.vertices), len(core_B.edges)
-    ids = np.unique(np.asarray(ids, dtype=np.intp))  # sorted: A's vertices, B's, then the edge pairs
+    if not ids_sorted:
+        ids = np.unique(np.asarray(ids, dtype=np.intp))  # sorted: A's vertices, B's, then the edge pairs
     nA, nV = np.searchsorted(ids, (VA, VA + VB))
     far = float(md.max())
     # n from B to A's vertex, and from A to B's vertex.

@@ -78,12 +78,12 @@ class FeatureCache:
             ids = entry[4]
         else:
             self.misses += 1
-            ids = pair_features(core_A, X_WA, core_B, X_WB, max_distance + self.margin, candidates=True).ids
+            ids = np.unique(pair_features(core_A, X_WA, core_B, X_WB, max_distance + self.margin, candidates=True).ids)
             self._entries[key] = (core_A, core_B, max_distance, pose, ids)
         if shifted is None:
-            return features_at(core_A, X_WA, core_B, X_WB, ids, max_distance)[0]
+            return features_at(core_A, X_WA, core_B, X_WB, ids, max_distance, ids_sorted=True)[0]
         f0, f1 = features_at(core_A, np.stack([X_WA, shifted[0]]), core_B, np.stack([X_WB, shifted[1]]), ids,
-                             [max_distance, np.inf])
+                             [max_distance, np.inf], ids_sorted=True)
         return f0, f1
 
 

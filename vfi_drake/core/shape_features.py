@@ -291,10 +291,12 @@ def crossing(a0, a1, b0, b1, dist, s, t) -> np.ndarray:
     :func:`segment_segment` results) are edge-crossing features: interior to both edges, the
     edges not parallel, the segments apart."""
     ua, ub = a1 - a0, b1 - b0
-    sin = np.linalg.norm(_cross(ua, ub), axis=1) / np.maximum(
-        np.linalg.norm(ua, axis=1) * np.linalg.norm(ub, axis=1), 1e-300)
+    cr = _cross(ua, ub)
+    # sin² of the edges' angle against the threshold's square (no square roots).
+    sin2 = np.einsum("ij,ij->i", cr, cr) / np.maximum(np.einsum("ij,ij->i", ua, ua) * np.einsum("ij,ij->i", ub, ub),
+                                                      1e-300)
     return ((s > _INTERIOR) & (s < 1 - _INTERIOR) & (t > _INTERIOR) & (t < 1 - _INTERIOR)
-            & (sin > _PARALLEL_SIN) & (dist > 1e-12))
+            & (sin2 > _PARALLEL_SIN**2) & (dist > 1e-12))
 
 
 @dataclass
