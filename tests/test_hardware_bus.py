@@ -26,7 +26,7 @@ import pytest
 
 pytest.importorskip("pypot.dynamixel", reason="pypot is not installed (pip install 'vfi-drake[poppy]')")
 
-from dynamixel_emulator import Emulator, poppy_servos  # noqa: E402
+from dynamixel_emulator import SYNC_READ, SYNC_WRITE, WRITE_DATA, Emulator, poppy_servos  # noqa: E402
 
 from vfi_drake.robot.hardware.config import HardwareConfig  # noqa: E402
 from vfi_drake.robot.hardware.motors import POPPY_UPPER_BODY_MOTORS  # noqa: E402
@@ -183,11 +183,17 @@ def test_silent_servo_mid_run_ends_bus_lost_and_names_it(tmp_path, caplog):
 
 def test_adapter_without_sync_read(tmp_path):
     with Emulator(poppy_servos(), sync_read=False) as emu:
-        # sync_read: true (the scenario file's setting) fails at connect, naming the setting ...
-        t0 = time.monotonic()
+        # sync_read: true (the scenario file's setting) fails at connect, naming the setting: the
+        # driver's own message, not the connect timeout's ...
         code, entry, hw, text = run_on(tmp_path / "a", bus_scenario(emu.port, sync_read=True))
         assert code == 2 and entry["outcome"] == "error" and "hardware.sync_read" in entry["error"], text
-        assert time.monotonic() - t0 < 20.0 and hw is None
+        assert "does not answer SYNC_READ" in entry["error"] and "did not connect within" not in entry["error"]
+        # ... after the driver's three SYNC_READ tries (the bus's packet counts), with nothing
+        # written to any servo: no EEPROM set-up, no torque, no start-up move, no interface.
+        seen = emu.stats()
+        assert 1 <= seen.packets.get(SYNC_READ, 0) <= 3, seen.packets
+        assert WRITE_DATA not in seen.packets and SYNC_WRITE not in seen.packets and not seen.goal_writes
+        assert not any(s["torque"] for s in emu.snapshot().values()) and hw is None
         # ... and 'auto' falls back to one READ_DATA per servo, with goals still at 50 Hz.
         code, entry, hw, text = run_on(tmp_path / "b", bus_scenario(emu.port, sync_read="auto", **CALM))
         stats = emu.stats()
