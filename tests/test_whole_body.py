@@ -6,7 +6,14 @@ torso."""
 from __future__ import annotations
 
 import argparse
+import datetime
+import importlib.metadata
 import json
+import os
+import platform
+import re
+import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,6 +28,7 @@ from vfi_drake.runs.referee import referee_log
 from vfi_drake.runs.reports import summarize
 from vfi_drake.runs.whole_body import main
 
+ROOT = Path(__file__).resolve().parents[1]
 TOL = 1e-3
 TORSO = {"pelvis", "abs_motors", "abdomen", "spine", "bust_motors", "chest", "neck", "head"}
 
@@ -107,3 +115,17 @@ def test_main_writes_summary_csv_and_figure(tmp_path):
     header = (tmp_path / "velocity_cqp.csv").read_text().splitlines()[0]
     assert "margin_collision_m" in header
     assert (tmp_path / "whole_body.png").stat().st_size > 10_000
+    # run.json (runs.reports.provenance): the command this call stands for, and where it ran.
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert set(run) == {"command", "commit", "git_modified", "started_utc", "machine"}
+    assert run["command"] == f"vfi-drake whole-body --mode velocity --out {tmp_path} --duration 1"
+    datetime.datetime.strptime(run["started_utc"], "%Y-%m-%dT%H:%M:%SZ")  # raises if not UTC ISO 8601
+    assert isinstance(run["git_modified"], list) and all(isinstance(f, str) and f for f in run["git_modified"])
+    if (ROOT / ".git").exists():  # a checkout: the commit is one of its commits (not HEAD: others may commit meanwhile)
+        assert re.fullmatch(r"[0-9a-f]{7,40}", run["commit"]), run["commit"]
+        kind = subprocess.run(["git", "cat-file", "-t", run["commit"]], cwd=ROOT, capture_output=True, text=True)
+        assert kind.stdout.strip() == "commit", run["commit"]
+    machine = run["machine"]
+    assert set(machine) == {"cpu", "cpus", "python", "drake", "load_avg_1min"}
+    assert (machine["cpus"], machine["python"]) == (os.cpu_count(), platform.python_version())
+    assert machine["drake"] == importlib.metadata.version("drake") and machine["load_avg_1min"] >= 0.0
