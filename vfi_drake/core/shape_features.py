@@ -85,6 +85,11 @@ class ConvexCore:
         return float(np.linalg.norm(self.half)) + self.radius
 
     @functools.cached_property
+    def rims(self) -> tuple[np.ndarray, np.ndarray]:
+        """``face_edges`` split into contiguous in-plane normals (F, K, 3) and offsets (F, K)."""
+        return np.ascontiguousarray(self.face_edges[:, :, :3]), np.ascontiguousarray(self.face_edges[:, :, 3])
+
+    @functools.cached_property
     def edge_lengths(self) -> np.ndarray:
         """(E,) lengths of the core's edges."""
         return np.linalg.norm(self.edges[:, 1] - self.edges[:, 0], axis=1)
@@ -253,8 +258,9 @@ def _point_polytope_distance(core: ConvexCore, p: np.ndarray, max_distance: floa
     c[inside] = p[inside]
     exact = np.flatnonzero(~inside & (s_max - core.radius < max_distance))
     if len(exact):
-        rims = core.face_edges[f[exact]]  # (Ne, K, 4)
-        on_face = np.all(np.einsum("nkj,nj->nk", rims[:, :, :3], c[exact]) >= rims[:, :, 3], axis=1)
+        m, o = core.rims
+        fe = f[exact]
+        on_face = np.all(np.einsum("nkj,nj->nk", m[fe], c[exact]) >= o[fe], axis=1)
         exact = exact[~on_face]
     if len(exact):
         po = p[exact]
@@ -270,7 +276,7 @@ def _point_polytope_distance(core: ConvexCore, p: np.ndarray, max_distance: floa
         dist2 = np.einsum("ij,ij->i", r, r)
         # The closest candidate of each point (the first triangle among equals).
         order = np.lexsort((dist2, k))
-        first = order[np.flatnonzero(np.r_[True, k[order][1:] != k[order][:-1]])]
+        first = order[np.flatnonzero(np.concatenate(([True], k[order][1:] != k[order][:-1])))]
         best = cp[first]
         r = po - best
         dist = np.linalg.norm(r, axis=1)
