@@ -38,6 +38,7 @@ class FeatureRows:
         #: Candidate features per slot (:mod:`vfi_drake.core.shape_cache`), kept between calls.
         self.cache = FeatureCache()
         self.last_shifted: dict = {}
+        self._labels: dict = {}
 
     def features(self, slots, max_distance: float, count: int | None = None,
                  pair_distance: dict | None = None, ids: dict | None = None, poses: dict | None = None,
@@ -91,6 +92,13 @@ class FeatureRows:
                        for j, (d_j, n_j, pA_j, pB_j, id_j) in enumerate(zip(f.d.tolist(), f.n, f.p_A, f.p_B, f.ids.tolist())))
         out.sort(key=lambda e: e[0])
         return out if count is None else out[:count]
+
+    def _label(self, f: tuple) -> str:
+        """``body_A|body_B: feature`` of a feature tuple (cached per key: the same every step)."""
+        label = self._labels.get(f[6])
+        if label is None:
+            label = self._labels[f[6]] = f"{f[4].name()}|{f[5].name()}: {f[7].label(f[8])}"
+        return label
 
     def _batch(self, feats: list[tuple]):
         """Per feature: body slots of A and B, the points p_A, p_B and the normal, as arrays."""
@@ -158,7 +166,7 @@ class FeatureRows:
                                                np.array([f1.p_B[m] for f1, m in g1]).reshape(-1, 3),
                                                np.array([f1.n[m] for f1, m in g1]).reshape(-1, 3))
                 drift[moved] = (rate1 - rate0[moved]) / h
-        labels = [f"{f[4].name()}|{f[5].name()}: {f[7].label(f[8])}" for f in feats]
+        labels = [self._label(f) for f in feats]
         return d, J, drift, labels, [f[6][0] for f in feats]
 
 

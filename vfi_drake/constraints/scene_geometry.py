@@ -166,11 +166,16 @@ class SceneKinematics:
                            n: np.ndarray) -> np.ndarray:
         """:meth:`point_rates` from :meth:`body_motion`'s poses and twists (``bodies_*``: body
         indices per point)."""
+        # Each body's twist and origin once, then gathered per point.
+        keys = list(twist)
+        row = {b: j for j, b in enumerate(keys)}
+        W = np.array([twist[b][0] for b in keys]).reshape(-1, 3)
+        V_o = np.array([twist[b][1] for b in keys]).reshape(-1, 3)
+        O = np.array([pose[b][:3, 3] for b in keys]).reshape(-1, 3)
+
         def velocity(bodies, p):
-            w = np.array([twist[i][0] for i in bodies]).reshape(-1, 3)
-            v_o = np.array([twist[i][1] for i in bodies]).reshape(-1, 3)
-            o = np.array([pose[i][:3, 3] for i in bodies]).reshape(-1, 3)
-            return v_o + cross(w, p - o)
+            j = np.array([row[b] for b in bodies], dtype=np.intp)
+            return V_o[j] + cross(W[j], p - O[j])
 
         return np.einsum("mk,mk->m", n, velocity(bodies_A, p_A) - velocity(bodies_B, p_B))
 
