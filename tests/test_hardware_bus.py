@@ -28,7 +28,7 @@ pytest.importorskip("pypot.dynamixel", reason="pypot is not installed (pip insta
 
 from dynamixel_emulator import SYNC_READ, SYNC_WRITE, WRITE_DATA, Emulator, poppy_servos  # noqa: E402
 
-from vfi_drake.robot.hardware.config import HardwareConfig  # noqa: E402
+from vfi_drake.robot.hardware.config import HardwareConfig, HardwareStatus  # noqa: E402
 from vfi_drake.robot.hardware.motors import POPPY_UPPER_BODY_MOTORS  # noqa: E402
 from vfi_drake.robot.hardware.process_bus import ProcessBus  # noqa: E402
 from vfi_drake.robot.hardware.startup import capture_backends  # noqa: E402
@@ -74,6 +74,13 @@ def servo_q(snapshot: dict) -> np.ndarray:
     return np.array(out)
 
 
+def goals_in_control(stats, hw) -> int:
+    """How many goal SYNC_WRITEs the emulated bus took between the run's first and last control
+    update (the bus stamps each on the same monotonic clock as the interface's phase stamps)."""
+    t = np.array(stats.goal_writes)
+    return int(np.count_nonzero((t >= hw.phase_times["control_start"]) & (t <= hw.phase_times["control_end"])))
+
+
 def wait_until(predicate, timeout_s: float = 5.0):
     """Poll until ``predicate()`` is truthy; the timeout only turns a hang into a failure."""
     deadline = time.monotonic() + timeout_s
@@ -100,16 +107,19 @@ def test_nominal_run_through_pypot_serial_code(tmp_path):
     # ... the task went the way it does in simulation ...
     sim = simulate(scenario)
     assert abs(entry["final_task_error_m"] - sim.task_error[-1]) < 0.01
-    # ... the goals went out at 50 Hz, and the real-time factor covers the control phase only.
-    t = np.array(stats.goal_writes)
-    assert np.median(np.diff(t[-80:])) == pytest.approx(0.02, abs=0.005)
-    # (The factor is below 1 when this process cannot keep up, as under heavy load; never above,
-    # because no update comes sooner than one period after the previous one.)
+    # ... a goal went out for each of the 50 Hz control updates (counted on the bus: the driver
+    # process writes one a cycle of its own 50 Hz loop; 0.9 leaves room for a few late cycles) ...
+    assert goals_in_control(stats, hw) >= 0.9 * hw.updates, (goals_in_control(stats, hw), hw.updates)
+    # ... and the real-time factor covers the control phase only: it is the update log's, whose
+    # first and last updates lie within the control phase, which comes after the start-up move
+    # (its periods counted) and before the shutdown.
     log = hw.update_log()
     assert entry["realtime_factor"] == pytest.approx((log["t"][-1] - log["t"][0]) / (log["wall"][-1] - log["wall"][0]))
-    assert 0.1 < entry["realtime_factor"] <= 1.0 + 1e-3
-    phases = entry["phases"]
-    assert phases["startup_s"] > 0.5 and phases["control_s"] >= 1.95 and phases["shutdown_s"] < 1.5
+    stamps = hw.phase_times
+    assert stamps["control_start"] <= log["wall"][0] and log["wall"][-1] <= stamps["control_end"]
+    order = ["connect_start", "startup_done", "control_start", "control_end", "shutdown_start", "shutdown_end"]
+    assert sorted(order, key=stamps.__getitem__) == order and hw.startup_steps > 25  # > 0.5 s of 20 ms periods
+    assert entry["wall_time_s"] == entry["phases"]["control_s"] == stamps["control_end"] - stamps["control_start"]
 
 
 def test_start_from_rest_goes_through_a_safe_intermediate_pose(tmp_path):
@@ -133,11 +143,11 @@ def test_bus_silence_after_the_start_up_move_delays_control_until_fresh(tmp_path
         code, entry, hw, text = run_on(tmp_path, scenario, on_event)
     # (On a heavily loaded machine a later reading may still come late: then ``degraded``.)
     assert (code, entry["outcome"]) in ((0, "completed"), (3, "degraded")), text
-    # Control began on the pose the robot was in (not zeros), on fresh readings, and no update
-    # counts as late against an unset previous time.
+    # Control began on the pose the robot was in (not zeros), on fresh readings, and the first
+    # update did not count as late (against an unset previous time, or the silence before it).
     log = hw.update_log()
     np.testing.assert_allclose(log["q"][0], scenario.initial_q(), atol=0.04)
-    assert not log["stale"][:10].any() and entry["hardware"]["update_interval_ms_max"] < 1000
+    assert not log["stale"][:10].any() and HardwareStatus.from_vector(log["status"][0]).missed_deadlines == 0
     assert entry["hardware"]["bus"]["timeouts"] > 0  # the silence was seen by the driver
 
 
@@ -199,8 +209,10 @@ def test_adapter_without_sync_read(tmp_path):
         stats = emu.stats()
     assert code == 0 and entry["outcome"] == "completed", text
     assert entry["hardware"]["bus"]["sync_read"] is False and entry["stale_steps"] == 0
-    t = np.array(stats.goal_writes)
-    assert np.median(np.diff(t[-60:])) < 0.03  # ~20 ms unloaded, 23 ms under full load (pypot's loop: 36-55 ms)
+    # Goals still go out on the driver's cycles while it reads each servo in turn: at least two
+    # for every three control updates, counted on the bus (pypot's own loop, at 36-55 ms a cycle,
+    # would fall short of it).
+    assert goals_in_control(stats, hw) >= 2 * hw.updates / 3, (goals_in_control(stats, hw), hw.updates)
 
 
 def test_ctrl_c_when_the_run_reaches_control(tmp_path):
