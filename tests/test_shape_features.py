@@ -421,7 +421,19 @@ def test_feature_cache_along_a_motion_is_the_full_search(tmp_path):
     pose0 = relative_pose(np.eye(4), np.eye(4))
     X = np.eye(4)
     X[:3, 3] = [1e-3, 0.0, 0.0]
-    assert motion_bound(box, pose0, relative_pose(X, np.eye(4))) == pytest.approx(1e-3)
+    assert motion_bound(box, pose0, relative_pose(X, np.eye(4))) == pytest.approx(1e-3, abs=1e-6)
+    # The bound holds, and is nearly tight, for rotations and translations of every size.
+    ratios = []
+    for core in (box, capsule, cores[1], cores[-1]):
+        for _ in range(300):
+            R0 = _random_pose(rng).rotation().matrix()
+            p0 = rng.normal(size=3) * 0.1
+            spin = _random_pose(rng, spread=0.0).rotation().ToAngleAxis()
+            R1 = RotationMatrix(type(spin)(spin.angle() * 10 ** rng.uniform(-7, 0), spin.axis())).matrix() @ R0
+            p1 = p0 + rng.normal(size=3) * 10 ** rng.uniform(-7, -1)
+            moved = np.linalg.norm(core.vertices @ (R1 - R0).T + p1 - p0, axis=1).max()
+            ratios.append(moved / motion_bound(core, (R0, p0), (R1, p1)))
+    assert max(ratios) <= 1.0 and np.median(ratios) > 0.5
     with pytest.raises(ValueError, match="finite"):
         FeatureCache().pair_features("k", box, X, box, np.eye(4), np.inf)
 

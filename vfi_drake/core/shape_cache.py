@@ -6,9 +6,9 @@ by at most δ relative to B (in B's frame), a vertex's distance to the other sol
 edges' segment distance change by at most δ. So the features within ``max_distance`` at a pose
 are among the *candidates* found within ``max_distance + margin`` at an earlier pose from which
 the shapes have moved by δ ≤ ``margin``: every vertex, and every edge pair whose segments come
-that close, crossing or not (an edge pair can become a crossing as it moves). With
-``A``'s relative pose ``(R, p)`` in B's frame, a point ``x`` of A's core (``‖x‖ ≤ r_A``, A's bounding radius) moves by
-``‖(R' − R) x + p' − p‖ ≤ ‖R' − R‖_F r_A + ‖p' − p‖ = δ``.
+that close, crossing or not (an edge pair can become a crossing as it moves). With A's
+relative pose ``(R, p)`` in B's frame, a point ``x`` of A's core moves by
+``‖(R' − R) x + p' − p‖ ≤ δ`` (:func:`motion_bound`).
 
 :class:`FeatureCache` keeps, per key (a pair of the scene), the candidates and the pose they were
 found at; while the bound holds it evaluates only the candidates (exact: the same features as the
@@ -37,10 +37,16 @@ def relative_pose(X_WA: np.ndarray, X_WB: np.ndarray) -> tuple[np.ndarray, np.nd
 
 def motion_bound(core_A: ConvexCore, pose0: tuple, pose1: tuple) -> float:
     """δ: how far any point of A's core moves relative to B between the relative poses
-    ``pose0`` and ``pose1`` (:func:`relative_pose`; module docstring)."""
+    ``pose0`` and ``pose1`` (:func:`relative_pose`; module docstring).
+
+    About the centre ``c`` of a ball of radius ``r`` holding the core's vertices (so all of the
+    core), a point ``c + y`` moves by ``‖(R₁ − R₀)c + p₁ − p₀‖ + ‖R₁ − R₀‖₂ r``, and the spectral
+    norm of a difference of rotations is ``2 sin(θ/2) = √(3 − tr(R₀ᵀR₁))``, θ the angle between
+    them (a hair added under the root covers its rounding)."""
     (R0, p0), (R1, p1) = pose0, pose1
-    # The bounding radius (ball included) bounds the core's points' distance from G's origin.
-    return float(np.linalg.norm(R1 - R0) * core_A.bounding_radius + np.linalg.norm(p1 - p0))
+    c, r = core_A.vertex_ball
+    spin = np.sqrt(max(3.0 - float(np.einsum("ij,ij->", R0, R1)), 0.0) + 1e-12)
+    return float(np.linalg.norm((R1 - R0) @ c + p1 - p0) + spin * r)
 
 
 class FeatureCache:

@@ -85,6 +85,13 @@ class ConvexCore:
         return float(np.linalg.norm(self.half)) + self.radius
 
     @functools.cached_property
+    def vertex_ball(self) -> tuple[np.ndarray, float]:
+        """``(c, r)``: the centre of the core's vertices' bounding box and their largest
+        distance from it — a ball holding the core (its own ball not included)."""
+        c = 0.5 * (self.vertices.min(axis=0) + self.vertices.max(axis=0))
+        return c, float(np.sqrt(np.max(np.einsum("ij,ij->i", self.vertices - c, self.vertices - c))))
+
+    @functools.cached_property
     def rims(self) -> tuple[np.ndarray, np.ndarray]:
         """``face_edges`` split into contiguous in-plane normals (F, K, 3) and offsets (F, K)."""
         return np.ascontiguousarray(self.face_edges[:, :, :3]), np.ascontiguousarray(self.face_edges[:, :, 3])
