@@ -150,11 +150,9 @@ def test_unsampled_output_ports_step_the_same_physics_as_drakes_default():
     np.testing.assert_array_equal(ours, default)
 
 
-def test_torque_referee_reports_what_scenegraph_reports_at_every_step():
-    # The torque station's referee reads the plant's contact results (the plant's own point-pair
-    # query at the current state); under zero torque the robot slumps into itself and the
-    # table, and at every step the pairs and depths must be SceneGraph's.
-    scenario = load_scenario("cup_on_table_torque")
+def _slump(scenario, steps: int = 300):
+    """The torque station of ``scenario`` under zero torque, stepped ``steps`` times: yields
+    the station and its context after every step."""
     station = MakePoppyStation(scenario)
     builder = DiagramBuilder()
     builder.AddSystem(station)
@@ -162,10 +160,18 @@ def test_torque_referee_reports_what_scenegraph_reports_at_every_step():
     builder.Connect(src.get_output_port(), station.GetInputPort("command"))
     sim = Simulator(builder.Build())
     ctx = station.GetMyContextFromRoot(sim.get_context())
-    referee = station.referee
-    seen = 0
-    for k in range(1, 301):
+    for k in range(1, steps + 1):
         sim.AdvanceTo(k * scenario.time_step)
+        yield station, ctx
+
+
+def test_torque_referee_reports_what_scenegraph_reports_at_every_step():
+    # The torque station's referee reads the plant's contact results (the plant's own point-pair
+    # query at the current state); under zero torque the robot slumps into itself and the
+    # table, and at every step the pairs and depths must be SceneGraph's.
+    seen = 0
+    for station, ctx in _slump(load_scenario("cup_on_table_torque")):
+        referee = station.referee
         ours = station.GetOutputPort("collisions").Eval(ctx)
         query = station.GetOutputPort("query_object").Eval(ctx)
         truth = [(referee.body_name(p.id_A), referee.body_name(p.id_B), float(p.depth))
@@ -173,3 +179,36 @@ def test_torque_referee_reports_what_scenegraph_reports_at_every_step():
         assert sorted((p.body_a, p.body_b, p.depth) for p in ours) == sorted(truth)
         seen += len(truth)
     assert seen > 0
+
+
+def test_torque_station_referees_a_moving_obstacle_the_plant_does_not_own():
+    # A sphere falls through the slumping robot: the plant must step on (it owns no geometry of
+    # the sphere, which exerts no force) and the referee must report every pair SceneGraph sees
+    # in the whole scene, the sphere's included, at every step.
+    from scenes import base_data
+
+    from vfi_drake.robot.scenario import scenario_from_dict
+    from vfi_drake.robot.scene import build_scene_model
+
+    data = base_data("torque")
+    data["obstacles"] = [{"name": "drone", "shape": {"sphere": {"radius": 0.05}},
+                          "trajectory": {"kind": "linear", "start": [0.105, -0.384, 0.40], "velocity": [0.0, 0.0, -1.0]}}]
+    scenario = scenario_from_dict(data)
+    scene = build_scene_model(scenario)
+    inspector = scene.scene_graph.model_inspector()
+
+    def name(gid):
+        body = scene.plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
+        return body.name() if body is not None else inspector.GetName(gid)
+
+    kinds = set()
+    for station, ctx in _slump(scenario, 400):
+        ours = sorted((p.body_a, p.body_b) for p in station.GetOutputPort("collisions").Eval(ctx))
+        depths = sorted((p.body_a, p.body_b, p.depth) for p in station.GetOutputPort("collisions").Eval(ctx))
+        scene.set_positions(station.GetOutputPort("state").Eval(ctx)[:15])
+        scene.set_time(ctx.get_time())
+        truth = sorted((name(p.id_A), name(p.id_B), float(p.depth)) for p in scene.query_object().ComputePointPairPenetration())
+        assert ours == [(a, b) for a, b, _ in truth]
+        np.testing.assert_allclose([d for *_, d in depths], [d for *_, d in truth], rtol=0, atol=1e-12)
+        kinds |= {"drone" if "drone" in pair else "plant" for pair in ours}
+    assert kinds == {"drone", "plant"}

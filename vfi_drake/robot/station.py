@@ -12,7 +12,9 @@
 The scene is :func:`~vfi_drake.robot.scene.add_scene`'s: the robot, the cup and every obstacle
 of the scenario (moving ones posed by their own SceneGraph source), so they are referee'd,
 drawn in Meshcat and recorded like the robot. Moving obstacles are not bodies of the physics
-plant: in torque mode they exert no contact forces, the referee still sees them.
+plant: in torque mode they exert no contact forces (the station's SceneGraph filters them
+against the plant's geometry, so ``query_object`` does not pair them with it there), and the
+referee still sees them (:class:`CollisionReferee`).
 
 Backends: ``velocity`` mode is kinematic (the commanded q̇ is integrated at ``time_step`` and
 positions drive SceneGraph, like a position-controlled servo); ``torque`` mode is a discrete
@@ -28,6 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import (
+    CollisionFilterDeclaration,
+    GeometrySet,
     Meshcat,
     MeshcatVisualizer,
     MeshcatVisualizerParams,
@@ -35,13 +39,14 @@ from pydrake.geometry import (
     Role,
     SceneGraph,
 )
+from pydrake.multibody.tree import BodyIndex
 from pydrake.multibody.plant import AddMultibodyPlant, ContactResults, MultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from vfi_drake.robot.model import POPPY_JOINTS
 from vfi_drake.robot.scenario import Scenario
-from vfi_drake.robot.scene import add_scene, add_scene_sources, check_joint_order
+from vfi_drake.robot.scene import SceneModel, add_scene, add_scene_sources, build_scene_model, check_joint_order
 
 
 @dataclass(frozen=True)
@@ -93,21 +98,28 @@ class KinematicJointIntegrator(LeafSystem):
 class CollisionReferee(LeafSystem):
     """Reports every penetrating pair of collision geometry (SceneGraph's point-pair query).
 
-    With ``plant_contacts`` (the torque backend) the pairs are read from the discrete plant's
-    contact results instead: the plant (point contact, :func:`physics_config`) runs that same
-    SceneGraph query at the current state for its next step and caches it, so the query runs
-    once a step rather than twice. Every pair SceneGraph reports is one of the plant's: a pair
-    with a geometry the plant does not own (a moving obstacle) stops the plant's step with an
-    error before it could be logged.
+    With ``plant_contacts`` (the torque backend) the pairs among the plant's geometries are read
+    from the discrete plant's contact results instead: the plant (point contact,
+    :func:`physics_config`) runs that same SceneGraph query at the current state for its next
+    step and caches it, so the query runs once a step rather than twice. The moving obstacles
+    are filtered out of the plant's SceneGraph (they are no bodies of it, and exert no contact
+    forces); ``moving_scene`` (a :class:`~vfi_drake.robot.scene.SceneModel` of the same scene,
+    posed from the ``state`` input and the time) gives their pairs.
     """
 
-    def __init__(self, plant: MultibodyPlant, scene_graph: SceneGraph, plant_contacts: bool = False) -> None:
+    def __init__(self, plant: MultibodyPlant, scene_graph: SceneGraph, plant_contacts: bool = False,
+                 moving_scene: SceneModel | None = None) -> None:
         super().__init__()
         self._plant = plant
         self._inspector = scene_graph.model_inspector()
         self._query = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
         self._contacts = (self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
                           if plant_contacts else None)
+        self._moving = moving_scene
+        if moving_scene is not None:
+            self._state = self.DeclareVectorInputPort("state", plant.num_multibody_states())
+            inspector = moving_scene.scene_graph.model_inspector()
+            self._moving_ids = {g for f in moving_scene.moving_frames for g in inspector.GetGeometries(f)}
         self.DeclareAbstractOutputPort("collisions", lambda: AbstractValue.Make([]), self._calc)
 
     def body_name(self, geometry_id) -> str:
@@ -120,7 +132,24 @@ class CollisionReferee(LeafSystem):
         else:
             results = self._contacts.Eval(context)
             found = [results.point_pair_contact_info(i).point_pair() for i in range(results.num_point_pair_contacts())]
-        output.set_value([CollisionPair(self.body_name(p.id_A), self.body_name(p.id_B), float(p.depth)) for p in found])
+        pairs = [CollisionPair(self.body_name(p.id_A), self.body_name(p.id_B), float(p.depth)) for p in found]
+        if self._moving is not None:
+            pairs += self._moving_pairs(context)
+        output.set_value(pairs)
+
+    def _moving_pairs(self, context) -> list[CollisionPair]:
+        scene = self._moving
+        scene.set_positions(self._state.Eval(context)[: scene.plant.num_positions()])
+        scene.set_time(context.get_time())
+        inspector = scene.scene_graph.model_inspector()
+
+        def name(gid) -> str:
+            body = scene.plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
+            return body.name() if body is not None else inspector.GetName(gid)
+
+        return [CollisionPair(name(p.id_A), name(p.id_B), float(p.depth))
+                for p in scene.query_object().ComputePointPairPenetration()
+                if p.id_A in self._moving_ids or p.id_B in self._moving_ids]
 
 
 class CollisionPainter(LeafSystem):
@@ -192,6 +221,13 @@ class PoppyStation(Diagram):
             plant.Finalize()
             check_joint_order(plant)
             self.obstacle_poses = add_scene_sources(builder, scene_graph, plant, scenario)
+            if self.obstacle_poses is not None:
+                # The plant's contact query must not meet geometry it does not own (its step
+                # stops with an error); the referee poses the moving ones in a scene model.
+                own = [g for b in range(plant.num_bodies())
+                       for g in plant.GetCollisionGeometriesForBody(plant.get_body(BodyIndex(b)))]
+                scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeBetween(
+                    GeometrySet(list(self.obstacle_poses.geometry_ids)), GeometrySet(own)))
             plant.SetDefaultPositions(q0)
             builder.ExportInput(plant.get_actuation_input_port(), "command")
             builder.ExportOutput(plant.get_state_output_port(), "state")
@@ -221,10 +257,13 @@ class PoppyStation(Diagram):
             # MultibodyPositionToGeometryPose keeps only a reference: the station owns the plant.
             self._kinematic_plant = plant
         physics = scenario.mode == "torque" and not hardware
-        referee = builder.AddSystem(CollisionReferee(plant, scene_graph, plant_contacts=physics))
+        moving_scene = build_scene_model(scenario) if physics and self.obstacle_poses is not None else None
+        referee = builder.AddSystem(CollisionReferee(plant, scene_graph, plant_contacts=physics, moving_scene=moving_scene))
         builder.Connect(scene_graph.get_query_output_port(), referee.get_input_port(0))
         if physics:
             builder.Connect(plant.get_contact_results_output_port(), referee.GetInputPort("contact_results"))
+        if moving_scene is not None:
+            builder.Connect(plant.get_state_output_port(), referee.GetInputPort("state"))
         builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
         builder.ExportOutput(referee.get_output_port(0), "collisions")
         self.visualizer = None
