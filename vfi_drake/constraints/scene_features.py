@@ -8,6 +8,10 @@ dip below ``d_safe`` in every control period. :class:`FeatureRows` evaluates the
 pairs close to ``d_safe`` so that the closest ones get rows of their own: Jacobian
 ``n̂ᵀ(J_pA − J_pB)`` of the feature points (fixed in their bodies), drift by a finite difference
 of the feature rate along ``h v`` (each feature is C¹ with a Lipschitz gradient, so it is bounded).
+Each pair's features come from candidates kept between steps (:mod:`vfi_drake.core.shape_cache`,
+exact while a bound on the shapes' relative motion holds), evaluated at ``q`` and at the shifted
+state in one batch (:mod:`vfi_drake.core.shape_batch`); the shifted state's body poses and twists
+are read on a context of their own, so the scene model and its kinematics stay at ``(q, v)``.
 """
 
 from __future__ import annotations
