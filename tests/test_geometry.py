@@ -11,6 +11,7 @@ from pydrake.math import RotationMatrix
 from pydrake.common.eigen_geometry import Quaternion
 
 from vfi_drake.core import geometry as G
+from vfi_drake.core import pair_scalar as PS
 
 KINDS = G.PAIR_KINDS
 SYMMETRIC = ("point_to_point", "line_to_line", "line_to_line_angle")
@@ -235,3 +236,22 @@ def test_curvature_only_kernels_give_the_kernels_curvature_bit_for_bit(kind) -> 
     rng = np.random.default_rng(11)
     X, Xd = rng.normal(size=(7, 12)), rng.normal(size=(7, 12))
     np.testing.assert_array_equal(G.CURVATURE_KERNELS[kind](X, Xd), G.PAIR_KERNELS[kind](X, Xd)[2])
+
+
+def test_quadratic_kernel_is_the_kinds_own_kernels_bit_for_bit() -> None:
+    """PS.quadratic_kernel (one kernel for rows of several quadratic kinds, as DistanceBatch uses
+    it) gives each row what its kind's kernel gives it, exactly (value, gradient, curvature)."""
+    rng = np.random.default_rng(4)
+    kinds = [PS.QUADRATIC_KINDS[i] for i in rng.integers(0, 3, 40)]
+    kernel, curvature = PS.quadratic_kernel(kinds)
+    for scale in (1e-8, 1.0, 1e6):
+        X, Xd = rng.normal(size=(40, 12)) * scale, rng.normal(size=(40, 12))
+        value, grad, curv = kernel(X, Xd)
+        np.testing.assert_array_equal(curvature(X, Xd), curv)
+        assert kernel(X, None)[2] is None
+        for i, kind in enumerate(kinds):
+            v, g, c = G.PAIR_KERNELS[kind](X[i:i + 1], Xd[i:i + 1])
+            assert value[i] == v[0] and c[0] == curv[i]
+            np.testing.assert_array_equal(grad[i], g[0])
+    with pytest.raises(ValueError, match="point_to_line"):
+        PS.quadratic_kernel(["point_to_line"])

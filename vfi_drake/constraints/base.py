@@ -155,12 +155,12 @@ class RowSpec:
         """The rows' measures (m or rad) from their distances; only for reporting: the rows
         themselves never take arccos (eq. 9's point)."""
         if self._all_angle:
-            return np.arccos(np.clip(1.0 - 0.5 * D, -1.0, 1.0))
+            return np.arccos(np.minimum(np.maximum(1.0 - 0.5 * D, -1.0), 1.0))  # np.clip's result, without its wrapper
         measure = np.array(D, dtype=float)
         if len(self._sqrt):
             measure[self._sqrt] = np.sqrt(np.maximum(D[self._sqrt], 0.0))
         if len(self._angle):
-            measure[self._angle] = np.arccos(np.clip(1.0 - 0.5 * D[self._angle], -1.0, 1.0))
+            measure[self._angle] = np.arccos(np.minimum(np.maximum(1.0 - 0.5 * D[self._angle], -1.0), 1.0))
         return measure
 
     def rows(self, D: np.ndarray, J: np.ndarray, bias: np.ndarray | None, step: StepState, **extra) -> RowBlock:

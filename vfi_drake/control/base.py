@@ -208,7 +208,7 @@ class VfiControllerBase(LeafSystem):
             self._task.set_target(self._target_port.Eval(context), rates[:m], rates[m:])
         if self._dirty:
             self._rebuild()
-        if not np.all(np.isfinite(x)):
+        if not np.isfinite(x).all():
             step = self._nonfinite_step(context.get_time(), q, v)
         else:
             self._last_finite_q = q.copy()
@@ -231,7 +231,7 @@ class VfiControllerBase(LeafSystem):
         plant.SetPositions(ctx, q)
         plant.SetVelocities(ctx, v)
         # First-order rows need bias terms only for the discrete-time correction.
-        return self._batch.evaluate(ctx, bias=self.order != 1 or self._dt > 0.0)
+        return self._batch.evaluate(ctx, bias=self.order != 1 or self._dt > 0.0, v=v)
 
     def _rows(self, ev, t, q, v, dt: float | None = None, reuse: list[RowBlock] | None = None,
               gains: VfiGains | None = None) -> list[RowBlock]:

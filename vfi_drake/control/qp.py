@@ -252,7 +252,7 @@ class VfiQp:
             else:
                 u, ok, status = self._solve_osqp(H, f, A, b, lb, ub)
         elapsed = time.perf_counter() - start
-        if not ok or not np.all(np.isfinite(u)):
+        if not ok or not np.isfinite(u).all():
             return QpResult(np.zeros(self.n), False, status, np.inf, elapsed)
         violation, violated = self.violation(u, A, b, lb, ub)
         ok = violation <= self.config.tolerance

@@ -26,7 +26,7 @@ import numpy as np
 
 from vfi_drake.core.geometry import CURVATURE_KERNELS, PAIR_KERNELS, PAIR_KINDS, cross, vecdot
 from vfi_drake.core.kinematics import FrameKinematics, check_frame_in_plant
-from vfi_drake.core.pair_scalar import SCALAR_KERNELS, SCALAR_MAX_PAIRS, scalar_rows
+from vfi_drake.core.pair_scalar import QUADRATIC_KINDS, SCALAR_KERNELS, SCALAR_MAX_PAIRS, quadratic_kernel, scalar_rows
 from vfi_drake.core.primitives import Line, Plane, Point, Primitive
 
 #: Pair kind -> required (type of a, type of b).
@@ -144,17 +144,26 @@ class DistanceBatch:
         self._groups: list[tuple] = []
         self._curvature_kernels: list = []
         small = [(kind, members) for kind, members in by_kind.items() if len(members) <= SCALAR_MAX_PAIRS[kind]]
-        for kind, members in by_kind.items():
-            if len(members) <= SCALAR_MAX_PAIRS[kind]:
-                continue
+        vector = [(kind, members) for kind, members in by_kind.items() if len(members) > SCALAR_MAX_PAIRS[kind]]
+        # Several vectorised quadratic kinds (planes and joint-limit angles, say) share one kernel.
+        quadratic = [(kind, members) for kind, members in vector if kind in QUADRATIC_KINDS]
+        if len(quadratic) > 1:
+            vector = [quadratic] + [(kind, members) for kind, members in vector if kind not in QUADRATIC_KINDS]
+        for entry in vector:
             r0 = len(order)
-            for i in members:
-                _, a, b = checked[i]
-                add_rows(a)
-                add_rows(b)
-                order.append(i)
-            self._groups.append((PAIR_KERNELS[kind], r0, len(order)))
-            self._curvature_kernels.append(_vector_curvature(kind))
+            for kind, members in (entry if isinstance(entry, list) else [entry]):
+                for i in members:
+                    _, a, b = checked[i]
+                    add_rows(a)
+                    add_rows(b)
+                    order.append(i)
+            if isinstance(entry, list):
+                kernel, curvature = quadratic_kernel([kind for kind, members in entry for _ in members])
+                self._groups.append((kernel, r0, len(order)))
+                self._curvature_kernels.append(curvature)
+            else:
+                self._groups.append((PAIR_KERNELS[entry[0]], r0, len(order)))
+                self._curvature_kernels.append(_vector_curvature(entry[0]))
         if small:
             r0 = len(order)
             kinds: list[str] = []
@@ -230,15 +239,16 @@ class DistanceBatch:
         #: Whether :meth:`curvature_bounds` bounds any pair (some kinds and joints have no bound).
         self.bounds_curvature = bool(np.isfinite(self._bound_C[:, 0]).any())
 
-    def evaluate(self, context: Any, bias: bool = True) -> BatchEvaluation:
+    def evaluate(self, context: Any, bias: bool = True, v: np.ndarray | None = None) -> BatchEvaluation:
         """Distances, Jacobians and biases of all pairs at ``context`` (one kinematics update).
 
         ``bias=False`` skips the bias terms (``biases`` is then all zeros): first-order VFIs and
         the velocity-level task do not use them, and they cost about a third of the evaluation.
+        ``v``: the context's velocities, if the caller has them (:meth:`FrameKinematics.update`).
         """
         k, nv = self.num_pairs, self.nv
         kin = self.kinematics
-        kin.update(context, bias=bias)
+        kin.update(context, bias=bias, v=v)
         if k == 0:
             z6 = np.zeros((0, 6))
             return BatchEvaluation(np.zeros(0), np.zeros((0, nv)), np.zeros(0), z6, z6, z6, z6)

@@ -194,18 +194,19 @@ class FrameKinematics:
         r_B = R_BF @ np.asarray(r_F, dtype=float)
         return slot, (r_B + p_BF if is_point else r_B)
 
-    def update(self, context: Any, bias: bool = True) -> None:
+    def update(self, context: Any, bias: bool = True, v: np.ndarray | None = None) -> None:
         """Recompute every body's pose, Jacobian, velocity and (``bias``) bias acceleration.
 
         ``bias=False`` defers the bias accelerations (one ``CalcSpatialAccelerationsFromVdot``,
         the most expensive call here) until something asks for them (:meth:`vector_states`,
         :meth:`state`, ``vector_motion(rates=True)``, the ``A_bias`` attribute): first-order
         (velocity-level) control never does. ``context`` must then be left unchanged until the
-        next update.
+        next update. ``v``: the context's velocities, when the caller has them (saves reading
+        them back).
         """
         plant = self.plant
         m = len(self._bodies)
-        self.v = plant.GetVelocities(context)
+        self.v = plant.GetVelocities(context) if v is None else v
         if m:
             W, jw = self._world, self._jw
             # Lists first and one bulk copy each: per-element numpy assignment costs more

@@ -12,6 +12,10 @@ them on random input, the parallel branch of line–line included).
 :func:`scalar_group` evaluates a group of pairs through them and returns the arrays the
 vectorised kernels return; :func:`scalar_rows` does the same for pairs of several kinds at once
 (the batch evaluates all its small groups in one such call).
+
+:func:`quadratic_kernel` is the other way round, for large groups: one vectorised kernel for the
+rows of several kinds whose distance is a product of two linear selections of the row (planes,
+angles, point–point), bit for bit what their own kernels give.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ from typing import Callable
 
 import numpy as np
 
-from vfi_drake.core.geometry import PARALLEL_EPS
+from vfi_drake.core.geometry import PARALLEL_EPS, Kernel, vecdot
 
 _PARALLEL_EPS2 = PARALLEL_EPS**2
 
@@ -183,4 +187,52 @@ def scalar_rows(kernels: tuple[Callable, ...], X: np.ndarray, Xd: np.ndarray | N
     return np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.array([o[2] for o in out])
 
 
-__all__ = ["SCALAR_KERNELS", "SCALAR_MAX_PAIRS", "scalar_group", "scalar_rows"]
+#: Kinds whose value is ``P·Q`` for two linear selections ``P, Q`` of the 12-column row and
+#: whose gradient is linear in it: :func:`quadratic_kernel` evaluates rows of several at once.
+QUADRATIC_KINDS: tuple[str, ...] = ("point_to_point", "point_to_plane", "line_to_line_angle")
+
+
+def _quadratic_selection(kind: str) -> np.ndarray:
+    """``S`` (12, 18) with ``X @ S = [P, Q, ∇g]`` for one row of ``kind`` (blocks a0, a1, b0, b1):
+    point–point ``P = Q = a0 − b0``, ``∇g = (2P, 0, −2P, 0)``; point–plane ``P = b1`` (n),
+    ``Q = a0 − b0``, ``∇g = (n, 0, −n, Q)``; angle ``P = Q = a1 − b1``, ``∇g = (0, 2P, 0, −2P)``."""
+    S = np.zeros((12, 18))
+    eye = np.eye(3)
+
+    def put(out: int, block: int, coef: float) -> None:
+        S[3 * block:3 * block + 3, out:out + 3] += coef * eye
+
+    if kind == "point_to_point":
+        terms = [(0, 0, 1), (0, 2, -1), (3, 0, 1), (3, 2, -1), (6, 0, 2), (6, 2, -2), (12, 0, -2), (12, 2, 2)]
+    elif kind == "point_to_plane":
+        terms = [(0, 3, 1), (3, 0, 1), (3, 2, -1), (6, 3, 1), (12, 3, -1), (15, 0, 1), (15, 2, -1)]
+    elif kind == "line_to_line_angle":
+        terms = [(0, 1, 1), (0, 3, -1), (3, 1, 1), (3, 3, -1), (9, 1, 2), (9, 3, -2), (15, 1, -2), (15, 3, 2)]
+    else:
+        raise ValueError(f"{kind!r} is not one of {QUADRATIC_KINDS}")
+    for out, block, coef in terms:
+        put(out, block, coef)
+    return S
+
+
+def quadratic_kernel(kinds) -> tuple[Kernel, Callable[[np.ndarray, np.ndarray], np.ndarray]]:
+    """One kernel, and its curvature alone, for rows of the :data:`QUADRATIC_KINDS` (row ``i`` of
+    kind ``kinds[i]``): ``value = P·Q``, ``∇g`` and ``ẋᵀ∇²g ẋ = 2 Ṗ·Q̇``, two batched products
+    with ±1/±2 selections instead of one set of array operations per kind. Every entry of a
+    selection product has at most two non-zero terms, each exact (±1, ±2), so the results are
+    the kinds' own kernels' bit for bit (up to the sign of a zero)."""
+    S = np.array([_quadratic_selection(kind) for kind in kinds])
+    S_pq = np.ascontiguousarray(S[:, :, :6])
+
+    def curvature(X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
+        Yd = (Xd[:, None, :] @ S_pq)[:, 0]
+        return 2.0 * vecdot(Yd[:, 0:3], Yd[:, 3:6])
+
+    def kernel(X: np.ndarray, Xd: np.ndarray | None):
+        Y = (X[:, None, :] @ S)[:, 0]
+        return vecdot(Y[:, 0:3], Y[:, 3:6]), Y[:, 6:], (None if Xd is None else curvature(X, Xd))
+
+    return kernel, curvature
+
+
+__all__ = ["QUADRATIC_KINDS", "SCALAR_KERNELS", "SCALAR_MAX_PAIRS", "quadratic_kernel", "scalar_group", "scalar_rows"]

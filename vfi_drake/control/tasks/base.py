@@ -156,7 +156,7 @@ class Target:
     def at(self, t: float) -> TargetState:
         """The target at time ``t``."""
         if not self._motions:
-            moving = bool(np.any(self._rate) or np.any(self._acc))
+            moving = bool(self._rate.any() or self._acc.any())
             return TargetState(self._x, self._rate, self._acc, moving)
         x, r, a = self._x.copy(), self._rate.copy(), self._acc.copy()
         for start, traj in self._motions:
