@@ -58,17 +58,14 @@ def _both_against(core_A, which_A, RA, oA, core_B, which_B, RB, oB, max_distance
     P, mA, mB = len(RA), len(which_A), len(which_B)
     vA = core_A.vertices[which_A] @ RA.transpose(0, 2, 1) + oA[:, None, :]  # (P, mA, 3)
     vB = core_B.vertices[which_B] @ RB.transpose(0, 2, 1) + oB[:, None, :]
-    # Each side in the other's frame, and the rotation back to the world per point.
-    p = np.concatenate([(vA - oB[:, None, :]) @ RB, (vB - oA[:, None, :]) @ RA], axis=1).reshape(-1, 3)
-    group = np.tile(np.repeat(_GROUPS, (mA, mB)), P)
+    # Each side in the other's frame: A's points of every pose, then B's.
+    p = np.concatenate([((vA - oB[:, None, :]) @ RB).reshape(-1, 3), ((vB - oA[:, None, :]) @ RA).reshape(-1, 3)])
+    group = np.repeat(_GROUPS, (P * mA, P * mB))
     d, n_S, c_S = point_core_distance(merged, p, max_distance, (on_planes[group], on_vertices[group]))
-    R = np.concatenate([np.broadcast_to(RB[:, None], (P, mA, 3, 3)), np.broadcast_to(RA[:, None], (P, mB, 3, 3))],
-                       axis=1)
-    o = np.concatenate([np.broadcast_to(oB[:, None], (P, mA, 3)), np.broadcast_to(oA[:, None], (P, mB, 3))], axis=1)
-    n_W = np.einsum("pmij,pmj->pmi", R, n_S.reshape(P, -1, 3))
-    c_W = np.einsum("pmij,pmj->pmi", R, c_S.reshape(P, -1, 3)) + o
-    d = d.reshape(P, -1)
-    return ((d[:, :mA], n_W[:, :mA], vA, c_W[:, :mA]), (d[:, mA:], n_W[:, mA:], vB, c_W[:, mA:]))
+    k = P * mA
+    RBt, RAt = RB.transpose(0, 2, 1), RA.transpose(0, 2, 1)
+    return ((d[:k].reshape(P, mA), n_S[:k].reshape(P, mA, 3) @ RBt, vA, c_S[:k].reshape(P, mA, 3) @ RBt + oB[:, None, :]),
+            (d[k:].reshape(P, mB), n_S[k:].reshape(P, mB, 3) @ RAt, vB, c_S[k:].reshape(P, mB, 3) @ RAt + oA[:, None, :]))
 
 
 def _wanted_against(core_v: ConvexCore, which: np.ndarray, R_v: np.ndarray, o_v: np.ndarray,
