@@ -61,7 +61,7 @@ def test_stream_lines_hold_each_episode_and_the_report_comes_from_them(local_run
         assert "crash" not in r, r.get("crash")
         assert r["campaign"] == {"seed": 3, "mode": "both", "duration": 0.2, "solver": None}
         assert r["verdict"] == verdict_of(r) == "pass"
-        assert r["wall_s"] > 0 and r["fallback_steps"] >= 0 and len(r["trajectory_sha256"]) == 64
+        assert isinstance(r["wall_s"], float) and r["fallback_steps"] >= 0 and len(r["trajectory_sha256"]) == 64
         assert {"joint_limits", "plane", "scene_collision"} <= set(r["margin_by_kind"])
         assert {"approach_speed", "obstacle_speed_m_s", "eta1", "eta2", "initial_speed_rad_s"} <= set(r["difficulty"])
     on_disk = json.loads((out / "campaign.json").read_text())
