@@ -128,7 +128,9 @@ class CurvatureRows:
 class CurvatureScreen:
     """The exact second-order term of every row along the command ``u₁``: ``s = σ·u₁ᵀ∇²D u₁``
     (what ``(A_h − A)/h · u₁`` of :class:`CurvatureRows` approximates), and the right-hand sides
-    ``b0`` without the discrete-time correction."""
+    ``b0`` without the discrete-time correction. A row may carry ``s = 0`` instead where a bound
+    on ``|s|`` shows that every value within it passes the screen (:func:`screen_needs_exact`):
+    the verdict is the same."""
 
     s: np.ndarray
     b0: np.ndarray

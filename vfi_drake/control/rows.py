@@ -51,6 +51,7 @@ class _SpecSegment:
             else:
                 index.extend(range(sl.start, sl.stop))
         self._index = np.array(index, dtype=np.intp)
+        self._range = np.arange(self.slice.start, self.slice.stop)
         self._names = list(self.spec.names)
         self._chosen: tuple | None = None
         self._chosen_for = None
@@ -102,7 +103,7 @@ class _SpecSegment:
         spec = self.spec
         idx, _ = self.pair_index(ev)
         if isinstance(idx, slice):
-            idx = np.arange(idx.start, idx.stop)
+            idx = self._range
         b0 = vfi_rhs(step.order, spec.keep_in, first.D - spec.D_safe, step.gains, dt=step.dt)
         return idx, spec.sign, b0
 

@@ -93,10 +93,14 @@ class VfiVelocityController(VfiControllerBase):
         return CurvatureRows(b0, names0, A_h[:, self._cols], names_h)
 
     def _curvature_screen(self, ev, t, q, blocks, u1, A) -> CurvatureScreen | None:
-        """The exact curvature of every row along ``u₁`` for the re-check's screen, from the
-        batch's ``vᵀ∇²D v`` per pair (no second kinematics pass; ``RowStack.curvature_terms``).
-        Rows of moving obstacles take their Jacobians from the kinematics cache instead: with any
-        of them there is no screen (``None``)."""
+        """The curvature of the rows along ``u₁`` for the re-check's screen (no second
+        kinematics pass). When every row is a plain VFI row of one pair and the batch bounds
+        curvatures (``DistanceBatch.curvature_bounds``), only the rows the bound cannot clear get
+        their exact value (``DistanceBatch.curvature_at``, plain floats), the others ``s = 0``
+        (:func:`~vfi_drake.control.fallback.screen_needs_exact`: the same verdict); otherwise every
+        row's, from the batch's ``vᵀ∇²D v`` per pair (``RowStack.curvature_terms``). Rows of
+        moving obstacles take their Jacobians from the kinematics cache instead: with any of them
+        there is no screen (``None``)."""
         if any(blk.moving for blk in blocks):
             return None
         cmd = np.zeros(self._nv)

@@ -227,9 +227,8 @@ class DistanceBatch:
         C[:, 1:][np.isinf(C[:, 0])] = 0.0
         self._internal = np.arange(k) if self._unsort is None else self._unsort
         self._bound_C = C[self._internal]  # caller order
-        # The pairs whose bound needs r (caller indices), and their rows in X (internal order).
-        self._r_pairs = np.flatnonzero(self._bound_C[:, 2:].any(axis=1))
-        self._r_rows = self._internal[self._r_pairs]
+        self._bounds_key: bytes | None = None
+        self._bounds_of: tuple = ()
         self._internal_list = self._internal.tolist()
         self._scalar_kernels = [SCALAR_KERNELS[kind] for kind in kinds]
         # Per pair (kernel order), its blocks on moving bodies: (column offset, slot, is point).
@@ -318,15 +317,21 @@ class DistanceBatch:
         if self._last is None:
             raise RuntimeError("DistanceBatch.curvature_bounds: evaluate(context) must be called first")
         X, _, values = self._last
-        C = self._bound_C
+        pairs = np.asarray(pairs, dtype=np.intp)
+        key = pairs.tobytes()
+        if key != self._bounds_key:
+            # The rows' constants (the screen asks for the same rows step after step).
+            Cp = self._bound_C[pairs]
+            at = np.flatnonzero(Cp[:, 2:].any(axis=1))  # the rows whose bound needs r
+            self._bounds_key, self._bounds_of = key, (Cp[:, 0].copy(), Cp[:, 1].copy(), at, Cp[at],
+                                                      self._internal[pairs[at]])
+        c0, c1, at, Cr, rows = self._bounds_of
         s = np.sqrt(np.maximum(values[pairs], 0.0))
-        K = C[pairs, 0] + C[pairs, 1] * s
-        if len(self._r_pairs):
-            r = np.zeros(self.num_pairs)
-            d = X[self._r_rows, 0:3] - X[self._r_rows, 6:9]
-            r[self._r_pairs] = np.sqrt(vecdot(d, d))
-            r = r[pairs]
-            K = K + r * (C[pairs, 2] + C[pairs, 3] * s + C[pairs, 4] * r)
+        K = c0 + c1 * s
+        if len(at):
+            d = X[rows, 0:3] - X[rows, 6:9]
+            r = np.sqrt(vecdot(d, d))
+            K[at] += r * (Cr[:, 2] + Cr[:, 3] * s[at] + Cr[:, 4] * r)
         # (1 + 1e-9): room for the rounding of this bound and of the exact value it stands for.
         return K * (speed_l1 * speed_l1 * (1.0 + 1e-9))
 

@@ -215,9 +215,14 @@ class FrameKinematics:
             self.R[:m] = X[:, :, :3]
             self.p[:m] = X[:, :, 3]
             # One Jacobian at the world origin per branch (_plan_jacobians).
-            src = np.array([plant.CalcJacobianSpatialVelocity(context, jw, f, -(X[i, :, :3].T @ X[i, :, 3]), W, W)
-                            for i, f in zip(self._sources, self._source_frames)])
-            np.multiply(src[self._source_of], self._mask, out=self._J_origin[:m])
+            if len(self._sources) == 1:  # one branch (the usual case): no stacking or gather
+                i, f = self._sources[0], self._source_frames[0]
+                src = plant.CalcJacobianSpatialVelocity(context, jw, f, -(X[i, :, :3].T @ X[i, :, 3]), W, W)
+                np.multiply(src, self._mask, out=self._J_origin[:m])
+            else:
+                src = np.array([plant.CalcJacobianSpatialVelocity(context, jw, f, -(X[i, :, :3].T @ X[i, :, 3]), W, W)
+                                for i, f in zip(self._sources, self._source_frames)])
+                np.multiply(src[self._source_of], self._mask, out=self._J_origin[:m])
         # Body-origin velocities: v_Bo = v_O + ω × p_B.
         VO = self._J_origin @ self.v
         self.omega[:] = VO[:, :3]
