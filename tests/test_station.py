@@ -166,9 +166,8 @@ def _slump(scenario, steps: int = 300):
 
 
 def test_torque_referee_reports_what_scenegraph_reports_at_every_step():
-    # The torque station's referee reads the plant's contact results (the plant's own point-pair
-    # query at the current state); under zero torque the robot slumps into itself and the
-    # table, and at every step the pairs and depths must be SceneGraph's.
+    # Under zero torque the robot slumps into itself and the table; at every step the torque
+    # station's referee must report SceneGraph's pairs and depths.
     seen = 0
     for station, ctx in _slump(load_scenario("cup_on_table_torque")):
         referee = station.referee

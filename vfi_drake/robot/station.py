@@ -40,7 +40,7 @@ from pydrake.geometry import (
     SceneGraph,
 )
 from pydrake.multibody.tree import BodyIndex
-from pydrake.multibody.plant import AddMultibodyPlant, ContactResults, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
@@ -65,7 +65,7 @@ def physics_config(time_step: float) -> MultibodyPlantConfig:
     unrestricted update; the station exports only the state, which is the same either way, and
     nothing reads the others, so the step computes the same ``x_{n+1}`` bit for bit without that
     work (tests/test_station.py holds both)."""
-    return MultibodyPlantConfig(time_step=time_step, use_sampled_output_ports=False, contact_model="point")
+    return MultibodyPlantConfig(time_step=time_step, use_sampled_output_ports=False)
 
 
 class KinematicJointIntegrator(LeafSystem):
@@ -98,23 +98,20 @@ class KinematicJointIntegrator(LeafSystem):
 class CollisionReferee(LeafSystem):
     """Reports every penetrating pair of collision geometry (SceneGraph's point-pair query).
 
-    With ``plant_contacts`` (the torque backend) the pairs among the plant's geometries are read
-    from the discrete plant's contact results instead: the plant (point contact,
-    :func:`physics_config`) runs that same SceneGraph query at the current state for its next
-    step and caches it, so the query runs once a step rather than twice. The moving obstacles
-    are filtered out of the plant's SceneGraph (they are no bodies of it, and exert no contact
-    forces); ``moving_scene`` (a :class:`~vfi_drake.robot.scene.SceneModel` of the same scene,
-    posed from the ``state`` input and the time) gives their pairs.
+    The query depends on the geometry poses alone, never on a command: reading the discrete
+    plant's contact results instead would save one query a step, but those depend on the
+    actuation, so every read (a Meshcat publish between steps, say) would evaluate the
+    controller at an extra time, and a referee must not change the run it scores. The moving
+    obstacles are filtered out of the torque plant's SceneGraph (they are no bodies of it, and
+    exert no contact forces); ``moving_scene`` (a :class:`~vfi_drake.robot.scene.SceneModel` of
+    the same scene, posed from the ``state`` input and the time) gives their pairs there.
     """
 
-    def __init__(self, plant: MultibodyPlant, scene_graph: SceneGraph, plant_contacts: bool = False,
-                 moving_scene: SceneModel | None = None) -> None:
+    def __init__(self, plant: MultibodyPlant, scene_graph: SceneGraph, moving_scene: SceneModel | None = None) -> None:
         super().__init__()
         self._plant = plant
         self._inspector = scene_graph.model_inspector()
         self._query = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
-        self._contacts = (self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
-                          if plant_contacts else None)
         self._moving = moving_scene
         if moving_scene is not None:
             self._state = self.DeclareVectorInputPort("state", plant.num_multibody_states())
@@ -127,11 +124,7 @@ class CollisionReferee(LeafSystem):
         return body.name() if body is not None else self._inspector.GetName(geometry_id)
 
     def _calc(self, context, output) -> None:
-        if self._contacts is None:
-            found = self._query.Eval(context).ComputePointPairPenetration()
-        else:
-            results = self._contacts.Eval(context)
-            found = [results.point_pair_contact_info(i).point_pair() for i in range(results.num_point_pair_contacts())]
+        found = self._query.Eval(context).ComputePointPairPenetration()
         pairs = [CollisionPair(self.body_name(p.id_A), self.body_name(p.id_B), float(p.depth)) for p in found]
         if self._moving is not None:
             pairs += self._moving_pairs(context)
@@ -258,10 +251,8 @@ class PoppyStation(Diagram):
             self._kinematic_plant = plant
         physics = scenario.mode == "torque" and not hardware
         moving_scene = build_scene_model(scenario) if physics and self.obstacle_poses is not None else None
-        referee = builder.AddSystem(CollisionReferee(plant, scene_graph, plant_contacts=physics, moving_scene=moving_scene))
+        referee = builder.AddSystem(CollisionReferee(plant, scene_graph, moving_scene=moving_scene))
         builder.Connect(scene_graph.get_query_output_port(), referee.get_input_port(0))
-        if physics:
-            builder.Connect(plant.get_contact_results_output_port(), referee.GetInputPort("contact_results"))
         if moving_scene is not None:
             builder.Connect(plant.get_state_output_port(), referee.GetInputPort("state"))
         builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
