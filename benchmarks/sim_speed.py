@@ -11,6 +11,8 @@ Each torque run is also replayed without its controller (``station_replay``): th
 driven by the run's logged torques (a C++ zero-order-hold source), with the closed loop's step
 logger and referee, so the floor the rest of the diagram sets is measured rather than inferred
 from ``wall - controller``; ``max_abs_q_diff`` checks that the replay steps the same physics.
+Every run also gives ``realtime_factor_cpu`` (sim s / the process's CPU s over the same
+window), which time spent waiting for a core on a loaded machine does not inflate.
 
     python benchmarks/sim_speed.py [--solvers osqp daqp] [--torque-duration 5] [--repeat 3] [--json out.json]
 """
@@ -68,12 +70,13 @@ def station_replay(scenario, log) -> dict:
     builder.Connect(diagnostics.get_output_port(0), logger.diagnostics)
     simulator = Simulator(builder.Build())
     simulator.Initialize()
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     simulator.AdvanceTo(scenario.duration)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     q = np.array([r[1][:n] for r in logger.rows])
     m = min(len(q), len(log.q))
     return {"wall_s": wall, "realtime_factor": scenario.duration / wall, "us_per_step": 1e6 * wall / len(logger.rows),
+            "cpu_s": cpu, "realtime_factor_cpu": scenario.duration / cpu,
             "max_abs_q_diff": float(np.max(np.abs(q[:m] - log.q[:m]))) if m else float("nan")}
 
 
@@ -98,7 +101,9 @@ def measure(solvers: list[str], torque_duration: float | None) -> dict:
                                                "steps": len(log.t), "controller_step_us_median": step_us,
                                                "controller_wall_s": controller_s, "rest_wall_s": rest_s,
                                                "rest_us_per_step": 1e6 * rest_s / max(len(log.t), 1),
-                                               "realtime_factor_without_controller": s.duration / rest_s}
+                                               "realtime_factor_without_controller": s.duration / rest_s,
+                                               "cpu_s": log.cpu_time_s,
+                                               "realtime_factor_cpu": s.duration / log.cpu_time_s}
             if name.endswith("torque"):
                 rep["runs"][f"{name}/{solver}"]["station_replay"] = station_replay(s, log)
     torque = {k: r for k, r in rep["runs"].items() if k.startswith("cup_on_table_torque/")}
@@ -137,11 +142,13 @@ def main(argv=None) -> dict:
             print(f"{key:36s} {r['sim_s']:6.1f} s sim / {r['wall_s']:6.2f} s wall = {r['realtime_factor']:6.2f}× real time"
                   f"; controller {r['controller_wall_s']:6.2f} s ({r['controller_step_us_median']:.0f} µs median step),"
                   f" the rest {r['rest_wall_s']:6.2f} s ({r['rest_us_per_step']:.0f} µs a step):"
-                  f" {r['realtime_factor_without_controller']:6.2f}× real time at most with a free controller")
+                  f" {r['realtime_factor_without_controller']:6.2f}× real time at most with a free controller"
+                  f" ({r['realtime_factor_cpu']:.2f}× real time by process CPU time)")
             if "station_replay" in r:
                 p = r["station_replay"]
                 print(f"{'':36s} replayed without the controller: {p['us_per_step']:.0f} µs a step ="
-                      f" {p['realtime_factor']:6.2f}× real time (max |q - q_run| {p['max_abs_q_diff']:.1e})")
+                      f" {p['realtime_factor']:6.2f}× real time ({p['realtime_factor_cpu']:.2f}× by process CPU time;"
+                      f" max |q - q_run| {p['max_abs_q_diff']:.1e})")
     print(f"\nGoal (issue 16), quietest repetition {quietest + 1}:")
     for g in out["goals"]:
         print(f"  {g['goal']}: {g['run']} {g['realtime_factor']:.2f}× (target ≥ {g['target']:g}×): {g['status']}"

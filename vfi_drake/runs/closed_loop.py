@@ -92,6 +92,8 @@ class RunLog:
     rows: RowLog
     wall_time_s: float
     lemma1: dict[str, bool] = field(default_factory=dict)
+    #: The process's CPU time over the same window as ``wall_time_s`` (NaN if not measured).
+    cpu_time_s: float = float("nan")
 
     @property
     def qdd(self) -> np.ndarray:
@@ -109,6 +111,8 @@ class ClosedLoop:
     logger: StepLogger
     drawer: object | None
     meshcat: Meshcat | None
+    #: The process's CPU time of the last :func:`run_closed_loop` window (its wall time's peer).
+    cpu_time_s: float = float("nan")
 
 
 def build_closed_loop(scenario: Scenario, meshcat: Meshcat | None = None, hardware: bool = False) -> ClosedLoop:
@@ -162,7 +166,7 @@ def run_closed_loop(scenario: Scenario, *, meshcat: Meshcat | None = None, html:
             if system is not None:
                 system.set_recording(True)
     simulator.Initialize()
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     chunks = 20
     try:
         for i in range(1, chunks + 1):
@@ -173,6 +177,7 @@ def run_closed_loop(scenario: Scenario, *, meshcat: Meshcat | None = None, html:
         if loop.station.hardware_interface is not None:
             loop.station.hardware_interface.shutdown()
     wall = time.perf_counter() - start
+    loop.cpu_time_s = time.process_time() - cpu
     if recording:
         loop.station.visualizer.StopRecording()
         loop.station.visualizer.PublishRecording()
@@ -186,10 +191,10 @@ def simulate(scenario: Scenario, *, meshcat: Meshcat | None = None, html: Path |
     """Run ``scenario`` for its duration and return its log (see :func:`run_closed_loop`)."""
     loop, wall = run_closed_loop(scenario, meshcat=meshcat, html=html, progress=progress,
                                  realtime_rate=realtime_rate, hardware=hardware)
-    return to_log(scenario, loop.logger.rows, wall, loop.controller)
+    return to_log(scenario, loop.logger.rows, wall, loop.controller, cpu=loop.cpu_time_s)
 
 
-def to_log(scenario: Scenario, rows: list[tuple], wall: float, controller) -> RunLog:
+def to_log(scenario: Scenario, rows: list[tuple], wall: float, controller, cpu: float = float("nan")) -> RunLog:
     n = len(POPPY_JOINTS)
     t = np.array([r[0] for r in rows])
     x = np.array([r[1] for r in rows])
@@ -220,6 +225,7 @@ def to_log(scenario: Scenario, rows: list[tuple], wall: float, controller) -> Ru
         rows=RowLog(cat(steps, int), names, cat(measure), cat(limit), cat(slack)),
         wall_time_s=wall,
         lemma1=dict(controller.lemma1_at_start or {}),
+        cpu_time_s=cpu,
     )
 
 
