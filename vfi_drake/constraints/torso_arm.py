@@ -95,24 +95,25 @@ class TorsoArmConstraint(Constraint):
         """Index of the pair that defines the row now (0 line–line, 1 hand, 2 elbow)."""
         # Plain-float arithmetic on 3-vectors: ~10× cheaper than numpy at this size, and this
         # runs every control step. Same rules as line_to_line_closest_parameters.
-        oa = data.xa[0, :3].tolist()
-        la = data.xa[0, 3:6].tolist()
-        ob = data.xb[0, :3].tolist()
-        lb = data.xb[0, 3:6].tolist()
-        c = (la[1] * lb[2] - la[2] * lb[1], la[2] * lb[0] - la[0] * lb[2], la[0] * lb[1] - la[1] * lb[0])
-        cc = c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
+        # Sums written out left to right: sum()'s order (0 + x0 + x1 + x2), without its generator.
+        xa = data.xa.tolist()
+        oa0, oa1, oa2, la0, la1, la2 = xa[0][:6]
+        ob0, ob1, ob2, lb0, lb1, lb2 = data.xb[0, :6].tolist()
+        c0, c1, c2 = la1 * lb2 - la2 * lb1, la2 * lb0 - la0 * lb2, la0 * lb1 - la1 * lb0
+        cc = c0 * c0 + c1 * c1 + c2 * c2
         parallel = cc < PARALLEL_EPS**2
         if not parallel:
-            w = [oa[i] - ob[i] for i in range(3)]
-            b = sum(la[i] * lb[i] for i in range(3))
-            delta = sum(la[i] * w[i] for i in range(3))
-            eps_ = sum(lb[i] * w[i] for i in range(3))
-            A = sum(x * x for x in la)
-            C = sum(x * x for x in lb)
+            w0, w1, w2 = oa0 - ob0, oa1 - ob1, oa2 - ob2
+            b = la0 * lb0 + la1 * lb1 + la2 * lb2
+            delta = la0 * w0 + la1 * w1 + la2 * w2
+            eps_ = lb0 * w0 + lb1 * w1 + lb2 * w2
+            A = la0 * la0 + la1 * la1 + la2 * la2
+            C = lb0 * lb0 + lb1 * lb1 + lb2 * lb2
             s_forearm = (b * eps_ - C * delta) / (A * C - b * b)
-            hand, elbow = data.xa[1, :3].tolist(), data.xa[2, :3].tolist()
-            s_hand = sum(la[i] * (hand[i] - oa[i]) for i in range(3))
-            s_elbow = sum(la[i] * (elbow[i] - oa[i]) for i in range(3))
+            h0, h1, h2 = xa[1][:3]
+            e0, e1, e2 = xa[2][:3]
+            s_hand = la0 * (h0 - oa0) + la1 * (h1 - oa1) + la2 * (h2 - oa2)
+            s_elbow = la0 * (e0 - oa0) + la1 * (e1 - oa1) + la2 * (e2 - oa2)
             if min(s_hand, s_elbow) <= s_forearm <= max(s_hand, s_elbow):
                 return 0
         return 1 if data.values[1] <= data.values[2] else 2

@@ -35,25 +35,27 @@ _EXTRA_PACKAGES = {"osqp_persistent": ("osqp", "osqp"), "daqp": ("daqp", "daqp")
 _DAQP_INF = 1e30
 
 _LIBC = ctypes.CDLL(None)
+_DEVNULL: list[int] = []  # one descriptor on os.devnull, opened on first use and kept
 
 
 @contextmanager
 def _quiet_c_stdout():
     """Silence C-level stdout for one call: Drake 1.51's OSQP prints "Polishing not needed…"
-    whatever ``verbose`` says. Costs two dup2 calls and an fflush (~2 µs). C writes to file
-    descriptor 1 whatever Python's ``sys.stdout`` is (pytest and notebooks replace it)."""
+    whatever ``verbose`` says. Costs two dup2 calls and an fflush (~2 µs); the descriptor on
+    ``os.devnull`` is opened once per process. C writes to file descriptor 1 whatever Python's
+    ``sys.stdout`` is (pytest and notebooks replace it)."""
     fd = 1
     sys.stdout.flush()
+    if not _DEVNULL:
+        _DEVNULL.append(os.open(os.devnull, os.O_WRONLY))
     saved = os.dup(fd)
-    devnull = os.open(os.devnull, os.O_WRONLY)
     try:
-        os.dup2(devnull, fd)
+        os.dup2(_DEVNULL[0], fd)
         yield
     finally:
         _LIBC.fflush(None)
         os.dup2(saved, fd)
         os.close(saved)
-        os.close(devnull)
 
 
 def _import_optional(solver: str):
@@ -241,7 +243,9 @@ class VfiQp:
                     result = self._solver.Solve(self._prog, None, self._options)
             else:
                 result = self._solver.Solve(self._prog, None, self._options)
-            u = result.GetSolution(self._x)
+            # The program's only variables are u, in order: its x is u (GetSolution's lookup
+            # by variable costs ~3 µs more).
+            u = result.get_x_val()
             ok = result.is_success()
             status = result.get_solution_result().name.removeprefix("k")
         else:
