@@ -357,23 +357,29 @@ def test_the_whole_body_scenario_as_the_docs_state_it():
 def test_the_scene_collision_defaults_collisions_md_states():
     """docs/collisions.md: "`hybrid` (default)" drift, `jump_tolerance` "(1e-4 m / rad)", `feature_zone` "(default 1 cm: what
     another feature can close in a period at 0.5 m/s and 50 Hz)", `feature_rows` "(default 16)",
-    `max_closing_speed` "(m/s, default 0.5)", and a half-space as "a box 2 m wide and 1 m deep"."""
-    from vfi_drake.robot.obstacles import HALF_SPACE_EXTENT
+    `max_closing_speed` "(m/s, default 0.5)", and a half-space as "a box 2 m wide and 1 m deep below
+    its surface"."""
+    from vfi_drake.robot.obstacles import HALF_SPACE_EXTENT, HalfSpaceShapeConfig
 
     c = SceneCollisionConstraintConfig(name="x")
     assert c.drift == "hybrid"
     assert c.jump_tolerance == 1e-4 and c.feature_rows == 16 and c.max_closing_speed == 0.5
     assert c.feature_zone == 0.01 == round(0.5 * 0.02, 12)
-    assert HALF_SPACE_EXTENT == 2.0  # depth: half of it
+    assert HALF_SPACE_EXTENT == 2.0
+    box, offset = HalfSpaceShapeConfig().make(), HalfSpaceShapeConfig().offset()
+    assert (box.width(), box.depth(), box.height()) == (2.0, 2.0, 1.0)
+    assert tuple(offset.translation()) == (0.0, 0.0, -0.5)  # its top face is the surface
 
 
 def test_the_requirements_the_docs_state():
     """README: "Python ≥ 3.11"; docs/reliability.md: Ray "(Ray ≥ 2.61)"; docs/hardware.md: the
-    `poppy` extra `pypot>=5.0.2,<6`."""
+    `poppy` extra `pypot>=5.0.2,<6`; benchmarks/README.md: "Drake 1.51" (the oldest Drake the
+    package accepts)."""
     import tomllib
 
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     assert project["requires-python"] == ">=3.11"
+    assert "drake>=1.51" in project["dependencies"]
     extras = project["optional-dependencies"]
     assert extras["cluster"] == ["ray>=2.61"] and extras["poppy"] == ["pypot>=5.0.2,<6"]
 
@@ -384,7 +390,8 @@ def test_the_hardware_outcome_tables_give_the_runs_exit_codes(rel, heading):
     """README ("Hardware") and docs/hardware.md ("Outcomes and exit codes"): each outcome's exit
     code is ``hardware_run.EXIT_CODES``'s (1 instead where a constraint was violated: completed,
     degraded, bus_lost); "older than 4 periods" / "1 s" are ``HardwareConfig``'s
-    ``stale_after_periods`` and ``bus_lost_after_s``."""
+    ``stale_after_periods`` and ``bus_lost_after_s``; the warnings' example "`l_elbow_y (id 44)`"
+    (both files) is the motor table's id."""
     import re
 
     from vfi_drake.robot.hardware.config import HardwareConfig
@@ -399,6 +406,9 @@ def test_the_hardware_outcome_tables_give_the_runs_exit_codes(rel, heading):
         assert numbers[1:] == ([1] if outcome in ("completed", "degraded", "bus_lost") else []), (outcome, cell)
     cfg = HardwareConfig()
     assert cfg.stale_after_periods == 4.0 and cfg.bus_lost_after_s == 1.0 and cfg.control_rate_hz == 50.0
+    from vfi_drake.robot.hardware.motors import POPPY_UPPER_BODY_MOTORS
+
+    assert POPPY_UPPER_BODY_MOTORS["l_elbow_y"].dxl_id == 44
 
 
 def test_the_models_meshes_are_as_the_readme_counts_them():
@@ -495,3 +505,88 @@ def test_the_readme_task_table_gives_each_kinds_rows():
         if kind == "posture":
             assert size == len(data["positions"])
     assert rows["multi"] == rows["priorities"] == "Σ"
+
+
+def test_the_status_codes_and_the_fault_table_figures():
+    """README ("Failure behaviour"): on a failed solve "`status` becomes 1", a non-finite state
+    "gives status 2"; docs/reliability.md's fault table: "status 0" / "status 1" / "Status 2", and
+    for the control period ten times the tuned one "η·Δt = 0.072" (the paper's η = 0.36 at the
+    row's `time_step: 0.2`). The outcomes themselves are ``tests/test_faults.py``'s."""
+    from vfi_drake.control.diagnostics import STATUS_FALLBACK, STATUS_NONFINITE, STATUS_OK
+
+    assert (STATUS_OK, STATUS_FALLBACK, STATUS_NONFINITE) == (0, 1, 2)
+    velocity = load_scenario("cup_on_table")
+    assert velocity.time_step == 0.02 and round(velocity.controller.eta * 10 * velocity.time_step, 3) == 0.072
+
+
+def test_the_wall_in_front_of_the_cup_is_14_2_mm_away():
+    """docs/collisions.md, "the cup against a wall": "the table stood on edge 14.2 mm in front of
+    the cup" — SceneGraph's distance of the cup to that box at the start of
+    ``tests/test_shape_pairs.py::test_the_cup_against_a_wall_holds_still`` (its table pose and size,
+    the paper's start pose), to the claim's rounding."""
+    from vfi_drake.robot.scenario import load_scenario_data, scenario_from_dict
+
+    data = load_scenario_data("cup_on_table")
+    data["table"] = {"pose": {"xyz": [0.105, -0.424, 0.22], "rpy": [-math.pi / 2, 0.0, 0.0]}, "size": [0.40, 0.30, 0.02]}
+    scenario = scenario_from_dict(data)
+    model = build_scene_model(scenario)
+    model.set_positions(scenario.initial_q())
+    query = model.query_object()
+    inspector = query.inspector()
+    gaps = {frozenset(inspector.GetName(inspector.GetFrameId(g)).split("::")[-1] for g in (r.id_A, r.id_B)): r.distance
+            for r in query.ComputeSignedDistancePairwiseClosestPoints(0.05)}
+    assert round(gaps[frozenset(("cup", "table_top"))] * 1e3, 1) == 14.2, gaps
+
+
+def test_the_campaign_executors_as_reliability_md_states(monkeypatch):
+    """docs/reliability.md, "Executors": `local` with "W = 1: in the calling process"; `ray`: "Ray
+    tasks of one CPU each", a local instance "with W CPUs", and "A task whose worker dies is
+    retried once". Ray's own calls are recorded by a stand-in module, so no Ray instance starts."""
+    import sys
+    import types
+
+    from vfi_drake.runs.campaign.executors import RayExecutor, SerialExecutor, make_executor
+
+    assert isinstance(make_executor("local", 1), SerialExecutor)
+    calls = {}
+    fake = types.ModuleType("ray")
+    fake.init = lambda **kw: calls.setdefault("init", kw)
+    fake.remote = lambda **kw: calls.setdefault("remote", kw) and (lambda fn: fn)
+    fake.is_initialized = lambda: False
+    monkeypatch.setitem(sys.modules, "ray", fake)
+    RayExecutor(3, None)
+    assert calls["init"]["num_cpus"] == 3 and calls["init"]["address"] == "local"
+    assert calls["remote"] == {"num_cpus": 1, "max_retries": 1}
+
+
+def test_the_driver_sets_a_return_delay_of_0():
+    """docs/hardware.md, "At connect the driver also ... checks the EEPROM angle limits against the
+    motor table and the return delay time (0)": ``DxlLink.check_eeprom`` on a stand-in bus whose
+    servos report a return delay of 250 writes 0 to each and lists the change (the emulated
+    servos start at 0, so the bus tests do not reach this)."""
+    from vfi_drake.robot.hardware.driver import DxlLink
+    from vfi_drake.robot.hardware.motors import POPPY_UPPER_BODY_MOTORS
+
+    class Bus:
+        def __init__(self, specs):
+            self.limits = {sp.dxl_id: tuple(sp.angle_limit_deg) for sp in specs}
+            self.delay = dict.fromkeys(self.limits, 250)
+
+        def get_angle_limit(self, ids):
+            return [self.limits[i] for i in ids]
+
+        def get_return_delay_time(self, ids):
+            return [self.delay[i] for i in ids]
+
+        def set_return_delay_time(self, values):
+            self.delay.update(values)
+
+    link = DxlLink.__new__(DxlLink)  # its __init__ opens a serial port
+    link.specs = list(POPPY_UPPER_BODY_MOTORS.values())
+    link.ids = [sp.dxl_id for sp in link.specs]
+    link.name_of = dict(zip(link.ids, POPPY_UPPER_BODY_MOTORS))
+    link.eeprom_changes, link.DxlError, link.port = [], RuntimeError, "stand-in"
+    link.io = Bus(link.specs)
+    link.check_eeprom()
+    assert set(link.io.delay.values()) == {0} and len(link.eeprom_changes) == 15
+    assert link.eeprom_changes[0].endswith("return delay 250 -> 0")
