@@ -590,3 +590,66 @@ def test_the_driver_sets_a_return_delay_of_0():
     link.check_eeprom()
     assert set(link.io.delay.values()) == {0} and len(link.eeprom_changes) == 15
     assert link.eeprom_changes[0].endswith("return delay 250 -> 0")
+
+
+def test_the_soft_stage_runs_the_static_rows_at_2eta1_4eta2():
+    """README ("Moving-obstacle rows give way first"): in the torque soft stage "the static rows at
+    twice their gains `(2η₁, 4η₂)`"; docs/reliability.md: "the static rows therefore use `(2η₁,
+    4η₂)`". The stage (``fallback.soften_moving_rows_fast_static``) on a one-joint stand-in QP
+    asks the controller for the static rows at exactly those gains."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from vfi_drake.control.config import ControllerConfig
+    from vfi_drake.control.fallback import Attempt, soften_moving_rows_fast_static
+    from vfi_drake.core.vfi import VfiGains
+
+    asked = []
+    config = dataclasses.replace(ControllerConfig(), vfi=VfiGains(eta1=1.5, eta2=0.3))
+    A, b, moving = np.array([[1.0], [-1.0]]), np.array([-1.0, 5.0]), np.array([True, False])
+    qp = SimpleNamespace(constrained=True, config=config, n=1, A=A, b=b, moving=moving, H=np.eye(1), f=np.zeros(1),
+                         names=["ball", "wall"], diag=SimpleNamespace(solve_time_s=0.0, solver_status="infeasible"),
+                         static_rows_at=lambda gains: asked.append((gains.eta1, gains.eta2)) or (A, b))
+    failed = Attempt(result=SimpleNamespace(success=False, u=None), A=A, b=b, moving=moving, lb=None, ub=None)
+    assert soften_moving_rows_fast_static(qp, failed) is not None
+    assert asked == [(2 * 1.5, 4 * 0.3)]
+
+
+def test_the_readme_priorities_example_is_carry_cup_levels_task():
+    """README ("Tasks"): the YAML example is the task of `diagrams/carry_cup_level.yaml` ("the
+    torso's posture last (the YAML above)"): its levels' kinds and every figure it gives (the
+    yaw −1.5708 is −π/2 to its rounding)."""
+    import re
+
+    import yaml
+
+    text = (ROOT / "README.md").read_text()
+    block = re.search(r"```yaml\n(.*?)```", text[text.index("\n## Tasks\n"):], re.DOTALL).group(1)
+    levels = yaml.safe_load(block)["controller"]["task"]["levels"]
+    scenario = yaml.safe_load((ROOT / "diagrams" / "carry_cup_level.yaml").read_text())["controller"]["task"]
+    assert yaml.safe_load(block)["controller"]["task"]["kind"] == scenario["kind"] == "priorities"
+    assert len(levels) == len(scenario["levels"])
+    for mine, theirs in zip(levels, scenario["levels"]):
+        for key, value in mine.items():
+            assert key in theirs, key
+            if key == "rpy" and value[2] == -1.5708:
+                assert round(theirs[key][2], 4) == -1.5708 and theirs[key][:2] == value[:2]
+            else:
+                assert theirs[key] == value, (key, value, theirs[key])
+
+
+def test_reproduce_exits_0_only_when_the_cqp_runs_hold(monkeypatch, capsys):
+    """README ("Quickstart"): `reproduce` "exits with status 0 only when both CQP runs respect every
+    constraint and reach the task" — ``main``'s return value (the CLI's exit status) from
+    ``reproduce``'s verdict, here stubbed (the runs themselves: ``tests/test_reproduce.py``)."""
+    import argparse
+
+    from vfi_drake.runs import reproduce
+
+    args = argparse.Namespace(mode="both", out="unused", no_html=True, duration_scale=1.0)
+    monkeypatch.setattr(reproduce, "summary_table", lambda summary: "")
+    for ok, status in ((True, 0), (False, 1)):
+        monkeypatch.setattr(reproduce, "reproduce", lambda *a, ok=ok, **k: ({}, ok))
+        assert reproduce.main(args) == status
