@@ -653,3 +653,46 @@ def test_reproduce_exits_0_only_when_the_cqp_runs_hold(monkeypatch, capsys):
     for ok, status in ((True, 0), (False, 1)):
         monkeypatch.setattr(reproduce, "reproduce", lambda *a, ok=ok, **k: ({}, ok))
         assert reproduce.main(args) == status
+
+
+def test_a_replay_that_differs_from_the_stream_exits_1(monkeypatch, tmp_path, capsys):
+    """docs/reliability.md, "Replays, bit for bit": with the campaign's stream in `--out` the replay
+    "says `bit-identical` (or `DIFFERS`, exit code 1)". The episode run is stubbed (a record with a
+    given trajectory digest); the real replay is ``tests/test_campaign_executors.py``'s."""
+    import argparse
+    import json
+
+    from vfi_drake.runs.campaign import runner
+    from vfi_drake.runs.campaign.stream import STREAM_NAME
+
+    seed, campaign = 7, {"mode": "both", "duration": None, "solver": None}
+    (tmp_path / STREAM_NAME).write_text(json.dumps({"seed": seed, "campaign": campaign, "trajectory_sha256": "a" * 64}) + "\n")
+    args = argparse.Namespace(out=str(tmp_path), replay=seed, **{k: v for k, v in campaign.items()})
+    for digest, word, status in (("a" * 64, "bit-identical", 0), ("b" * 64, "DIFFERS", 1)):
+        record = {"mode": "velocity", "within_guarantee": True, "violations": [], "penetrations": 0, "fallback_steps": 0,
+                  "trajectory_sha256": digest}
+        monkeypatch.setattr(runner, "run_episode", lambda *a, record=record, **k: record)
+        assert runner.main(args) == status
+        assert word in capsys.readouterr().out
+
+
+def test_the_campaigns_commits_are_before_and_after_the_mesh_geometry():
+    """docs/reliability.md, "Results": the 1000-episode campaign's commit "has the scene obstacles
+    and their defaults (566eda0) but not the Poppy's mesh collision geometry (d01cd68)"; the
+    200-episode one's "has the Poppy's mesh collision geometry". The commits are the campaign
+    reports' (``machine.git_commit``), checked against this repository's history (skipped
+    where the checkout has no history to check, e.g. a shallow clone)."""
+    import json
+    import shutil
+    import subprocess
+
+    def git(*args):
+        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True)
+
+    if shutil.which("git") is None or git("cat-file", "-e", "d01cd68^{commit}").returncode != 0:
+        pytest.skip("no git history in this checkout")
+    commit = {name: json.loads((ROOT / "docs" / "results" / name / "campaign.json").read_text())["machine"]["git_commit"]
+              for name in ("campaign", "campaign_head")}
+    is_ancestor = lambda a, b: git("merge-base", "--is-ancestor", a, b).returncode == 0
+    assert is_ancestor("566eda0", commit["campaign"]) and not is_ancestor("d01cd68", commit["campaign"])
+    assert is_ancestor("d01cd68", commit["campaign_head"]) and is_ancestor("566eda0", commit["campaign_head"])
