@@ -430,7 +430,8 @@ def test_the_hardware_figures_hardware_md_states():
     every 0.02 rad"; connect tries SYNC_READ "3 tries"; the driver retries a silent servo and
     reads the torque state back "every 10 cycles"; "`r_elbow_y = 0` is 1° from its stop, so it
     starts at 0.0025 rad"; the emulator's
-    "4096 ticks over 360° for the MX, 1024 over 300° for the AX-12" and its "time constant 30 ms";
+    "4096 ticks over 360° for the MX, 1024 over 300° for the AX-12", its "time constant 30 ms" and
+    the id its USB2AX answers SYNC_READ from (0xFD);
     and "The CQP moves both joints (−0.20 and −0.15 rad in the first 5 s)" (abs_x, bust_x) —
     the first 5 s of the hardware scenario, simulated."""
     import inspect
@@ -463,12 +464,13 @@ def test_the_hardware_figures_hardware_md_states():
     assert inspect.signature(PathChecker.new_contacts).parameters["max_step_rad"].default == 0.02
     sys.path.insert(0, str(ROOT / "tests"))
     try:
-        from dynamixel_emulator import MODELS, Servo
+        from dynamixel_emulator import ADAPTER_ID, MODELS, Servo
     finally:
         sys.path.remove(str(ROOT / "tests"))
     assert (MODELS["MX-28"].ticks, MODELS["MX-28"].range_deg) == (4096, 360.0) == (MODELS["MX-64"].ticks, MODELS["MX-64"].range_deg)
     assert (MODELS["AX-12"].ticks, MODELS["AX-12"].range_deg) == (1024, 300.0)
     assert inspect.signature(Servo).parameters["tau_s"].default == 0.03
+    assert ADAPTER_ID == 0xFD  # the adapters table: the emulated USB2AX "answers from id 0xFD"
     log = simulate(hardware.replace(duration=5.0))
     moved = {j: log.q[-1, POPPY_JOINTS.index(j)] - log.q[0, POPPY_JOINTS.index(j)] for j in ("abs_x", "bust_x")}
     assert {j: round(float(v), 2) for j, v in moved.items()} == {"abs_x": -0.20, "bust_x": -0.15}, moved
@@ -696,3 +698,25 @@ def test_the_campaigns_commits_are_before_and_after_the_mesh_geometry():
     is_ancestor = lambda a, b: git("merge-base", "--is-ancestor", a, b).returncode == 0
     assert is_ancestor("566eda0", commit["campaign"]) and not is_ancestor("d01cd68", commit["campaign"])
     assert is_ancestor("d01cd68", commit["campaign_head"]) and is_ancestor("566eda0", commit["campaign_head"])
+
+
+def test_the_scene_collision_block_has_a_fixed_size_and_pads_with_0u_le_1(whole_body):
+    """docs/collisions.md: "The block has a fixed size: one row per candidate geometry pair (113 in
+    the Poppy scene)" plus "a fixed block of extra rows" of `feature_rows` (16) features, and
+    "Pairs beyond the influence distance become padding rows `0·u ≤ 1`": at the whole-body start
+    the controller's diagnostics list 113 + 16 scene-collision rows, and every padded one (no
+    measured distance) has slack b − A u = 1 exactly, whatever the command."""
+    import numpy as np
+
+    from vfi_drake import make_controller
+
+    scenario, plant = whole_body
+    controller = make_controller(scenario.mode, plant, scenario.controller, scenario.controlled_joints, scenario)
+    context = controller.CreateDefaultContext()
+    controller.GetInputPort("state").FixValue(context, np.concatenate([scenario.initial_q(), np.zeros(plant.num_velocities())]))
+    diag = controller.GetOutputPort("diagnostics").Eval(context)
+    cfg = next(c for c in scenario.controller.constraints if c.kind == "scene_collision")
+    rows = np.array([n.startswith(cfg.name + "[") for n in diag.row_names])
+    assert cfg.feature_rows == 16 and rows.sum() == 113 + 16
+    padded = rows & np.isnan(diag.row_measure)
+    assert padded.sum() > 0 and np.all(diag.row_slack[padded] == 1.0) and np.abs(diag.u).max() > 0
