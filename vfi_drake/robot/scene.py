@@ -17,7 +17,7 @@ from pydrake.systems.framework import DiagramBuilder
 from vfi_drake.constraints.base import BuildContext
 from vfi_drake.control.config import ControllerConfig
 from vfi_drake.control.factory import controller_for_level
-from vfi_drake.core.config import ConfigError
+from vfi_drake.core.config import ConfigError, to_dict
 from vfi_drake.robot.model import POPPY_JOINTS, add_cup, add_poppy, joint_position_indices, joint_velocity_indices
 from vfi_drake.robot.obstacles import ObstaclePoses, add_moving_obstacles, add_static_obstacle
 from vfi_drake.robot.scenario import TABLE_BODY, Scenario
@@ -59,13 +59,39 @@ def check_joint_order(plant: MultibodyPlant) -> None:
             raise RuntimeError(f"actuator order {acts} does not match POPPY_JOINTS")
 
 
-def make_controller_plant(scenario: Scenario) -> MultibodyPlant:
-    """A finalized continuous plant of the same model (cup and table included), for controllers."""
+#: Finalized prototypes of the scene's systems, per process, keyed on what ``add_scene`` reads
+#: (:func:`scene_key`): parsing the models takes tens of milliseconds a plant (SDFormat's fixed
+#: cost per file), a scalar-conversion clone of a finalized prototype about one. A clone is its own
+#: system with its own contexts; the prototypes themselves are never handed out.
+_PROTOTYPES: dict[tuple, object] = {}
+
+
+def scene_key(scenario: Scenario, **options) -> str:
+    """What :func:`add_scene` builds from ``scenario`` (the cup and the scene's obstacles) and
+    ``options``, as a string: equal keys give the same scene."""
+    return repr((to_dict(scenario.cup), [to_dict(o) for o in scenario.scene_obstacles()], sorted(options.items())))
+
+
+def _prototype(kind: str, scenario: Scenario, build):
+    key = (kind, scene_key(scenario))
+    proto = _PROTOTYPES.get(key)
+    if proto is None:
+        proto = _PROTOTYPES[key] = build()
+    return proto
+
+
+def _build_controller_plant(scenario: Scenario) -> MultibodyPlant:
     plant = MultibodyPlant(time_step=0.0)
     add_scene(plant, scenario)
     plant.Finalize()
     check_joint_order(plant)
     return plant
+
+
+def make_controller_plant(scenario: Scenario) -> MultibodyPlant:
+    """A finalized continuous plant of the same model (cup and table included), for controllers:
+    a clone of this process's prototype of the scene."""
+    return _prototype("controller_plant", scenario, lambda: _build_controller_plant(scenario)).Clone()
 
 
 def add_scene_sources(builder: DiagramBuilder, scene_graph, plant: MultibodyPlant, scenario: Scenario) -> ObstaclePoses | None:
@@ -99,8 +125,7 @@ class SceneModel:
         return self.scene_graph.get_query_output_port().Eval(self.scene_graph_context)
 
 
-def build_scene_model(scenario: Scenario) -> SceneModel:
-    """The scene of ``scenario`` as a :class:`SceneModel`."""
+def _build_scene_model(scenario: Scenario) -> SceneModel:
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
     add_scene(plant, scenario)
@@ -108,10 +133,25 @@ def build_scene_model(scenario: Scenario) -> SceneModel:
     check_joint_order(plant)
     poses = add_scene_sources(builder, scene_graph, plant, scenario)
     diagram = builder.Build()
+    return _scene_model(diagram, plant, scene_graph, poses.trajectory_of_frame() if poses is not None else {})
+
+
+def _scene_model(diagram, plant: MultibodyPlant, scene_graph, moving_frames: dict) -> SceneModel:
     context = diagram.CreateDefaultContext()
     return SceneModel(diagram, plant, scene_graph, context, plant.GetMyMutableContextFromRoot(context),
-                      scene_graph.GetMyMutableContextFromRoot(context),
-                      poses.trajectory_of_frame() if poses is not None else {})
+                      scene_graph.GetMyMutableContextFromRoot(context), moving_frames)
+
+
+def build_scene_model(scenario: Scenario) -> SceneModel:
+    """The scene of ``scenario`` as a :class:`SceneModel`. Without moving obstacles (their pose
+    sources are Python systems, which do not clone) its diagram is a clone of this process's
+    prototype of the scene."""
+    if any(o.moving for o in scenario.scene_obstacles()):
+        return _build_scene_model(scenario)
+    proto = _prototype("scene_model", scenario, lambda: _build_scene_model(scenario))
+    diagram = proto.diagram.Clone()
+    return _scene_model(diagram, diagram.GetSubsystemByName(proto.plant.get_name()),
+                        diagram.GetSubsystemByName(proto.scene_graph.get_name()), {})
 
 
 def build_context(scenario: Scenario, controlled_joints: list[str] | None = None) -> BuildContext:
@@ -130,4 +170,5 @@ def make_controller(level: str, plant: MultibodyPlant, config: ControllerConfig,
     return controller_for_level(level, plant, config, controlled_joints, context)
 
 
-__all__ = ["build_context", "make_controller", "ROBOT_MODEL", "SceneModel", "add_scene", "add_scene_sources", "build_scene_model", "check_joint_order", "make_controller_plant"]
+__all__ = ["build_context", "make_controller", "ROBOT_MODEL", "SceneModel", "add_scene", "add_scene_sources", "build_scene_model",
+           "check_joint_order", "make_controller_plant", "scene_key"]
