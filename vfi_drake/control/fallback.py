@@ -134,6 +134,8 @@ class CurvatureScreen:
 
     s: np.ndarray
     b0: np.ndarray
+    #: ``A u₁`` if the screen computed it (the re-check then does not again).
+    A_u1: np.ndarray | None = None
 
 
 @dataclass
@@ -311,7 +313,8 @@ def curvature_at_command(qp: StepQp, attempt: Attempt) -> Attempt | None:
         half = 0.5 * dt * screen.s
         b_s = screen.b0 + half
         # A_t u₁ − b_t of the re-check's rows, A_t = A + dt·dA, b_t = b0 + ½dt·dA u₁, dA u₁ ≈ s.
-        if not (A @ u1 + half - screen.b0 > CURVATURE_SCREEN_FRACTION * cfg.qp.tolerance * (1.0 + np.abs(b_s))).any():
+        A_u1 = A @ u1 if screen.A_u1 is None else screen.A_u1
+        if not (A_u1 + half - screen.b0 > CURVATURE_SCREEN_FRACTION * cfg.qp.tolerance * (1.0 + np.abs(b_s))).any():
             return None
     h = CURVATURE_FD_STEP / speed
     rows = qp.rows_at_command(u1, h)

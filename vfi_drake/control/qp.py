@@ -331,7 +331,8 @@ def _violation(u, A, b, lb, ub, tolerance: float) -> tuple[float, list[int]]:
         if worst > tolerance:
             violated = [int(i) for i in np.flatnonzero(res > tolerance)]
     if lb is not None:
-        worst = max(worst, float((lb - u).max()), float((u - ub).max()))
+        # One reduction for both sides of the box (max is exact: the same value).
+        worst = max(worst, float(np.maximum(lb - u, u - ub).max()))
     return worst, violated
 
 

@@ -115,11 +115,12 @@ class VfiVelocityController(VfiControllerBase):
         # others' s = 0 gives the same verdict, screen_needs_exact); usually a few of them.
         pairs, sign, b0 = terms
         bound = self._batch.curvature_bounds(float(np.abs(u1).sum()), pairs)
-        need = np.flatnonzero(screen_needs_exact(A @ u1, b0, bound, self._dt, self.config.qp.tolerance))
+        A_u1 = A @ u1
+        need = np.flatnonzero(screen_needs_exact(A_u1, b0, bound, self._dt, self.config.qp.tolerance))
         s = np.zeros(len(b0))
         if len(need):
             s[need] = sign[need] * np.array(self._batch.curvature_at(self._plant_context, cmd, pairs[need]))
-        return CurvatureScreen(s, b0)
+        return CurvatureScreen(s, b0, A_u1)
 
     def _nonfinite_step(self, t, q, v) -> ControlStep:
         diag = VfiDiagnostics(time=t, status=STATUS_NONFINITE, solver_status="NonFiniteState", fallback=True,

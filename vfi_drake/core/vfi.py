@@ -30,6 +30,7 @@ premise — the rows are the paper's; on its edge the braking bound is half the 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -64,7 +65,7 @@ class VfiGains:
     @property
     def fast_root(self) -> float:
         """The fast (most negative) root ``r_f`` of ``s² + η₁ s + η₂`` (eq. 6's closed loop)."""
-        return -0.5 * (self.eta1 + float(np.sqrt(self.eta1**2 - 4.0 * self.eta2)))
+        return -0.5 * (self.eta1 + math.sqrt(self.eta1**2 - 4.0 * self.eta2))  # np.sqrt's value, no dispatch
 
 
 def vfi_rhs(
@@ -93,15 +94,17 @@ def vfi_rhs(
     (The velocity controller then re-checks the curvature at the new command, see
     ``ControllerConfig.discrete_correction``.)
     """
+    # A float zeta (or zeta_dot) of 0.0 is not added: x + 0.0 is x (up to the sign of a zero).
+    no_zeta = isinstance(zeta, float) and zeta == 0.0
     if order == 1:
-        rhs = gains.eta * D_tilde + zeta
+        rhs = gains.eta * D_tilde if no_zeta else gains.eta * D_tilde + zeta
         if dt > 0.0 and bias is not None:
             c = 0.5 * dt * np.asarray(bias)
             rhs = rhs + np.where(keep_in, np.maximum(c, 0.0), np.minimum(c, 0.0))
     elif order == 2:
         if rate is None or bias is None:
             raise ValueError("second-order VFI rows need both `rate` and `bias`")
-        drift = bias + zeta_dot
+        drift = bias if isinstance(zeta_dot, float) and zeta_dot == 0.0 else bias + zeta_dot
         rhs = gains.eta1 * rate + gains.eta2 * D_tilde + drift
         if gains.braking:
             rhs = _braking(keep_in, D_tilde, rate, drift, rhs, gains.fast_root)
