@@ -42,6 +42,7 @@ ARTEFACTS = {
     "sim_speed": "docs/results/sim_speed.json",
     "sim_speed_before": "docs/results/sim_speed_before.json",
     "step_floor": "docs/results/step_floor.json",
+    "step_floor_before": "docs/results/step_floor_before.json",
     "whole_body_benchmark": "docs/results/whole_body_benchmark.json",
     "campaign_speed": "docs/results/campaign_speed.json",
 }
@@ -260,21 +261,40 @@ def step_breakdown() -> str:
 
 
 def step_floor() -> str:
-    """``step_floor.json``: the velocity step's Drake calls and daqp solve alone, against DQ."""
+    """``step_floor.json``: the velocity step's Drake calls and daqp solve alone, against DQ; with
+    ``step_floor_before.json`` each figure reads ``before → after``, as in the goals tables."""
     rel = ARTEFACTS["step_floor"]
     if not exists(rel):
         return missing(rel)
     d = load_json(rel)
-    t = d.get("timings") or {}
+    b = load_json(ARTEFACTS["step_floor_before"]) if exists(ARTEFACTS["step_floor_before"]) else None
+
+    def cell(get, spec: str, unit: str = "") -> str:
+        """A figure of ``d`` (``get(data)``), ``before → after`` where the before file differs."""
+        def text(data):
+            value = get(data)
+            return "–" if value is None else fmt(value, spec) + unit
+        now = text(d)
+        if b is not None:
+            try:
+                old = text(b)
+            except (KeyError, TypeError):
+                return now
+            if old != now:
+                return f"{old} → {now}"
+        return now
+
     labels = {"drake": "the step's Drake calls alone", "qp": "its daqp solve alone", "step": "the whole velocity step (daqp)",
               "dq": "DQ Robotics' step"}
     lines = ["| timed | median (µs) | p90 (µs) |", "|---|---|---|"]
-    for k, v in t.items():
-        lines.append(f"| {labels.get(k, k)} | {fmt(v.get('median'), '.0f')} | {fmt(v.get('p90'), '.0f')} |")
-    ratio = lambda k: "–" if d.get(k) is None else fmt(d[k], ".2f") + "×"
-    lines += ["", f"Floor (Drake calls + solve) {fmt(d.get('floor_us'), '.0f')} µs = {ratio('floor_to_dq')} DQ's step; "
-              f"the whole step {ratio('step_to_dq')}; numpy and Python glue {fmt(d.get('numpy_and_python_us'), '.0f')} µs. "
-              + run_line("Measured", d) + "."]
+    for k in (d.get("timings") or {}):
+        timed = lambda q, k=k: lambda data: ((data.get("timings") or {})[k] or {}).get(q)
+        lines.append(f"| {labels.get(k, k)} | {cell(timed('median'), '.0f')} | {cell(timed('p90'), '.0f')} |")
+    top = lambda key: lambda data: data.get(key)
+    measured = (run_line("Before", b) + "; after: " + run_line("", d)[2:]) if b is not None else run_line("Measured", d)
+    lines += ["", f"Floor (Drake calls + solve) {cell(top('floor_us'), '.0f')} µs = {cell(top('floor_to_dq'), '.2f', '×')} DQ's step; "
+              f"the whole step {cell(top('step_to_dq'), '.2f', '×')}; numpy and Python glue {cell(top('numpy_and_python_us'), '.0f')} µs. "
+              + measured + "."]
     return "\n".join(lines) + "\n"
 
 
@@ -375,6 +395,10 @@ def campaign_summary(alias: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: The benchmarks whose goals are rendered as tables (``docs/results/STEM.json``, and
+#: ``STEM_before.json`` for ``before → after`` where it exists).
+GOAL_STEMS = ("step_latency", "sim_speed", "whole_body_benchmark", "campaign_speed")
+
 BLOCKS: dict[str, Callable[[], str]] = {
     "bad-inputs": bad_inputs,
     "reproduce": reproduce_table,
@@ -382,7 +406,7 @@ BLOCKS: dict[str, Callable[[], str]] = {
     "campaign": lambda: campaign_summary("campaign"),
     "campaign-head": lambda: campaign_summary("campaign_head"),
     **{f"goals-{stem}": (lambda stem=stem: goals_table(stem))
-       for stem in ("step_latency", "sim_speed", "whole_body_benchmark", "campaign_speed")},
+       for stem in GOAL_STEMS},
     "goals-step_latency-interleaved": lambda: goals_table("step_latency", "goals_interleaved"),
     "step-breakdown": step_breakdown,
     "step-floor": step_floor,

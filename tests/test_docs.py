@@ -151,3 +151,25 @@ def test_the_whole_body_table_names_its_runs_command_commit_and_machine(render, 
     last = render.whole_body_table().splitlines()[-1]
     assert last.startswith("Run: `vfi-drake whole-body --mode both --out out` at commit abc1234 (Some CPU, 2 cores, "
                            "Drake 1.51.1, 1-min load 0.8 at the start; started "), last
+
+
+def test_every_results_json_is_rendered_or_named_as_a_file(render):
+    """Issue 20: a figure changed in any results JSON without updating the docs fails a test. That
+    holds for the JSON files ``docs/render.py`` reads (its ``ARTEFACTS``, and the ``*_before.json``
+    of each goals table): their blocks and spans go stale. Every other JSON under ``docs/results``
+    must be named in the docs as a file (a path or a glob in backticks), whose figures the docs do
+    not quote — so a new results file is either rendered or listed here."""
+    import fnmatch
+    import re
+
+    read = set(render.ARTEFACTS.values()) | {f"docs/results/{stem}_before.json" for stem in render.GOAL_STEMS}
+    named = set()
+    for rel in render.FILES:
+        path = ROOT / rel
+        if path.exists():
+            named |= set(re.findall(r"`((?:docs/)?results/[^`\s]+\.json)`", path.read_text()))
+    # a file's own name or a glob of a family (`sim_speed_ab_*.json`), not the directory's `*.json`
+    named = {n if n.startswith("docs/") else "docs/" + n for n in named if not n.rsplit("/", 1)[-1].startswith("*")}
+    for path in sorted((ROOT / "docs" / "results").rglob("*.json")):
+        rel = path.relative_to(ROOT).as_posix()
+        assert rel in read or any(fnmatch.fnmatch(rel, n) for n in named), f"{rel}: neither rendered nor named in the docs"
