@@ -173,3 +173,21 @@ def test_every_results_json_is_rendered_or_named_as_a_file(render):
     for path in sorted((ROOT / "docs" / "results").rglob("*.json")):
         rel = path.relative_to(ROOT).as_posix()
         assert rel in read or any(fnmatch.fnmatch(rel, n) for n in named), f"{rel}: neither rendered nor named in the docs"
+
+
+def test_every_test_the_docs_name_exists(render):
+    """The docs name the tests that pin their figures: each ``tests/FILE.py::NAME`` is a test of
+    that file, and each bare ``test_…`` name is a test (or a test file) somewhere in ``tests/``."""
+    import re
+
+    sources = {p.relative_to(ROOT).as_posix(): p.read_text() for p in (ROOT / "tests").glob("*.py")}
+    defined = lambda name, text: re.search(rf"^\s*def {name}\(", text, re.MULTILINE) is not None
+    for rel in render.FILES:
+        path = ROOT / rel
+        if not path.exists():
+            continue
+        text = path.read_text()
+        for file, name in re.findall(r"(tests/\w+\.py)::(test_\w+)", text):
+            assert file in sources and defined(name, sources[file]), f"{rel}: {file}::{name} does not exist"
+        for name in set(re.findall(r"\b(test_\w+)", text)):
+            assert f"tests/{name}.py" in sources or any(defined(name, s) for s in sources.values()), f"{rel}: {name} does not exist"
