@@ -720,3 +720,25 @@ def test_the_scene_collision_block_has_a_fixed_size_and_pads_with_0u_le_1(whole_
     assert cfg.feature_rows == 16 and rows.sum() == 113 + 16
     padded = rows & np.isnan(diag.row_measure)
     assert padded.sum() > 0 and np.all(diag.row_slack[padded] == 1.0) and np.abs(diag.u).max() > 0
+
+
+def test_the_driver_sends_the_hold_goal_twice_before_torque_off():
+    """docs/hardware.md, "`shutdown()`": "the bus holds every servo at its present position, sends
+    that twice, then turns torque off" — ``driver.SyncLoop.finish`` on a stand-in loop (no bus):
+    two goal writes of the read pose, then the torque request with ``shutdown_retries``."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from vfi_drake.robot.hardware.driver import SyncLoop
+
+    events = []
+    loop = SimpleNamespace(stop=False, pos=np.array([0.1, np.nan]), goal=np.array([0.0, 0.5]), counts={"write_errors": 0, "timeouts": 0},
+                           s=SimpleNamespace(period_s=0.0, joint_names=("a", "b")), layout=SimpleNamespace(n=2),
+                           read_state=lambda: events.append("read"),
+                           write_goals=lambda: events.append(("goal", tuple(loop.goal))),
+                           apply_torque=lambda ks, on, retries: events.append(("torque", on, retries)) or [],
+                           publish=lambda: events.append("publish"))
+    report = SyncLoop.finish(loop, hold=True, torque_off=True, retries=3)
+    assert events == ["read", ("goal", (0.1, 0.5)), ("goal", (0.1, 0.5)), ("torque", False, 3), "publish"]
+    assert report["confirmed"] == ["a", "b"] and loop.stop
