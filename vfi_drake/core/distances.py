@@ -146,9 +146,13 @@ class DistanceBatch:
         small = [(kind, members) for kind, members in by_kind.items() if len(members) <= SCALAR_MAX_PAIRS[kind]]
         vector = [(kind, members) for kind, members in by_kind.items() if len(members) > SCALAR_MAX_PAIRS[kind]]
         # Several vectorised quadratic kinds (planes and joint-limit angles, say) share one kernel.
+        # Their rows go in the caller's order (the kernel selects per row), so that a batch of
+        # those kinds alone needs no reordering of its results (_unsort).
         quadratic = [(kind, members) for kind, members in vector if kind in QUADRATIC_KINDS]
         if len(quadratic) > 1:
-            vector = [quadratic] + [(kind, members) for kind, members in vector if kind not in QUADRATIC_KINDS]
+            merged = sorted(i for _, members in quadratic for i in members)
+            vector = [[(checked[i][0], [i]) for i in merged]] + [(kind, members) for kind, members in vector
+                                                                  if kind not in QUADRATIC_KINDS]
         for entry in vector:
             r0 = len(order)
             for kind, members in (entry if isinstance(entry, list) else [entry]):
@@ -329,7 +333,8 @@ class DistanceBatch:
         s = np.sqrt(np.maximum(values[pairs], 0.0))
         K = c0 + c1 * s
         if len(at):
-            d = X[rows, 0:3] - X[rows, 6:9]
+            Xr = X[rows]  # one gather for both points
+            d = Xr[:, 0:3] - Xr[:, 6:9]
             r = np.sqrt(vecdot(d, d))
             K[at] += r * (Cr[:, 2] + Cr[:, 3] * s[at] + Cr[:, 4] * r)
         # (1 + 1e-9): room for the rounding of this bound and of the exact value it stands for.
