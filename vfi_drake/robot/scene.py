@@ -72,8 +72,10 @@ def scene_key(scenario: Scenario, **options) -> str:
     return repr((to_dict(scenario.cup), [to_dict(o) for o in scenario.scene_obstacles()], sorted(options.items())))
 
 
-def _prototype(kind: str, scenario: Scenario, build):
-    key = (kind, scene_key(scenario))
+def scene_prototype(kind: str, scenario: Scenario, build, **options):
+    """This process's prototype ``kind`` of the scene of ``scenario`` built with ``options``:
+    ``build()`` on first use. Callers clone it; they never change or hand it out."""
+    key = (kind, scene_key(scenario, **options))
     proto = _PROTOTYPES.get(key)
     if proto is None:
         proto = _PROTOTYPES[key] = build()
@@ -91,7 +93,7 @@ def _build_controller_plant(scenario: Scenario) -> MultibodyPlant:
 def make_controller_plant(scenario: Scenario) -> MultibodyPlant:
     """A finalized continuous plant of the same model (cup and table included), for controllers:
     a clone of this process's prototype of the scene."""
-    return _prototype("controller_plant", scenario, lambda: _build_controller_plant(scenario)).Clone()
+    return scene_prototype("controller_plant", scenario, lambda: _build_controller_plant(scenario)).Clone()
 
 
 def add_scene_sources(builder: DiagramBuilder, scene_graph, plant: MultibodyPlant, scenario: Scenario) -> ObstaclePoses | None:
@@ -148,7 +150,7 @@ def build_scene_model(scenario: Scenario) -> SceneModel:
     prototype of the scene."""
     if any(o.moving for o in scenario.scene_obstacles()):
         return _build_scene_model(scenario)
-    proto = _prototype("scene_model", scenario, lambda: _build_scene_model(scenario))
+    proto = scene_prototype("scene_model", scenario, lambda: _build_scene_model(scenario))
     diagram = proto.diagram.Clone()
     return _scene_model(diagram, diagram.GetSubsystemByName(proto.plant.get_name()),
                         diagram.GetSubsystemByName(proto.scene_graph.get_name()), {})
@@ -171,4 +173,4 @@ def make_controller(level: str, plant: MultibodyPlant, config: ControllerConfig,
 
 
 __all__ = ["build_context", "make_controller", "ROBOT_MODEL", "SceneModel", "add_scene", "add_scene_sources", "build_scene_model",
-           "check_joint_order", "make_controller_plant", "scene_key"]
+           "check_joint_order", "make_controller_plant", "scene_key", "scene_prototype"]

@@ -46,7 +46,8 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from vfi_drake.robot.model import POPPY_JOINTS
 from vfi_drake.robot.scenario import Scenario
-from vfi_drake.robot.scene import SceneModel, add_scene, add_scene_sources, build_scene_model, check_joint_order
+from vfi_drake.robot.scene import (SceneModel, add_scene, add_scene_sources, build_scene_model, check_joint_order,
+                                  scene_prototype)
 
 
 @dataclass(frozen=True)
@@ -198,6 +199,47 @@ class CollisionPainter(LeafSystem):
         self._red = now
 
 
+def _build_physics_pair(scenario: Scenario) -> Diagram:
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(physics_config(scenario.time_step), builder)
+    add_scene(plant, scenario, joint_limits=scenario.plant_joint_limits)
+    plant.Finalize()
+    check_joint_order(plant)
+    return builder.Build()
+
+
+def _physics_pair(builder: DiagramBuilder, scenario: Scenario) -> tuple[MultibodyPlant, SceneGraph]:
+    """The torque backend's discrete plant and its SceneGraph in ``builder``, wired as
+    ``AddMultibodyPlant`` wires them: clones of this process's prototype of the scene (parsing
+    the models again costs tens of milliseconds; a clone about one)."""
+    proto = scene_prototype("physics_pair", scenario, lambda: _build_physics_pair(scenario),
+                            time_step=float(scenario.time_step), joint_limits=bool(scenario.plant_joint_limits))
+    plant = builder.AddSystem(proto.GetSubsystemByName("plant").Clone())
+    scene_graph = builder.AddSystem(proto.GetSubsystemByName("scene_graph").Clone())
+    plant.set_name("plant")
+    scene_graph.set_name("scene_graph")
+    builder.Connect(plant.get_geometry_pose_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
+    builder.Connect(scene_graph.get_query_output_port(), plant.get_geometry_query_input_port())
+    return plant, scene_graph
+
+
+def _build_kinematic_pair(scenario: Scenario) -> tuple[MultibodyPlant, SceneGraph]:
+    scene_graph = SceneGraph()
+    plant = MultibodyPlant(time_step=0.0)
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    add_scene(plant, scenario)
+    plant.Finalize()
+    check_joint_order(plant)
+    return plant, scene_graph
+
+
+def _kinematic_pair(builder: DiagramBuilder, scenario: Scenario) -> tuple[MultibodyPlant, SceneGraph]:
+    """The kinematic backends' plant (a source of poses only, in no diagram) and the SceneGraph
+    it is registered with, in ``builder``: clones of this process's prototype of the scene."""
+    plant, scene_graph = scene_prototype("kinematic_pair", scenario, lambda: _build_kinematic_pair(scenario))
+    return plant.Clone(), builder.AddSystem(scene_graph.Clone())
+
+
 class PoppyStation(Diagram):
     """The station Diagram (see the module docstring for its ports)."""
 
@@ -209,10 +251,7 @@ class PoppyStation(Diagram):
         self.scenario = scenario
         self.hardware_interface = None
         if scenario.mode == "torque" and not hardware:
-            plant, scene_graph = AddMultibodyPlant(physics_config(scenario.time_step), builder)
-            add_scene(plant, scenario, joint_limits=scenario.plant_joint_limits)
-            plant.Finalize()
-            check_joint_order(plant)
+            plant, scene_graph = _physics_pair(builder, scenario)
             self.obstacle_poses = add_scene_sources(builder, scene_graph, plant, scenario)
             if self.obstacle_poses is not None:
                 # The plant's contact query must not meet geometry it does not own (its step
@@ -225,12 +264,7 @@ class PoppyStation(Diagram):
             builder.ExportInput(plant.get_actuation_input_port(), "command")
             builder.ExportOutput(plant.get_state_output_port(), "state")
         else:
-            scene_graph = builder.AddSystem(SceneGraph())
-            plant = MultibodyPlant(time_step=0.0)
-            plant.RegisterAsSourceForSceneGraph(scene_graph)
-            add_scene(plant, scenario)
-            plant.Finalize()
-            check_joint_order(plant)
+            plant, scene_graph = _kinematic_pair(builder, scenario)
             self.obstacle_poses = add_scene_sources(builder, scene_graph, plant, scenario)
             if hardware:
                 # Here rather than at the top so that importing the station (and vfi_drake) never
