@@ -373,6 +373,7 @@ def measure(duration: float | None, solvers: list[str], mink_solvers: list[str],
     mjcf, scene = scenario_mjcf(scenario, task_points(scenario))
     pairs = protected_pairs(scenario, mjcf)
     runs: list = []
+    kernel = kernel_first_call()
     ours = [OursRun(scenario, s) for s in available(solvers, False)]
     peers = [MinkRun(scenario, mjcf, pairs, s) for s in available(mink_solvers, True)]
     if matched and peers:
@@ -392,8 +393,22 @@ def measure(duration: float | None, solvers: list[str], mink_solvers: list[str],
     return {"scenario": scenario.name, "dof": len(scenario.controlled_joints), "protected_pairs": len(pairs),
             "d_safe_m": cfg.d_safe, "influence_distance_m": cfg.influence_distance,
             "duration_s": scenario.duration, "time_step_s": scenario.time_step,
-            "wall_s": wall,
+            "wall_s": wall, "feature_kernel": kernel,
             "runs": scored, "goals": goals(scored, [r.name for r in ours], compared)}
+
+
+def kernel_first_call() -> dict:
+    """The first calls of the compiled kernels of the scene-collision rows
+    (``vfi_drake.core.shape_kernel``, ``vfi_drake.core.row_kernel``), timed before any run
+    starts: numba compiles them (``compiled``) unless its cache beside the modules holds the
+    machine code already, which it then loads."""
+    from vfi_drake.core import row_kernel
+    from vfi_drake.core.shape_batch import warm_up
+    from vfi_drake.core.shape_kernel import feature_kernel
+
+    features_s, rows_s = warm_up(), row_kernel.warm_up()
+    misses = sum(feature_kernel.stats.cache_misses.values()) + sum(row_kernel.normal_rows_kernel.stats.cache_misses.values())
+    return {"first_call_s": features_s + rows_s, "features_s": features_s, "rows_s": rows_s, "compiled": bool(misses)}
 
 
 def task_points(scenario: Scenario) -> dict:
@@ -438,7 +453,7 @@ def versions() -> dict:
     from importlib.metadata import PackageNotFoundError, version
 
     out = {}
-    for pkg in ("drake", "mink", "mujoco", "qpsolvers", "daqp", "quadprog", "osqp", "numpy"):
+    for pkg in ("drake", "mink", "mujoco", "qpsolvers", "daqp", "quadprog", "osqp", "numpy", "numba"):
         try:
             out[pkg] = version(pkg)
         except PackageNotFoundError:
@@ -451,6 +466,9 @@ def print_result(rep: dict) -> None:
           f"{1e3 * rep['d_safe_m']:.0f} mm, {rep['duration_s']:g} s at {1 / rep['time_step_s']:.0f} Hz; "
           f"load average (1 min) {rep['machine']['loadavg_before'][0]:.2f} before, "
           f"{rep['machine']['loadavg_after'][0]:.2f} after")
+    k = rep["feature_kernel"]
+    print(f"feature kernel's first call: {k['first_call_s']:.2f} s "
+          f"({'compiled' if k['compiled'] else 'loaded from numba cache'})")
     print(f"{'run':22s} {'median':>8s} {'p90':>8s} {'p99':>8s} µs  {'min d':>8s} mm {'(MuJoCo)':>9s}  "
           f"{'pen. steps':>10s} {'max pen':>8s}  fails  task errors [m]")
     for key, r in rep["runs"].items():

@@ -38,7 +38,7 @@ class _TwoShapes:
         return pair.distance
 
 
-def _random_pose(rng, spread=0.08) -> RigidTransform:
+def random_pose(rng, spread=0.08) -> RigidTransform:
     q = rng.normal(size=4)
     return RigidTransform(RotationMatrix(_quat(q / np.linalg.norm(q))), rng.uniform(-spread, spread, 3))
 
@@ -64,7 +64,7 @@ def test_min_over_features_is_scenegraph_distance(a, b):
     core_a, core_b = SHAPES[a][1](), SHAPES[b][1]()
     checked, errors = 0, []
     for _ in range(300):
-        X_A, X_B = _random_pose(rng), _random_pose(rng)
+        X_A, X_B = random_pose(rng), random_pose(rng)
         d_sg = oracle.distance(X_A, X_B)
         if d_sg <= 1e-4:
             continue  # features describe separated shapes
@@ -106,7 +106,7 @@ def test_features_are_exact_against_brute_force(a, b):
     core_a, core_b = SHAPES[a][1](), SHAPES[b][1]()
     checked = 0
     for _ in range(15):
-        X_A, X_B = _random_pose(rng).GetAsMatrix4(), _random_pose(rng).GetAsMatrix4()
+        X_A, X_B = random_pose(rng).GetAsMatrix4(), random_pose(rng).GetAsMatrix4()
         f = pair_features(core_a, X_A, core_b, X_B)
         P = _surface_samples(core_a, X_A)
         d, _, _ = point_core_distance(core_b, (P - X_B[:3, 3]) @ X_B[:3, :3])
@@ -125,7 +125,7 @@ def test_feature_distance_gradient_matches_finite_differences():
     core_a, core_b = box_core([0.05, 0.03, 0.08]), box_core([0.10, 0.06, 0.02])
     checked = 0
     for _ in range(200):
-        X_A, X_B = _random_pose(rng, 0.1), _random_pose(rng, 0.1)
+        X_A, X_B = random_pose(rng, 0.1), random_pose(rng, 0.1)
         f0 = pair_features(core_a, X_A.GetAsMatrix4(), core_b, X_B.GetAsMatrix4())
         w, v = rng.normal(size=3), rng.normal(size=3) * 0.1
         h = 1e-7
@@ -188,7 +188,7 @@ def test_range_pruning_and_id_subsets_give_the_same_features():
     rng = np.random.default_rng(2)
     core_a, core_b = box_core([0.05, 0.03, 0.08]), capsule_core(0.015, 0.09)
     for _ in range(50):
-        X_A, X_B = _random_pose(rng).GetAsMatrix4(), _random_pose(rng).GetAsMatrix4()
+        X_A, X_B = random_pose(rng).GetAsMatrix4(), random_pose(rng).GetAsMatrix4()
         full = pair_features(core_a, X_A, core_a, X_B)
         for other in (core_a, core_b):
             full = pair_features(core_a, X_A, other, X_B)
@@ -289,7 +289,7 @@ def test_cylinder_and_convex_features_are_the_distance_of_their_cores(a, b, tmp_
     rng = np.random.default_rng(12)
     errors, to_cylinder = [], []
     for _ in range(200):
-        X_A, X_B = _random_pose(rng), _random_pose(rng)
+        X_A, X_B = random_pose(rng), random_pose(rng)
         d_core = oracle.distance(X_A, X_B)
         if d_core <= 1e-3:
             continue
@@ -313,7 +313,7 @@ def _brute_polytope_distance(core, P):
     return np.linalg.norm(P - best, axis=1), best
 
 
-def _test_polytopes(tmp_path):
+def polytope_cores(tmp_path):
     import glob
     from pathlib import Path
 
@@ -334,7 +334,7 @@ def test_culled_polytope_distance_is_the_unculled_one(tmp_path):
     """The face cull (only triangles of faces the point sees, no farther than its nearest
     vertex) gives the closest point over every triangle, and ``max_distance`` only replaces
     distances beyond it by a lower bound that is itself beyond it."""
-    rng, cores = _test_polytopes(tmp_path)
+    rng, cores = polytope_cores(tmp_path)
     assert len(cores) >= 4
     for core in cores:
         scale = np.abs(core.vertices).max()
@@ -357,12 +357,12 @@ def test_culled_polytope_distance_is_the_unculled_one(tmp_path):
 
 def test_pair_features_with_polytopes_are_range_and_id_exact(tmp_path):
     """Range pruning and id subsets on polytope pairs give the features of the full evaluation."""
-    rng, cores = _test_polytopes(tmp_path)
+    rng, cores = polytope_cores(tmp_path)
     box = box_core([0.05, 0.03, 0.08])
     for core in cores:
         for other in (core, box, capsule_core(0.015, 0.09)):
             for _ in range(15):
-                X_A, X_B = _random_pose(rng).GetAsMatrix4(), _random_pose(rng).GetAsMatrix4()
+                X_A, X_B = random_pose(rng).GetAsMatrix4(), random_pose(rng).GetAsMatrix4()
                 full = pair_features(core, X_A, other, X_B)
                 near = pair_features(core, X_A, other, X_B, max_distance=0.02)
                 expect = full.d < 0.02
@@ -384,14 +384,14 @@ def test_feature_cache_along_a_motion_is_the_full_search(tmp_path):
     from vfi_drake.core.shape_cache import FeatureCache, motion_bound, relative_pose
     from vfi_drake.core.shape_batch import features_at
 
-    rng, cores = _test_polytopes(tmp_path)
+    rng, cores = polytope_cores(tmp_path)
     box, capsule = box_core([0.05, 0.03, 0.08]), capsule_core(0.015, 0.09)
     zone = 0.02
     for core_a, core_b in [(cores[1], cores[2]), (cores[-1], box), (capsule, cores[0]), (box, capsule)]:
         cache = FeatureCache(margin=2e-3)
         X_B = np.eye(4)
         # Start A just outside B, then drift and turn it slowly (well under 1 mm per step).
-        X_A = _random_pose(rng, spread=0.0).GetAsMatrix4()
+        X_A = random_pose(rng, spread=0.0).GetAsMatrix4()
         X_A[:3, 3] = [core_a.bounding_radius + core_b.bounding_radius + 0.01, 0.0, 0.0]
         for _ in range(8):  # slide it in along x until its closest feature is ~5 mm away
             X_A[0, 3] -= pair_features(core_a, X_A, core_b, X_B).d.min() - 0.005
@@ -426,9 +426,9 @@ def test_feature_cache_along_a_motion_is_the_full_search(tmp_path):
     ratios = []
     for core in (box, capsule, cores[1], cores[-1]):
         for _ in range(300):
-            R0 = _random_pose(rng).rotation().matrix()
+            R0 = random_pose(rng).rotation().matrix()
             p0 = rng.normal(size=3) * 0.1
-            spin = _random_pose(rng, spread=0.0).rotation().ToAngleAxis()
+            spin = random_pose(rng, spread=0.0).rotation().ToAngleAxis()
             R1 = RotationMatrix(type(spin)(spin.angle() * 10 ** rng.uniform(-7, 0), spin.axis())).matrix() @ R0
             p1 = p0 + rng.normal(size=3) * 10 ** rng.uniform(-7, -1)
             moved = np.linalg.norm(core.vertices @ (R1 - R0).T + p1 - p0, axis=1).max()

@@ -13,6 +13,7 @@ from pydrake.multibody.tree import BodyIndex
 
 from vfi_drake.core.geometry import cross
 from vfi_drake.core.kinematics import FrameKinematics
+from vfi_drake.core.row_kernel import NO_BIAS, normal_rows_kernel
 from vfi_drake.core.shape_features import ConvexCore, box_core, capsule_core, cylinder_core, polytope_core, sphere_core
 
 
@@ -111,32 +112,14 @@ class SceneKinematics:
         body slot slots[e], point p_B[e] in that body, world direction n[e])``: the translational
         Jacobian ``J_p`` and bias acceleration ``a_p`` of each point fixed in its body."""
         kin = self._cache()
-        nv = kin.nv
-        J = np.zeros((k, nv))
-        bias = np.zeros(k)
         if not len(rows):
-            return J, bias
-        _, Jp, ap = kin.vector_states(slots, p_B, np.ones(len(slots), bool)) if with_bias else (
-            None, self._point_jacobians(kin, slots, p_B), None)
-        # Σ over each row's entries as one product with the (k, m) incidence matrix (np.add.at
-        # costs more than the whole product at these sizes).
-        S = np.zeros((k, len(rows)))
-        S[rows, np.arange(len(rows))] = 1.0
-        J = S @ np.einsum("mk,mkv->mv", n, Jp)
-        if with_bias:
-            bias = S @ np.einsum("mk,mk->m", n, ap)
-        return J, bias
-
-    @staticmethod
-    def _point_jacobians(kin: FrameKinematics, slots: np.ndarray, p_B: np.ndarray) -> np.ndarray:
-        """``J_p = J_v − [r]× J_ω`` (``r = R p_B``) without the bias accelerations."""
-        r = np.einsum("mij,mj->mi", kin.R[slots], p_B)
-        Jb = kin.J[slots]
-        Jw, Jv = Jb[:, :3], Jb[:, 3:]
-        rx = np.zeros((len(r), 3, 3))
-        rx[:, 0, 1], rx[:, 0, 2], rx[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
-        rx[:, 1, 0], rx[:, 2, 0], rx[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
-        return Jv - rx @ Jw
+            return np.zeros((k, kin.nv)), np.zeros(k)
+        # One compiled loop over the entries (vfi_drake.core.row_kernel; the numpy version is
+        # the reference of tests/test_row_kernel.py).
+        c = np.ascontiguousarray
+        return normal_rows_kernel(c(rows, dtype=np.int64), c(slots, dtype=np.int64), c(p_B, dtype=float),
+                                  c(n, dtype=float), kin.R, kin.J, kin.A_bias if with_bias else NO_BIAS, kin.omega,
+                                  int(k), bool(with_bias))
 
     def body_motion_at(self, bodies, q: np.ndarray, v: np.ndarray) -> tuple[dict, dict]:
         """:meth:`body_motion` at the state ``(q, v)``, on a context of its own: the owner's
