@@ -210,6 +210,7 @@ class Stats:
     bad_checksums: int = 0
     unanswered: int = 0  # packets that got no reply because of a fault
     goal_writes: list[float] = field(default_factory=list)  # wall times of SYNC_WRITEs to GOAL
+    position_reads: list[float] = field(default_factory=list)  # wall times of READ_DATAs of one servo's present position
 
 
 class Bus:
@@ -245,6 +246,8 @@ class Bus:
         if instruction == PING:
             return packet(dxl_id, 0)
         if instruction == READ_DATA and len(params) == 2:
+            if params[0] == PRESENT_POSITION:
+                st.position_reads.append(now)
             data = servo.read(params[0], params[1])
             return packet(dxl_id, 0x08) if data is None else packet(dxl_id, 0, data)
         if instruction == WRITE_DATA and len(params) >= 2:

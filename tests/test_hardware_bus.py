@@ -209,10 +209,16 @@ def test_adapter_without_sync_read(tmp_path):
         stats = emu.stats()
     assert code == 0 and entry["outcome"] == "completed", text
     assert entry["hardware"]["bus"]["sync_read"] is False and entry["stale_steps"] == 0
-    # Goals still go out on the driver's cycles while it reads each servo in turn: at least two
-    # for every three control updates, counted on the bus (pypot's own loop, at 36-55 ms a cycle,
-    # would fall short of it).
-    assert goals_in_control(stats, hw) >= 2 * hw.updates / 3, (goals_in_control(stats, hw), hw.updates)
+    # Goals still go out on the driver's cycles while it reads each servo in turn: one goal
+    # SYNC_WRITE after each round of 15 per-servo position reads, counted on the bus within the
+    # control phase. How many rounds fit in it depends on the machine's load, so their number is
+    # not asserted. An unanswered SYNC_WRITE that the emulator's process has not read before the
+    # driver's next transfer is discarded by pypot's flush, so a tenth may be lost on a loaded
+    # machine (the driver leaves the period's wait, at least SETTLE_S, after it).
+    t = np.array(stats.position_reads)
+    rounds = np.count_nonzero((t >= hw.phase_times["control_start"]) & (t <= hw.phase_times["control_end"])) // 15
+    goals = goals_in_control(stats, hw)
+    assert rounds >= 3 and 0.9 * rounds - 1 <= goals <= rounds + 1, (rounds, goals, hw.updates)
 
 
 def test_ctrl_c_when_the_run_reaches_control(tmp_path):

@@ -21,11 +21,13 @@ Each cycle, once per ``period_s``:
 1. Read present position and speed, with one SYNC_READ (USB2AX), or one READ_DATA per servo.
    In per-servo mode a servo that timed out is only retried every ``probe_every`` cycles, so it
    does not cost a timeout in every cycle.
-2. Write the goals (one SYNC_WRITE) of the servos whose torque is on.
-3. Apply a torque request when one is pending. Torque is written, read back, and written again
+2. Apply a torque request when one is pending. Torque is written, read back, and written again
    (up to ``torque_retries`` times) to the servos that did not read back as requested, because a
    SYNC_WRITE is never answered and may be lost. Every ``verify_every`` cycles the torque state
    is read back again and rewritten where it differs from the last request.
+3. Write the goals (one SYNC_WRITE) of the servos whose torque is on, last: pypot flushes the
+   port before every transfer, so the next one comes only after the period's wait (at least
+   ``SETTLE_S`` after a late cycle) and does not discard it.
 
 Exchange with the control process, through shared arrays (see :class:`Layout`): per servo, the
 position and speed in pypot user degrees, the time of the reading and the torque state read back;
@@ -376,8 +378,10 @@ class SyncLoop:
         t0 = time.monotonic()
         self.read_state()
         self.take_commands()
-        self.write_goals()
+        # The torque read-back before the goals: a transfer right after the unanswered goal
+        # SYNC_WRITE would discard it (pypot flushes the port before every transfer).
         self.reconcile_torque()
+        self.write_goals()
         self.counts["cycles"] += 1
         self.counts["last_cycle"] = time.monotonic()
         self.counts["cycle_ms_max"] = max(self.counts["cycle_ms_max"], 1e3 * (self.counts["last_cycle"] - t0))
@@ -391,7 +395,9 @@ class SyncLoop:
             now = time.monotonic()
             if now > next_t:  # late: start the next cycle now rather than in a burst of catch-ups
                 self.counts["overruns"] += 1
-                next_t = now
+                # ... but not before the cycle's unanswered goal SYNC_WRITE has left: pypot flushes
+                # the port before every transfer, which would discard it.
+                next_t = now + SETTLE_S
             self.serve_until(next_t)
 
     def serve_until(self, deadline: float) -> None:
