@@ -216,7 +216,8 @@ def test_every_robot_shape_against_every_obstacle_shape(robot_shape, obstacle, d
 
 
 def cup_against_a_wall(feature_rows: int):
-    """The table stood on edge as a wall 10.5 mm in front of the cup, the hand sent behind it,
+    """The table stood on edge as a wall 14.2 mm in front of the cup (SceneGraph, at the start;
+    test_claims pins it), the hand sent behind it,
     every pair protected at d_safe = 10 mm."""
     data = base(duration=4.0, scene={"name": "collision", "d_safe": 0.01, "influence_distance": 0.06, "bodies": None,
                                      "feature_rows": feature_rows}, joints=list(TORSO_JOINTS + LEFT_ARM_JOINTS))
