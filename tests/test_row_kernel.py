@@ -11,7 +11,7 @@ from pydrake.multibody.tree import BodyIndex
 
 from vfi_drake.constraints.scene_geometry import SceneKinematics
 from vfi_drake.core.kinematics import FrameKinematics
-from vfi_drake.core.row_kernel import NO_BIAS, normal_rows_kernel
+from vfi_drake.core.row_kernel import NO_BIAS, normal_rows_kernel, witness_rows_kernel
 from vfi_drake.robot.scenario import load_scenario
 from vfi_drake.robot.scene import make_controller_plant
 
@@ -84,3 +84,36 @@ def test_scene_kinematics_rows_through_the_kernel(bodies):
     np.testing.assert_allclose(bias, want[1], rtol=0, atol=TOL)
     J0, b0 = scene.normal_rows(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)), np.zeros((0, 3)), 3)
     assert J0.shape == (3, plant.num_velocities()) and not J0.any() and not b0.any()
+
+
+def test_witness_kernel_is_the_numpy_reference(bodies):
+    """witness_rows_kernel (SceneGraph's witness pairs: points in geometry frames, A's then B's,
+    one normal per pair, some points a moving obstacle's) is the numpy reference on the points
+    placed in their bodies, the normals of the B points negated, the obstacle's points dropped."""
+    plant, context, kin = bodies
+    rng = np.random.default_rng(5)
+    G = 12  # geometries: body slot and pose in the body
+    g_slot = rng.integers(0, len(kin.R), G).astype(np.int64)
+    g_R = np.array([random_rotation(rng) for _ in range(G)])
+    g_p = rng.normal(size=(G, 3)) * 0.05
+    for _ in range(20):
+        plant.SetPositions(context, rng.uniform(-1.0, 1.0, plant.num_positions()))
+        plant.SetVelocities(context, rng.uniform(-2.0, 2.0, plant.num_velocities()))
+        kin.update(context, bias=False)
+        m = int(rng.integers(1, 16))
+        g = rng.integers(-1, G, 2 * m).astype(np.int64)  # -1: a moving obstacle's point
+        p_G = rng.normal(size=(2 * m, 3)) * 0.03
+        n = rng.normal(size=(m, 3))
+        ok = g >= 0
+        rows = np.concatenate([np.arange(m), np.arange(m)])[ok]
+        points = np.einsum("mij,mj->mi", g_R[g[ok]], p_G[ok]) + g_p[g[ok]]
+        want = reference_normal_rows(kin, rows, g_slot[g[ok]], points, np.concatenate([n, -n])[ok], m, True)
+        got = witness_rows_kernel(g, p_G, n, g_slot, g_R, g_p, kin.R, kin.J, kin.A_bias, kin.omega, True)
+        np.testing.assert_allclose(got[0], want[0], rtol=0, atol=TOL)
+        np.testing.assert_allclose(got[1], want[1], rtol=0, atol=TOL)
+
+
+def random_rotation(rng) -> np.ndarray:
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q = q * np.sign(np.diag(r))
+    return q if np.linalg.det(q) > 0 else -q

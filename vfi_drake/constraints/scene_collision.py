@@ -232,9 +232,9 @@ class SceneCollisionConstraint(Constraint):
         # The same as stacked arrays, indexed by a geometry's position (-1: a moving obstacle's).
         plant_gids = list(self._point_info)
         self._gidx = {g.get_value(): j for j, g in enumerate(plant_gids)}
-        self._g_slot = np.array([self._point_info[g][0] for g in plant_gids], dtype=np.intp)
-        self._g_R = np.array([self._point_info[g][1] for g in plant_gids]).reshape(-1, 3, 3)
-        self._g_p = np.array([self._point_info[g][2] for g in plant_gids]).reshape(-1, 3)
+        self._g_slot = np.array([self._point_info[g][0] for g in plant_gids], dtype=np.int64)
+        self._g_R = np.array([self._point_info[g][1] for g in plant_gids], dtype=float).reshape(-1, 3, 3)
+        self._g_p = np.array([self._point_info[g][2] for g in plant_gids], dtype=float).reshape(-1, 3)
         # Feature rows (shape_features): the slots of two shapes with corners between plant
         # bodies, whose distance is a minimum over several smooth features; SceneGraph's witness
         # row sees one.
@@ -338,16 +338,10 @@ class SceneCollisionConstraint(Constraint):
         gidx = self._gidx
         # Entries: every pair's A point (rows 0..n−1) then its B point, obstacle points dropped.
         g = np.array([gidx.get(keys[i][0], -1) for i in slots] + [gidx.get(keys[i][1], -1) for i in slots],
-                     dtype=np.intp)
+                     dtype=np.int64)
         p_G = np.array([p.p_ACa for p in ps] + [p.p_BCb for p in ps], dtype=float).reshape(-1, 3)
         n = np.array([p.nhat_BA_W for p in ps], dtype=float).reshape(-1, 3)
-        n = np.concatenate((n, -n))
-        rows = np.concatenate((np.arange(n_s), np.arange(n_s)))
-        ok = g >= 0
-        if not ok.all():
-            g, p_G, n, rows = g[ok], p_G[ok], n[ok], rows[ok]
-        points = np.einsum("mij,mj->mi", self._g_R[g], p_G) + self._g_p[g]
-        J, drift = self.kinematics.normal_rows(rows, self._g_slot[g], points, n, n_s, with_bias=with_bias)
+        J, drift = self.kinematics.witness_rows(g, p_G, n, self._g_slot, self._g_R, self._g_p, with_bias)
         return {i: (float(distance[i]), J[j], dj) for j, (i, dj) in enumerate(zip(slots, drift.tolist()))}
 
     def obstacle_terms(self, witness: dict, t: float) -> dict:

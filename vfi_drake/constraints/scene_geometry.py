@@ -13,7 +13,7 @@ from pydrake.multibody.tree import BodyIndex
 
 from vfi_drake.core.geometry import cross
 from vfi_drake.core.kinematics import FrameKinematics
-from vfi_drake.core.row_kernel import NO_BIAS, normal_rows_kernel
+from vfi_drake.core.row_kernel import NO_BIAS, normal_rows_kernel, witness_rows_kernel
 from vfi_drake.core.shape_features import ConvexCore, box_core, capsule_core, cylinder_core, polytope_core, sphere_core
 
 
@@ -120,6 +120,17 @@ class SceneKinematics:
         return normal_rows_kernel(c(rows, dtype=np.int64), c(slots, dtype=np.int64), c(p_B, dtype=float),
                                   c(n, dtype=float), kin.R, kin.J, kin.A_bias if with_bias else NO_BIAS, kin.omega,
                                   int(k), bool(with_bias))
+
+    def witness_rows(self, g: np.ndarray, p_G: np.ndarray, n: np.ndarray, g_slot: np.ndarray, g_R: np.ndarray,
+                     g_p: np.ndarray, with_bias: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`normal_rows` of m witness pairs: ``J[j] = n̂ᵀ(J_A − J_B)`` and the fixed-normal
+        drift ``n̂ᵀ(a_A − a_B)`` of pair j's points ``p_G[j]`` (A) and ``p_G[m + j]`` (B) in the
+        frames of the geometries ``g`` (``g_slot``, ``g_R``, ``g_p``: each geometry's body slot
+        and pose in it; ``g < 0``: a point that adds nothing), ``n[j]`` from B to A."""
+        kin = self._cache()
+        c = np.ascontiguousarray
+        return witness_rows_kernel(c(g, dtype=np.int64), c(p_G, dtype=float), c(n, dtype=float), g_slot, g_R, g_p,
+                                   kin.R, kin.J, kin.A_bias if with_bias else NO_BIAS, kin.omega, bool(with_bias))
 
     def body_motion_at(self, bodies, q: np.ndarray, v: np.ndarray) -> tuple[dict, dict]:
         """:meth:`body_motion` at the state ``(q, v)``, on a context of its own: the owner's
