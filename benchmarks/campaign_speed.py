@@ -5,8 +5,9 @@ Two long-lived worker processes, one importing ``vfi_drake`` from the baseline t
 (``--baseline``, put first on ``PYTHONPATH``) and one from this tree, run the same campaign
 episodes (``vfi_drake.runs.campaign.run_episode``, ``mode both``: each seed draws velocity or
 torque) alternately, in ABBA order so that a drift in the machine's load falls on both sides.
-Each worker builds its per-process campaign world before the first timed episode, as a campaign
-worker does. An episode's wall time is its ``run_episode`` call (scenario, controller, scene
+Each worker builds its per-process campaign world (and imports ``scipy.sparse``, which pydrake
+imports at a program's first constraint) before the first timed episode, as a campaign worker does
+once. An episode's wall time is its ``run_episode`` call (scenario, controller, scene
 models, the closed loop and the referee's scoring). Per seed the two verdicts (mode, crash,
 violations, penetrations, moving-obstacle violations, Lemma 1's premise, within the guarantee)
 must match. ``--whole-body N`` also runs ``vfi-drake whole-body``'s velocity CQP N times per side,
@@ -62,6 +63,10 @@ for line in sys.stdin:
     t = time.perf_counter()
     if cmd[0] == "world":
         get_world()
+        # pydrake's MathematicalProgram imports scipy.sparse at its first linear constraint: a
+        # one-time cost of the process (0.2-0.5 s here), paid before the timed episodes on both
+        # sides, like the world.
+        import scipy.sparse  # noqa: F401
         out = {}
     elif cmd[0] == "episode":
         r = run_episode(int(cmd[1]), "both")

@@ -3,12 +3,16 @@ builds its own)."""
 
 from __future__ import annotations
 
+import gc
+
 import numpy as np
 
 from vfi_drake.constraints.scene_collision import SceneCollisionConstraintConfig
 from vfi_drake.robot.model import joint_limits
 from vfi_drake.robot.scenario import load_scenario
 from vfi_drake.robot.scene import build_context, build_scene_model, make_controller_plant
+from vfi_drake.robot.station import MakePoppyStation
+from vfi_drake.runs.campaign.params import TORQUE_TIME_STEP_S
 
 
 class World:
@@ -24,6 +28,10 @@ class World:
         self.scene_model = build_scene_model(base)
 
         self.rigid_pairs = self._rigid_pairs(base.controlled_joints)
+        # The stations' plant and SceneGraph prototypes of the episodes' scene (the base scene;
+        # torque episodes step at TORQUE_TIME_STEP_S): every episode's station clones them.
+        MakePoppyStation(base)
+        MakePoppyStation(self.base["torque"].replace(time_step=TORQUE_TIME_STEP_S))
 
     def _rigid_pairs(self, controlled_joints: list[str]) -> list[list[str]]:
         """Body pairs whose relative pose no controlled joint changes (e.g. the chest and the held
@@ -64,6 +72,11 @@ def get_world() -> World:
     global _WORLD
     if _WORLD is None:
         _WORLD = World()
+        # The world and the scene prototypes live as long as the process: out of the cyclic
+        # garbage collector's scans (a full collection over them took ~0.3 s in a worker's first
+        # episode), as the gc module's documentation suggests for long-lived objects.
+        gc.collect()
+        gc.freeze()
     return _WORLD
 
 
