@@ -26,17 +26,19 @@ def features_at(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB: 
     pose, the features ``ids`` that exist there within its ``max_distance``, in increasing id
     order. ``ids_sorted``: ``ids`` is already a sorted array without repeats. One call of the
     compiled kernel (:mod:`vfi_drake.core.shape_kernel`)."""
-    X_WA, X_WB = np.asarray(X_WA, float).reshape(-1, 4, 4), np.asarray(X_WB, float).reshape(-1, 4, 4)
+    def c(x, dtype=float):  # C-ordered and writable: one compiled signature
+        return np.require(x, dtype, ("C", "W"))
+
+    X_WA, X_WB = c(np.asarray(X_WA, float).reshape(-1, 4, 4)), c(np.asarray(X_WB, float).reshape(-1, 4, 4))
     P = len(X_WA)
-    md = np.array(np.broadcast_to(np.asarray(max_distance, float), (P,)))  # a writable copy: one signature
+    md = np.empty(P)
+    md[:] = max_distance
     if not ids_sorted:
         ids = np.unique(np.asarray(ids, dtype=np.intp))  # sorted: A's vertices, B's, then the edge pairs
-    ids = np.array(ids, dtype=np.int64)
-    c = np.ascontiguousarray  # one layout, so one compiled signature
-    d, n, pA, pB, keep = feature_kernel(c(X_WA[:, :3, :3]), c(X_WA[:, :3, 3]), c(X_WB[:, :3, :3]), c(X_WB[:, :3, 3]),
-                                        md, ids, *packed(core_A), *packed(core_B))
-    return [Features(d[k][keep[k]], n[k][keep[k]], pA[k][keep[k]], pB[k][keep[k]], ids[keep[k]], core_A, core_B)
-            for k in range(P)]
+    d, n, pA, pB, out_ids, count = feature_kernel(X_WA, X_WB, md, c(ids, dtype=np.int64), *packed(core_A),
+                                                  *packed(core_B))
+    return [Features(d[k, :m], n[k, :m], pA[k, :m], pB[k, :m], out_ids[k, :m], core_A, core_B)
+            for k, m in enumerate(count.tolist())]
 
 
 def warm_up() -> float:

@@ -163,42 +163,53 @@ def _vertex_feature(R_v, o_v, vert, r_v, R_s, o_s, kind, half, radius, planes, r
 
 
 @njit(cache=True)
-def feature_kernel(RA, oA, RB, oB, md, ids, kA, halfA, radA, planesA, rimmA, rimoA, triA, tfA, vertsA, edgesA,
+def feature_kernel(XA, XB, md, ids, kA, halfA, radA, planesA, rimmA, rimoA, triA, tfA, vertsA, edgesA,
                    kB, halfB, radB, planesB, rimmB, rimoB, triB, tfB, vertsB, edgesB):
     """The features ``ids`` (sorted: A's vertices, B's, then edge pairs ``ia·E_B + ib``) at the
-    P poses ``(RA, oA, RB, oB)``: ``d`` (P, m), ``n`` (P, m, 3) from B to A, ``pA``, ``pB``
-    (P, m, 3) and ``keep`` (P, m): the feature exists and lies within ``md`` (P,)."""
-    P, m = RA.shape[0], ids.shape[0]
+    P pose pairs ``XA``, ``XB`` (P, 4, 4) that exist there within ``md`` (P,): per pose k the
+    first ``count[k]`` entries of ``d`` (P, m), ``n`` (P, m, 3) from B to A, ``pA``, ``pB``
+    (P, m, 3) and ``out_ids`` (P, m), in the order of ``ids``."""
+    P, m = XA.shape[0], ids.shape[0]
     VA, VB, EB = vertsA.shape[0], vertsB.shape[0], edgesB.shape[0]
     d = np.empty((P, m))
     n = np.zeros((P, m, 3))
     pA = np.zeros((P, m, 3))
     pB = np.zeros((P, m, 3))
+    out_ids = np.zeros((P, m), dtype=np.int64)
+    count = np.zeros(P, dtype=np.int64)
     keep = np.zeros((P, m), dtype=np.bool_)
     x, nS, cS, cp = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     s = np.empty(max(planesA.shape[0], planesB.shape[0], 1))
     a0, a1, b0, b1 = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     for k in range(P):
         far = md[k]
+        RAk, oAk = np.ascontiguousarray(XA[k, :3, :3]), np.ascontiguousarray(XA[k, :3, 3])
+        RBk, oBk = np.ascontiguousarray(XB[k, :3, :3]), np.ascontiguousarray(XB[k, :3, 3])
+        w = 0
         for j in range(m):
             i = ids[j]
-            if i < VA:
-                _vertex_feature(RA[k], oA[k], vertsA[i], radA, RB[k], oB[k], kB, halfB, radB, planesB, rimmB, rimoB,
-                                triB, tfB, vertsB, far, d[k, j:j + 1], n[k, j], pA[k, j], pB[k, j], x, nS, cS, s, cp)
-                keep[k, j] = d[k, j] < far
-            elif i < VA + VB:
-                _vertex_feature(RB[k], oB[k], vertsB[i - VA], radB, RA[k], oA[k], kA, halfA, radA, planesA, rimmA,
-                                rimoA, triA, tfA, vertsA, far, d[k, j:j + 1], n[k, j], pB[k, j], pA[k, j], x, nS, cS,
-                                s, cp)
-                for q in range(3):
-                    n[k, j, q] = -n[k, j, q]
+            if i < VA + VB:
+                # One call site for both sides' vertices (half the compiled code): a vertex of
+                # A against B, or of B against A with the normal turned to point from B to A.
+                if i < VA:
+                    Rv, ov, vert, rv, Rs, os_, pv, ps, sign = RAk, oAk, vertsA[i], radA, RBk, oBk, pA[k, j], pB[k, j], 1.0
+                    ks, hs, rs, pls, rms, ros, trs, tfs, vss = kB, halfB, radB, planesB, rimmB, rimoB, triB, tfB, vertsB
+                else:
+                    Rv, ov, vert, rv, Rs, os_, pv, ps, sign = (RBk, oBk, vertsB[i - VA], radB, RAk, oAk, pB[k, j],
+                                                               pA[k, j], -1.0)
+                    ks, hs, rs, pls, rms, ros, trs, tfs, vss = kA, halfA, radA, planesA, rimmA, rimoA, triA, tfA, vertsA
+                _vertex_feature(Rv, ov, vert, rv, Rs, os_, ks, hs, rs, pls, rms, ros, trs, tfs, vss, far,
+                                d[k, j:j + 1], n[k, j], pv, ps, x, nS, cS, s, cp)
+                if sign < 0.0:
+                    for q in range(3):
+                        n[k, j, q] = -n[k, j, q]
                 keep[k, j] = d[k, j] < far
             else:
                 ia, ib = (i - VA - VB) // EB, (i - VA - VB) % EB
-                _place(RA[k], oA[k], edgesA[ia, 0], a0)
-                _place(RA[k], oA[k], edgesA[ia, 1], a1)
-                _place(RB[k], oB[k], edgesB[ib, 0], b0)
-                _place(RB[k], oB[k], edgesB[ib, 1], b1)
+                _place(RAk, oAk, edgesA[ia, 0], a0)
+                _place(RAk, oAk, edgesA[ia, 1], a1)
+                _place(RBk, oBk, edgesB[ib, 0], b0)
+                _place(RBk, oBk, edgesB[ib, 1], b1)
                 u0, u1, u2 = a1[0] - a0[0], a1[1] - a0[1], a1[2] - a0[2]
                 w0, w1, w2 = b1[0] - b0[0], b1[1] - b0[1], b1[2] - b0[2]
                 r0, r1, r2 = a0[0] - b0[0], a0[1] - b0[1], a0[2] - b0[2]
@@ -227,7 +238,14 @@ def feature_kernel(RA, oA, RB, oB, md, ids, kA, halfA, radA, planesA, rimmA, rim
                 sin2 = (c0 * c0 + c1 * c1 + c2 * c2) / max(a * e, 1e-300)
                 keep[k, j] = (sp > _INTERIOR and sp < 1 - _INTERIOR and tc > _INTERIOR and tc < 1 - _INTERIOR
                               and sin2 > _PARALLEL_SIN**2 and dist > 1e-12 and d[k, j] < far)
-    return d, n, pA, pB, keep
+            if keep[k, j]:  # compact in place: w <= j, so nothing not yet read is overwritten
+                d[k, w] = d[k, j]
+                for q in range(3):
+                    n[k, w, q], pA[k, w, q], pB[k, w, q] = n[k, j, q], pA[k, j, q], pB[k, j, q]
+                out_ids[k, w] = i
+                w += 1
+        count[k] = w
+    return d, n, pA, pB, out_ids, count
 
 
 _PACKED: dict = {}
