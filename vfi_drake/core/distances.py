@@ -26,7 +26,8 @@ import numpy as np
 
 from vfi_drake.core.geometry import CURVATURE_KERNELS, PAIR_KERNELS, PAIR_KINDS, cross, vecdot
 from vfi_drake.core.kinematics import FrameKinematics, check_frame_in_plant
-from vfi_drake.core.pair_scalar import QUADRATIC_KINDS, SCALAR_KERNELS, SCALAR_MAX_PAIRS, quadratic_kernel, scalar_rows
+from vfi_drake.core.pair_scalar import QUADRATIC_KINDS, SCALAR_KERNELS, SCALAR_MAX_PAIRS, quadratic_kernel
+from vfi_drake.core.pair_scalar_kernel import KIND_CODES, scalar_group_kernel
 from vfi_drake.core.primitives import Line, Plane, Point, Primitive
 
 #: Pair kind -> required (type of a, type of b).
@@ -139,8 +140,8 @@ class DistanceBatch:
         order: list[int] = []
         # Per group: (kernel, first internal row, last+1). A kind with more pairs than
         # SCALAR_MAX_PAIRS is one vectorised group; the small kinds come last, as one group
-        # evaluated pair by pair in plain floats (one list conversion and one array per output
-        # for all of them, instead of one set per kind).
+        # evaluated pair by pair in plain floats, compiled (pair_scalar_kernel: one call for all
+        # of them, instead of one set of array operations per kind).
         self._groups: list[tuple] = []
         self._curvature_kernels: list = []
         small = [(kind, members) for kind, members in by_kind.items() if len(members) <= SCALAR_MAX_PAIRS[kind]]
@@ -178,7 +179,8 @@ class DistanceBatch:
                     add_rows(b)
                     order.append(i)
                     kinds.append(kind)
-            kernel = functools.partial(scalar_rows, tuple(SCALAR_KERNELS[kind] for kind in kinds))
+            kernel = functools.partial(_small_group, np.array([KIND_CODES[kind] for kind in kinds], dtype=np.intp))
+            kernel(np.zeros((0, 12)), None)  # compiled (or loaded from numba's cache) here, not in a step
             self._groups.append((kernel, r0, len(order)))
             self._curvature_kernels.append(lambda X, Xd, kernel=kernel: kernel(X, Xd)[2])
         self._slots = np.array(slots, dtype=np.intp)
@@ -375,6 +377,17 @@ class DistanceBatch:
                 ga += g[o] * a0 + g[o + 1] * a1 + g[o + 2] * a2
             out.append(ga + self._scalar_kernels[j](x, xd)[2])
         return out
+
+
+def _small_group(codes: np.ndarray, X: np.ndarray, Xd: np.ndarray | None):
+    """The group of small kinds through the compiled plain-float kernels
+    (:func:`~vfi_drake.core.pair_scalar_kernel.scalar_group_kernel`, bit for bit
+    :func:`~vfi_drake.core.pair_scalar.scalar_rows`): ``(values, gradients, curvatures | None)``."""
+    X = np.ascontiguousarray(X)
+    if Xd is None:
+        values, grad, _ = scalar_group_kernel(codes, X, X, False)
+        return values, grad, None
+    return scalar_group_kernel(codes, X, np.ascontiguousarray(Xd), True)
 
 
 def _vector_curvature(kind: str):

@@ -1,0 +1,169 @@
+"""The plain-float pair kernels of :mod:`vfi_drake.core.pair_scalar`, compiled (numba,
+``@njit(cache=True)``), for :class:`~vfi_drake.core.distances.DistanceBatch`'s group of small kinds.
+
+One call evaluates every row of the group: ``(values (k,), gradients (k, 12), curvatures (k,))``
+from the rows ``X`` (k, 12) and their velocities ``Xd``, row ``i`` of kind ``codes[i]``
+(:data:`KIND_CODES`). The arithmetic is :mod:`~vfi_drake.core.pair_scalar`'s, operation by
+operation in the same order (IEEE double, no fused multiply-adds: numba's default), so the results
+are those kernels' bit for bit (``tests/test_pair_scalar_kernel.py`` checks it on random rows,
+the parallel branch of line–line included). The Python kernels cost ~3 µs a simple pair and
+~4–6 µs a line pair in the interpreter; this costs ~1 µs for the paper's three torso–arm pairs.
+
+The first call compiles the kernel (a few seconds without numba's cache beside this file).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from numba import njit
+
+from vfi_drake.core.geometry import PARALLEL_EPS
+
+#: Pair kind -> the kernel's code for it.
+KIND_CODES: dict[str, int] = {"point_to_point": 0, "point_to_line": 1, "point_to_plane": 2, "line_to_line": 3,
+                              "line_to_line_angle": 4}
+
+_PARALLEL_EPS2 = PARALLEL_EPS**2
+
+
+@njit(cache=True)
+def _cross_norm2(out_g, i, r0, r1, r2, l0, l1, l2, rd0, rd1, rd2, ld0, ld1, ld2, with_rates, gr_at, gl_at, gr_sign):
+    """pair_scalar._cross_norm2: writes ``gr_sign·∂h/∂r`` at ``gr_at`` (and ``−`` that at
+    ``gr_at + 6``) and ``∂h/∂l`` at ``gl_at`` of row ``i``; returns ``(h, ḧ)``."""
+    u0, u1, u2 = r1 * l2 - r2 * l1, r2 * l0 - r0 * l2, r0 * l1 - r1 * l0
+    lu0, lu1, lu2 = l1 * u2 - l2 * u1, l2 * u0 - l0 * u2, l0 * u1 - l1 * u0
+    ur0, ur1, ur2 = u1 * r2 - u2 * r1, u2 * r0 - u0 * r2, u0 * r1 - u1 * r0
+    h = u0 * u0 + u1 * u1 + u2 * u2
+    out_g[i, gl_at], out_g[i, gl_at + 1], out_g[i, gl_at + 2] = 2.0 * ur0, 2.0 * ur1, 2.0 * ur2
+    g0, g1, g2 = 2.0 * lu0, 2.0 * lu1, 2.0 * lu2
+    if gr_sign < 0.0:
+        g0, g1, g2 = -g0, -g1, -g2
+    out_g[i, gr_at], out_g[i, gr_at + 1], out_g[i, gr_at + 2] = g0, g1, g2
+    out_g[i, gr_at + 6], out_g[i, gr_at + 7], out_g[i, gr_at + 8] = -g0, -g1, -g2
+    if not with_rates:
+        return h, 0.0
+    a0, a1, a2 = rd1 * l2 - rd2 * l1, rd2 * l0 - rd0 * l2, rd0 * l1 - rd1 * l0
+    b0, b1, b2 = r1 * ld2 - r2 * ld1, r2 * ld0 - r0 * ld2, r0 * ld1 - r1 * ld0
+    c0, c1, c2 = rd1 * ld2 - rd2 * ld1, rd2 * ld0 - rd0 * ld2, rd0 * ld1 - rd1 * ld0
+    w0, w1, w2 = a0 + b0, a1 + b1, a2 + b2
+    return h, 2.0 * (w0 * w0 + w1 * w1 + w2 * w2) + 4.0 * (u0 * c0 + u1 * c1 + u2 * c2)
+
+
+@njit(cache=True)
+def _l2l_general(g, i, x, xd, with_rates, c0, c1, c2, M):
+    la0, la1, la2, lb0, lb1, lb2 = x[3], x[4], x[5], x[9], x[10], x[11]
+    d0, d1, d2 = x[6] - x[0], x[7] - x[1], x[8] - x[2]
+    s = d0 * c0 + d1 * c1 + d2 * c2
+    inv_M = 1.0 / M
+    w = 2.0 * s * inv_M
+    gd0, gd1, gd2 = w * c0, w * c1, w * c2
+    t = w * s * inv_M
+    gc0, gc1, gc2 = w * d0 - t * c0, w * d1 - t * c1, w * d2 - t * c2
+    g[i, 0], g[i, 1], g[i, 2] = -gd0, -gd1, -gd2
+    g[i, 3], g[i, 4], g[i, 5] = lb1 * gc2 - lb2 * gc1, lb2 * gc0 - lb0 * gc2, lb0 * gc1 - lb1 * gc0
+    g[i, 6], g[i, 7], g[i, 8] = gd0, gd1, gd2
+    g[i, 9], g[i, 10], g[i, 11] = gc1 * la2 - gc2 * la1, gc2 * la0 - gc0 * la2, gc0 * la1 - gc1 * la0
+    if not with_rates:
+        return s * s * inv_M, 0.0
+    lad0, lad1, lad2, lbd0, lbd1, lbd2 = xd[3], xd[4], xd[5], xd[9], xd[10], xd[11]
+    e0, e1, e2 = xd[6] - xd[0], xd[7] - xd[1], xd[8] - xd[2]
+    p0, p1, p2 = lad1 * lb2 - lad2 * lb1, lad2 * lb0 - lad0 * lb2, lad0 * lb1 - lad1 * lb0
+    q0, q1, q2 = la1 * lbd2 - la2 * lbd1, la2 * lbd0 - la0 * lbd2, la0 * lbd1 - la1 * lbd0
+    r0, r1, r2 = lad1 * lbd2 - lad2 * lbd1, lad2 * lbd0 - lad0 * lbd2, lad0 * lbd1 - lad1 * lbd0
+    cd0, cd1, cd2 = p0 + q0, p1 + q1, p2 + q2
+    cdd0, cdd1, cdd2 = 2.0 * r0, 2.0 * r1, 2.0 * r2
+    s_dot = (e0 * c0 + e1 * c1 + e2 * c2) + (d0 * cd0 + d1 * cd1 + d2 * cd2)
+    s_ddot = 2.0 * (e0 * cd0 + e1 * cd1 + e2 * cd2) + (d0 * cdd0 + d1 * cdd1 + d2 * cdd2)
+    N, N_dot, N_ddot = s * s, 2.0 * s * s_dot, 2.0 * s_dot * s_dot + 2.0 * s * s_ddot
+    M_dot = 2.0 * (c0 * cd0 + c1 * cd1 + c2 * cd2)
+    M_ddot = 2.0 * (cd0 * cd0 + cd1 * cd1 + cd2 * cd2) + 2.0 * (c0 * cdd0 + c1 * cdd1 + c2 * cdd2)
+    curv = inv_M * (N_ddot - inv_M * (2.0 * N_dot * M_dot + N * M_ddot) + 2.0 * N * (M_dot * M_dot) * (inv_M * inv_M))
+    return N * inv_M, curv
+
+
+@njit(cache=True)
+def _l2l_parallel(g, i, x, xd, with_rates):
+    la0, la1, la2, lb0, lb1, lb2 = x[3], x[4], x[5], x[9], x[10], x[11]
+    sigma = 1.0 if la0 * lb0 + la1 * lb1 + la2 * lb2 >= 0.0 else -1.0
+    m0, m1, m2 = 0.5 * (la0 + sigma * lb0), 0.5 * (la1 + sigma * lb1), 0.5 * (la2 + sigma * lb2)
+    r0, r1, r2 = x[6] - x[0], x[7] - x[1], x[8] - x[2]
+    rd0 = rd1 = rd2 = md0 = md1 = md2 = 0.0
+    if with_rates:
+        md0, md1, md2 = 0.5 * (xd[3] + sigma * xd[9]), 0.5 * (xd[4] + sigma * xd[10]), 0.5 * (xd[5] + sigma * xd[11])
+        rd0, rd1, rd2 = xd[6] - xd[0], xd[7] - xd[1], xd[8] - xd[2]
+    # ∂h/∂r lands at 0 (negated) and 6; ∂h/∂l at 3, then halved and mirrored onto 9.
+    h, curv = _cross_norm2(g, i, r0, r1, r2, m0, m1, m2, rd0, rd1, rd2, md0, md1, md2, with_rates, 0, 3, -1.0)
+    h0, h1, h2 = 0.5 * g[i, 3], 0.5 * g[i, 4], 0.5 * g[i, 5]
+    g[i, 3], g[i, 4], g[i, 5] = h0, h1, h2
+    g[i, 9], g[i, 10], g[i, 11] = sigma * h0, sigma * h1, sigma * h2
+    return h, curv
+
+
+@njit(cache=True)
+def scalar_group_kernel(codes, X, Xd, with_rates):
+    """``(values, gradients, curvatures)`` of the rows ``X`` (and ``Xd`` with ``with_rates``;
+    curvatures are 0 without), row ``i`` of kind ``codes[i]`` (:data:`KIND_CODES`)."""
+    k = X.shape[0]
+    values = np.zeros(k)
+    g = np.zeros((k, 12))
+    curv = np.zeros(k)
+    for i in range(k):
+        x = X[i]
+        xd = Xd[i] if with_rates else X[i]
+        code = codes[i]
+        if code == 0:  # point–point
+            d0, d1, d2 = x[0] - x[6], x[1] - x[7], x[2] - x[8]
+            g0, g1, g2 = 2.0 * d0, 2.0 * d1, 2.0 * d2
+            g[i, 0], g[i, 1], g[i, 2], g[i, 6], g[i, 7], g[i, 8] = g0, g1, g2, -g0, -g1, -g2
+            values[i] = d0 * d0 + d1 * d1 + d2 * d2
+            if with_rates:
+                e0, e1, e2 = xd[0] - xd[6], xd[1] - xd[7], xd[2] - xd[8]
+                curv[i] = 2.0 * (e0 * e0 + e1 * e1 + e2 * e2)
+        elif code == 1:  # point–line
+            r0, r1, r2 = x[0] - x[6], x[1] - x[7], x[2] - x[8]
+            rd0 = rd1 = rd2 = 0.0
+            if with_rates:
+                rd0, rd1, rd2 = xd[0] - xd[6], xd[1] - xd[7], xd[2] - xd[8]
+            values[i], curv[i] = _cross_norm2(g, i, r0, r1, r2, x[9], x[10], x[11], rd0, rd1, rd2, xd[9], xd[10],
+                                              xd[11], with_rates, 0, 9, 1.0)
+        elif code == 2:  # point–plane
+            n0, n1, n2 = x[9], x[10], x[11]
+            r0, r1, r2 = x[0] - x[6], x[1] - x[7], x[2] - x[8]
+            g[i, 0], g[i, 1], g[i, 2], g[i, 6], g[i, 7], g[i, 8] = n0, n1, n2, -n0, -n1, -n2
+            g[i, 9], g[i, 10], g[i, 11] = r0, r1, r2
+            values[i] = n0 * r0 + n1 * r1 + n2 * r2
+            if with_rates:
+                e0, e1, e2 = xd[0] - xd[6], xd[1] - xd[7], xd[2] - xd[8]
+                curv[i] = 2.0 * (xd[9] * e0 + xd[10] * e1 + xd[11] * e2)
+        elif code == 3:  # line–line
+            la0, la1, la2, lb0, lb1, lb2 = x[3], x[4], x[5], x[9], x[10], x[11]
+            c0, c1, c2 = la1 * lb2 - la2 * lb1, la2 * lb0 - la0 * lb2, la0 * lb1 - la1 * lb0
+            M = c0 * c0 + c1 * c1 + c2 * c2
+            if M < _PARALLEL_EPS2:
+                values[i], curv[i] = _l2l_parallel(g, i, x, xd, with_rates)
+            else:
+                values[i], curv[i] = _l2l_general(g, i, x, xd, with_rates, c0, c1, c2, M)
+        else:  # angle
+            e0, e1, e2 = x[3] - x[9], x[4] - x[10], x[5] - x[11]
+            g0, g1, g2 = 2.0 * e0, 2.0 * e1, 2.0 * e2
+            g[i, 3], g[i, 4], g[i, 5], g[i, 9], g[i, 10], g[i, 11] = g0, g1, g2, -g0, -g1, -g2
+            values[i] = e0 * e0 + e1 * e1 + e2 * e2
+            if with_rates:
+                f0, f1, f2 = xd[3] - xd[9], xd[4] - xd[10], xd[5] - xd[11]
+                curv[i] = 2.0 * (f0 * f0 + f1 * f1 + f2 * f2)
+    return values, g, curv
+
+
+def warm_up() -> float:
+    """Compile (or load from numba's cache) the kernel with the argument types its callers give
+    it; returns the seconds it took."""
+    t0 = time.perf_counter()
+    X = np.zeros((5, 12))
+    X[:, 3], X[:, 9] = 1.0, 1.0
+    scalar_group_kernel(np.arange(5, dtype=np.intp), X, X, True)
+    return time.perf_counter() - t0
+
+
+__all__ = ["KIND_CODES", "scalar_group_kernel", "warm_up"]
