@@ -43,6 +43,17 @@ class FeatureRows:
         self.cache = FeatureCache()
         self.last_shifted: dict = {}
         self._labels: dict = {}
+        #: Per featured slot, its bodies' plant indices (A, B): read once, not per feature and step.
+        self._body_index = {i: (int(bodies[ga].index()), int(bodies[gb].index())) for i, (ga, gb) in featured.items()}
+
+    def _unique_bodies(self, pairs) -> list:
+        """The bodies of ``(slot, side)`` entries, each once, in first-seen order."""
+        out = {}
+        for i, side in pairs:
+            b = self._body_index[i][side]
+            if b not in out:
+                out[b] = self.bodies[self.featured[i][side]]
+        return list(out.values())
 
     def features(self, slots, max_distance: float, count: int | None = None,
                  pair_distance: dict | None = None, ids: dict | None = None, poses: dict | None = None,
@@ -134,7 +145,7 @@ class FeatureRows:
             # The bodies' poses and twists at q + h v, on a context of their own (the scene
             # model and its kinematics cache stay at (q, v)).
             h = fd_step / speed
-            bodies = [self.bodies[g] for i in slots for g in self.featured[i]]
+            bodies = self._unique_bodies((i, side) for i in slots for side in (0, 1))
             pose1, twist1 = kin.body_motion_at(bodies, q + h * v, v)
         feats = self.features(slots, zone, count, pair_distance, shifted_poses=pose1)
         k = len(feats)
@@ -148,9 +159,10 @@ class FeatureRows:
         if shift and k:
             # Both rates from the plant's own body poses and twists of the few bodies involved
             # (the same arithmetic on both sides of the difference).
-            pose0, twist0 = kin.body_motion([f[4] for f in feats] + [f[5] for f in feats])
-            iA = [int(f[4].index()) for f in feats]
-            iB = [int(f[5].index()) for f in feats]
+            pose0, twist0 = kin.body_motion(self._unique_bodies([(f[6][0], 0) for f in feats]
+                                                                + [(f[6][0], 1) for f in feats]))
+            iA = [self._body_index[f[6][0]][0] for f in feats]
+            iB = [self._body_index[f[6][0]][1] for f in feats]
             rate0 = kin.direct_point_rates(pose0, twist0, iA, pA, iB, pB, n)
             # Each feature at q + h v, from the same evaluation as at q. One that ends over h
             # (an edge crossing reaching an edge's end, where the vertex features take over)

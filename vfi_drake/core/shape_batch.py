@@ -27,7 +27,8 @@ def features_at(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB: 
     order. ``ids_sorted``: ``ids`` is already a sorted array without repeats. One call of the
     compiled kernel (:mod:`vfi_drake.core.shape_kernel`)."""
     def c(x, dtype=float):  # C-ordered and writable: one compiled signature
-        return np.require(x, dtype, ("C", "W"))
+        f = x.flags if type(x) is np.ndarray and x.dtype == dtype else None
+        return x if f is not None and f.c_contiguous and f.writeable else np.require(x, dtype, ("C", "W"))
 
     X_WA, X_WB = c(np.asarray(X_WA, float).reshape(-1, 4, 4)), c(np.asarray(X_WB, float).reshape(-1, 4, 4))
     P = len(X_WA)

@@ -19,6 +19,8 @@ candidates.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from vfi_drake.core.shape_batch import features_at
@@ -45,8 +47,9 @@ def motion_bound(core_A: ConvexCore, pose0: tuple, pose1: tuple) -> float:
     them (a hair added under the root covers its rounding)."""
     (R0, p0), (R1, p1) = pose0, pose1
     c, r = core_A.vertex_ball
-    spin = np.sqrt(max(3.0 - float(np.einsum("ij,ij->", R0, R1)), 0.0) + 1e-12)
-    return float(np.linalg.norm((R1 - R0) @ c + p1 - p0) + spin * r)
+    spin = math.sqrt(max(3.0 - float(np.einsum("ij,ij->", R0, R1)), 0.0) + 1e-12)
+    m = (R1 - R0) @ c + p1 - p0
+    return math.sqrt(float(m.dot(m))) + spin * r  # np.linalg.norm's own arithmetic, without its wrapper
 
 
 class FeatureCache:
