@@ -211,3 +211,26 @@ def test_torque_station_referees_a_moving_obstacle_the_plant_does_not_own():
         np.testing.assert_allclose([d for *_, d in depths], [d for *_, d in truth], rtol=0, atol=1e-12)
         kinds |= {"drone" if "drone" in pair else "plant" for pair in ours}
     assert kinds == {"drone", "plant"}
+
+
+def test_cloned_physics_steps_the_same_as_a_freshly_parsed_plant():
+    # Stations clone a per-process prototype of the plant and SceneGraph (robot/scene.py's
+    # scene_prototype); two stations in a row, each stepped under zero torque, must give the
+    # states a plant parsed afresh gives, bit for bit, through contact.
+    from pydrake.multibody.plant import AddMultibodyPlant
+
+    from vfi_drake.robot.scene import add_scene
+    from vfi_drake.robot.station import physics_config
+
+    def fresh(scenario, builder):
+        plant, _ = AddMultibodyPlant(physics_config(scenario.time_step), builder)
+        add_scene(plant, scenario, joint_limits=scenario.plant_joint_limits)
+        plant.Finalize()
+        plant.SetDefaultPositions(scenario.initial_q())
+        return plant
+
+    expected, _, _ = _torque_trajectory(fresh, steps=150)
+    scenario = load_scenario("cup_on_table_torque")
+    for _ in range(2):
+        states = [station.GetOutputPort("state").Eval(ctx).copy() for station, ctx in _slump(scenario, steps=150)]
+        np.testing.assert_array_equal(np.array(states), expected)
