@@ -301,3 +301,37 @@ def test_curvature_bounds_are_infinite_below_a_joint_without_one():
     ctx = plant.CreateDefaultContext()
     batch.evaluate(ctx)
     assert batch.curvature_bounds(1.0, np.arange(1))[0] == np.inf
+
+
+@pytest.mark.parametrize("make", ["chain", "poppy"])
+def test_screen_need_is_screen_needs_exact_on_curvature_bounds(make) -> None:
+    """DistanceBatch.screen_need (the compiled screen) gives fallback.screen_needs_exact's verdict on
+    curvature_bounds, row by row, for rows on both sides of the test and unbounded ones."""
+    from vfi_drake.control.fallback import CURVATURE_SCREEN_FRACTION, screen_needs_exact
+
+    plant = make_chain_plant() if make == "chain" else _poppy()
+    pairs = _chain_pairs(plant) if make == "chain" else _poppy_pairs(plant)
+    batch = D.DistanceBatch(plant, pairs)
+    ctx = plant.CreateDefaultContext()
+    rng = np.random.default_rng(5)
+    dt, tol = 0.02, 1e-6
+    every = np.arange(len(pairs))
+    both = 0
+    for _ in range(40):
+        q, v = random_state(plant, rng, scale=1.5)
+        plant.SetPositions(ctx, q)
+        plant.SetVelocities(ctx, v)
+        batch.evaluate(ctx)
+        u = rng.normal(size=plant.num_velocities())
+        l1 = float(np.abs(u).sum())
+        for sub in (every, every[::-2]):
+            bound = batch.curvature_bounds(l1, sub)
+            hb = 0.5 * dt * np.where(np.isfinite(bound), bound, 1.0)
+            b0 = rng.normal(size=len(sub)) * 0.1
+            # A u1 around the test's threshold: a few well inside, a few beyond.
+            A_u1 = b0 - hb + rng.choice([-1.0, 1.0], len(sub)) * rng.uniform(0.0, 2.0, len(sub)) * CURVATURE_SCREEN_FRACTION * tol
+            want = screen_needs_exact(A_u1, b0, bound, dt, tol)
+            got = batch.screen_need(l1, sub, A_u1, b0, dt, tol, CURVATURE_SCREEN_FRACTION)
+            np.testing.assert_array_equal(got, want)
+            both += int(want.any() and not want.all())
+    assert both > 10  # both verdicts met, not one of them throughout

@@ -16,14 +16,20 @@ import numpy as np
 from vfi_drake.constraints.base import StepState
 from vfi_drake.control.base import ControlStep, VfiControllerBase
 from vfi_drake.control.diagnostics import STATUS_NONFINITE, VfiDiagnostics, new_diagnostics
-from vfi_drake.control.fallback import (VELOCITY_STAGES, CurvatureRows, CurvatureScreen, StepQp, run_stages,
-                                        screen_needs_exact)
+from vfi_drake.control.fallback import (CURVATURE_SCREEN_FRACTION, VELOCITY_STAGES, CurvatureRows, CurvatureScreen,
+                                        StepQp, run_stages)
+from vfi_drake.core.screen_kernel import warm_up as warm_up_screen
 
 
 class VfiVelocityController(VfiControllerBase):
     """Eq. (1) with first-order VFIs; ``command`` = joint velocities (plant velocity order)."""
 
     order = 1
+
+    def _rebuild(self) -> None:
+        super()._rebuild()
+        if self._dt > 0.0 and self.config.curvature_at_command and self._batch.bounds_curvature:
+            warm_up_screen()  # the screen's kernel compiled (or loaded from numba's cache) here, not in a step
 
     def _step(self, t, q, v) -> ControlStep:
         cfg = self.config
@@ -114,9 +120,10 @@ class VfiVelocityController(VfiControllerBase):
         # Only the rows a bound on their curvature cannot clear get the exact value (the
         # others' s = 0 gives the same verdict, screen_needs_exact); usually a few of them.
         pairs, sign, b0 = terms
-        bound = self._batch.curvature_bounds(float(np.abs(u1).sum()), pairs)
         A_u1 = A @ u1
-        need = np.flatnonzero(screen_needs_exact(A_u1, b0, bound, self._dt, self.config.qp.tolerance))
+        # screen_needs_exact on curvature_bounds, in one compiled loop.
+        need = np.flatnonzero(self._batch.screen_need(float(np.abs(u1).sum()), pairs, A_u1, b0, self._dt,
+                                                      self.config.qp.tolerance, CURVATURE_SCREEN_FRACTION))
         s = np.zeros(len(b0))
         if len(need):
             s[need] = sign[need] * np.array(self._batch.curvature_at(self._plant_context, cmd, pairs[need]))

@@ -29,6 +29,7 @@ from vfi_drake.core.kinematics import FrameKinematics, check_frame_in_plant
 from vfi_drake.core.pair_scalar import QUADRATIC_KINDS, SCALAR_KERNELS, SCALAR_MAX_PAIRS, quadratic_kernel
 from vfi_drake.core.pair_scalar_kernel import KIND_CODES, scalar_group_kernel
 from vfi_drake.core.primitives import Line, Plane, Point, Primitive
+from vfi_drake.core.screen_kernel import screen_need_kernel
 
 #: Pair kind -> required (type of a, type of b).
 PAIR_TYPES: dict[str, tuple[type, type]] = {
@@ -235,6 +236,8 @@ class DistanceBatch:
         self._bound_C = C[self._internal]  # caller order
         self._bounds_key: bytes | None = None
         self._bounds_of: tuple = ()
+        self._screen_key: bytes | None = None
+        self._screen_of: tuple = ()
         self._internal_list = self._internal.tolist()
         self._scalar_kernels = [SCALAR_KERNELS[kind] for kind in kinds]
         # Per pair (kernel order), its blocks on moving bodies: (column offset, slot, is point).
@@ -341,6 +344,27 @@ class DistanceBatch:
             K[at] += r * (Cr[:, 2] + Cr[:, 3] * s[at] + Cr[:, 4] * r)
         # (1 + 1e-9): room for the rounding of this bound and of the exact value it stands for.
         return K * (speed_l1 * speed_l1 * (1.0 + 1e-9))
+
+    def screen_need(self, speed_l1: float, pairs: np.ndarray, A_u1: np.ndarray, b0: np.ndarray, dt: float,
+                    tolerance: float, fraction: float) -> np.ndarray:
+        """Per row of the curvature re-check's screen (pair ``pairs[i]``, ``A u₁`` and ``b0``), whether
+        it needs its exact curvature: ``screen_needs_exact(A_u1, b0, curvature_bounds(speed_l1,
+        pairs), dt, tolerance)`` with the screen's ``fraction`` (``CURVATURE_SCREEN_FRACTION``), in
+        one compiled loop (:mod:`vfi_drake.core.screen_kernel`), at the positions of the last
+        :meth:`evaluate`."""
+        if self._last is None:
+            raise RuntimeError("DistanceBatch.screen_need: evaluate(context) must be called first")
+        X, _, values = self._last
+        pairs = np.ascontiguousarray(pairs, dtype=np.intp)
+        key = pairs.tobytes()
+        if key != self._screen_key:
+            # The rows' constants (the screen asks for the same rows step after step).
+            self._screen_key = key
+            self._screen_of = (np.ascontiguousarray(self._bound_C[pairs]), np.ascontiguousarray(self._internal[pairs]))
+        C, rows = self._screen_of
+        return screen_need_kernel(values, X, pairs, rows, C, np.ascontiguousarray(A_u1, dtype=float),
+                                  np.ascontiguousarray(b0, dtype=float), float(speed_l1), float(dt), float(tolerance),
+                                  float(fraction))
 
     def curvature_at(self, context: Any, v: np.ndarray, pairs) -> list[float]:
         """``vᵀ∇²D v`` (``D̈`` at ``v`` with ``v̇ = 0``) of the pairs ``pairs`` (caller indices),
