@@ -26,10 +26,10 @@ import numpy as np
 
 from vfi_drake.core.geometry import CURVATURE_KERNELS, PAIR_KERNELS, PAIR_KINDS, cross, vecdot
 from vfi_drake.core.kinematics import FrameKinematics, check_frame_in_plant
-from vfi_drake.core.pair_scalar import QUADRATIC_KINDS, SCALAR_KERNELS, SCALAR_MAX_PAIRS, quadratic_kernel
+from vfi_drake.core.pair_scalar import QUADRATIC_KINDS, SCALAR_MAX_PAIRS, quadratic_kernel
 from vfi_drake.core.pair_scalar_kernel import KIND_CODES, scalar_group_kernel
 from vfi_drake.core.primitives import Line, Plane, Point, Primitive
-from vfi_drake.core.screen_kernel import screen_need_kernel
+from vfi_drake.core.screen_kernel import curvature_rows_kernel, screen_need_kernel
 
 #: Pair kind -> required (type of a, type of b).
 PAIR_TYPES: dict[str, tuple[type, type]] = {
@@ -239,11 +239,14 @@ class DistanceBatch:
         self._screen_key: bytes | None = None
         self._screen_of: tuple = ()
         self._internal_list = self._internal.tolist()
-        self._scalar_kernels = [SCALAR_KERNELS[kind] for kind in kinds]
         # Per pair (kernel order), its blocks on moving bodies: (column offset, slot, is point).
         slots, pts = self._slots.tolist(), self._is_point.tolist()
         self._moving_blocks = [[(3 * b, slots[4 * j + b], pts[4 * j + b]) for b in range(4) if slots[4 * j + b] != world]
                                for j in range(k)]
+        # The same blocks as arrays for the compiled curvature_at (slot −1: on the world).
+        self._blk_slot = np.where(self._slots.reshape(k, 4) != world, self._slots.reshape(k, 4), -1).astype(np.intp)
+        self._blk_point = np.ascontiguousarray(self._is_point.reshape(k, 4))
+        self._codes = np.array([KIND_CODES[kind] for kind in kinds], dtype=np.intp)
         #: Whether :meth:`curvature_bounds` bounds any pair (some kinds and joints have no bound).
         self.bounds_curvature = bool(np.isfinite(self._bound_C[:, 0]).any())
 
@@ -366,41 +369,22 @@ class DistanceBatch:
                                   np.ascontiguousarray(b0, dtype=float), float(speed_l1), float(dt), float(tolerance),
                                   float(fraction))
 
-    def curvature_at(self, context: Any, v: np.ndarray, pairs) -> list[float]:
+    def curvature_at(self, context: Any, v: np.ndarray, pairs) -> np.ndarray:
         """``vᵀ∇²D v`` (``D̈`` at ``v`` with ``v̇ = 0``) of the pairs ``pairs`` (caller indices),
-        what :meth:`curvature_along` gives them, evaluated pair by pair in plain floats (for a
-        few pairs: no array operation per pair kind). Sets ``context``'s velocities to ``v``; its
-        positions must be those of the last :meth:`evaluate`."""
+        what :meth:`curvature_along` gives them, evaluated pair by pair in plain floats (compiled:
+        :func:`~vfi_drake.core.screen_kernel.curvature_rows_kernel`; for a few pairs: no array
+        operation per pair kind). Sets ``context``'s velocities to ``v``; its positions must be
+        those of the last :meth:`evaluate`."""
         if self._last is None:
             raise RuntimeError("DistanceBatch.curvature_at: evaluate(context) must be called first")
         self.plant.SetVelocities(context, v)
         js = [self._internal_list[i] for i in pairs]
         blocks = self._moving_blocks
-        motion = self.kinematics.body_motion(context, v, {s for j in js for _, s, _ in blocks[j]})
+        kin = self.kinematics
+        VO, A = kin.body_motion(context, v, {s for j in js for _, s, _ in blocks[j]})
         X, grad, _ = self._last
-        out = []
-        for j, x, g in zip(js, X[js].tolist(), grad[js].tolist()):
-            xd = [0.0] * 12
-            ga = 0.0
-            for o, s, point in blocks[j]:
-                p, w, vB, al, aB = motion[s]
-                w0, w1, w2 = w
-                if point:
-                    r0, r1, r2 = x[o] - p[0], x[o + 1] - p[1], x[o + 2] - p[2]
-                else:
-                    r0, r1, r2 = x[o], x[o + 1], x[o + 2]
-                # ẋ = v_B + ω × r,  a = a_B + α × r + ω × (ω × r)  (directions: no v_B, a_B)
-                e0, e1, e2 = w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0
-                a0 = (al[1] * r2 - al[2] * r1) + (w1 * e2 - w2 * e1)
-                a1 = (al[2] * r0 - al[0] * r2) + (w2 * e0 - w0 * e2)
-                a2 = (al[0] * r1 - al[1] * r0) + (w0 * e1 - w1 * e0)
-                if point:
-                    e0, e1, e2 = vB[0] + e0, vB[1] + e1, vB[2] + e2
-                    a0, a1, a2 = aB[0] + a0, aB[1] + a1, aB[2] + a2
-                xd[o], xd[o + 1], xd[o + 2] = e0, e1, e2
-                ga += g[o] * a0 + g[o + 1] * a1 + g[o + 2] * a2
-            out.append(ga + self._scalar_kernels[j](x, xd)[2])
-        return out
+        return curvature_rows_kernel(np.array(js, dtype=np.intp), np.ascontiguousarray(X), np.ascontiguousarray(grad),
+                                     self._blk_slot, self._blk_point, kin.p, VO, A, self._codes)
 
 
 def _small_group(codes: np.ndarray, X: np.ndarray, Xd: np.ndarray | None):

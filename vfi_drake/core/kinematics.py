@@ -306,30 +306,28 @@ class FrameKinematics:
             self._reach = out
         return self._reach
 
-    def body_motion(self, context: Any, v: np.ndarray, slots: Iterable[int]) -> dict[int, tuple]:
-        """Per body slot in ``slots`` (world excluded), plain floats ``(p, ω, v_B, α, a_B)``:
-        its origin's position, velocity ``J v`` and bias acceleration (``v̇ = 0``) at the velocity
-        ``v`` and the positions of the last :meth:`update`. ``context`` must hold those positions
-        and velocities ``v`` (the caller sets them). Leaves the cache as it was."""
-        out: dict[int, tuple] = {}
+    def body_motion(self, context: Any, v: np.ndarray, slots: Iterable[int]) -> tuple[np.ndarray, np.ndarray]:
+        """``(VO, A)`` (each (m+1, 6)), filled on the rows of the body slots in ``slots`` (world
+        excluded; the other rows are zero): the velocity field at the world origin ``J_origin v``
+        (``[ω; v_O]``) and the bias acceleration ``[α; a_B]`` of the body's origin (``v̇ = 0``), at the
+        velocity ``v`` and the positions of the last :meth:`update` (their positions: :attr:`p`).
+        ``context`` must hold those positions and velocities ``v`` (the caller sets them). Leaves
+        the cache as it was."""
+        m1 = len(self._bodies) + 1
+        VO_out, A_out = np.zeros((m1, 6)), np.zeros((m1, 6))
         slots = [s for s in slots if s != self.world_slot]
         if not slots:
-            return out
+            return VO_out, A_out
         plant = self.plant
         if len(slots) <= 4:  # one bias call per body costs less than all bodies' accelerations
             W = self._world
-            A_all = [plant.CalcBiasSpatialAcceleration(context, self._jw, self._body_frames[s], _ZERO3, W, W).get_coeffs()
-                     .tolist() for s in slots]
+            A_out[slots] = [plant.CalcBiasSpatialAcceleration(context, self._jw, self._body_frames[s], _ZERO3, W, W)
+                            .get_coeffs() for s in slots]
         else:
             accs = plant.CalcSpatialAccelerationsFromVdot(context, self._vdot0)
-            A_all = [accs[self._body_indices[s]].get_coeffs().tolist() for s in slots]
-        VO = (self._J_origin[slots] @ v).tolist()
-        for s, vo, A in zip(slots, VO, A_all):
-            p0, p1, p2 = self.p[s].tolist()
-            w0, w1, w2 = vo[0], vo[1], vo[2]
-            vB = (vo[3] + (w1 * p2 - w2 * p1), vo[4] + (w2 * p0 - w0 * p2), vo[5] + (w0 * p1 - w1 * p0))
-            out[s] = ((p0, p1, p2), (w0, w1, w2), vB, (A[0], A[1], A[2]), (A[3], A[4], A[5]))
-        return out
+            A_out[slots] = [accs[self._body_indices[s]].get_coeffs() for s in slots]
+        VO_out[slots] = self._J_origin[slots] @ v
+        return VO_out, A_out
 
     def _calc_bias(self) -> None:
         m = len(self._bodies)
