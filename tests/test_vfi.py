@@ -122,3 +122,32 @@ def test_braking_bound_stops_any_approach_before_the_boundary(d0, speed, eta1, f
         xd += dt * xdd
         x = x_new
         assert x > -1e-9 * d0
+
+
+def test_compiled_rhs_equals_the_numpy_expression():
+    """vfi_rhs's compiled loop (1-D contiguous float rows) gives the numpy expression's bits: the
+    same rows as strided views take the numpy path. Braking rows (second order) fall back."""
+    from vfi_drake.core.vfi import vfi_rhs as rhs
+
+    rng = np.random.default_rng(3)
+    gains = VfiGains()
+
+    def strided(x):
+        out = np.repeat(x, 2)[::2]
+        assert not out.flags.c_contiguous
+        return out
+
+    braking_met = 0
+    for _ in range(200):
+        n = int(rng.integers(2, 20))  # a strided view of one element is contiguous
+        keep_in = rng.random(n) < 0.5
+        D, rate, bias = rng.normal(size=n), rng.normal(size=n), rng.normal(size=n)
+        D[rng.random(n) < 0.1] = 0.0
+        for order, dt in ((1, 0.0), (1, 0.02), (2, 0.0)):
+            kw = dict(rate=rate, bias=bias, dt=dt)
+            fast = rhs(order, keep_in, D, gains, **kw)
+            slow = rhs(order, strided(keep_in), strided(D), gains, rate=strided(rate), bias=strided(bias), dt=dt)
+            np.testing.assert_array_equal(fast, slow)
+        sigma = np.where(keep_in, -1.0, 1.0)
+        braking_met += bool(((sigma * D > 0) & (sigma * rate < gains.fast_root * sigma * D)).any())
+    assert braking_met > 20  # the numpy fallback was exercised too

@@ -38,6 +38,7 @@ from vfi_drake.control.priorities import PriorityLevel, least_squares_level
 from vfi_drake.control.rows import RowStack
 from vfi_drake.control.tasks.base import TaskEvaluation, TaskInput
 from vfi_drake.core.config import ConfigError, require
+from vfi_drake.core.rhs_kernel import warm_up as warm_up_rhs
 from vfi_drake.core.vfi import VfiGains, lemma1_condition
 
 
@@ -115,6 +116,9 @@ class VfiControllerBase(LeafSystem):
         self.DeclareAbstractOutputPort("diagnostics", lambda: AbstractValue.Make(VfiDiagnostics()),
                                        self._calc_diagnostics, {cache.ticket()})
         self.DeclareVectorOutputPort("status", 1, self._calc_status, {cache.ticket()})
+        # The rows' batch (and its compiled kernels, numba's cache loaded) built here, not in the
+        # first control step.
+        self._rebuild()
 
     # ---------------------------------------------------------------- public API
 
@@ -222,6 +226,7 @@ class VfiControllerBase(LeafSystem):
         self._row_stack = RowStack(self._plant, list(self._task.pairs()),
                                    self._constraints if self.constrained else [])
         self._batch = self._row_stack.batch
+        warm_up_rhs()  # the rows' compiled right-hand sides (vfi_rhs), numba's cache loaded here
         self._task_slice = slice(0, self._task.size)
         self._eye = np.eye(len(self._cols))
         self._dirty = False

@@ -37,6 +37,7 @@ from typing import Literal
 import numpy as np
 
 from vfi_drake.core.config import require, require_nonnegative, require_positive
+from vfi_drake.core.rhs_kernel import first_order_rhs, second_order_rhs
 
 Side = Literal["keep_out", "keep_in"]
 
@@ -96,6 +97,18 @@ def vfi_rhs(
     """
     # A float zeta (or zeta_dot) of 0.0 is not added: x + 0.0 is x (up to the sign of a zero).
     no_zeta = isinstance(zeta, float) and zeta == 0.0
+    if _compiled_case(keep_in, D_tilde) and no_zeta:
+        # The compiled loop (rhs_kernel): the same operations, for 1-D float rows.
+        if order == 1:
+            with_bias = dt > 0.0 and bias is not None
+            if not with_bias or _float_rows(bias, D_tilde):
+                return first_order_rhs(keep_in, D_tilde, gains.eta, bias if with_bias else D_tilde, 0.5 * dt, with_bias)
+        elif order == 2 and isinstance(zeta_dot, float) and zeta_dot == 0.0 and _float_rows(rate, D_tilde) \
+                and _float_rows(bias, D_tilde):
+            out, braking = second_order_rhs(keep_in, D_tilde, rate, bias, gains.eta1, gains.eta2,
+                                            gains.fast_root if gains.braking else 0.0, gains.braking)
+            if not braking:
+                return out
     if order == 1:
         rhs = gains.eta * D_tilde if no_zeta else gains.eta * D_tilde + zeta
         if dt > 0.0 and bias is not None:
@@ -111,6 +124,17 @@ def vfi_rhs(
     else:
         raise ValueError(f"order = {order!r}: must be 1 or 2")
     return np.where(keep_in, -rhs, rhs)
+
+
+def _float_rows(x, like: np.ndarray) -> bool:
+    return isinstance(x, np.ndarray) and x.dtype == np.float64 and x.shape == like.shape and x.flags.c_contiguous
+
+
+def _compiled_case(keep_in, D_tilde) -> bool:
+    """Rows the compiled loops take: 1-D contiguous float ``D̃`` and bool ``keep_in`` alike."""
+    return (isinstance(D_tilde, np.ndarray) and D_tilde.ndim == 1 and D_tilde.dtype == np.float64
+            and D_tilde.flags.c_contiguous and isinstance(keep_in, np.ndarray) and keep_in.dtype == np.bool_
+            and keep_in.shape == D_tilde.shape and keep_in.flags.c_contiguous)
 
 
 def _braking(keep_in, D_tilde, rate, drift, rhs, fast_root):
