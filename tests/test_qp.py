@@ -162,3 +162,25 @@ def test_soft_rows_give_way_and_hard_rows_hold():
         solve_with_soft_rows(H, f, A, b, np.array([True]))
     with pytest.raises(ConfigError, match="weight = 0"):
         solve_with_soft_rows(H, f, A, b, np.array([False, True]), weight=0.0)
+
+
+def test_violation_compiled_loop_gives_the_numpy_residual():
+    """VfiQp.violation (a compiled loop for contiguous float arrays) gives the numpy expression's
+    largest residual bit for bit, and the rows beyond tolerance, with and without the box."""
+    qp = VfiQp(4, QpConfig(solver="clarabel"))
+    rng = np.random.default_rng(2)
+    tol = qp.config.tolerance
+    for trial in range(300):
+        rows = int(rng.integers(0, 6))
+        A, u = rng.normal(size=(rows, 4)), rng.normal(size=4)
+        b = A @ u + rng.normal(size=rows) * (1e-6 if trial % 2 else 1.0)
+        lb, ub = u - np.abs(rng.normal(size=4)), u + np.abs(rng.normal(size=4))
+        if trial % 3 == 0:
+            lb[0] = u[0] + 1e-7 * rng.random()  # the box itself broken
+        res = (A @ u - b) / (1.0 + np.abs(b))
+        want = float(res.max()) if rows else 0.0
+        for box in (False, True):
+            got, violated = qp.violation(u, A, b, lb if box else None, ub if box else None)
+            expect = max(want, float(np.maximum(lb - u, u - ub).max())) if box else want
+            assert got == expect
+            assert violated == ([int(i) for i in np.flatnonzero(res > tol)] if want > tol else [])

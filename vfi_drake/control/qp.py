@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+from numba import njit
 from pydrake.solvers import ClarabelSolver, MathematicalProgram, OsqpSolver, SolverOptions
 
 from vfi_drake.core.config import require, require_positive
@@ -161,6 +162,8 @@ class VfiQp:
             self._module = _import_optional(name)
         if self._solver is not None and not self._solver.available():
             raise RuntimeError(f"solver {name!r} is not available in this Drake build")
+        z = np.zeros(1)
+        _largest_residual(z, z, z, z, z, True)  # compiled or loaded from numba's cache here, not in a solve
         retry = self.config.retry_solver
         self._retry = (VfiQp(n, dataclasses.replace(self.config, solver=retry, retry_solver="none"))
                        if retry != "none" and retry != name else None)
@@ -323,10 +326,17 @@ class VfiQp:
 
 
 def _violation(u, A, b, lb, ub, tolerance: float) -> tuple[float, list[int]]:
+    Au = A @ u
+    arrays = (Au, b, u) + (() if lb is None else (lb, ub))
+    if all(x.dtype == np.float64 and x.ndim == 1 and x.flags.c_contiguous for x in arrays):
+        # One compiled loop (_largest_residual: the numpy expression below, its values).
+        worst = _largest_residual(Au, b, u, u if lb is None else lb, u if ub is None else ub, lb is not None)
+        if not worst > tolerance:
+            return worst, []
     worst = 0.0
     violated: list[int] = []
     if A.shape[0]:
-        res = (A @ u - b) / (1.0 + np.abs(b))
+        res = (Au - b) / (1.0 + np.abs(b))
         worst = float(res.max())
         if worst > tolerance:
             violated = [int(i) for i in np.flatnonzero(res > tolerance)]
@@ -334,6 +344,35 @@ def _violation(u, A, b, lb, ub, tolerance: float) -> tuple[float, list[int]]:
         # One reduction for both sides of the box (max is exact: the same value).
         worst = max(worst, float(np.maximum(lb - u, u - ub).max()))
     return worst, violated
+
+
+@njit(cache=True)
+def _largest_residual(Au, b, u, lb, ub, has_box):
+    """:func:`_violation`'s ``worst``: ``max((A u − b)/(1 + |b|))`` (0 without rows), then
+    Python's ``max`` of that and ``max(maximum(lb − u, u − ub))``, with numpy's NaN propagation."""
+    worst = 0.0
+    if Au.shape[0]:
+        w, nan = -np.inf, False
+        for i in range(Au.shape[0]):
+            r = (Au[i] - b[i]) / (1.0 + abs(b[i]))
+            if r != r:
+                nan = True
+            elif r > w:
+                w = r
+        worst = np.nan if nan else w
+    if has_box:
+        m, nan = -np.inf, False
+        for i in range(u.shape[0]):
+            x, y = lb[i] - u[i], u[i] - ub[i]
+            z = x if x != x else (y if y != y else (x if x >= y else y))  # np.maximum(x, y)
+            if z != z:
+                nan = True
+            elif z > m:
+                m = z
+        box = np.nan if nan else m
+        if box > worst:
+            worst = box
+    return worst
 
 
 def solve_with_soft_rows(H: np.ndarray, f: np.ndarray, A: np.ndarray, b: np.ndarray, soft: np.ndarray,
