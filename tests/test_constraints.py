@@ -184,3 +184,31 @@ def test_unknown_frame_is_named(plant):
     cfg = PlaneConstraintConfig(name="p", point=PointConfig("l_hnad"))
     with pytest.raises(ConfigError, match="l_hnad"):
         cfg.build(plant)
+
+
+def test_torso_arm_select_follows_the_closest_point_rule():
+    """TorsoArmConstraint.select (compiled): the line–line pair while the forearm's closest point to
+    the torso line lies between hand and elbow (not parallel), else the nearer of hand and elbow."""
+    from types import SimpleNamespace
+
+    from vfi_drake.constraints.torso_arm import TorsoArmConstraint
+    from vfi_drake.core.geometry import PARALLEL_EPS, line_to_line_closest_parameters
+
+    rng = np.random.default_rng(4)
+    seen = set()
+    for trial in range(500):
+        X = rng.normal(size=(3, 12))  # rows: line-line (forearm, torso), hand-torso, elbow-torso
+        if trial % 10 == 0:
+            X[0, 9:12] = X[0, 3:6] * 2.0  # parallel
+        values = rng.random(3)
+        xa, xb = X[:, :6], X[:, 6:]
+        s, _ = line_to_line_closest_parameters(xa[:1], xb[:1])
+        la, oa = xa[0, 3:6], xa[0, :3]
+        ends = [float(la @ (xa[i, :3] - oa)) for i in (1, 2)]
+        c = np.cross(la, xb[0, 3:6])
+        inside = c @ c >= PARALLEL_EPS**2 and min(ends) <= s[0] <= max(ends)
+        want = 0 if inside else (1 if values[1] <= values[2] else 2)
+        got = TorsoArmConstraint.select(None, SimpleNamespace(xa=xa, xb=xb, values=values))
+        assert got == want
+        seen.add(got)
+    assert seen == {0, 1, 2}

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import ClassVar, Literal
 
 import numpy as np
+from numba import njit
 from pydrake.geometry import Cylinder, Rgba
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
@@ -65,6 +66,32 @@ def segment_line_distance(a: np.ndarray, b: np.ndarray, o: np.ndarray, d: np.nda
     return float(np.linalg.norm(wa + s * wab))
 
 
+@njit(cache=True)
+def _select(xa, xb, values):
+    """:meth:`TorsoArmConstraint.select` on the pairs' world coordinates (rows: line–line, hand,
+    elbow); sums left to right."""
+    oa0, oa1, oa2, la0, la1, la2 = xa[0, 0], xa[0, 1], xa[0, 2], xa[0, 3], xa[0, 4], xa[0, 5]
+    ob0, ob1, ob2, lb0, lb1, lb2 = xb[0, 0], xb[0, 1], xb[0, 2], xb[0, 3], xb[0, 4], xb[0, 5]
+    c0, c1, c2 = la1 * lb2 - la2 * lb1, la2 * lb0 - la0 * lb2, la0 * lb1 - la1 * lb0
+    cc = c0 * c0 + c1 * c1 + c2 * c2
+    if not cc < _PARALLEL_EPS2:
+        w0, w1, w2 = oa0 - ob0, oa1 - ob1, oa2 - ob2
+        b = la0 * lb0 + la1 * lb1 + la2 * lb2
+        delta = la0 * w0 + la1 * w1 + la2 * w2
+        eps_ = lb0 * w0 + lb1 * w1 + lb2 * w2
+        A = la0 * la0 + la1 * la1 + la2 * la2
+        C = lb0 * lb0 + lb1 * lb1 + lb2 * lb2
+        s_forearm = (b * eps_ - C * delta) / (A * C - b * b)
+        s_hand = la0 * (xa[1, 0] - oa0) + la1 * (xa[1, 1] - oa1) + la2 * (xa[1, 2] - oa2)
+        s_elbow = la0 * (xa[2, 0] - oa0) + la1 * (xa[2, 1] - oa1) + la2 * (xa[2, 2] - oa2)
+        if min(s_hand, s_elbow) <= s_forearm <= max(s_hand, s_elbow):
+            return 0
+    return 1 if values[1] <= values[2] else 2
+
+
+_PARALLEL_EPS2 = PARALLEL_EPS**2
+
+
 class TorsoArmConstraint(Constraint):
     """Torso–forearm self-collision VFI (module docstring)."""
 
@@ -83,6 +110,10 @@ class TorsoArmConstraint(Constraint):
         self._specs = [RowSpec([f"{name}:{m}"], safe**2, np.array([False]), safe, np.array([MEASURE_SQRT]))
                        for m in MODES]
         self.mode = MODES[0]
+        X = np.zeros((3, 12))  # the kernel compiled (or loaded from cache) for the batch's views, here
+        X[:, 3], X[:, 9] = 1.0, 0.0
+        X[0, 10] = 1.0
+        _select(X[:, :6], X[:, 6:], np.zeros(3))
 
     def pairs(self):
         return self._pairs
@@ -93,30 +124,9 @@ class TorsoArmConstraint(Constraint):
 
     def select(self, data) -> int:
         """Index of the pair that defines the row now (0 line–line, 1 hand, 2 elbow)."""
-        # Plain-float arithmetic on 3-vectors: ~10× cheaper than numpy at this size, and this
-        # runs every control step. Same rules as line_to_line_closest_parameters.
-        # Sums written out left to right: sum()'s order (0 + x0 + x1 + x2), without its generator.
-        xa = data.xa.tolist()
-        oa0, oa1, oa2, la0, la1, la2 = xa[0][:6]
-        ob0, ob1, ob2, lb0, lb1, lb2 = data.xb[0, :6].tolist()
-        c0, c1, c2 = la1 * lb2 - la2 * lb1, la2 * lb0 - la0 * lb2, la0 * lb1 - la1 * lb0
-        cc = c0 * c0 + c1 * c1 + c2 * c2
-        parallel = cc < PARALLEL_EPS**2
-        if not parallel:
-            w0, w1, w2 = oa0 - ob0, oa1 - ob1, oa2 - ob2
-            b = la0 * lb0 + la1 * lb1 + la2 * lb2
-            delta = la0 * w0 + la1 * w1 + la2 * w2
-            eps_ = lb0 * w0 + lb1 * w1 + lb2 * w2
-            A = la0 * la0 + la1 * la1 + la2 * la2
-            C = lb0 * lb0 + lb1 * lb1 + lb2 * lb2
-            s_forearm = (b * eps_ - C * delta) / (A * C - b * b)
-            h0, h1, h2 = xa[1][:3]
-            e0, e1, e2 = xa[2][:3]
-            s_hand = la0 * (h0 - oa0) + la1 * (h1 - oa1) + la2 * (h2 - oa2)
-            s_elbow = la0 * (e0 - oa0) + la1 * (e1 - oa1) + la2 * (e2 - oa2)
-            if min(s_hand, s_elbow) <= s_forearm <= max(s_hand, s_elbow):
-                return 0
-        return 1 if data.values[1] <= data.values[2] else 2
+        # Compiled plain-float arithmetic on 3-vectors (this runs every control step). Same rules
+        # as line_to_line_closest_parameters.
+        return int(_select(data.xa, data.xb, data.values))
 
     def choose(self, data) -> tuple[tuple[int, ...], list[str]]:
         i = self.select(data)
