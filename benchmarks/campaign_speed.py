@@ -5,9 +5,10 @@ Two long-lived worker processes, one importing ``vfi_drake`` from the baseline t
 (``--baseline``, put first on ``PYTHONPATH``) and one from this tree, run the same campaign
 episodes (``vfi_drake.runs.campaign.run_episode``, ``mode both``: each seed draws velocity or
 torque) alternately, in ABBA order so that a drift in the machine's load falls on both sides.
-Each worker builds its per-process campaign world (and imports ``scipy.sparse``, which pydrake
-imports at a program's first constraint) before the first timed episode, as a campaign worker does
-once. An episode's wall time is its ``run_episode`` call (scenario, controller, scene
+Each worker builds its per-process campaign world and runs three warm-up episodes (seeds 1 and 2
+velocity, seed 1 torque: pydrake's lazy ``scipy.sparse`` import, numba kernels compiled or loaded
+from their cache at the first step that needs them — 14 s for the scene-feature kernel with an
+empty cache —, first calls) before the first timed episode: a campaign worker's one-time costs. An episode's wall time is its ``run_episode`` call (scenario, controller, scene
 models, the closed loop and the referee's scoring). Per seed the two verdicts (mode, crash,
 violations, penetrations, moving-obstacle violations, Lemma 1's premise, within the guarantee)
 must match. ``--whole-body N`` also runs ``vfi-drake whole-body``'s velocity CQP N times per side,
@@ -63,11 +64,12 @@ for line in sys.stdin:
     t = time.perf_counter()
     if cmd[0] == "world":
         get_world()
-        # pydrake's MathematicalProgram imports scipy.sparse at its first linear constraint: a
-        # one-time cost of the process (0.2-0.5 s here), paid before the timed episodes on both
-        # sides, like the world.
-        import scipy.sparse  # noqa: F401
-        out = {}
+        # A worker's one-time costs, paid before the timed episodes on both sides like the world:
+        # pydrake's import of scipy.sparse at a program's first constraint, numba kernels compiled
+        # (or loaded from their cache) at the first step that needs them, first calls. Episodes of
+        # seeds outside the campaign's; seed 2's velocity episode reaches the scene-feature kernel.
+        warm = [run_episode(s, m) for s, m in ((1, "velocity"), (2, "velocity"), (1, "torque"))]
+        out = {"warm_up_crashes": sum("crash" in r for r in warm)}
     elif cmd[0] == "episode":
         r = run_episode(int(cmd[1]), "both")
         out = {"seed": int(cmd[1]), "crash": "crash" in r, "steps": r.get("steps"),
@@ -137,8 +139,7 @@ def measure(baseline: Path, episodes: int, master_seed: int, whole_body: int) ->
     workers = {"baseline": Worker(baseline), "ours": Worker(None)}
     loads = [os.getloadavg()[0]]
     try:
-        for w in workers.values():
-            w.ask("world")
+        warm_up = {k: w.ask("world") for k, w in workers.items()}
         runs: dict = {"baseline": [], "ours": []}
         for i, order in abba(len(seeds)):
             for side in order:
@@ -169,7 +170,7 @@ def measure(baseline: Path, episodes: int, master_seed: int, whole_body: int) ->
               "ratio": ratio, "target": CAMPAIGN_GOAL,
               "status": "met" if ratio >= CAMPAIGN_GOAL and all_match else "not met",
               "verdicts_match": all_match}]
-    out = {"goals": goals, "episodes": matches, "modules": modules, "load_avg_1min": loads}
+    out = {"goals": goals, "episodes": matches, "modules": modules, "load_avg_1min": loads, "world_and_warm_up": warm_up}
     if whole_body:
         import numpy as np
 
