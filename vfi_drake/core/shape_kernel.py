@@ -19,6 +19,8 @@ and returns the time.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -31,6 +33,18 @@ _FACE_SLACK = 1e-9  # as shape_features: slack on the polytope's face tests
 
 
 @njit(cache=True)
+def _fmax(a, b):
+    """``max(a, b)`` of two floats (the builtin's generic typing costs compile time)."""
+    return a if a > b else b
+
+
+@njit(cache=True)
+def _clip(x, lo, hi):
+    """``np.clip`` of one float."""
+    return lo if x < lo else (hi if x > hi else x)
+
+
+@njit(cache=True)
 def _closest_on_triangle(x, a, b, c, out):
     """Ericson's closest point of triangle ``(a, b, c)`` to ``x`` into ``out`` (closest_points)."""
     ab0, ab1, ab2 = b[0] - a[0], b[1] - a[1], b[2] - a[2]
@@ -38,12 +52,12 @@ def _closest_on_triangle(x, a, b, c, out):
     d1 = ab0 * (x[0] - a[0]) + ab1 * (x[1] - a[1]) + ab2 * (x[2] - a[2])
     d2 = ac0 * (x[0] - a[0]) + ac1 * (x[1] - a[1]) + ac2 * (x[2] - a[2])
     if d1 <= 0.0 and d2 <= 0.0:
-        out[:] = a
+        out[0], out[1], out[2] = a[0], a[1], a[2]
         return
     d3 = ab0 * (x[0] - b[0]) + ab1 * (x[1] - b[1]) + ab2 * (x[2] - b[2])
     d4 = ac0 * (x[0] - b[0]) + ac1 * (x[1] - b[1]) + ac2 * (x[2] - b[2])
     if d3 >= 0.0 and d4 <= d3:
-        out[:] = b
+        out[0], out[1], out[2] = b[0], b[1], b[2]
         return
     vc = d1 * d4 - d3 * d2
     if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
@@ -53,7 +67,7 @@ def _closest_on_triangle(x, a, b, c, out):
     d5 = ab0 * (x[0] - c[0]) + ab1 * (x[1] - c[1]) + ab2 * (x[2] - c[2])
     d6 = ac0 * (x[0] - c[0]) + ac1 * (x[1] - c[1]) + ac2 * (x[2] - c[2])
     if d6 >= 0.0 and d5 <= d6:
-        out[:] = c
+        out[0], out[1], out[2] = c[0], c[1], c[2]
         return
     vb = d5 * d2 - d1 * d6
     if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
@@ -85,7 +99,7 @@ def _point_core(kind, half, radius, planes, rim_m, rim_o, tri, tri_face, verts, 
         s_max = s[f]
         n[0], n[1], n[2] = planes[f, 0], planes[f, 1], planes[f, 2]
         if s_max <= 0.0:
-            c[:] = x
+            c[0], c[1], c[2] = x[0], x[1], x[2]
             return s_max - radius
         for k in range(3):
             c[k] = x[k] - s_max * n[k]
@@ -98,14 +112,14 @@ def _point_core(kind, half, radius, planes, rim_m, rim_o, tri, tri_face, verts, 
                 break
         if on_face:
             return s_max - radius
-        upper2 = np.inf
+        upper2 = math.inf
         for v in range(verts.shape[0]):
             e0, e1, e2 = x[0] - verts[v, 0], x[1] - verts[v, 1], x[2] - verts[v, 2]
             dd = e0 * e0 + e1 * e1 + e2 * e2
             if dd < upper2:
                 upper2 = dd
-        upper = np.sqrt(upper2)
-        best2 = np.inf
+        upper = math.sqrt(upper2)
+        best2 = math.inf
         for t in range(tri.shape[0]):
             st = s[tri_face[t]]
             if st > -_FACE_SLACK and st <= upper + _FACE_SLACK:
@@ -114,20 +128,20 @@ def _point_core(kind, half, radius, planes, rim_m, rim_o, tri, tri_face, verts, 
                 dd = r0 * r0 + r1 * r1 + r2 * r2
                 if dd < best2:
                     best2 = dd
-                    c[:] = cp
+                    c[0], c[1], c[2] = cp[0], cp[1], cp[2]
         r0, r1, r2 = x[0] - c[0], x[1] - c[1], x[2] - c[2]
-        dist = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-        q = max(dist, 1e-300)
+        dist = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+        q = _fmax(dist, 1e-300)
         n[0], n[1], n[2] = r0 / q, r1 / q, r2 / q
         return dist - radius
     for k in range(3):
-        c[k] = min(max(x[k], -half[k]), half[k])
+        c[k] = _clip(x[k], -half[k], half[k])
     r0, r1, r2 = x[0] - c[0], x[1] - c[1], x[2] - c[2]
-    dist = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    dist = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
     if dist > 1e-12:
         n[0], n[1], n[2] = r0 / dist, r1 / dist, r2 / dist
         return dist - radius
-    n[:] = 0.0
+    n[0], n[1], n[2] = 0.0, 0.0, 0.0
     if kind == 0:
         axis = 0
         for k in range(1, 3):
@@ -148,7 +162,7 @@ def _place(R, o, p, out):
 
 @njit(cache=True)
 def _vertex_feature(R_v, o_v, vert, r_v, R_s, o_s, kind, half, radius, planes, rim_m, rim_o, tri, tri_face,
-                    verts, far, d_out, n_out, pv_out, ps_out, x, nS, cS, s, cp):
+                    verts, far, n_out, pv_out, ps_out, x, nS, cS, s, cp):
     """A vertex of one shape (pose ``R_v, o_v``, ball ``r_v``) against the other's solid: the
     distance, the normal from the solid to the vertex, the vertex and the solid's core point."""
     _place(R_v, o_v, vert, pv_out)
@@ -156,10 +170,10 @@ def _vertex_feature(R_v, o_v, vert, r_v, R_s, o_s, kind, half, radius, planes, r
         x[j] = ((pv_out[0] - o_s[0]) * R_s[0, j] + (pv_out[1] - o_s[1]) * R_s[1, j]
                 + (pv_out[2] - o_s[2]) * R_s[2, j])
     d = _point_core(kind, half, radius, planes, rim_m, rim_o, tri, tri_face, verts, x, far + r_v, nS, cS, s, cp)
-    d_out[0] = d - r_v
     for j in range(3):
         n_out[j] = R_s[j, 0] * nS[0] + R_s[j, 1] * nS[1] + R_s[j, 2] * nS[2]
     _place(R_s, o_s, cS, ps_out)
+    return d - r_v
 
 
 @njit(cache=True)
@@ -179,12 +193,15 @@ def feature_kernel(XA, XB, md, ids, kA, halfA, radA, planesA, rimmA, rimoA, triA
     count = np.zeros(P, dtype=np.int64)
     keep = np.zeros((P, m), dtype=np.bool_)
     x, nS, cS, cp = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-    s = np.empty(max(planesA.shape[0], planesB.shape[0], 1))
+    s = np.empty(planesA.shape[0] + planesB.shape[0] + 1)
     a0, a1, b0, b1 = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    RAk, RBk, oAk, oBk = np.empty((3, 3)), np.empty((3, 3)), np.empty(3), np.empty(3)
     for k in range(P):
         far = md[k]
-        RAk, oAk = np.ascontiguousarray(XA[k, :3, :3]), np.ascontiguousarray(XA[k, :3, 3])
-        RBk, oBk = np.ascontiguousarray(XB[k, :3, :3]), np.ascontiguousarray(XB[k, :3, 3])
+        for a in range(3):  # this pose's rotations and origins, as C-ordered scratch arrays
+            oAk[a], oBk[a] = XA[k, a, 3], XB[k, a, 3]
+            for b in range(3):
+                RAk[a, b], RBk[a, b] = XA[k, a, b], XB[k, a, b]
         w = 0
         for j in range(m):
             i = ids[j]
@@ -198,8 +215,8 @@ def feature_kernel(XA, XB, md, ids, kA, halfA, radA, planesA, rimmA, rimoA, triA
                     Rv, ov, vert, rv, Rs, os_, pv, ps, sign = (RBk, oBk, vertsB[i - VA], radB, RAk, oAk, pB[k, j],
                                                                pA[k, j], -1.0)
                     ks, hs, rs, pls, rms, ros, trs, tfs, vss = kA, halfA, radA, planesA, rimmA, rimoA, triA, tfA, vertsA
-                _vertex_feature(Rv, ov, vert, rv, Rs, os_, ks, hs, rs, pls, rms, ros, trs, tfs, vss, far,
-                                d[k, j:j + 1], n[k, j], pv, ps, x, nS, cS, s, cp)
+                d[k, j] = _vertex_feature(Rv, ov, vert, rv, Rs, os_, ks, hs, rs, pls, rms, ros, trs, tfs, vss, far,
+                                          n[k, j], pv, ps, x, nS, cS, s, cp)
                 if sign < 0.0:
                     for q in range(3):
                         n[k, j, q] = -n[k, j, q]
@@ -219,23 +236,23 @@ def feature_kernel(XA, XB, md, ids, kA, halfA, radA, planesA, rimmA, rimoA, triA
                 c = u0 * r0 + u1 * r1 + u2 * r2
                 f = w0 * r0 + w1 * r1 + w2 * r2
                 denom = a * e - b * b
-                sp = (b * f - c * e) / denom if denom > 1e-18 * max(a * e, 1e-300) else 0.0
-                sp = min(max(sp, 0.0), 1.0)
+                sp = (b * f - c * e) / denom if denom > 1e-18 * _fmax(a * e, 1e-300) else 0.0
+                sp = _clip(sp, 0.0, 1.0)
                 t = (b * sp + f) / e if e > 0.0 else 0.0
-                tc = min(max(t, 0.0), 1.0)
+                tc = _clip(t, 0.0, 1.0)
                 if t != tc:
-                    sp = min(max((b * tc - c) / a if a > 0.0 else 0.0, 0.0), 1.0)
+                    sp = _clip((b * tc - c) / a if a > 0.0 else 0.0, 0.0, 1.0)
                 pa0, pa1, pa2 = a0[0] + sp * u0, a0[1] + sp * u1, a0[2] + sp * u2
                 pb0, pb1, pb2 = b0[0] + tc * w0, b0[1] + tc * w1, b0[2] + tc * w2
                 g0, g1, g2 = pa0 - pb0, pa1 - pb1, pa2 - pb2
-                dist = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+                dist = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
                 d[k, j] = dist - radA - radB
-                q = max(dist, 1e-300)
+                q = _fmax(dist, 1e-300)
                 n[k, j, 0], n[k, j, 1], n[k, j, 2] = g0 / q, g1 / q, g2 / q
                 pA[k, j, 0], pA[k, j, 1], pA[k, j, 2] = pa0, pa1, pa2
                 pB[k, j, 0], pB[k, j, 1], pB[k, j, 2] = pb0, pb1, pb2
                 c0, c1, c2 = u1 * w2 - u2 * w1, u2 * w0 - u0 * w2, u0 * w1 - u1 * w0
-                sin2 = (c0 * c0 + c1 * c1 + c2 * c2) / max(a * e, 1e-300)
+                sin2 = (c0 * c0 + c1 * c1 + c2 * c2) / _fmax(a * e, 1e-300)
                 keep[k, j] = (sp > _INTERIOR and sp < 1 - _INTERIOR and tc > _INTERIOR and tc < 1 - _INTERIOR
                               and sin2 > _PARALLEL_SIN**2 and dist > 1e-12 and d[k, j] < far)
             if keep[k, j]:  # compact in place: w <= j, so nothing not yet read is overwritten
