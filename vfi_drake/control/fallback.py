@@ -45,6 +45,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from vfi_drake.control.config import ControllerConfig
 from vfi_drake.control.diagnostics import VfiDiagnostics
@@ -310,11 +311,12 @@ def curvature_at_command(qp: StepQp, attempt: Attempt) -> Attempt | None:
     A, b, dt = qp.A, qp.b, qp.dt
     screen = qp.curvature_screen(u1) if qp.curvature_screen is not None else None
     if screen is not None:
-        half = 0.5 * dt * screen.s
-        b_s = screen.b0 + half
-        # A_t u₁ − b_t of the re-check's rows, A_t = A + dt·dA, b_t = b0 + ½dt·dA u₁, dA u₁ ≈ s.
+        # A_t u₁ − b_t of the re-check's rows, A_t = A + dt·dA, b_t = b0 + ½dt·dA u₁, dA u₁ ≈ s:
+        # any(A u₁ + ½dt·s − b0 > fraction·tol·(1 + |b0 + ½dt·s|)), in one compiled loop.
         A_u1 = A @ u1 if screen.A_u1 is None else screen.A_u1
-        if not (A_u1 + half - screen.b0 > CURVATURE_SCREEN_FRACTION * cfg.qp.tolerance * (1.0 + np.abs(b_s))).any():
+        if not _screen_breaks(np.ascontiguousarray(A_u1, dtype=float), np.ascontiguousarray(screen.s, dtype=float),
+                              np.ascontiguousarray(screen.b0, dtype=float), 0.5 * dt,
+                              CURVATURE_SCREEN_FRACTION * cfg.qp.tolerance):
             return None
     h = CURVATURE_FD_STEP / speed
     rows = qp.rows_at_command(u1, h)
@@ -339,6 +341,21 @@ def curvature_at_command(qp: StepQp, attempt: Attempt) -> Attempt | None:
         diag.solver_status = f"{res.status} (curvature at the command)"
         diag.unsatisfied = [qp.names[i] for i in np.flatnonzero(broken)]
     return dataclasses.replace(attempt, result=res, A=A2, b=b2, moving=np.concatenate([attempt.moving, attempt.moving]))
+
+
+@njit(cache=True)
+def _screen_breaks(A_u1, s, b0, half_dt, margin):
+    """``any(A_u1 + h − b0 > margin·(1 + |b0 + h|))`` with ``h = half_dt·s`` (the numpy
+    expression's operations, in its order)."""
+    for i in range(A_u1.shape[0]):
+        h = half_dt * s[i]
+        if A_u1[i] + h - b0[i] > margin * (1.0 + abs(b0[i] + h)):
+            return True
+    return False
+
+
+_z = np.zeros(1)
+_screen_breaks(_z, _z, _z, 0.01, 5e-7)  # compiled (or loaded from numba's cache) at import, not in a step
 
 
 # ---------------------------------------------------------------- fallback commands
