@@ -365,7 +365,8 @@ class DistanceBatch:
             self._screen_key = key
             self._screen_of = (np.ascontiguousarray(self._bound_C[pairs]), np.ascontiguousarray(self._internal[pairs]))
         C, rows = self._screen_of
-        return screen_need_kernel(values, X, pairs, rows, C, np.ascontiguousarray(A_u1, dtype=float),
+        return screen_need_kernel(np.ascontiguousarray(values), np.ascontiguousarray(X), pairs, rows, C,
+                                  np.ascontiguousarray(A_u1, dtype=float),
                                   np.ascontiguousarray(b0, dtype=float), float(speed_l1), float(dt), float(tolerance),
                                   float(fraction))
 
