@@ -6,6 +6,8 @@ mode (cup_on_table.yaml, 50 Hz, kinematic), both through vfi_drake.runs.closed_l
 each requested QP backend. Goal: the torque experiment ≥ 5× real time with the fastest backend.
 ``--repeat N`` measures N times and judges the goal on the quietest repetition (the fastest
 velocity run, a fixed workload); ``--json PATH`` writes every repetition with its load averages.
+Each scenario and solver first runs once untimed (``--no-warm-up`` skips it), so that a process's
+one-time costs (numba kernels compiled at the first step that needs them) stay out of the figures.
 
 Each torque run is also replayed without its controller (``station_replay``): the station
 driven by the run's logged torques (a C++ zero-order-hold source), with the closed loop's step
@@ -15,6 +17,7 @@ Every run also gives ``realtime_factor_cpu`` (sim s / the process's CPU s over t
 window), which time spent waiting for a core on a loaded machine does not inflate.
 
     python benchmarks/sim_speed.py [--solvers osqp daqp] [--torque-duration 5] [--repeat 3] [--json out.json]
+                                   [--no-warm-up]
 """
 
 from __future__ import annotations
@@ -117,6 +120,18 @@ def measure(solvers: list[str], torque_duration: float | None) -> dict:
     return rep
 
 
+def warm_up(solvers: list[str], torque_duration: float | None) -> None:
+    """One untimed run of each measured scenario and solver: a process's one-time costs (numba
+    kernels compiled, or loaded from their cache, at the first step that needs them; lazy
+    imports; first calls) stay out of the timed runs."""
+    for solver in solvers:
+        for name in ("cup_on_table", "cup_on_table_torque"):
+            s = with_solver(load_scenario(name), solver)
+            if name.endswith("torque") and torque_duration:
+                s = s.replace(duration=torque_duration)
+            simulate(s)
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--solvers", nargs="*", default=None)
@@ -124,8 +139,12 @@ def main(argv=None) -> dict:
                     help="simulate only this many seconds of the torque run (default: full 30 s)")
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--json", type=Path, default=None, help="write the result to this file")
+    ap.add_argument("--no-warm-up", action="store_true",
+                    help="skip the untimed warm-up run of each scenario and solver")
     args = ap.parse_args(argv)
     solvers = args.solvers or available_solvers()
+    if not args.no_warm_up:
+        warm_up(solvers, args.torque_duration)
     reps = [measure(solvers, args.torque_duration) for _ in range(args.repeat)]
 
     def velocity_best(rep):
