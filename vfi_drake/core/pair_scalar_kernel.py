@@ -7,7 +7,8 @@ from the rows ``X`` (k, 12) and their velocities ``Xd``, row ``i`` of kind ``cod
 operation in the same order (IEEE double, no fused multiply-adds: numba's default), so the results
 are those kernels' bit for bit (``tests/test_pair_scalar_kernel.py`` checks it on random rows,
 the parallel branch of line–line included). The Python kernels cost ~3 µs a simple pair and
-~4–6 µs a line pair in the interpreter; this costs ~1 µs for the paper's three torso–arm pairs.
+~4–6 µs a line pair in the interpreter; this call costs ~2.4 µs for the paper's three
+torso–arm pairs (11.7 µs before, thread CPU at load 2).
 
 The first call compiles the kernel (a few seconds without numba's cache beside this file).
 """

@@ -2,8 +2,8 @@
 ``@njit(cache=True)``) for the common case: 1-D float rows, no obstacle-motion term, and (second
 order) no row where the braking bound applies. The same elementwise operations in the same order
 as the numpy expression (IEEE double, no fused multiply-adds: numba's default), so the same bits
-(``tests/test_vfi.py`` compares them on random rows); a dozen rows cost ~1 µs instead of the
-numpy expression's 6–10 array calls. :func:`~vfi_drake.core.vfi.vfi_rhs` falls back to numpy
+(``tests/test_vfi.py`` compares them on random rows); the paper's 15 rows: vfi_rhs 3.2 µs with
+its checks instead of 6.9 µs for the numpy expression's 6–10 array calls (thread CPU, load ~3). :func:`~vfi_drake.core.vfi.vfi_rhs` falls back to numpy
 for every other case, the braking rows included.
 """
 
