@@ -17,6 +17,7 @@ are read on a context of their own, so the scene model and its kinematics stay a
 from __future__ import annotations
 
 import numpy as np
+from vfi_drake.core.shape_batch import warm_up as warm_up_features
 from vfi_drake.core.shape_cache import FeatureCache
 from vfi_drake.core.shape_features import ConvexCore, pair_features
 
@@ -45,6 +46,8 @@ class FeatureRows:
         self._labels: dict = {}
         #: Per featured slot, its bodies' plant indices (A, B): read once, not per feature and step.
         self._body_index = {i: (int(bodies[ga].index()), int(bodies[gb].index())) for i, (ga, gb) in featured.items()}
+        if featured:
+            warm_up_features()  # the feature kernel compiled (or loaded from numba's cache) here, not in a step
 
     def _unique_bodies(self, pairs) -> list:
         """The bodies of ``(slot, side)`` entries, each once, in first-seen order."""

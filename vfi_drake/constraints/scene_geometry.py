@@ -13,7 +13,7 @@ from pydrake.multibody.tree import BodyIndex
 
 from vfi_drake.core.geometry import cross
 from vfi_drake.core.kinematics import FrameKinematics
-from vfi_drake.core.row_kernel import NO_BIAS, normal_rows_kernel, witness_rows_kernel
+from vfi_drake.core.row_kernel import NO_BIAS, normal_rows_kernel, warm_up as warm_up_rows, witness_rows_kernel
 from vfi_drake.core.shape_features import ConvexCore, box_core, capsule_core, cylinder_core, polytope_core, sphere_core
 
 
@@ -80,6 +80,7 @@ class SceneKinematics:
         self._slot = {int(b.index()): self._kin.slot(b.body_frame()) for b in bodies}
         self._fresh = False
         self._other = None
+        warm_up_rows()  # the row kernels compiled (or loaded from numba's cache) here, not in a step
 
     def invalidate(self) -> None:
         self._fresh = False
