@@ -151,33 +151,45 @@ def margins_table(verdict: Verdict) -> str:
     return "\n".join(lines)
 
 
-def provenance(command: str) -> dict:
-    """Where a run's artefact comes from, for its JSON: the ``command``, the commit of the code that
-    ran and the files modified on top of it (read-only git queries; ``None`` outside a checkout),
-    the machine (CPU model, cores, Python, Drake) and its 1-min load average at the start."""
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo``; ``platform.processor()`` where there is none)."""
     cpu = platform.processor()
     with contextlib.suppress(OSError):
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    out: dict = {"command": command, "commit": None, "git_modified": [],
-                 "started_utc": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")}
+                return line.split(":", 1)[1].strip()
+    return cpu
+
+
+def code_state() -> tuple[str | None, list[str]] | None:
+    """The commit of the code that runs and the tracked files modified on top of it (read-only
+    git queries in this package's directory); ``None`` outside a checkout or without git."""
     try:
         here = Path(__file__).resolve().parent
         git = lambda *a: subprocess.run(["git", *a], cwd=here, capture_output=True, text=True, timeout=10).stdout  # noqa: E731
-        out["commit"] = git("rev-parse", "--short", "HEAD").strip() or None
-        out["git_modified"] = [ln[3:] for ln in git("status", "--porcelain", "--untracked-files=no").splitlines() if ln]
+        commit = git("rev-parse", "--short", "HEAD").strip() or None
+        return commit, [ln[3:] for ln in git("status", "--porcelain", "--untracked-files=no").splitlines() if ln]
     except (OSError, ValueError, subprocess.SubprocessError):
-        pass  # not a git checkout, or git missing
+        return None
+
+
+def provenance(command: str) -> dict:
+    """Where a run's artefact comes from, for its JSON: the ``command``, the commit of the code that
+    ran and the files modified on top of it (:func:`code_state`; ``None`` outside a checkout),
+    the machine (CPU model, cores, Python, Drake) and its 1-min load average at the start."""
+    out: dict = {"command": command, "commit": None, "git_modified": [],
+                 "started_utc": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")}
+    state = code_state()
+    if state is not None:
+        out["commit"], out["git_modified"] = state
     drake = None
     with contextlib.suppress(importlib.metadata.PackageNotFoundError):
         drake = importlib.metadata.version("drake")
-    out["machine"] = {"cpu": cpu, "cpus": os.cpu_count(), "python": platform.python_version(), "drake": drake,
+    out["machine"] = {"cpu": cpu_model(), "cpus": os.cpu_count(), "python": platform.python_version(), "drake": drake,
                       "load_avg_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None}
     return out
 
 
-__all__ = ["provenance", "summarize", "write_csv", "write_rows_csv", "summary_table", "margins_table", "joint_limit_violation",
+__all__ = ["provenance", "cpu_model", "code_state", "summarize", "write_csv", "write_rows_csv", "summary_table", "margins_table", "joint_limit_violation",
            "measures_of",
            "SUMMARY_COLUMNS", "TASK_TOLERANCE_M"]

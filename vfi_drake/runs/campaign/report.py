@@ -3,12 +3,9 @@ violations with their replay commands, QP fallback counts, timing and the machin
 
 from __future__ import annotations
 
-import contextlib
 import os
 import platform
-import subprocess
 from collections import Counter
-from pathlib import Path
 
 import numpy as np
 
@@ -22,24 +19,17 @@ from vfi_drake.runs.campaign.params import (
     TORQUE_TIME_STEP_S,
 )
 from vfi_drake.runs.campaign.stream import VERDICTS, verdict_of
+from vfi_drake.runs.reports import code_state, cpu_model
 
 
 def _machine() -> dict:
     """The machine and the code a campaign ran on, so its timings can be compared."""
-    cpu = platform.processor()
-    with contextlib.suppress(OSError):
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    out = {"cpu": cpu, "cpus": os.cpu_count(), "python": platform.python_version(), "system": platform.system()}
-    try:  # which code ran: the commit and the files modified on top of it (read-only git queries)
-        here = Path(__file__).resolve().parent
-        run = lambda *a: subprocess.run(["git", *a], cwd=here, capture_output=True, text=True, timeout=10).stdout  # noqa: E731
-        out["git_commit"] = run("rev-parse", "--short", "HEAD").strip() or None
-        out["git_modified"] = [ln[3:] for ln in run("status", "--porcelain", "--untracked-files=no").splitlines() if ln]
-    except (OSError, ValueError, subprocess.SubprocessError):
+    out = {"cpu": cpu_model(), "cpus": os.cpu_count(), "python": platform.python_version(), "system": platform.system()}
+    state = code_state()  # which code ran: the commit and the files modified on top of it
+    if state is None:
         out["git_commit"] = None  # not a git checkout, or git missing
+    else:
+        out["git_commit"], out["git_modified"] = state
     return out
 
 
