@@ -127,23 +127,29 @@ def _torque_trajectory(make_plant, steps: int = 300):
     return np.array(out), plant, plant.GetMyContextFromRoot(sim.get_context())
 
 
-def test_unsampled_output_ports_step_the_same_physics_as_drakes_default():
-    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+def parsed_plant(config):
+    """A ``make_plant`` for :func:`_torque_trajectory`: the torque scenario's plant parsed afresh
+    into the builder with the plant config ``config(time_step)``."""
+    from pydrake.multibody.plant import AddMultibodyPlant
 
     from vfi_drake.robot.scene import add_scene
+
+    def make(scenario, builder):
+        plant, _ = AddMultibodyPlant(config(scenario.time_step), builder)
+        add_scene(plant, scenario, joint_limits=scenario.plant_joint_limits)
+        plant.Finalize()
+        plant.SetDefaultPositions(scenario.initial_q())
+        return plant
+    return make
+
+
+def test_unsampled_output_ports_step_the_same_physics_as_drakes_default():
+    from pydrake.multibody.plant import MultibodyPlantConfig
+
     from vfi_drake.robot.station import physics_config
 
-    def plant_with(config):
-        def make(scenario, builder):
-            plant, _ = AddMultibodyPlant(config(scenario.time_step), builder)
-            add_scene(plant, scenario, joint_limits=scenario.plant_joint_limits)
-            plant.Finalize()
-            plant.SetDefaultPositions(scenario.initial_q())
-            return plant
-        return make
-
-    ours, plant, ctx = _torque_trajectory(plant_with(physics_config))
-    default, _, _ = _torque_trajectory(plant_with(lambda dt: MultibodyPlantConfig(time_step=dt)))
+    ours, plant, ctx = _torque_trajectory(parsed_plant(physics_config))
+    default, _, _ = _torque_trajectory(parsed_plant(lambda dt: MultibodyPlantConfig(time_step=dt)))
     assert not physics_config(0.001).use_sampled_output_ports and MultibodyPlantConfig().use_sampled_output_ports
     # Contact acted during the fall (else the comparison would not cover the contact solver).
     assert plant.get_contact_results_output_port().Eval(ctx).num_point_pair_contacts() > 0
@@ -217,19 +223,9 @@ def test_cloned_physics_steps_the_same_as_a_freshly_parsed_plant():
     # Stations clone a per-process prototype of the plant and SceneGraph (robot/scene.py's
     # scene_prototype); two stations in a row, each stepped under zero torque, must give the
     # states a plant parsed afresh gives, bit for bit, through contact.
-    from pydrake.multibody.plant import AddMultibodyPlant
-
-    from vfi_drake.robot.scene import add_scene
     from vfi_drake.robot.station import physics_config
 
-    def fresh(scenario, builder):
-        plant, _ = AddMultibodyPlant(physics_config(scenario.time_step), builder)
-        add_scene(plant, scenario, joint_limits=scenario.plant_joint_limits)
-        plant.Finalize()
-        plant.SetDefaultPositions(scenario.initial_q())
-        return plant
-
-    expected, _, _ = _torque_trajectory(fresh, steps=150)
+    expected, _, _ = _torque_trajectory(parsed_plant(physics_config), steps=150)
     scenario = load_scenario("cup_on_table_torque")
     for _ in range(2):
         states = [station.GetOutputPort("state").Eval(ctx).copy() for station, ctx in _slump(scenario, steps=150)]
