@@ -44,7 +44,10 @@ def features_at(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB: 
 
 def warm_up() -> float:
     """Compile (or load from numba's cache) the kernel through :func:`features_at`, which gives it
-    its one signature; returns the seconds it took."""
+    its one signature; returns the seconds it took (0 when this process has it already: every
+    scene-collision constraint built calls this)."""
+    if feature_kernel.signatures:
+        return 0.0
     t0 = time.perf_counter()
     cores = (box_core([0.1, 0.2, 0.3]), cylinder_core(0.05, 0.2), capsule_core(0.02, 0.1), sphere_core(0.03))
     X_B = np.eye(4)
