@@ -81,8 +81,9 @@ def goals_in_control(stats, hw) -> int:
     return int(np.count_nonzero((t >= hw.phase_times["control_start"]) & (t <= hw.phase_times["control_end"])))
 
 
-def wait_until(predicate, timeout_s: float = 5.0):
-    """Poll until ``predicate()`` is truthy; the timeout only turns a hang into a failure."""
+def wait_until(predicate, timeout_s: float = 60.0):
+    """Poll until ``predicate()`` is truthy; the timeout only turns a hang into a failure, so it
+    is far longer than any loaded machine needs."""
     deadline = time.monotonic() + timeout_s
     while not predicate():
         assert time.monotonic() < deadline, "state not reached"
@@ -303,7 +304,7 @@ def test_the_driver_releases_the_servos_when_the_control_process_dies():
             assert mine.recv() == []
             assert all(s["torque"] for s in emu.snapshot().values())
             os.kill(proc.pid, signal.SIGKILL)  # no atexit, no finally: the driver is on its own
-            wait_until(lambda: not any(s["torque"] for s in emu.snapshot().values()), timeout_s=10.0)
+            wait_until(lambda: not any(s["torque"] for s in emu.snapshot().values()))
         finally:
             proc.kill()
             proc.join(5.0)

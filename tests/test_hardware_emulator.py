@@ -123,8 +123,9 @@ def dxl():
     return pypot.dynamixel
 
 
-def wait_until(predicate, timeout_s: float = 5.0):
-    """Poll until ``predicate()`` is truthy; the timeout only turns a hang into a failure."""
+def wait_until(predicate, timeout_s: float = 60.0):
+    """Poll until ``predicate()`` is truthy; the timeout only turns a hang into a failure, so it
+    is far longer than any loaded machine needs."""
     deadline = time.monotonic() + timeout_s
     while not (value := predicate()):
         assert time.monotonic() < deadline, "condition not reached"
@@ -143,9 +144,16 @@ def test_pypot_dxlio_talks_to_the_emulated_poppy_bus(dxl):
             assert limits[44] == pytest.approx((-148.0, 1.0), abs=0.1)  # l_elbow_y, in raw degrees
             pos = io.get_present_position(POPPY_IDS)  # one SYNC_READ
             assert all(abs(p) < 0.2 for p in pos)
+            # A SYNC_WRITE has no reply, and pypot flushes the port before its next transfer: on
+            # a loaded machine that flush can discard the write before the emulator has read it.
+            # So after each write, wait for the emulator to take it (over its control pipe, no
+            # pypot transfer in between) before pypot reads it back.
             io.enable_torque(POPPY_IDS)
+            wait_until(lambda: all(s["torque"] for s in emu.snapshot().values()))
             assert all(io.is_torque_enabled(POPPY_IDS))
             io.set_goal_position({41: 30.0, 36: -20.0})
+            wait_until(lambda: (lambda s: abs(s[41]["goal_deg"] - 30.0) < 0.2 and abs(s[36]["goal_deg"] + 20.0) < 0.3)(
+                emu.snapshot()))
             wait_until(lambda: all(abs(a - b) < 0.3 for a, b in zip(io.get_present_position([41, 36]), (30.0, -20.0))))
             snap = emu.snapshot()
             assert snap[41]["position_deg"] == pytest.approx(30.0, abs=0.3) and snap[36]["torque"]
