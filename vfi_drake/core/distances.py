@@ -24,12 +24,15 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from vfi_drake.core.geometry import CURVATURE_KERNELS, PAIR_KERNELS, PAIR_KINDS, cross, vecdot
+from vfi_drake.core.geometry import CURVATURE_KERNELS, PAIR_KERNELS, PAIR_KINDS, vecdot
 from vfi_drake.core.kinematics import FrameKinematics, check_frame_in_plant
+from vfi_drake.core.motion_kernel import distance_rows_kernel
 from vfi_drake.core.pair_scalar import QUADRATIC_KINDS, SCALAR_MAX_PAIRS, quadratic_kernel
 from vfi_drake.core.pair_scalar_kernel import KIND_CODES, scalar_group_kernel
 from vfi_drake.core.primitives import Line, Plane, Point, Primitive
 from vfi_drake.core.screen_kernel import curvature_rows_kernel, screen_need_kernel
+
+_NO_CURV = np.zeros(0)  # the rows kernel's curvatures without bias
 
 #: Pair kind -> required (type of a, type of b).
 PAIR_TYPES: dict[str, tuple[type, type]] = {
@@ -188,9 +191,9 @@ class DistanceBatch:
         self._vecs = np.array(vecs, dtype=float).reshape(-1, 3)
         self._is_point = np.array(is_point, dtype=bool)
         self._plan = self.kinematics.plan(self._slots, self._vecs, self._is_point)
-        self._pt = self._is_point.astype(float)[:, None]
-        # Internal row j holds pair order[j]; _unsort maps back (None if already in order).
+        # Internal row j holds pair order[j] (_dest); _unsort maps back (None if already in order).
         order_arr = np.array(order, dtype=np.intp)
+        self._dest = order_arr
         self._unsort: np.ndarray | None = (
             None if np.array_equal(order_arr, np.arange(len(order))) else np.argsort(order_arr)
         )
@@ -276,15 +279,15 @@ class DistanceBatch:
             grad = np.concatenate([p[1] for p in parts])
             curv = np.concatenate([p[2] for p in parts]) if bias else None
         # J_D = Σ_vectors w·J_origin[slot]: each vector's gradient g as the wrench
-        # w = [x × g; δ_point g] on its body's velocity field at the world origin.
-        g = grad.reshape(-1, 3)
-        w = np.concatenate((cross(x, g), self._pt * g), axis=1).reshape(k, 1, 24)
-        jacobians = (w @ kin.J_origin[self._slots].reshape(k, 24, nv))[:, 0]
-        biases = vecdot(grad, a.reshape(k, 12)) + curv if bias else np.zeros(k)
+        # w = [x × g; δ_point g] on its body's velocity field at the world origin; the biases
+        # ∇g·a + curvature. One compiled loop, its rows written in the caller's order.
+        grad = np.ascontiguousarray(grad)
+        jacobians, biases = distance_rows_kernel(x, grad, a if bias else x, curv if bias else _NO_CURV, self._slots,
+                                                 self._plan.h, kin.J_origin, kin.world_slot, self._dest, bias)
         Xi, gi = X, grad
         u = self._unsort
         if u is not None:
-            values, jacobians, biases, X, grad = values[u], jacobians[u], biases[u], X[u], grad[u]
+            values, X, grad = values[u], X[u], grad[u]
         # Kernel order for X and the gradients, the caller's for the values.
         self._last = (Xi, gi, values)
         return BatchEvaluation(values, jacobians, biases, X[:, :6], X[:, 6:], grad[:, :6], grad[:, 6:])

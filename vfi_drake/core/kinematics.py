@@ -27,6 +27,8 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from vfi_drake.core.geometry import cross
+from vfi_drake.core.motion_kernel import body_update_kernel, origin_velocity_kernel, vector_motion_kernel
+from vfi_drake.core.motion_kernel import warm_up as warm_up_motion
 from vfi_drake.core.primitives import Line, Plane, Point, Primitive
 
 _ZERO3 = np.zeros(3)
@@ -87,6 +89,7 @@ class FrameKinematics:
             raise TypeError(f"plant must be a MultibodyPlant, got {type(plant).__name__}")
         if not plant.is_finalized():
             raise ValueError("plant must be finalized before building FrameKinematics")
+        warm_up_motion()  # the per-step kernels compiled (or loaded from numba's cache) here, not in a step
         self.plant = plant
         self.nv: int = plant.num_velocities()
         self._world = plant.world_frame()
@@ -144,7 +147,7 @@ class FrameKinematics:
         plant, m, nv = self.plant, len(self._bodies), self.nv
         self._sources: list[int] = []
         self._source_of = np.zeros(m, dtype=np.intp)
-        self._mask = np.zeros((m, 1, nv))
+        self._mask = np.zeros((m, nv))
         if not m:
             return
         ctx = plant.CreateDefaultContext()
@@ -165,7 +168,7 @@ class FrameKinematics:
             else:
                 self._source_of[i] = len(self._sources)
                 self._sources.append(i)
-            self._mask[i, 0] = masks[i]
+            self._mask[i] = masks[i]
         self._source_frames = [self._body_frames[i] for i in self._sources]
 
     @property
@@ -206,28 +209,25 @@ class FrameKinematics:
         """
         plant = self.plant
         m = len(self._bodies)
-        self.v = plant.GetVelocities(context) if v is None else v
+        self.v = plant.GetVelocities(context) if v is None else np.ascontiguousarray(v, dtype=float)
         if m:
             W, jw = self._world, self._jw
             # Lists first and one bulk copy each: per-element numpy assignment costs more
             # than the Drake calls themselves (this runs every control step).
             X = np.array([plant.EvalBodyPoseInWorld(context, b).GetAsMatrix34() for b in self._bodies])
-            self.R[:m] = X[:, :, :3]
-            self.p[:m] = X[:, :, 3]
-            # One Jacobian at the world origin per branch (_plan_jacobians).
-            if len(self._sources) == 1:  # one branch (the usual case): no stacking or gather
+            # One Jacobian at the world origin per branch (_plan_jacobians), transposed: Drake's
+            # are column-major, their transposes C-ordered views.
+            if len(self._sources) == 1:  # one branch (the usual case): no stacking
                 i, f = self._sources[0], self._source_frames[0]
-                src = plant.CalcJacobianSpatialVelocity(context, jw, f, -(X[i, :, :3].T @ X[i, :, 3]), W, W)
-                np.multiply(src, self._mask, out=self._J_origin[:m])
+                src_T = plant.CalcJacobianSpatialVelocity(context, jw, f, -(X[i, :, :3].T @ X[i, :, 3]), W, W).T[None]
             else:
-                src = np.array([plant.CalcJacobianSpatialVelocity(context, jw, f, -(X[i, :, :3].T @ X[i, :, 3]), W, W)
-                                for i, f in zip(self._sources, self._source_frames)])
-                np.multiply(src[self._source_of], self._mask, out=self._J_origin[:m])
-        # Body-origin velocities: v_Bo = v_O + ω × p_B.
-        VO = self._J_origin @ self.v
-        self.omega[:] = VO[:, :3]
-        self.V[:, :3] = VO[:, :3]
-        self.V[:, 3:] = VO[:, 3:] + cross(VO[:, :3], self.p)
+                src_T = np.array([plant.CalcJacobianSpatialVelocity(context, jw, f, -(X[i, :, :3].T @ X[i, :, 3]), W, W).T
+                                  for i, f in zip(self._sources, self._source_frames)])
+            # R, p, the masked Jacobians and the body-origin velocities v_Bo = v_O + ω × p_B.
+            body_update_kernel(X, src_T, self._source_of, self._mask, self.v, self.R, self.p, self._J_origin,
+                               self.omega, self.V)
+        else:
+            origin_velocity_kernel(self._J_origin, self.v, self.p, self.omega, self.V)
         self._J_body_valid = False
         self._bias_context = context
         self._bias_valid = not m
@@ -260,13 +260,12 @@ class FrameKinematics:
         accelerations ``A`` at velocity ``v`` (``v̇ = 0``) and ``ω``. ``context`` must hold those
         positions and velocities ``v`` (the caller sets them). Leaves the cache as it was."""
         m = len(self._bodies)
-        VO = self._J_origin @ v
-        V = np.concatenate((VO[:, :3], VO[:, 3:] + cross(VO[:, :3], self.p)), axis=1)
-        A = np.zeros((m + 1, 6))
+        V, A, omega = np.empty((m + 1, 6)), np.zeros((m + 1, 6)), np.empty((m + 1, 3))
+        origin_velocity_kernel(self._J_origin, np.ascontiguousarray(v, dtype=float), self.p, omega, V)
         if m:
             accs = self.plant.CalcSpatialAccelerationsFromVdot(context, self._vdot0)
             A[:m] = [accs[i].get_coeffs() for i in self._body_indices]
-        return V, A, V[:, :3]
+        return V, A, omega
 
     def reach_bound(self) -> np.ndarray:
         """Per slot (m+1,), a bound on ``max_j ‖∂p_B/∂q_j‖`` at every configuration: the largest
@@ -388,18 +387,13 @@ class FrameKinematics:
         """
         if not self._updated:
             raise RuntimeError("FrameKinematics.update(context) must be called first")
-        s = plan.slots
         if not rates:
-            T = np.concatenate((self.R, self.p[:, :, None]), axis=2)
-            return (T[s] @ plan.r_h)[:, :, 0], None, None
+            x, _, _ = vector_motion_kernel(self.R, self.p, self.V, self._A_bias, self.omega, plan.slots, plan.r_F,
+                                           plan.h, False)
+            return x, None, None
         V, A, omega = (self.V, self.A_bias, self.omega) if motion is None else motion
-        m1 = len(self.R)
-        S = (np.concatenate((omega, A[:, :3])) @ _SKEW_3x9).reshape(2, m1, 3, 3)
-        Wx = S[0]
-        M = np.concatenate((plan.eye(m1), Wx, S[1] + Wx @ Wx), axis=1) @ self.R
-        T = np.concatenate((M, np.concatenate((self.p, V[:, 3:], A[:, 3:]), axis=1)[:, :, None]), axis=2)
-        y = (T[s] @ plan.r_h)[:, :, 0]
-        return y[:, 0:3], y[:, 3:6], y[:, 6:9]
+        return vector_motion_kernel(self.R, self.p, np.ascontiguousarray(V), np.ascontiguousarray(A),
+                                    np.ascontiguousarray(omega), plan.slots, plan.r_F, plan.h, True)
 
     def state(self, primitive: Primitive) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(x, J_x, a_x)`` of one primitive: shapes (d,), (d, nv), (d,), d = 3 or 6.
@@ -423,20 +417,13 @@ class FrameKinematics:
 
 class VectorPlan:
     """Fixed per-vector data for :meth:`FrameKinematics.vector_motion` (built by ``plan``):
-    ``r_h`` (n, 4, 1) = ``[r_B; δ_point]``."""
+    ``slots`` (n,), ``r_F`` (n, 3) the vectors in their bodies' frames, ``h`` (n,) = ``δ_point``
+    (1.0 for a point, 0.0 for a direction), each C-ordered for the compiled kernel."""
 
     def __init__(self, slots: np.ndarray, r_F: np.ndarray, is_point: np.ndarray) -> None:
-        self.slots = slots
-        self.r_F = r_F
-        self.pt = is_point.astype(float)[:, None]
-        self.r_h = np.concatenate((r_F, self.pt), axis=1)[:, :, None]
-        self._eye: np.ndarray | None = None
-
-    def eye(self, m1: int) -> np.ndarray:
-        """``m1`` stacked 3×3 identities (cached)."""
-        if self._eye is None or len(self._eye) != m1:
-            self._eye = np.broadcast_to(np.eye(3), (m1, 3, 3)).copy()
-        return self._eye
+        self.slots = np.ascontiguousarray(slots, dtype=np.intp)
+        self.r_F = np.ascontiguousarray(r_F, dtype=float)
+        self.h = np.ascontiguousarray(is_point, dtype=float)
 
 
 __all__ = ["FrameKinematics", "VectorPlan", "check_frame_in_plant"]
