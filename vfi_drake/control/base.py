@@ -36,6 +36,7 @@ from vfi_drake.control.diagnostics import STATUS_FALLBACK, STATUS_OK, VfiDiagnos
 from vfi_drake.control.fallback import Attempt, StepSolvers
 from vfi_drake.control.priorities import PriorityLevel, least_squares_level
 from vfi_drake.control.rows import RowStack
+from vfi_drake.control.step_kernels import active, is_finite
 from vfi_drake.control.tasks.base import TaskEvaluation, TaskInput
 from vfi_drake.core.config import ConfigError, require
 from vfi_drake.core.rhs_kernel import warm_up as warm_up_rhs
@@ -212,7 +213,7 @@ class VfiControllerBase(LeafSystem):
             self._task.set_target(self._target_port.Eval(context), rates[:m], rates[m:])
         if self._dirty:
             self._rebuild()
-        if not np.isfinite(x).all():
+        if not is_finite(x):
             step = self._nonfinite_step(context.get_time(), q, v)
         else:
             self._last_finite_q = q.copy()
@@ -229,6 +230,8 @@ class VfiControllerBase(LeafSystem):
         warm_up_rhs()  # the rows' compiled right-hand sides (vfi_rhs), numba's cache loaded here
         self._task_slice = slice(0, self._task.size)
         self._eye = np.eye(len(self._cols))
+        self._reg_damping = None  # the λ of _reg = λ²I (_task_hessian)
+        self._mask_key: list | None = None
         self._dirty = False
 
     def _evaluate(self, q: np.ndarray, v: np.ndarray):
@@ -266,12 +269,23 @@ class VfiControllerBase(LeafSystem):
         st = self._row_stack.stack(blocks)
         return st.A, st.b, st.names, st.measure, st.limit
 
-    @staticmethod
-    def _moving_mask(blocks: list[RowBlock]) -> np.ndarray:
-        """Per stacked row, whether its block keeps the robot from a moving obstacle."""
-        if not blocks:
-            return np.zeros(0, bool)
-        return np.concatenate([np.full(len(blk.names), blk.moving) for blk in blocks])
+    def _task_hessian(self, J: np.ndarray) -> np.ndarray:
+        """``H = 2(JᵀJ + λ²I)`` of eqs. (1)/(2), λ = ``config.damping`` (``λ²I`` kept between
+        steps while λ stays)."""
+        damping = self.config.damping
+        if damping != self._reg_damping:
+            self._reg, self._reg_damping = damping**2 * self._eye, damping
+        return 2.0 * (J.T @ J + self._reg)
+
+    def _moving_mask(self, blocks: list[RowBlock]) -> np.ndarray:
+        """Per stacked row, whether its block keeps the robot from a moving obstacle (the
+        array kept between steps while the blocks' sizes and kinds stay; nothing writes to it)."""
+        key = [(len(blk.names), blk.moving) for blk in blocks]
+        if key != self._mask_key:
+            self._mask = (np.concatenate([np.full(len(blk.names), blk.moving) for blk in blocks]) if blocks
+                          else np.zeros(0, bool))
+            self._mask_key = key
+        return self._mask
 
     def _check_lemma1(self, blocks: list[RowBlock]) -> dict[str, bool]:
         out: dict[str, bool] = {}
@@ -297,7 +311,7 @@ class VfiControllerBase(LeafSystem):
         slack = b - A @ u
         diag.row_names, diag.row_measure, diag.row_limit = names, measure, limit
         diag.row_slack = slack
-        diag.active = slack <= 1e-6 * (1.0 + np.abs(b))
+        diag.active = active(slack, b)
         diag.timings_s = {"kinematics": t1 - t0, "rows": t2 - t1, "solve": diag.solve_time_s,
                           "post": time.perf_counter() - t2 - diag.solve_time_s}
         return ControlStep(command, diag)

@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit
 from pydrake.solvers import ClarabelSolver, MathematicalProgram, OsqpSolver, SolverOptions
 
+from vfi_drake.control.step_kernels import is_finite
 from vfi_drake.core.config import require, require_positive
 
 SolverName = Literal["osqp", "clarabel", "osqp_persistent", "daqp"]
@@ -259,7 +260,7 @@ class VfiQp:
             else:
                 u, ok, status = self._solve_osqp(H, f, A, b, lb, ub)
         elapsed = time.perf_counter() - start
-        if not ok or not np.isfinite(u).all():
+        if not ok or not is_finite(u):
             return QpResult(np.zeros(self.n), False, status, np.inf, elapsed)
         violation, violated = self.violation(u, A, b, lb, ub)
         ok = violation <= self.config.tolerance
@@ -278,7 +279,8 @@ class VfiQp:
             lower[:nb] = lb
         x, _, flag, _ = self._module.solve(
             H, f, A, upper, lower, primal_tol=self.config.eps, iter_limit=int(self.config.max_iter))
-        return np.asarray(x), flag in (1, 2), self._DAQP_STATUS.get(int(flag), f"daqp exitflag {flag}")
+        status = self._DAQP_STATUS.get(int(flag))
+        return np.asarray(x), flag in (1, 2), f"daqp exitflag {flag}" if status is None else status
 
     def _setup_osqp(self, H, f, A, b, lb, ub) -> None:
         import scipy.sparse as sp  # scipy comes with the osqp package
@@ -327,8 +329,7 @@ class VfiQp:
 
 def _violation(u, A, b, lb, ub, tolerance: float) -> tuple[float, list[int]]:
     Au = A @ u
-    arrays = (Au, b, u) + (() if lb is None else (lb, ub))
-    if all(x.dtype == np.float64 and x.ndim == 1 and x.flags.c_contiguous for x in arrays):
+    if _plain(Au) and _plain(b) and _plain(u) and (lb is None or (_plain(lb) and _plain(ub))):
         # One compiled loop (_largest_residual: the numpy expression below, its values).
         worst = _largest_residual(Au, b, u, u if lb is None else lb, u if ub is None else ub, lb is not None)
         if not worst > tolerance:
@@ -344,6 +345,14 @@ def _violation(u, A, b, lb, ub, tolerance: float) -> tuple[float, list[int]]:
         # One reduction for both sides of the box (max is exact: the same value).
         worst = max(worst, float(np.maximum(lb - u, u - ub).max()))
     return worst, violated
+
+
+_F64 = np.dtype(np.float64)
+
+
+def _plain(x) -> bool:
+    """A 1-D, C-contiguous float64 ndarray (what the compiled loops take)."""
+    return x.dtype == _F64 and x.ndim == 1 and x.flags.c_contiguous
 
 
 @njit(cache=True)

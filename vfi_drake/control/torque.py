@@ -101,7 +101,7 @@ class VfiTorqueController(VfiControllerBase):
                 lb = cfg.k * (-g - v[cols])
                 ub = cfg.k * (g - v[cols])
         t2 = time.perf_counter()
-        H = 2.0 * (J_task.T @ J_task + cfg.damping**2 * self._eye)
+        H = self._task_hessian(J_task)
         f = 2.0 * J_task.T @ beta
         hierarchy = self._hierarchy(J_task, beta)
         if hierarchy:

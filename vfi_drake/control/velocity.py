@@ -18,6 +18,7 @@ from vfi_drake.control.base import ControlStep, VfiControllerBase
 from vfi_drake.control.diagnostics import STATUS_NONFINITE, VfiDiagnostics, new_diagnostics
 from vfi_drake.control.fallback import (CURVATURE_SCREEN_FRACTION, VELOCITY_STAGES, CurvatureRows, CurvatureScreen,
                                         StepQp, run_stages)
+from vfi_drake.control.step_kernels import acceleration_box
 from vfi_drake.core.screen_kernel import warm_up as warm_up_screen
 
 
@@ -44,7 +45,7 @@ class VfiVelocityController(VfiControllerBase):
         # Held joints have q̇ = 0, so only the controlled columns remain.
         A = A_full[:, self._cols]
         t2 = time.perf_counter()
-        H = 2.0 * (J_task.T @ J_task + cfg.damping**2 * self._eye)
+        H = self._task_hessian(J_task)
         x_rate = task.jacobian @ v
         if task.target_rate is None:
             c = cfg.eta * x_err
@@ -66,9 +67,8 @@ class VfiVelocityController(VfiControllerBase):
             # the last one — which is also where the discrete-time correction's curvature term is
             # evaluated (vfi.vfi_rhs).
             step = cfg.max_joint_acceleration * self._dt if self._dt > 0.0 else np.inf
-            vc = v[self._cols]
-            ub = np.minimum(self._speed, vc + step)
-            lb = np.minimum(np.maximum(-self._speed, vc - step), ub)
+            # ub = min(speed, v + step), lb = min(max(−speed, v − step), ub), in one compiled loop.
+            lb, ub = acceleration_box(self._speed, v[self._cols], float(step))
 
         def rows_at_command(u1: np.ndarray, h: float) -> CurvatureRows:
             return self._rows_at_command(ev, t, q, blocks, u1, h)

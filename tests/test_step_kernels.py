@@ -1,0 +1,64 @@
+"""The controllers' compiled per-step loops (vfi_drake.control.step_kernels) give their numpy
+expressions' values exactly, NaN, ±inf and signed zeros included."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vfi_drake.control.step_kernels import acceleration_box, active, active_rows, all_finite, is_finite
+
+SPECIAL = np.array([0.0, -0.0, 1e-300, -1e-300, 1.0, -1.0, 1e300, np.inf, -np.inf, np.nan, 1e-6, -1e-6])
+
+
+def _samples(n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=n) * 10.0 ** rng.integers(-8, 3, size=n)
+    pick = rng.random(n) < 0.3
+    x[pick] = rng.choice(SPECIAL, size=int(pick.sum()))
+    return x
+
+
+def _same(a, b) -> bool:
+    a, b = np.asarray(a), np.asarray(b)
+    return a.dtype == b.dtype and a.shape == b.shape and bool(
+        np.array_equal(a, b, equal_nan=True) and np.array_equal(np.signbit(a), np.signbit(b)))
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_all_finite_is_numpys(seed: int) -> None:
+    for n in (0, 1, 3, 9, 30):
+        x = _samples(n, seed * 7 + n)
+        assert all_finite(x) == bool(np.isfinite(x).all())
+        assert is_finite(x) == bool(np.isfinite(x).all())
+        finite = np.nan_to_num(x, nan=0.0, posinf=1.0, neginf=-1.0)
+        assert all_finite(finite) and is_finite(finite)
+    ro = np.array([1.0, np.nan])
+    ro.flags.writeable = False
+    assert not all_finite(ro)
+    assert is_finite(np.ones((2, 3))) and not is_finite(np.array([[1.0], [np.inf]]))  # numpy's path
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_active_rows_is_numpys(seed: int) -> None:
+    for n in (0, 1, 15, 40):
+        slack, b = _samples(n, seed), _samples(n, seed + 100)
+        slack[: n // 3] = 1e-6 * (1.0 + np.abs(b[: n // 3]))  # on the threshold
+        expected = slack <= 1e-6 * (1.0 + np.abs(b))
+        assert _same(active_rows(slack, b), expected)
+        assert _same(active(slack, b), expected)
+        assert _same(active(slack[::-1], b[::-1]), expected[::-1])  # numpy's path (not contiguous)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_acceleration_box_is_numpys(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    for n in (0, 1, 9, 25):
+        speed = np.abs(_samples(n, seed + 200))
+        vc = _samples(n, seed + 300)
+        for step in (0.0, 1.0, float(rng.random()), np.inf):
+            lb, ub = acceleration_box(speed, vc, step)
+            with np.errstate(invalid="ignore"):  # inf − inf among the samples
+                ub_np = np.minimum(speed, vc + step)
+                lb_np = np.minimum(np.maximum(-speed, vc - step), ub_np)
+            assert _same(ub, ub_np) and _same(lb, lb_np), (speed, vc, step)
