@@ -205,14 +205,15 @@ def test_argument_errors() -> None:
 
 
 def test_large_groups_take_the_vectorised_kernels() -> None:
-    """Groups beyond pair_scalar.SCALAR_MAX_PAIRS (here every kind ×9) go through the
-    vectorised kernels: same checks against AutoDiff and finite differences."""
+    """Groups of the line kinds beyond pair_scalar.SCALAR_MAX_PAIRS (here every kind ×9) go
+    through the vectorised kernels (the quadratic kinds' through the compiled group, bit for bit
+    theirs: test_motion_kernel): same checks against AutoDiff and finite differences."""
     from vfi_drake.core.pair_scalar import SCALAR_MAX_PAIRS
 
     plant = make_chain_plant()
     pairs = _chain_pairs(plant) * 9
     batch = D.DistanceBatch(plant, pairs)
-    assert all(not isinstance(kernel, functools.partial) for kernel, _, _ in batch._groups)
+    assert sum(not isinstance(kernel, functools.partial) for kernel, _, _ in batch._groups) == 2
     assert max(SCALAR_MAX_PAIRS.values()) < 9
     _check_against_autodiff(plant, pairs, n_configs=2, seed=3)
 

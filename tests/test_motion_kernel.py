@@ -14,6 +14,8 @@ from pydrake.multibody.tree import BodyIndex
 from vfi_drake.core.distances import DistanceBatch
 from vfi_drake.core.geometry import cross, vecdot
 from vfi_drake.core.kinematics import FrameKinematics
+from vfi_drake.core.pair_scalar import QUADRATIC_KINDS, quadratic_kernel
+from vfi_drake.core.pair_scalar_kernel import KIND_CODES, scalar_group_kernel
 from vfi_drake.core.primitives import Line, Plane, Point
 from vfi_drake.core.motion_kernel import (
     body_update_kernel,
@@ -241,8 +243,8 @@ def test_frame_kinematics_update_and_motion_are_the_numpy_reference():
 
 @pytest.mark.parametrize("make", ["chain", "poppy", "chain_shuffled", "quadratic"])
 def test_batch_evaluate_is_the_numpy_reference(make):
-    """DistanceBatch.evaluate's Jacobians and biases (kernel groups, scalar group, unsort) are the
-    numpy contraction of its vectors' states and its kernels' gradients."""
+    """DistanceBatch.evaluate's Jacobians and biases (vectorised groups, the compiled group, the
+    unsort) are the numpy contraction of its vectors' states and its kernels' gradients."""
     if make == "poppy":
         plant, pairs = poppy_plant_and_pairs()
     else:
@@ -251,10 +253,10 @@ def test_batch_evaluate_is_the_numpy_reference(make):
     rng = np.random.default_rng(5)
     if make == "chain_shuffled":  # vectorised groups out of the caller's order: the unsort
         pairs = [pairs[i] for i in rng.permutation(len(pairs) * 9) % len(pairs)]
-    if make == "quadratic":  # one merged vectorised group in the caller's order: no unsort
+    if make == "quadratic":  # the quadratic kinds alone, many: one compiled group, no unsort
         pairs = [pair for pair in pairs if pair[0] in ("point_to_plane", "line_to_line_angle")] * 9
     batch = DistanceBatch(plant, pairs)
-    assert (batch._unsort is None) == (make == "quadratic")
+    assert (batch._unsort is None) == (make != "chain_shuffled")
     assert len(batch._groups) == {"chain": 1, "poppy": 1, "chain_shuffled": 3, "quadratic": 1}[make]
     kin = batch.kinematics
     context = plant.CreateDefaultContext()
@@ -288,3 +290,20 @@ def test_batch_evaluate_is_the_numpy_reference(make):
                                                                                   batch._groups)])
         want = vecdot(grad, a.reshape(k, 12)) + curv
         np.testing.assert_allclose(got, want if batch._unsort is None else want[batch._unsort], rtol=0, atol=TOL)
+
+
+def test_compiled_group_is_the_quadratic_kernel_bit_for_bit():
+    """DistanceBatch evaluates the quadratic kinds' pairs, however many, in the compiled plain-float
+    group: for them it is the vectorised quadratic kernel bit for bit (values, gradients,
+    curvatures), on random rows of mixed kinds, at the scale of the robot's coordinates and of
+    unit ones."""
+    rng = np.random.default_rng(6)
+    for scale in (0.1, 1.0, 10.0):
+        kinds = [QUADRATIC_KINDS[i] for i in rng.integers(0, len(QUADRATIC_KINDS), 500)]
+        kernel, curvature = quadratic_kernel(kinds)
+        codes = np.array([KIND_CODES[kind] for kind in kinds], dtype=np.intp)
+        X, Xd = rng.normal(size=(500, 12)) * scale, rng.normal(size=(500, 12))
+        want, got = kernel(X, Xd), scalar_group_kernel(codes, X, Xd, True)
+        for g, w in zip(got, want):
+            assert np.array_equal(g, w)
+        assert np.array_equal(curvature(X, Xd), got[2])

@@ -27,7 +27,7 @@ import numpy as np
 from vfi_drake.core.geometry import CURVATURE_KERNELS, PAIR_KERNELS, PAIR_KINDS, vecdot
 from vfi_drake.core.kinematics import FrameKinematics, check_frame_in_plant
 from vfi_drake.core.motion_kernel import distance_rows_kernel
-from vfi_drake.core.pair_scalar import QUADRATIC_KINDS, SCALAR_MAX_PAIRS, quadratic_kernel
+from vfi_drake.core.pair_scalar import QUADRATIC_KINDS, SCALAR_MAX_PAIRS
 from vfi_drake.core.pair_scalar_kernel import KIND_CODES, scalar_group_kernel
 from vfi_drake.core.primitives import Line, Plane, Point, Primitive
 from vfi_drake.core.screen_kernel import curvature_rows_kernel, screen_need_kernel
@@ -142,48 +142,37 @@ class DistanceBatch:
         for i, (kind, _, _) in enumerate(checked):
             by_kind.setdefault(kind, []).append(i)
         order: list[int] = []
-        # Per group: (kernel, first internal row, last+1). A kind with more pairs than
-        # SCALAR_MAX_PAIRS is one vectorised group; the small kinds come last, as one group
-        # evaluated pair by pair in plain floats, compiled (pair_scalar_kernel: one call for all
-        # of them, instead of one set of array operations per kind).
+        # Per group: (kernel, first internal row, last+1). A line kind (point-line, line-line)
+        # with more pairs than SCALAR_MAX_PAIRS is one vectorised group; every other pair comes
+        # last, in the caller's order, as one group evaluated pair by pair in plain floats,
+        # compiled (pair_scalar_kernel: one call for all of them). For the quadratic kinds that
+        # kernel is the vectorised one (pair_scalar.quadratic_kernel) bit for bit at any group size
+        # (tests/test_motion_kernel.py), and ~5x cheaper a call.
         self._groups: list[tuple] = []
         self._curvature_kernels: list = []
-        small = [(kind, members) for kind, members in by_kind.items() if len(members) <= SCALAR_MAX_PAIRS[kind]]
-        vector = [(kind, members) for kind, members in by_kind.items() if len(members) > SCALAR_MAX_PAIRS[kind]]
-        # Several vectorised quadratic kinds (planes and joint-limit angles, say) share one kernel.
-        # Their rows go in the caller's order (the kernel selects per row), so that a batch of
-        # those kinds alone needs no reordering of its results (_unsort).
-        quadratic = [(kind, members) for kind, members in vector if kind in QUADRATIC_KINDS]
-        if len(quadratic) > 1:
-            merged = sorted(i for _, members in quadratic for i in members)
-            vector = [[(checked[i][0], [i]) for i in merged]] + [(kind, members) for kind, members in vector
-                                                                  if kind not in QUADRATIC_KINDS]
-        for entry in vector:
+        scalar = {kind for kind, members in by_kind.items()
+                  if kind in QUADRATIC_KINDS or len(members) <= SCALAR_MAX_PAIRS[kind]}
+        for kind, members in by_kind.items():
+            if kind in scalar:
+                continue
             r0 = len(order)
-            for kind, members in (entry if isinstance(entry, list) else [entry]):
-                for i in members:
-                    _, a, b = checked[i]
-                    add_rows(a)
-                    add_rows(b)
-                    order.append(i)
-            if isinstance(entry, list):
-                kernel, curvature = quadratic_kernel([kind for kind, members in entry for _ in members])
-                self._groups.append((kernel, r0, len(order)))
-                self._curvature_kernels.append(curvature)
-            else:
-                self._groups.append((PAIR_KERNELS[entry[0]], r0, len(order)))
-                self._curvature_kernels.append(_vector_curvature(entry[0]))
-        if small:
+            for i in members:
+                _, a, b = checked[i]
+                add_rows(a)
+                add_rows(b)
+                order.append(i)
+            self._groups.append((PAIR_KERNELS[kind], r0, len(order)))
+            self._curvature_kernels.append(_vector_curvature(kind))
+        in_scalar = [i for i, (kind, _, _) in enumerate(checked) if kind in scalar]
+        if in_scalar:
             r0 = len(order)
-            kinds: list[str] = []
-            for kind, members in small:
-                for i in members:
-                    _, a, b = checked[i]
-                    add_rows(a)
-                    add_rows(b)
-                    order.append(i)
-                    kinds.append(kind)
-            kernel = functools.partial(_small_group, np.array([KIND_CODES[kind] for kind in kinds], dtype=np.intp))
+            for i in in_scalar:
+                _, a, b = checked[i]
+                add_rows(a)
+                add_rows(b)
+                order.append(i)
+            codes = np.array([KIND_CODES[checked[i][0]] for i in in_scalar], dtype=np.intp)
+            kernel = functools.partial(_small_group, codes)
             kernel(np.zeros((0, 12)), None)  # compiled (or loaded from numba's cache) here, not in a step
             self._groups.append((kernel, r0, len(order)))
             self._curvature_kernels.append(lambda X, Xd, kernel=kernel: kernel(X, Xd)[2])
