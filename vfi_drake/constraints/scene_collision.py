@@ -61,6 +61,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from vfi_drake.constraints.base import BuildContext, Constraint, PairData, RowBlock, StepState, assemble_rows
 from vfi_drake.constraints.scene_features import FeatureRows, is_featured
 from vfi_drake.constraints.scene_geometry import SceneKinematics, convex_core, robot_body, tunnelling_margin, witness_jump
+from vfi_drake.constraints.scene_witness import WitnessQuery, WitnessTerms
 from vfi_drake.core.config import ConfigError, require, require_nonnegative, require_positive
 from vfi_drake.core.vfi import VfiGains
 
@@ -209,10 +210,6 @@ class SceneCollisionConstraint(Constraint):
             rows.append((ga, gb, na, nb))
         rows.sort(key=lambda r: (r[2], r[3], inspector.GetName(r[0]), inspector.GetName(r[1])))
         self._slot = {frozenset((r[0], r[1])): i for i, r in enumerate(rows)}
-        # The same look-up by ordered id pair, both orders (cheaper than a frozenset per query pair).
-        self._slot_of = {**{(r[0], r[1]): i for i, r in enumerate(rows)}, **{(r[1], r[0]): i for i, r in enumerate(rows)}}
-        # By the ids' integer values too: hashing a GeometryId costs more than reading its value.
-        self._slot_of_value = {(a.get_value(), b.get_value()): i for (a, b), i in self._slot_of.items()}
         self._slot_gids = [(r[0], r[1]) for r in rows]
         self.body_pairs: list[tuple[str, str]] = [(r[2], r[3]) for r in rows]
         counts: dict[tuple[str, str], int] = {}
@@ -229,12 +226,13 @@ class SceneCollisionConstraint(Constraint):
         #: Per geometry of a plant body: (its body's kinematics slot, R_BG, p_BG).
         self._point_info = {g: (self.kinematics.slot(self._gid_body[g]), self._R_BG[g], self._p_BG[g])
                             for g in self._X_BG if g not in self._obstacle}
-        # The same as stacked arrays, indexed by a geometry's position (-1: a moving obstacle's).
+        # The same as stacked arrays, indexed by a geometry's position (none: a moving obstacle's),
+        # for the witness terms of the query's pairs.
         plant_gids = list(self._point_info)
-        self._gidx = {g.get_value(): j for j, g in enumerate(plant_gids)}
-        self._g_slot = np.array([self._point_info[g][0] for g in plant_gids], dtype=np.int64)
-        self._g_R = np.array([self._point_info[g][1] for g in plant_gids], dtype=float).reshape(-1, 3, 3)
-        self._g_p = np.array([self._point_info[g][2] for g in plant_gids], dtype=float).reshape(-1, 3)
+        self._witness = WitnessQuery(self._slot_gids, plant_gids, self.kinematics,
+                                     np.array([self._point_info[g][0] for g in plant_gids], dtype=np.int64),
+                                     np.array([self._point_info[g][1] for g in plant_gids], dtype=float).reshape(-1, 3, 3),
+                                     np.array([self._point_info[g][2] for g in plant_gids], dtype=float).reshape(-1, 3))
         # Feature rows (shape_features): the slots of two shapes with corners between plant
         # bodies, whose distance is a minimum over several smooth features; SceneGraph's witness
         # row sees one.
@@ -275,10 +273,10 @@ class SceneCollisionConstraint(Constraint):
     def _query_slots(self, max_distance: float) -> list:
         """``(slot, pair)`` of SceneGraph's signed-distance pairs within ``max_distance``."""
         qo = self.plant.get_geometry_query_input_port().Eval(self._plant_context)
-        slot_of = self._slot_of
+        slot_of = self._witness.slot_of
         out = []
         for p in qo.ComputeSignedDistancePairwiseClosestPoints(max_distance):
-            i = slot_of.get((p.id_A, p.id_B))
+            i = slot_of(p)
             if i is not None:
                 out.append((i, p))
         return out
@@ -301,48 +299,19 @@ class SceneCollisionConstraint(Constraint):
         ``slots`` if given; drift 0 without ``with_bias``).
 
         ``witness``, if given, receives per slot ``(id_A, p_ACa, p_BCb, nhat_BA_W)``."""
-        self.set_state(q, v, t)
-        best: dict[int, object] = {}
-        keys: dict[int, tuple] = {}
-        distance: dict[int, float] = {}
-        qo = self.plant.get_geometry_query_input_port().Eval(self._plant_context)
-        slot_of = self._slot_of_value
-        for p in qo.ComputeSignedDistancePairwiseClosestPoints(
-                self.config.influence_distance if max_distance is None else max_distance):
-            key = (p.id_A.get_value(), p.id_B.get_value())
-            i = slot_of.get(key)
-            if i is None or slots is not None and i not in slots:
-                continue
-            d = p.distance
-            if i not in best or d < distance[i]:
-                best[i], keys[i], distance[i] = p, key, d
+        terms = self._live(q, v, max_distance, witness is not None, t, slots, with_bias)
         if witness is not None:
-            for i, p in best.items():
-                witness[i] = (p.id_A, np.asarray(p.p_ACa, float), np.asarray(p.p_BCb, float),
-                              np.asarray(p.nhat_BA_W, float))
-        return self._batched_witness_terms(best, with_bias, keys, distance)
+            witness.update(terms.witness)
+        return terms.as_dict()
 
-    def _batched_witness_terms(self, best: dict, with_bias: bool = True, keys: dict | None = None,
-                               distance: dict | None = None) -> dict:
-        """``(d, J_d, drift)`` of every slot's pair (``J_d = n̂ᵀ(J_A − J_B)`` and the fixed-normal drift
-        ``n̂ᵀ(a_A − a_B)`` of the witness points), all points in one batch
-        (:class:`~vfi_drake.constraints.scene_geometry.SceneKinematics`); a moving obstacle's
-        witness point adds nothing here (:meth:`obstacle_terms`)."""
-        slots = list(best)
-        n_s = len(slots)
-        if not n_s:
-            return {}
-        ps = [best[i] for i in slots]
-        keys = keys or {i: (p.id_A.get_value(), p.id_B.get_value()) for i, p in zip(slots, ps)}
-        distance = distance or {i: p.distance for i, p in zip(slots, ps)}
-        gidx = self._gidx
-        # Entries: every pair's A point (rows 0..n−1) then its B point, obstacle points dropped.
-        g = np.array([gidx.get(keys[i][0], -1) for i in slots] + [gidx.get(keys[i][1], -1) for i in slots],
-                     dtype=np.int64)
-        p_G = np.array([p.p_ACa for p in ps] + [p.p_BCb for p in ps], dtype=float).reshape(-1, 3)
-        n = np.array([p.nhat_BA_W for p in ps], dtype=float).reshape(-1, 3)
-        J, drift = self.kinematics.witness_rows(g, p_G, n, self._g_slot, self._g_R, self._g_p, with_bias)
-        return {i: (float(distance[i]), J[j], dj) for j, (i, dj) in enumerate(zip(slots, drift.tolist()))}
+    def _live(self, q, v, max_distance=None, witness: bool = False, t: float | None = None, slots=None,
+              with_bias: bool = True) -> WitnessTerms:
+        """:meth:`_live_terms` as arrays (:class:`~vfi_drake.constraints.scene_witness.WitnessTerms`)."""
+        self.set_state(q, v, t)
+        qo = self.plant.get_geometry_query_input_port().Eval(self._plant_context)
+        results = qo.ComputeSignedDistancePairwiseClosestPoints(
+            self.config.influence_distance if max_distance is None else max_distance)
+        return self._witness.terms(results, slots, with_bias, witness)
 
     def obstacle_terms(self, witness: dict, t: float) -> dict:
         """Per slot with a moving obstacle, ``(ζ, ζ̇)``: the obstacle's part of the distance's
@@ -396,20 +365,20 @@ class SceneCollisionConstraint(Constraint):
         bias = np.zeros(k)
         live = np.zeros(k, bool)
         measure = np.full(k, np.nan)
-        witness: dict = {}
         # The witness geometry serves the second-order drift's jump test and the moving obstacles' terms.
         want_witness = cfg.drift == "hybrid" and step.order == 2 or self.covers_moving
-        terms = self._live_terms(step.q, step.v, witness=witness if want_witness else None, t=step.t)
+        terms = self._live(step.q, step.v, witness=want_witness, t=step.t)
+        witness = terms.witness if want_witness else {}
+        slots, dist, drift = terms.slots, terms.d, terms.drift
         # Rows of moving obstacles keep the fixed-normal drift: the finite difference along v
         # would hold the obstacle still.
-        if step.order == 2 and cfg.drift != "fixed_normal" and terms and not self.covers_moving:
-            fd = self.drift_finite_difference(step.q, step.v, terms, witness if cfg.drift == "hybrid" else None)
-            terms = {i: (d, Jd, fd[i]) for i, (d, Jd, _) in terms.items()}
+        if step.order == 2 and cfg.drift != "fixed_normal" and slots and not self.covers_moving:
+            fd = self.drift_finite_difference(step.q, step.v, terms.as_dict(), witness if cfg.drift == "hybrid" else None)
+            drift = [fd[i] for i in slots]
             self.set_state(step.q, step.v)
-        for i, (d, Jd, drift) in terms.items():
-            D[i], J[i], bias[i] = d, Jd, drift
-            live[i] = True
-            measure[i] = d
+        if slots:
+            at = np.array(slots, dtype=np.intp)
+            D[at], J[at], bias[at], live[at], measure[at] = dist, terms.J, drift, True, dist
         zeta, zeta_dot = 0.0, 0.0
         if self.covers_moving:
             zeta, zeta_dot = np.zeros(k), np.zeros(k)
@@ -417,19 +386,22 @@ class SceneCollisionConstraint(Constraint):
                 zeta[i], zeta_dot[i] = z, zd
         names = self.row_names
         n_feat = k - self._n_pair_rows
-        featured = [i for i in terms if i in self.features.featured and terms[i][0] < cfg.d_safe + cfg.feature_zone]
+        zone = cfg.d_safe + cfg.feature_zone
+        is_featured_slot = self.features.featured
+        featured = [i for i, d in zip(slots, dist) if i in is_featured_slot and d < zone]
         if n_feat and featured:
             with_drift = step.order == 2 or step.dt > 0.0
-            fd, fJ, fdrift, labels, fslots = self.features.terms(step.q, step.v, featured, n_feat, with_drift,
-                                                                 cfg.d_safe + cfg.feature_zone, cfg.fd_step,
-                                                                 {i: terms[i][0] for i in featured}, state_is_set=True)
+            d_of = dict(zip(slots, dist))
+            fd, fJ, fdrift, labels, fslots = self.features.terms(step.q, step.v, featured, n_feat, with_drift, zone,
+                                                                 cfg.fd_step, {i: d_of[i] for i in featured},
+                                                                 state_is_set=True)
             sl = slice(self._n_pair_rows, self._n_pair_rows + len(fd))
             D[sl], J[sl], bias[sl], live[sl], measure[sl] = fd, fJ, fdrift, True, fd
             # A separated pair whose closest feature has a row needs no witness row: the features
             # are exact and complete there, and the duplicate row slows OSQP down. Overlapping
             # pairs keep it (their features do not see the overlap).
             for i in set(fslots):
-                if terms[i][0] > 0.0:
+                if d_of[i] > 0.0:
                     live[i] = False
                     measure[i] = np.nan
             names = list(names)
