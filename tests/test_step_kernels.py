@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vfi_drake.control.step_kernels import acceleration_box, active, active_rows, all_finite, is_finite
+from vfi_drake.control.step_kernels import acceleration_box, active, active_rows, all_finite, is_finite, take_columns
 
 SPECIAL = np.array([0.0, -0.0, 1e-300, -1e-300, 1.0, -1.0, 1e300, np.inf, -np.inf, np.nan, 1e-6, -1e-6])
 
@@ -62,3 +62,15 @@ def test_acceleration_box_is_numpys(seed: int) -> None:
                 ub_np = np.minimum(speed, vc + step)
                 lb_np = np.minimum(np.maximum(-speed, vc - step), ub_np)
             assert _same(ub, ub_np) and _same(lb, lb_np), (speed, vc, step)
+
+
+@pytest.mark.parametrize("shape", [(15, 15), (1, 15), (0, 15), (3, 7), (40, 15)])
+def test_take_columns_is_fancy_indexing_values_and_layout(shape) -> None:
+    rng = np.random.default_rng(sum(shape))
+    M = rng.normal(size=shape)
+    for cols in (np.array([0, 1, 2, 3, 4]), np.array([5, 6, 2]), np.arange(shape[1]), np.zeros(0, int)):
+        a, b = M[:, cols], take_columns(M, cols)
+        assert a.shape == b.shape and a.strides == b.strides and np.array_equal(a, b)
+        assert a.flags.c_contiguous == b.flags.c_contiguous and a.flags.f_contiguous == b.flags.f_contiguous
+    F = np.asfortranarray(M)
+    assert np.array_equal(take_columns(F, np.array([1, 0])), F[:, [1, 0]])  # numpy's own path

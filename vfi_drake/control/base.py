@@ -303,12 +303,15 @@ class VfiControllerBase(LeafSystem):
         t0, t1, t2 = marks
         success = attempt.solved
         u = attempt.command
+        res = attempt.result
+        # A u as the solve's check computed it, when these are its rows and its command.
+        Au = res.Au if (attempt.reported is None and attempt.u is None and attempt.A is A) else None
         if attempt.reported is not None:
             A, b = attempt.reported
         diag.fallback = not success
         diag.status = STATUS_OK if success else STATUS_FALLBACK
         diag.u, diag.command = u, command
-        slack = b - A @ u
+        slack = b - (A @ u if Au is None else Au)
         diag.row_names, diag.row_measure, diag.row_limit = names, measure, limit
         diag.row_slack = slack
         diag.active = active(slack, b)

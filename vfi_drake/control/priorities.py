@@ -62,6 +62,7 @@ def solve_hierarchy(levels: tuple[PriorityLevel, ...] | list[PriorityLevel], sol
             break
         # The rows of A come first: what a caller reads of the rows (violated_rows) stays valid.
         nxt.violated_rows = [i for i in nxt.violated_rows if i < A.shape[0]]
+        nxt.Au = None  # its rows are A's and the levels' (a caller's A u is not a slice of it)
         res = nxt
     res.solve_time_s = total
     return res

@@ -125,6 +125,8 @@ class QpResult:
     max_violation: float
     solve_time_s: float
     violated_rows: list[int] = field(default_factory=list)
+    #: ``A @ u`` of the rows solved against, as the check computed it (``None`` if it did not).
+    Au: np.ndarray | None = None
 
 
 class VfiQp:
@@ -262,9 +264,10 @@ class VfiQp:
         elapsed = time.perf_counter() - start
         if not ok or not is_finite(u):
             return QpResult(np.zeros(self.n), False, status, np.inf, elapsed)
-        violation, violated = self.violation(u, A, b, lb, ub)
+        Au = A @ u
+        violation, violated = _violation(u, A, b, lb, ub, self.config.tolerance, Au)
         ok = violation <= self.config.tolerance
-        return QpResult(u, ok, status if ok else f"Inaccurate({violation:.2e})", violation, elapsed, violated)
+        return QpResult(u, ok, status if ok else f"Inaccurate({violation:.2e})", violation, elapsed, violated, Au)
 
     _DAQP_STATUS = {1: "SolutionFound", 2: "SolutionFound", -1: "InfeasibleConstraints",
                     -2: "Cycling", -3: "Unbounded", -4: "IterationLimit", -5: "NonConvex",
@@ -327,8 +330,9 @@ class VfiQp:
         return _violation(u, A, b, lb, ub, self.config.tolerance)
 
 
-def _violation(u, A, b, lb, ub, tolerance: float) -> tuple[float, list[int]]:
-    Au = A @ u
+def _violation(u, A, b, lb, ub, tolerance: float, Au=None) -> tuple[float, list[int]]:
+    if Au is None:
+        Au = A @ u
     if _plain(Au) and _plain(b) and _plain(u) and (lb is None or (_plain(lb) and _plain(ub))):
         # One compiled loop (_largest_residual: the numpy expression below, its values).
         worst = _largest_residual(Au, b, u, u if lb is None else lb, u if ub is None else ub, lb is not None)

@@ -2,7 +2,8 @@
 each replaces a few numpy calls (~0.5–1.5 µs each on the small arrays of a step) by one call of
 the same IEEE operations, element by element in numpy's order, so the values are the same
 (no fused multiply-adds: numba does not contract without ``fastmath``; ``tests/test_step_kernels.py``
-checks each against its numpy expression). Matrix products stay numpy's (BLAS).
+checks each against its numpy expression). Matrix products stay numpy's (BLAS). Also
+:func:`take_columns`, numpy's own column selection without fancy indexing's cost.
 """
 
 from __future__ import annotations
@@ -82,6 +83,15 @@ def active(slack, b):
     return active_rows(slack, b) if (_plain(slack) and _plain(b)) else slack <= 1e-6 * (1.0 + np.abs(b))
 
 
+def take_columns(M, cols):
+    """``M[:, cols]`` (``cols`` an integer array): the same values in the same memory layout
+    (Fortran order, as numpy's fancy indexing gives it for a C-contiguous ``M``), without the
+    fancy-indexing machinery (~1 µs) for a 2-D C-contiguous ndarray."""
+    if type(M) is np.ndarray and M.ndim == 2 and M.flags.c_contiguous:
+        return M.T.take(cols, axis=0).T
+    return M[:, cols]
+
+
 def _warm_up() -> None:
     z = np.zeros(1)
     all_finite(z)
@@ -94,4 +104,4 @@ def _warm_up() -> None:
 
 _warm_up()  # compiled (or loaded from numba's cache) at import, not in a step
 
-__all__ = ["acceleration_box", "active", "active_rows", "all_finite", "is_finite"]
+__all__ = ["acceleration_box", "active", "active_rows", "all_finite", "is_finite", "take_columns"]

@@ -23,6 +23,7 @@ from vfi_drake.control.base import ControlStep, VfiControllerBase
 from vfi_drake.control.config import ControllerConfig
 from vfi_drake.control.diagnostics import STATUS_NONFINITE, VfiDiagnostics, new_diagnostics
 from vfi_drake.control.fallback import TORQUE_STAGES, StepQp, run_stages
+from vfi_drake.control.step_kernels import take_columns
 from vfi_drake.core.vfi import VfiGains
 
 
@@ -72,19 +73,20 @@ class VfiTorqueController(VfiControllerBase):
         x_err = task.error
         J_full = task.jacobian
         x_rate = J_full @ v
-        J_task = J_full[:, cols]
+        J_task = take_columns(J_full, cols)
+        J_held_acc = take_columns(J_full, unc) @ a_unc  # the held joints' known acceleration, in task space
         moving = task.target_rate is not None
         if moving:
             x_rate = x_rate - task.target_rate
         # β = (k_d J + J̇) q̇ + k_p x̃, plus the held joints' known acceleration (eq. 2); a moving
         # target adds −k_d ẋ_d (in x_rate) and −ẍ_d, so that x̃̈ = −k_d x̃̇ − k_p x̃ while it moves.
-        beta = cfg.kd * x_rate + task.drift + cfg.kp * x_err + J_full[:, unc] @ a_unc
+        beta = cfg.kd * x_rate + task.drift + cfg.kp * x_err + J_held_acc
         if moving:
             beta = beta - task.target_acceleration
         blocks = self._rows(ev, t, q, v)
         A_full, b, names, measure, limit = self._stack(blocks)
-        A = A_full[:, cols]
-        b = b - A_full[:, unc] @ a_unc if A_full.shape[0] else b
+        A = take_columns(A_full, cols)
+        b = b - take_columns(A_full, unc) @ a_unc if A_full.shape[0] else b
         lb = ub = None
         if self.constrained:
             # Eq. (3): γ = k(±1·g − q̇), g = ‖x̃̇‖ (+ g_error_gain·‖x̃‖, see ControllerConfig).
@@ -93,8 +95,8 @@ class VfiTorqueController(VfiControllerBase):
             if moving:
                 # Eq. (3) about the motion the target asks for (q̇_ff, q̈_ff: its damped
                 # least-squares joint motion), so that it damps the rest and not the tracking.
-                qd_ff, qdd_ff = self._feedforward_motion(J_task, task, J_full[:, unc] @ v[unc],
-                                                         J_full[:, unc] @ a_unc)
+                qd_ff, qdd_ff = self._feedforward_motion(J_task, task, take_columns(J_full, unc) @ v[unc],
+                                                         J_held_acc)
                 lb = qdd_ff + cfg.k * (-g - (v[cols] - qd_ff))
                 ub = qdd_ff + cfg.k * (g - (v[cols] - qd_ff))
             else:

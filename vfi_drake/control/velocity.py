@@ -18,7 +18,7 @@ from vfi_drake.control.base import ControlStep, VfiControllerBase
 from vfi_drake.control.diagnostics import STATUS_NONFINITE, VfiDiagnostics, new_diagnostics
 from vfi_drake.control.fallback import (CURVATURE_SCREEN_FRACTION, VELOCITY_STAGES, CurvatureRows, CurvatureScreen,
                                         StepQp, run_stages)
-from vfi_drake.control.step_kernels import acceleration_box
+from vfi_drake.control.step_kernels import acceleration_box, take_columns
 from vfi_drake.core.screen_kernel import warm_up as warm_up_screen
 
 
@@ -39,11 +39,11 @@ class VfiVelocityController(VfiControllerBase):
         t1 = time.perf_counter()
         task = self._task_rows(ev, t, drift=False)
         x_err = task.error
-        J_task = task.jacobian[:, self._cols]
+        J_task = take_columns(task.jacobian, self._cols)
         blocks = self._rows(ev, t, q, v)
         A_full, b, names, measure, limit = self._stack(blocks)
         # Held joints have q̇ = 0, so only the controlled columns remain.
-        A = A_full[:, self._cols]
+        A = take_columns(A_full, self._cols)
         t2 = time.perf_counter()
         H = self._task_hessian(J_task)
         x_rate = task.jacobian @ v
