@@ -1,5 +1,5 @@
 """The compiled per-step kinematics (vfi_drake/core/motion_kernel.py, behind FrameKinematics.update,
-vector_motion, motion_along and DistanceBatch.evaluate) against their numpy references (the
+J, vector_motion, motion_along and DistanceBatch.evaluate) against their numpy references (the
 implementations they replaced), at 1e-12, at random states of the whole-body plant (three branch
 sources) and the chain, with random vectors and pair orders that need the unsort."""
 
@@ -14,15 +14,16 @@ from pydrake.multibody.tree import BodyIndex
 from vfi_drake.core.distances import DistanceBatch
 from vfi_drake.core.geometry import cross, vecdot
 from vfi_drake.core.kinematics import FrameKinematics
-from vfi_drake.core.pair_scalar import QUADRATIC_KINDS, quadratic_kernel
-from vfi_drake.core.pair_scalar_kernel import KIND_CODES, scalar_group_kernel
-from vfi_drake.core.primitives import Line, Plane, Point
 from vfi_drake.core.motion_kernel import (
+    body_jacobian_kernel,
     body_update_kernel,
     distance_rows_kernel,
     origin_velocity_kernel,
     vector_motion_kernel,
 )
+from vfi_drake.core.pair_scalar import QUADRATIC_KINDS, quadratic_kernel
+from vfi_drake.core.pair_scalar_kernel import KIND_CODES, scalar_group_kernel
+from vfi_drake.core.primitives import Line, Plane, Point
 from vfi_drake.robot import model
 from vfi_drake.robot.scenario import load_scenario
 from vfi_drake.robot.scene import make_controller_plant
@@ -49,6 +50,12 @@ def reference_body_update(X, src, source_of, mask, v, m1):
     VO = J @ v
     V = np.concatenate((VO[:, :3], VO[:, 3:] + cross(VO[:, :3], p)), axis=1)
     return R, p, J, VO[:, :3].copy(), V
+
+
+def reference_body_jacobian(J_origin, p):
+    """FrameKinematics.J's numpy version: ``[J_ω; J_v^O − [p]× J_ω]``."""
+    Sp = (p @ SKEW_3x9).reshape(-1, 3, 3)
+    return np.concatenate((J_origin[:, :3], J_origin[:, 3:] - Sp @ J_origin[:, :3]), axis=1)
 
 
 def reference_vector_motion(R, p, V, A, omega, slots, r_B, pt, rates):
@@ -149,6 +156,7 @@ def test_body_update_kernel_is_the_numpy_reference():
         body_update_kernel(X, src_T, source_of, mask, v, R, p, J, omega, V)
         for got, want in zip((R, p, J, omega, V), reference_body_update(X, src, source_of, mask, v, m + 1)):
             np.testing.assert_allclose(got, want, rtol=0, atol=TOL)
+        np.testing.assert_allclose(body_jacobian_kernel(J, p), reference_body_jacobian(J, p), rtol=0, atol=TOL)
         # At another velocity, the velocities alone (motion_along).
         u = rng.normal(size=nv)
         origin_velocity_kernel(J, u, p, omega, V)
@@ -217,6 +225,7 @@ def test_frame_kinematics_update_and_motion_are_the_numpy_reference():
         want = reference_body_update(X, src, kin._source_of, kin._mask, v, m + 1)
         for got, ref in zip((kin.R, kin.p, kin.J_origin, kin.omega, kin.V), want):
             np.testing.assert_allclose(got, ref, rtol=0, atol=TOL)
+        np.testing.assert_allclose(kin.J, reference_body_jacobian(want[2], want[1]), rtol=0, atol=TOL)
         n = 40
         slots = rng.integers(0, m + 1, n)
         plan = kin.plan(slots, rng.normal(size=(n, 3)) * 0.1, rng.random(n) < 0.5)

@@ -27,7 +27,8 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from vfi_drake.core.geometry import cross
-from vfi_drake.core.motion_kernel import body_update_kernel, origin_velocity_kernel, vector_motion_kernel
+from vfi_drake.core.motion_kernel import (body_jacobian_kernel, body_update_kernel, origin_velocity_kernel,
+                                          vector_motion_kernel)
 from vfi_drake.core.motion_kernel import warm_up as warm_up_motion
 from vfi_drake.core.primitives import Line, Plane, Point, Primitive
 
@@ -39,8 +40,6 @@ for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
     _NEG_SKEW_3x18[_k, 6 * _i + _j] = 1.0
     _NEG_SKEW_3x18[_k, 6 * _j + _i] = -1.0
 _ZERO_EYE_3x6 = np.hstack((np.zeros((3, 3)), np.eye(3)))
-# v @ _SKEW_3x9 is the row-major flattening of [v]×.
-_SKEW_3x9 = -_NEG_SKEW_3x18.reshape(3, 3, 6)[:, :, :3].reshape(3, 9)
 
 
 def _frame_label(frame: Any) -> str:
@@ -221,7 +220,8 @@ class FrameKinematics:
                 i, f = self._sources[0], self._source_frames[0]
                 src_T = plant.CalcJacobianSpatialVelocity(context, jw, f, -(X[i, :, :3].T @ X[i, :, 3]), W, W).T[None]
             else:
-                src_T = np.array([plant.CalcJacobianSpatialVelocity(context, jw, f, -(X[i, :, :3].T @ X[i, :, 3]), W, W).T
+                src_T = np.array([plant.CalcJacobianSpatialVelocity(context, jw, f, -(X[i, :, :3].T @ X[i, :, 3]),
+                                                                    W, W).T
                                   for i, f in zip(self._sources, self._source_frames)])
             # R, p, the masked Jacobians and the body-origin velocities v_Bo = v_O + ω × p_B.
             body_update_kernel(X, src_T, self._source_of, self._mask, self.v, self.R, self.p, self._J_origin,
@@ -240,9 +240,7 @@ class FrameKinematics:
         """Every slot's spatial velocity Jacobian of its body's origin (m+1, 6, nv), ``[J_ω; J_v]``
         (``J_v = J_v^O − [p_WB]× J_ω``), computed on first use after an update."""
         if not self._J_body_valid:
-            JO = self._J_origin
-            Sp = (self.p @ _SKEW_3x9).reshape(-1, 3, 3)
-            self._J_body = np.concatenate((JO[:, :3], JO[:, 3:] - Sp @ JO[:, :3]), axis=1)
+            self._J_body = body_jacobian_kernel(self._J_origin, self.p)
             self._J_body_valid = True
         return self._J_body
 

@@ -6,6 +6,7 @@ each) on arrays of a dozen bodies and a few dozen vectors.
 * :func:`body_update_kernel`: :meth:`FrameKinematics.update`'s bodies' ``R``, ``p``, the masked
   branch Jacobians ``J_origin`` and the velocities ``ω``, ``V = [ω; v_O + ω × p]``;
 * :func:`origin_velocity_kernel`: those velocities alone, at another ``v`` (``motion_along``);
+* :func:`body_jacobian_kernel`: the bodies' Jacobians at their origins (``FrameKinematics.J``);
 * :func:`vector_motion_kernel`: :meth:`FrameKinematics.vector_motion`, per body the 9×4 matrix
   ``T_B = [[R, p], [[ω]×R, v_B], [([α]× + [ω]×²)R, a_B]]`` and per vector ``T_B [r_B; δ_point]``;
 * :func:`distance_rows_kernel`: :meth:`DistanceBatch.evaluate`'s Jacobians
@@ -71,6 +72,23 @@ def origin_velocity_kernel(J_origin, v, p, omega, V):
         V[b, 3] = u0 + (w1 * p2 - w2 * p1)
         V[b, 4] = u1 + (w2 * p0 - w0 * p2)
         V[b, 5] = u2 + (w0 * p1 - w1 * p0)
+
+
+@njit(cache=True)
+def body_jacobian_kernel(J_origin, p):
+    """Every slot's spatial Jacobian of its body's origin (slots, 6, nv): ``[J_ω; J_v^O − [p]× J_ω]``
+    from the Jacobians at the world origin ``J_origin`` and the origins ``p``."""
+    m1, nv = J_origin.shape[0], J_origin.shape[2]
+    out = np.empty((m1, 6, nv))
+    for b in range(m1):
+        p0, p1, p2 = p[b, 0], p[b, 1], p[b, 2]
+        for c in range(nv):
+            w0, w1, w2 = J_origin[b, 0, c], J_origin[b, 1, c], J_origin[b, 2, c]
+            out[b, 0, c], out[b, 1, c], out[b, 2, c] = w0, w1, w2
+            out[b, 3, c] = J_origin[b, 3, c] - (p1 * w2 - p2 * w1)
+            out[b, 4, c] = J_origin[b, 4, c] - (p2 * w0 - p0 * w2)
+            out[b, 5, c] = J_origin[b, 5, c] - (p0 * w1 - p1 * w0)
+    return out
 
 
 @njit(cache=True)
@@ -180,6 +198,7 @@ def warm_up() -> float:
     body_update_kernel(np.zeros((m, 3, 4)), np.zeros((1, nv, 6)), np.zeros(m, dtype=np.intp), np.zeros((m, nv)),
                        np.zeros(nv), R, p, J, omega, V)
     origin_velocity_kernel(J, np.zeros(nv), p, omega, V)
+    body_jacobian_kernel(J, p)
     r_B, pt = np.zeros((n, 3)), np.zeros(n)
     for rates in (True, False):
         vector_motion_kernel(R, p, V, A, omega, slots, r_B, pt, rates)
@@ -190,4 +209,5 @@ def warm_up() -> float:
     return time.perf_counter() - t0
 
 
-__all__ = ["body_update_kernel", "distance_rows_kernel", "origin_velocity_kernel", "vector_motion_kernel", "warm_up"]
+__all__ = ["body_jacobian_kernel", "body_update_kernel", "distance_rows_kernel", "origin_velocity_kernel",
+           "vector_motion_kernel", "warm_up"]
