@@ -50,7 +50,8 @@ from numba import njit
 from vfi_drake.control.config import ControllerConfig
 from vfi_drake.control.diagnostics import VfiDiagnostics
 from vfi_drake.control.priorities import PriorityLevel, solve_hierarchy
-from vfi_drake.control.qp import QpConfig, QpResult, VfiQp, solve_with_soft_rows, unsatisfiable_rows
+from vfi_drake.control.qp import QpConfig, QpResult, VfiQp, solve_with_soft_rows
+from vfi_drake.control.slack import SlackQp
 from vfi_drake.core.vfi import VfiGains
 
 #: Step (rad) of the finite difference that gives ``∇²D u`` from the rows' Jacobians.
@@ -84,6 +85,8 @@ class StepSolvers:
         self.main = VfiQp(n, config)
         self._curvature: VfiQp | None = None
         self._levels: dict[tuple[str, int], VfiQp] = {}
+        #: The failed steps' slack QP (:func:`name_unmet_rows`), its programs kept.
+        self.slack = SlackQp()
 
     @property
     def curvature(self) -> VfiQp:
@@ -274,10 +277,11 @@ def eq3_box_relaxed(qp: StepQp, attempt: Attempt) -> Attempt | None:
 
 def name_unmet_rows(qp: StepQp, attempt: Attempt) -> None:
     """After a failure: the rows that cannot be met together within the last box
-    (:func:`~vfi_drake.control.qp.unsatisfiable_rows`; else the rows the failed solution breaks)."""
+    (:func:`~vfi_drake.control.slack.unsatisfiable_rows`, with the step solvers' programs; else
+    the rows the failed solution breaks)."""
     if attempt.solved:
         return None
-    bad = unsatisfiable_rows(attempt.A, attempt.b, attempt.lb, attempt.ub) if attempt.A.shape[0] else []
+    bad = qp.solvers.slack.unsatisfiable(attempt.A, attempt.b, attempt.lb, attempt.ub) if attempt.A.shape[0] else []
     if not bad:
         bad = attempt.result.violated_rows
     qp.diag.unsatisfied = [qp.names[i] for i in bad if i < len(qp.names)]

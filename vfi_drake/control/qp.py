@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit
 from pydrake.solvers import ClarabelSolver, MathematicalProgram, OsqpSolver, SolverOptions
 
+from vfi_drake.control.slack import unsatisfiable_rows
 from vfi_drake.control.step_kernels import is_finite
 from vfi_drake.core.config import require, require_positive
 
@@ -437,32 +438,6 @@ def solve_with_soft_rows(H: np.ndarray, f: np.ndarray, A: np.ndarray, b: np.ndar
     slack_rows = np.flatnonzero(soft)[(A[soft] @ x - b[soft]) > config.tolerance * (1.0 + np.abs(b[soft]))]
     return QpResult(x, ok, status if ok else f"Inaccurate({worst:.2e})", worst, elapsed,
                     [int(i) for i in slack_rows])
-
-
-def unsatisfiable_rows(A: np.ndarray, b: np.ndarray, lb=None, ub=None, tolerance: float = 1e-6) -> list[int]:
-    """Rows that cannot be met together: those needing slack in ``min ‖s‖² s.t. A u ≤ b + s, s ≥ 0``.
-
-    Used only after a failed solve, to name the conflicting rows. Empty if the slack QP itself
-    cannot be solved (then nothing is known about which rows conflict; naming all of them, as
-    this did before, made every fallback look like a conflict of every row).
-    """
-    rows, n = A.shape
-    if rows == 0:
-        return []
-    prog = MathematicalProgram()
-    u = prog.NewContinuousVariables(n, "u")
-    s = prog.NewContinuousVariables(rows, "s")
-    prog.AddQuadraticCost(np.eye(rows), np.zeros(rows), s, is_convex=True)
-    prog.AddQuadraticCost(1e-6 * np.eye(n), np.zeros(n), u, is_convex=True)
-    prog.AddLinearConstraint(np.hstack([A, -np.eye(rows)]), np.full(rows, -np.inf), b, np.concatenate([u, s]))
-    prog.AddBoundingBoxConstraint(0.0, np.inf, s)
-    if lb is not None:
-        prog.AddBoundingBoxConstraint(lb, ub, u)
-    result = ClarabelSolver().Solve(prog)
-    if not result.is_success():
-        return []
-    slack = result.GetSolution(s)
-    return [int(i) for i in np.flatnonzero(slack > max(tolerance, 1e-4 * float(np.max(slack))))]
 
 
 __all__ = ["QpConfig", "QpResult", "VfiQp", "unsatisfiable_rows", "solve_with_soft_rows", "SolverName", "SOLVERS"]
