@@ -1,5 +1,5 @@
 """The compiled per-step kinematics (vfi_drake/core/motion_kernel.py, behind FrameKinematics.update,
-J, vector_motion, motion_along and DistanceBatch.evaluate) against their numpy references (the
+J, vector_motion, motion_along, body_motion and DistanceBatch.evaluate) against their numpy references (the
 implementations they replaced), at 1e-12, at random states of the whole-body plant (three branch
 sources) and the chain, with random vectors and pair orders that need the unsort."""
 
@@ -248,6 +248,20 @@ def test_frame_kinematics_update_and_motion_are_the_numpy_reference():
         ref = reference_vector_motion(kin.R, kin.p, *motion, plan.slots, plan.r_F, plan.h, True)
         for g, r in zip(got, ref):
             np.testing.assert_allclose(g, r, rtol=0, atol=TOL)
+        # body_motion: a few bodies (one bias call each) and many (all bodies' accelerations).
+        for n_slots in (3, 7):
+            chosen = [int(s) for s in rng.choice(m, n_slots, replace=False)]
+            VO, A = kin.body_motion(context, u, chosen + [kin.world_slot])
+            VO_ref, A_ref = np.zeros((m + 1, 6)), np.zeros((m + 1, 6))
+            VO_ref[chosen] = kin.J_origin[chosen] @ u
+            if n_slots <= 4:
+                A_ref[chosen] = [plant.CalcBiasSpatialAcceleration(context, kin._jw, kin._body_frames[s], np.zeros(3), W,
+                                                                   W).get_coeffs() for s in chosen]
+            else:
+                accs = plant.CalcSpatialAccelerationsFromVdot(context, np.zeros(plant.num_velocities()))
+                A_ref[chosen] = [accs[int(kin.bodies[s].index())].get_coeffs() for s in chosen]
+            np.testing.assert_allclose(VO, VO_ref, rtol=0, atol=TOL)
+            np.testing.assert_array_equal(A, A_ref)
 
 
 @pytest.mark.parametrize("make", ["chain", "poppy", "chain_shuffled", "quadratic"])

@@ -230,6 +230,8 @@ class DistanceBatch:
         self._bounds_of: tuple = ()
         self._screen_key: bytes | None = None
         self._screen_of: tuple = ()
+        self._at_key: tuple | None = None
+        self._at_of: tuple = ()
         self._internal_list = self._internal.tolist()
         # Per pair (kernel order), its blocks on moving bodies: (column offset, slot, is point).
         slots, pts = self._slots.tolist(), self._is_point.tolist()
@@ -371,12 +373,16 @@ class DistanceBatch:
         if self._last is None:
             raise RuntimeError("DistanceBatch.curvature_at: evaluate(context) must be called first")
         self.plant.SetVelocities(context, v)
-        js = [self._internal_list[i] for i in pairs]
-        blocks = self._moving_blocks
+        key = tuple(pairs)
+        if key != self._at_key:  # the rows' kernel order and moving bodies (the same rows step after step)
+            js = [self._internal_list[i] for i in pairs]
+            self._at_key = key
+            self._at_of = (np.array(js, dtype=np.intp), sorted({s for j in js for _, s, _ in self._moving_blocks[j]}))
+        rows, slots = self._at_of
         kin = self.kinematics
-        VO, A = kin.body_motion(context, v, {s for j in js for _, s, _ in blocks[j]})
+        VO, A = kin.body_motion(context, v, slots)
         X, grad, _ = self._last
-        return curvature_rows_kernel(np.array(js, dtype=np.intp), np.ascontiguousarray(X), np.ascontiguousarray(grad),
+        return curvature_rows_kernel(rows, np.ascontiguousarray(X), np.ascontiguousarray(grad),
                                      self._blk_slot, self._blk_point, kin.p, VO, A, self._codes)
 
 

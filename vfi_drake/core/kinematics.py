@@ -27,8 +27,8 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from vfi_drake.core.geometry import cross
-from vfi_drake.core.motion_kernel import (body_jacobian_kernel, body_update_kernel, origin_velocity_kernel,
-                                          vector_motion_kernel)
+from vfi_drake.core.motion_kernel import (body_jacobian_kernel, body_rows_kernel, body_update_kernel,
+                                          origin_velocity_kernel, vector_motion_kernel)
 from vfi_drake.core.motion_kernel import warm_up as warm_up_motion
 from vfi_drake.core.primitives import Line, Plane, Point, Primitive
 
@@ -310,21 +310,20 @@ class FrameKinematics:
         velocity ``v`` and the positions of the last :meth:`update` (their positions: :attr:`p`).
         ``context`` must hold those positions and velocities ``v`` (the caller sets them). Leaves
         the cache as it was."""
-        m1 = len(self._bodies) + 1
-        VO_out, A_out = np.zeros((m1, 6)), np.zeros((m1, 6))
         slots = [s for s in slots if s != self.world_slot]
         if not slots:
-            return VO_out, A_out
+            m1 = len(self._bodies) + 1
+            return np.zeros((m1, 6)), np.zeros((m1, 6))
         plant = self.plant
         if len(slots) <= 4:  # one bias call per body costs less than all bodies' accelerations
             W = self._world
-            A_out[slots] = [plant.CalcBiasSpatialAcceleration(context, self._jw, self._body_frames[s], _ZERO3, W, W)
-                            .get_coeffs() for s in slots]
+            A = [plant.CalcBiasSpatialAcceleration(context, self._jw, self._body_frames[s], _ZERO3, W, W).get_coeffs()
+                 for s in slots]
         else:
             accs = plant.CalcSpatialAccelerationsFromVdot(context, self._vdot0)
-            A_out[slots] = [accs[self._body_indices[s]].get_coeffs() for s in slots]
-        VO_out[slots] = self._J_origin[slots] @ v
-        return VO_out, A_out
+            A = [accs[self._body_indices[s]].get_coeffs() for s in slots]
+        return body_rows_kernel(self._J_origin, np.ascontiguousarray(v, dtype=float), np.array(slots, dtype=np.intp),
+                                np.array(A))
 
     def _calc_bias(self) -> None:
         m = len(self._bodies)

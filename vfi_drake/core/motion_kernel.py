@@ -7,6 +7,7 @@ each) on arrays of a dozen bodies and a few dozen vectors.
   branch Jacobians ``J_origin`` and the velocities ``ω``, ``V = [ω; v_O + ω × p]``;
 * :func:`origin_velocity_kernel`: those velocities alone, at another ``v`` (``motion_along``);
 * :func:`body_jacobian_kernel`: the bodies' Jacobians at their origins (``FrameKinematics.J``);
+* :func:`body_rows_kernel`: ``FrameKinematics.body_motion``'s velocity and acceleration rows;
 * :func:`vector_motion_kernel`: :meth:`FrameKinematics.vector_motion`, per body the 9×4 matrix
   ``T_B = [[R, p], [[ω]×R, v_B], [([α]× + [ω]×²)R, a_B]]`` and per vector ``T_B [r_B; δ_point]``;
 * :func:`distance_rows_kernel`: :meth:`DistanceBatch.evaluate`'s Jacobians
@@ -72,6 +73,25 @@ def origin_velocity_kernel(J_origin, v, p, omega, V):
         V[b, 3] = u0 + (w1 * p2 - w2 * p1)
         V[b, 4] = u1 + (w2 * p0 - w0 * p2)
         V[b, 5] = u2 + (w0 * p1 - w1 * p0)
+
+
+@njit(cache=True)
+def body_rows_kernel(J_origin, v, slots, A):
+    """``(VO, A_out)`` (each (slots of J_origin, 6), zero but on the rows ``slots``): the velocity
+    fields at the world origin ``J_origin[s] v`` and the bias accelerations ``A`` (len(slots), 6)
+    of the bodies ``slots`` (``FrameKinematics.body_motion``)."""
+    m1, nv = J_origin.shape[0], v.shape[0]
+    VO = np.zeros((m1, 6))
+    A_out = np.zeros((m1, 6))
+    for e in range(slots.shape[0]):
+        s = slots[e]
+        for r in range(6):
+            acc = 0.0
+            for c in range(nv):
+                acc += J_origin[s, r, c] * v[c]
+            VO[s, r] = acc
+            A_out[s, r] = A[e, r]
+    return VO, A_out
 
 
 @njit(cache=True)
@@ -199,6 +219,7 @@ def warm_up() -> float:
                        np.zeros(nv), R, p, J, omega, V)
     origin_velocity_kernel(J, np.zeros(nv), p, omega, V)
     body_jacobian_kernel(J, p)
+    body_rows_kernel(J, np.zeros(nv), np.zeros(1, dtype=np.intp), np.zeros((1, 6)))
     r_B, pt = np.zeros((n, 3)), np.zeros(n)
     for rates in (True, False):
         vector_motion_kernel(R, p, V, A, omega, slots, r_B, pt, rates)
@@ -209,5 +230,5 @@ def warm_up() -> float:
     return time.perf_counter() - t0
 
 
-__all__ = ["body_jacobian_kernel", "body_update_kernel", "distance_rows_kernel", "origin_velocity_kernel",
+__all__ = ["body_jacobian_kernel", "body_rows_kernel", "body_update_kernel", "distance_rows_kernel", "origin_velocity_kernel",
            "vector_motion_kernel", "warm_up"]
