@@ -49,14 +49,14 @@ class FeatureRows:
         if featured:
             warm_up_features()  # the feature kernel compiled (or loaded from numba's cache) here, not in a step
 
-    def _unique_bodies(self, pairs) -> list:
-        """The bodies of ``(slot, side)`` entries, each once, in first-seen order."""
+    def _unique_bodies(self, pairs) -> dict:
+        """The bodies of ``(slot, side)`` entries, each once, in first-seen order, by body index."""
         out = {}
         for i, side in pairs:
             b = self._body_index[i][side]
             if b not in out:
                 out[b] = self.bodies[self.featured[i][side]]
-        return list(out.values())
+        return out
 
     def features(self, slots, max_distance: float, count: int | None = None,
                  pair_distance: dict | None = None, ids: dict | None = None, poses: dict | None = None,

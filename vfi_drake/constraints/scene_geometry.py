@@ -145,15 +145,16 @@ class SceneKinematics:
     def body_motion(self, bodies, context=None) -> tuple[dict, dict]:
         """``(pose, twist)`` of ``bodies`` straight from the plant at the context's current state,
         without the per-branch Jacobians of the cache (for a few bodies at a state visited once):
-        per body index its 4×4 pose in the world and ``(ω, v_Bo)`` in the world."""
+        per body index its 4×4 pose in the world and ``(ω, v_Bo)`` in the world. ``bodies``: the
+        bodies, or a dict of them by body index (saves reading the indices back)."""
         plant, ctx = self.plant, self.context if context is None else context
         pose, twist = {}, {}
-        for b in bodies:
-            i = int(b.index())
+        items = bodies.items() if isinstance(bodies, dict) else ((int(b.index()), b) for b in bodies)
+        for i, b in items:
             if i not in pose:
                 pose[i] = plant.EvalBodyPoseInWorld(ctx, b).GetAsMatrix4()
-                V = plant.EvalBodySpatialVelocityInWorld(ctx, b)
-                twist[i] = (np.asarray(V.rotational()), np.asarray(V.translational()))
+                V = plant.EvalBodySpatialVelocityInWorld(ctx, b).get_coeffs()
+                twist[i] = (V[:3], V[3:])
         return pose, twist
 
     @staticmethod

@@ -68,19 +68,10 @@ class WitnessQuery:
         ``slots`` if given) among ``results`` (SceneGraph's signed-distance pairs); ``witness``:
         also keep each one's witness geometry."""
         entry = self._entry
-        pos: dict = {}
-        chosen: list = []  # (entry, pair, d), the first pair of a slot unless a later one is closer
-        for p in results:
-            e = entry.get((p.id_A.get_value(), p.id_B.get_value()))
-            if e is None or slots is not None and e[0] not in slots:
-                continue
-            d = p.distance
-            j = pos.get(e[0])
-            if j is None:
-                pos[e[0]] = len(chosen)
-                chosen.append((e, p, d))
-            elif d < chosen[j][2]:
-                chosen[j] = (e, p, d)
+        found = [(entry.get((p.id_A.get_value(), p.id_B.get_value())), p) for p in results]
+        chosen = [(e, p, p.distance) for e, p in found if e is not None and (slots is None or e[0] in slots)]
+        if len({c[0][0] for c in chosen}) < len(chosen):
+            chosen = _closest_per_slot(chosen)
         wit = {} if witness else None
         if not chosen:
             return WitnessTerms([], [], np.zeros((0, self.kinematics.plant.num_velocities())), [], wit)
@@ -97,6 +88,22 @@ class WitnessQuery:
         n = np.array(nh, dtype=float).reshape(-1, 3)
         J, drift = self.kinematics.witness_rows(g, p_G, n, self._g_slot, self._g_R, self._g_p, with_bias)
         return WitnessTerms([c[0][0] for c in chosen], [float(c[2]) for c in chosen], J, drift.tolist(), wit)
+
+
+def _closest_per_slot(chosen: list) -> list:
+    """``(entry, pair, d)`` entries with one per slot: a slot's first unless a later one is closer,
+    at the first one's place (a slot reported twice: SceneGraph reports each geometry pair once,
+    and a slot is one geometry pair, so this is a guard)."""
+    pos: dict = {}
+    out: list = []
+    for c in chosen:
+        j = pos.get(c[0][0])
+        if j is None:
+            pos[c[0][0]] = len(out)
+            out.append(c)
+        elif c[2] < out[j][2]:
+            out[j] = c
+    return out
 
 
 __all__ = ["WitnessTerms", "WitnessQuery"]
