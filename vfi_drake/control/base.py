@@ -99,6 +99,7 @@ class VfiControllerBase(LeafSystem):
         period = config.control_period if config.control_period is not None else context.time_step
         self._dt = float(period) if (config.discrete_correction and self.order == 1) else 0.0
         self._last_finite_q = None
+        self._state_x = None
 
         self._state_port = self.DeclareVectorInputPort("state", nq + nv)
         m = self._task.target.size
@@ -217,7 +218,11 @@ class VfiControllerBase(LeafSystem):
             step = self._nonfinite_step(context.get_time(), q, v)
         else:
             self._last_finite_q = q.copy()
-            step = self._step(context.get_time(), q, v)
+            self._state_x = x  # [q; v]: _evaluate sets both in one call
+            try:
+                step = self._step(context.get_time(), q, v)
+            finally:
+                self._state_x = None
         step.diagnostics.step_time_s = time.perf_counter() - start
         value.set_value(step)
 
@@ -236,8 +241,11 @@ class VfiControllerBase(LeafSystem):
 
     def _evaluate(self, q: np.ndarray, v: np.ndarray):
         plant, ctx = self._plant, self._plant_context
-        plant.SetPositions(ctx, q)
-        plant.SetVelocities(ctx, v)
+        if self._state_x is not None:
+            plant.SetPositionsAndVelocities(ctx, self._state_x)  # the step's state port value, [q; v]
+        else:
+            plant.SetPositions(ctx, q)
+            plant.SetVelocities(ctx, v)
         # First-order rows need bias terms only for the discrete-time correction.
         return self._batch.evaluate(ctx, bias=self.order != 1 or self._dt > 0.0, v=v)
 

@@ -43,6 +43,7 @@ class VfiTorqueController(VfiControllerBase):
         # permutation, so u = Bᵀ τ.
         self._B = plant.MakeActuationMatrix()
         self._hold_q = None if hold_positions is None else np.asarray(hold_positions, float).copy()
+        self._held_for = None  # the _hold_q that _held (its held joints' entries) was taken from
 
     def _command_size(self) -> int:
         return self._plant.num_actuators()
@@ -58,8 +59,10 @@ class VfiTorqueController(VfiControllerBase):
         if self._hold_q is None:
             self._hold_q = q.copy()
         unc = self._unc
+        if self._held_for is not self._hold_q:
+            self._held, self._held_for = self._hold_q[unc], self._hold_q  # the held joints' targets
         # Position and velocity indices coincide for the revolute-only robot the station builds.
-        return -self.config.hold_kp * (q[unc] - self._hold_q[unc]) - self.config.hold_kd * v[unc]
+        return -self.config.hold_kp * (q[unc] - self._held) - self.config.hold_kd * v[unc]
 
     def _step(self, t, q, v) -> ControlStep:
         cfg = self.config
