@@ -16,6 +16,7 @@ from vfi_drake.core.geometry import cross, vecdot
 from vfi_drake.core.kinematics import FrameKinematics
 from vfi_drake.core.motion_kernel import (
     body_jacobian_kernel,
+    body_origins_kernel,
     body_update_kernel,
     distance_rows_kernel,
     origin_velocity_kernel,
@@ -163,6 +164,18 @@ def test_body_update_kernel_is_the_numpy_reference():
         VO = J @ u
         np.testing.assert_allclose(omega, VO[:, :3], rtol=0, atol=TOL)
         np.testing.assert_allclose(V[:, 3:], VO[:, 3:] + cross(VO[:, :3], p), rtol=0, atol=TOL)
+
+
+def test_body_origins_kernel_is_numpy_bit_for_bit():
+    """The reference points of update's Drake Jacobians, ``-(R.T @ p)`` per source body."""
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        m = int(rng.integers(1, 12))
+        X = np.concatenate((random_rotations(rng, m), rng.normal(size=(m, 3, 1)) * rng.uniform(0.01, 10.0)), axis=2)
+        bodies = rng.choice(m, int(rng.integers(1, m + 1)), replace=False).astype(np.intp)
+        got = body_origins_kernel(X, bodies)
+        for k, i in enumerate(bodies):
+            assert np.array_equal(got[k], -(X[i, :, :3].T @ X[i, :, 3]))
 
 
 def test_vector_motion_kernel_is_the_numpy_reference():

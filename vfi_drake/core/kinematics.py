@@ -27,8 +27,8 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from vfi_drake.core.geometry import cross
-from vfi_drake.core.motion_kernel import (body_jacobian_kernel, body_rows_kernel, body_update_kernel,
-                                          origin_velocity_kernel, vector_motion_kernel)
+from vfi_drake.core.motion_kernel import (body_jacobian_kernel, body_origins_kernel, body_rows_kernel,
+                                          body_update_kernel, origin_velocity_kernel, vector_motion_kernel)
 from vfi_drake.core.motion_kernel import warm_up as warm_up_motion
 from vfi_drake.core.primitives import Line, Plane, Point, Primitive
 
@@ -169,6 +169,7 @@ class FrameKinematics:
                 self._sources.append(i)
             self._mask[i] = masks[i]
         self._source_frames = [self._body_frames[i] for i in self._sources]
+        self._source_slots = np.array(self._sources, dtype=np.intp)
 
     @property
     def bodies(self) -> tuple[Any, ...]:
@@ -216,13 +217,12 @@ class FrameKinematics:
             X = np.array([plant.EvalBodyPoseInWorld(context, b).GetAsMatrix34() for b in self._bodies])
             # One Jacobian at the world origin per branch (_plan_jacobians), transposed: Drake's
             # are column-major, their transposes C-ordered views.
+            O = body_origins_kernel(X, self._source_slots)  # the world origin in each source's frame
             if len(self._sources) == 1:  # one branch (the usual case): no stacking
-                i, f = self._sources[0], self._source_frames[0]
-                src_T = plant.CalcJacobianSpatialVelocity(context, jw, f, -(X[i, :, :3].T @ X[i, :, 3]), W, W).T[None]
+                src_T = plant.CalcJacobianSpatialVelocity(context, jw, self._source_frames[0], O[0], W, W).T[None]
             else:
-                src_T = np.array([plant.CalcJacobianSpatialVelocity(context, jw, f, -(X[i, :, :3].T @ X[i, :, 3]),
-                                                                    W, W).T
-                                  for i, f in zip(self._sources, self._source_frames)])
+                src_T = np.array([plant.CalcJacobianSpatialVelocity(context, jw, f, O[k], W, W).T
+                                  for k, f in enumerate(self._source_frames)])
             # R, p, the masked Jacobians and the body-origin velocities v_Bo = v_O + ω × p_B.
             body_update_kernel(X, src_T, self._source_of, self._mask, self.v, self.R, self.p, self._J_origin,
                                self.omega, self.V)

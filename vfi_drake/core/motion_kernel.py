@@ -5,6 +5,8 @@ each) on arrays of a dozen bodies and a few dozen vectors.
 
 * :func:`body_update_kernel`: :meth:`FrameKinematics.update`'s bodies' ``R``, ``p``, the masked
   branch Jacobians ``J_origin`` and the velocities ``ω``, ``V = [ω; v_O + ω × p]``;
+* :func:`body_origins_kernel`: the world origin in the branch sources' frames (their Drake
+  Jacobians' reference points);
 * :func:`origin_velocity_kernel`: those velocities alone, at another ``v`` (``motion_along``);
 * :func:`body_jacobian_kernel`: the bodies' Jacobians at their origins (``FrameKinematics.J``);
 * :func:`body_rows_kernel`: ``FrameKinematics.body_motion``'s velocity and acceleration rows;
@@ -46,6 +48,18 @@ def body_update_kernel(X, src_T, source_of, mask, v, R, p, J_origin, omega, V):
             for r in range(6):
                 J_origin[b, r, c] = src_T[s, c, r] * mask[b, c]
     origin_velocity_kernel(J_origin, v, p, omega, V)
+
+
+@njit(cache=True)
+def body_origins_kernel(X, bodies):
+    """``−R_iᵀ p_i`` (len(bodies), 3): the world origin in the frames of the bodies ``bodies`` of the
+    poses ``X`` (m, 3, 4), summed in numpy's order (bit for bit its ``-(R.T @ p)``)."""
+    out = np.empty((bodies.shape[0], 3))
+    for k in range(bodies.shape[0]):
+        i = bodies[k]
+        for j in range(3):
+            out[k, j] = -(X[i, 0, j] * X[i, 0, 3] + X[i, 1, j] * X[i, 1, 3] + X[i, 2, j] * X[i, 2, 3])
+    return out
 
 
 @njit(cache=True)
@@ -219,6 +233,7 @@ def warm_up() -> float:
                        np.zeros(nv), R, p, J, omega, V)
     origin_velocity_kernel(J, np.zeros(nv), p, omega, V)
     body_jacobian_kernel(J, p)
+    body_origins_kernel(np.zeros((m, 3, 4)), np.zeros(m, dtype=np.intp))
     body_rows_kernel(J, np.zeros(nv), np.zeros(1, dtype=np.intp), np.zeros((1, 6)))
     r_B, pt = np.zeros((n, 3)), np.zeros(n)
     for rates in (True, False):
@@ -230,5 +245,5 @@ def warm_up() -> float:
     return time.perf_counter() - t0
 
 
-__all__ = ["body_jacobian_kernel", "body_rows_kernel", "body_update_kernel", "distance_rows_kernel", "origin_velocity_kernel",
+__all__ = ["body_jacobian_kernel", "body_origins_kernel", "body_rows_kernel", "body_update_kernel", "distance_rows_kernel", "origin_velocity_kernel",
            "vector_motion_kernel", "warm_up"]
