@@ -281,6 +281,10 @@ class VfiQp:
         if nb:
             upper[:nb] = ub
             lower[:nb] = lb
+        if not A.flags.c_contiguous:
+            # daqp reads A row by row: its own conversion of the controllers' column-selected
+            # (Fortran-order) rows costs ~2 µs more than this copy (the same values either way).
+            A = np.ascontiguousarray(A)
         x, _, flag, _ = self._module.solve(
             H, f, A, upper, lower, primal_tol=self.config.eps, iter_limit=int(self.config.max_iter))
         status = self._DAQP_STATUS.get(int(flag))
