@@ -299,7 +299,11 @@ class DistanceBatch:
         X, grad, _ = self._last
         _, xd, a = kin.vector_motion(self._plan, rates=True, motion=kin.motion_along(context, v))
         Xd = xd.reshape(k, 12)
-        curv = np.concatenate([ck(X[r0:r1], Xd[r0:r1]) for ck, (_, r0, r1) in zip(self._curvature_kernels, self._groups)])
+        if len(self._groups) == 1:
+            curv = self._curvature_kernels[0](X, Xd)
+        else:
+            curv = np.concatenate([ck(X[r0:r1], Xd[r0:r1]) for ck, (_, r0, r1) in zip(self._curvature_kernels,
+                                                                                      self._groups)])
         out = vecdot(grad, a.reshape(k, 12)) + curv
         return out if self._unsort is None else out[self._unsort]
 

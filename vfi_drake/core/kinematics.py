@@ -262,7 +262,7 @@ class FrameKinematics:
         origin_velocity_kernel(self._J_origin, np.ascontiguousarray(v, dtype=float), self.p, omega, V)
         if m:
             accs = self.plant.CalcSpatialAccelerationsFromVdot(context, self._vdot0)
-            A[:m] = [accs[i].get_coeffs() for i in self._body_indices]
+            A[:m] = np.array([accs[i].get_coeffs() for i in self._body_indices])  # faster than from a list
         return V, A, omega
 
     def reach_bound(self) -> np.ndarray:
@@ -329,7 +329,7 @@ class FrameKinematics:
         m = len(self._bodies)
         if m and not self._bias_valid:
             accs = self.plant.CalcSpatialAccelerationsFromVdot(self._bias_context, self._vdot0)
-            self._A_bias[:m] = [accs[i].get_coeffs() for i in self._body_indices]
+            self._A_bias[:m] = np.array([accs[i].get_coeffs() for i in self._body_indices])
         self._bias_valid = True
 
     @property
