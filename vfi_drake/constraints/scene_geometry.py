@@ -168,12 +168,11 @@ class SceneKinematics:
         W = np.array([twist[b][0] for b in keys]).reshape(-1, 3)
         V_o = np.array([twist[b][1] for b in keys]).reshape(-1, 3)
         O = np.array([pose[b][:3, 3] for b in keys]).reshape(-1, 3)
-
-        def velocity(bodies, p):
-            j = np.array([row[b] for b in bodies], dtype=np.intp)
-            return V_o[j] + cross(W[j], p - O[j])
-
-        return np.einsum("mk,mk->m", n, velocity(bodies_A, p_A) - velocity(bodies_B, p_B))
+        # Both sides' point velocities in one pass (row-wise arithmetic: the same values as per side).
+        m = len(bodies_A)
+        j = np.array([row[b] for b in bodies_A] + [row[b] for b in bodies_B], dtype=np.intp)
+        v = V_o[j] + cross(W[j], np.concatenate((np.reshape(p_A, (-1, 3)), np.reshape(p_B, (-1, 3)))) - O[j])
+        return np.einsum("mk,mk->m", n, v[:m] - v[m:])
 
     def point_rates(self, slots_A: np.ndarray, p_A: np.ndarray, slots_B: np.ndarray, p_B: np.ndarray,
                     n: np.ndarray) -> np.ndarray:
