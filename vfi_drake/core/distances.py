@@ -11,8 +11,10 @@ primitive contributes ``J = 0``, ``a = 0``. With ``v = q̇`` (revolute joints) `
 paper's ``J_d``.
 
 :class:`DistanceBatch` is the control-loop path: the pair list is compiled once into index
-arrays, and :meth:`DistanceBatch.evaluate` does one :class:`FrameKinematics` update plus a few
-vectorised numpy operations per pair kind. The one-pair functions (:func:`point_to_point`,
+arrays, and :meth:`DistanceBatch.evaluate` does one :class:`FrameKinematics` update plus three
+compiled calls (the vectors' states, the pairs' kernels, the Jacobian and bias contraction:
+:mod:`vfi_drake.core.motion_kernel`, :mod:`vfi_drake.core.pair_scalar_kernel`) and one vectorised
+kernel per large line-kind group. The one-pair functions (:func:`point_to_point`,
 …) are thin wrappers around a 1-pair batch, so both paths share every formula.
 """
 

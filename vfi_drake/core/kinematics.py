@@ -380,7 +380,7 @@ class FrameKinematics:
         Per body, ``[x; ẋ; a] = T_B [r_B; δ_point]`` with the 9×4 matrix
         ``T_B = [[R, p], [[ω]×R, v_B], [([α]× + [ω]×²)R, a_B]]`` (``ẋ = v_B + ω × r``,
         ``a = a_B + α × r + ω × (ω × r)``, ``r = R r_B``), so every vector costs one row of one
-        batched product.
+        batched product (one compiled loop: :func:`~vfi_drake.core.motion_kernel.vector_motion_kernel`).
         """
         if not self._updated:
             raise RuntimeError("FrameKinematics.update(context) must be called first")
