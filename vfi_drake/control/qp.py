@@ -188,6 +188,9 @@ class VfiQp:
             self._bb = prog.AddBoundingBoxConstraint(np.full(self.n, -np.inf), np.full(self.n, np.inf), x)
             self._bb.evaluator().set_description("acceleration bounds (eq. 3)")
         self._prog, self._x = prog, x
+        # The bindings' evaluators, looked up once (_sync writes into them every Drake solve).
+        self._evaluators = (self._cost.evaluator(), None if self._con is None else self._con.evaluator(),
+                            None if self._bb is None else self._bb.evaluator())
         self._rows, self._has_bounds = rows, bounds
         self._neg_inf = np.full(rows, -np.inf)
         self._osqp = None  # the persistent workspace is tied to the problem size
@@ -199,11 +202,12 @@ class VfiQp:
             self._daqp_nb = nb
 
     def _sync(self, H, f, A, b, lb, ub) -> None:
-        self._cost.evaluator().UpdateCoefficients(H, f)
-        if self._con is not None:
-            self._con.evaluator().UpdateCoefficients(A, self._neg_inf, b)
-        if self._bb is not None:
-            self._bb.evaluator().set_bounds(lb, ub)
+        cost, con, bb = self._evaluators
+        cost.UpdateCoefficients(H, f)
+        if con is not None:
+            con.UpdateCoefficients(A, self._neg_inf, b)
+        if bb is not None:
+            bb.set_bounds(lb, ub)
 
     def program(self) -> MathematicalProgram:
         """The MathematicalProgram of the last solve, coefficients up to date."""
