@@ -9,6 +9,8 @@
 3. No module of vfi_drake is longer than ``MAX_MODULE_LINES`` lines.
 4. No underscore (private) name is imported from another module of the project, in vfi_drake/ or
    tests/ (AST check of ``from m import _x``, ``import m._x`` and ``from m._x import y``).
+5. A numba kernel cached on disk (``@njit(cache=True)``) calls no compiled function imported from
+   another module (numba's cache follows the kernel's own file only).
 
 None of these checks imports vfi_drake: they read the source, so they also run (and report) while
 the package does not import.
@@ -203,3 +205,42 @@ def test_no_private_names_imported_across_modules() -> None:
             offenders[str(path.relative_to(REPO))] = found
     assert not offenders, "private names imported from another module (make them public or stop importing them):\n" + \
         "\n".join(f"  {name} {line}" for name, lines in offenders.items() for line in lines)
+
+
+def _cached_kernels(tree: ast.Module) -> dict[str, ast.FunctionDef]:
+    """Top-level functions decorated ``@njit(cache=True)`` (or ``@numba.njit(cache=True)``)."""
+    out = {}
+    for node in tree.body:
+        if not isinstance(node, ast.FunctionDef):
+            continue
+        for dec in node.decorator_list:
+            if isinstance(dec, ast.Call) and getattr(dec.func, "id", getattr(dec.func, "attr", None)) in ("njit", "jit") \
+                    and any(k.arg == "cache" and getattr(k.value, "value", False) is True for k in dec.keywords):
+                out[node.name] = node
+    return out
+
+
+def test_cached_kernels_call_no_kernel_of_another_module() -> None:
+    """numba keys a cached kernel's machine code on its own source file only: a compiled function it
+    calls from another file is baked in, and an edit there leaves the cache (and the results) stale
+    until this file changes too. So a cached kernel calls only kernels of its own module."""
+    trees = {_module_name(p): ast.parse(p.read_text(encoding="utf-8")) for p in sorted(PACKAGE_DIR.rglob("*.py"))}
+    jitted = {}  # module -> names of every jitted function it defines (cached or not)
+    for m, t in trees.items():
+        jitted[m] = {n.name for n in t.body if isinstance(n, ast.FunctionDef) and any(
+            getattr(getattr(d, "func", d), "id", getattr(getattr(d, "func", d), "attr", None)) in ("njit", "jit")
+            for d in n.decorator_list)}
+    assert any(_cached_kernels(t) for t in trees.values()), "no cached kernel found: the check has nothing to check"
+    offenders = []
+    for m, t in trees.items():
+        foreign = {}
+        for node in ast.walk(t):
+            if isinstance(node, ast.ImportFrom) and node.module in jitted and node.module != m:
+                for a in node.names:
+                    if a.name in jitted[node.module]:
+                        foreign[a.asname or a.name] = f"{node.module}.{a.name}"
+        for name, fn in _cached_kernels(t).items():
+            for n in ast.walk(fn):
+                if isinstance(n, ast.Name) and n.id in foreign:
+                    offenders.append(f"{m}.{name} calls {foreign[n.id]}")
+    assert not offenders, "cached kernels calling another module's kernel:\n  " + "\n  ".join(sorted(set(offenders)))

@@ -30,9 +30,9 @@ from vfi_drake.core.geometry import CURVATURE_KERNELS, PAIR_KERNELS, PAIR_KINDS,
 from vfi_drake.core.kinematics import FrameKinematics, check_frame_in_plant
 from vfi_drake.core.motion_kernel import distance_rows_kernel
 from vfi_drake.core.pair_scalar import QUADRATIC_KINDS, SCALAR_MAX_PAIRS
-from vfi_drake.core.pair_scalar_kernel import KIND_CODES, scalar_group_kernel
+from vfi_drake.core.pair_scalar_kernel import KIND_CODES, curvature_rows_kernel, scalar_group_kernel
 from vfi_drake.core.primitives import Line, Plane, Point, Primitive
-from vfi_drake.core.screen_kernel import curvature_rows_kernel, screen_need_kernel
+from vfi_drake.core.screen_kernel import screen_need_kernel
 
 _NO_CURV = np.zeros(0)  # the rows kernel's curvatures without bias
 
@@ -373,7 +373,7 @@ class DistanceBatch:
     def curvature_at(self, context: Any, v: np.ndarray, pairs) -> np.ndarray:
         """``vᵀ∇²D v`` (``D̈`` at ``v`` with ``v̇ = 0``) of the pairs ``pairs`` (caller indices),
         what :meth:`curvature_along` gives them, evaluated pair by pair in plain floats (compiled:
-        :func:`~vfi_drake.core.screen_kernel.curvature_rows_kernel`; for a few pairs: no array
+        :func:`~vfi_drake.core.pair_scalar_kernel.curvature_rows_kernel`; for a few pairs: no array
         operation per pair kind). Sets ``context``'s velocities to ``v``; its positions must be
         those of the last :meth:`evaluate`."""
         if self._last is None:

@@ -17,7 +17,7 @@ import time
 import numpy as np
 from numba import njit
 
-from vfi_drake.core.pair_scalar_kernel import scalar_group_kernel
+from vfi_drake.core.pair_scalar_kernel import warm_up as warm_up_pair_kernels
 
 
 @njit(cache=True)
@@ -46,58 +46,6 @@ def screen_need_kernel(values, X, pairs, rows, C, A_u1, b0, speed_l1, dt, tolera
     return need
 
 
-@njit(cache=True)
-def curvature_rows_kernel(js, X, grad, blk_slot, blk_point, P, VO, A, codes):
-    """``uᵀ∇²D u`` of the kernel-order pairs ``js`` (:meth:`DistanceBatch.curvature_at
-    <vfi_drake.core.distances.DistanceBatch.curvature_at>`): per vector block ``b`` of a pair on a
-    moving body (``blk_slot[j, b] ≥ 0``; a point if ``blk_point[j, b]``) its rate ``ẋ = v_B + ω × r``
-    and bias ``a = a_B + α × r + ω × (ω × r)`` (directions: no ``v_B``, ``a_B``) from the body's
-    origin ``P`` and its ``VO = [ω; v_O]`` (``v_B = v_O + ω × p``) and ``A = [α; a_B]`` rows, then
-    ``∇g·a`` plus the kind's curvature (``codes``: :data:`~vfi_drake.core.pair_scalar_kernel.KIND_CODES`)
-    at ``(x, ẋ)`` — the plain-float loop that ran here in Python, in its order."""
-    n = js.shape[0]
-    Xs = np.empty((n, 12))
-    Xd = np.zeros((n, 12))
-    ga_all = np.empty(n)
-    cs = np.empty(n, dtype=np.intp)
-    for i in range(n):
-        j = js[i]
-        ga = 0.0
-        for b in range(4):
-            s = blk_slot[j, b]
-            if s < 0:
-                continue
-            o = 3 * b
-            p0, p1, p2 = P[s, 0], P[s, 1], P[s, 2]
-            w0, w1, w2 = VO[s, 0], VO[s, 1], VO[s, 2]
-            al0, al1, al2 = A[s, 0], A[s, 1], A[s, 2]
-            point = blk_point[j, b]
-            if point:
-                r0, r1, r2 = X[j, o] - p0, X[j, o + 1] - p1, X[j, o + 2] - p2
-            else:
-                r0, r1, r2 = X[j, o], X[j, o + 1], X[j, o + 2]
-            e0, e1, e2 = w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0
-            a0 = (al1 * r2 - al2 * r1) + (w1 * e2 - w2 * e1)
-            a1 = (al2 * r0 - al0 * r2) + (w2 * e0 - w0 * e2)
-            a2 = (al0 * r1 - al1 * r0) + (w0 * e1 - w1 * e0)
-            if point:
-                vB0 = VO[s, 3] + (w1 * p2 - w2 * p1)
-                vB1 = VO[s, 4] + (w2 * p0 - w0 * p2)
-                vB2 = VO[s, 5] + (w0 * p1 - w1 * p0)
-                e0, e1, e2 = vB0 + e0, vB1 + e1, vB2 + e2
-                a0, a1, a2 = A[s, 3] + a0, A[s, 4] + a1, A[s, 5] + a2
-            Xd[i, o], Xd[i, o + 1], Xd[i, o + 2] = e0, e1, e2
-            ga += grad[j, o] * a0 + grad[j, o + 1] * a1 + grad[j, o + 2] * a2
-        Xs[i] = X[j]
-        ga_all[i] = ga
-        cs[i] = codes[j]
-    _, _, curv = scalar_group_kernel(cs, Xs, Xd, True)
-    out = np.empty(n)
-    for i in range(n):
-        out[i] = ga_all[i] + curv[i]
-    return out
-
-
 def warm_up() -> float:
     """Compile (or load from numba's cache) the kernel with the argument types its callers give
     it; returns the seconds it took."""
@@ -105,9 +53,8 @@ def warm_up() -> float:
     index = np.zeros(1, dtype=np.intp)
     screen_need_kernel(np.zeros(1), np.zeros((1, 12)), index, index, np.zeros((1, 5)), np.zeros(1), np.zeros(1),
                        1.0, 0.02, 1e-6, 0.5)
-    curvature_rows_kernel(index, np.zeros((1, 12)), np.zeros((1, 12)), np.full((1, 4), -1, dtype=np.intp),
-                          np.zeros((1, 4), dtype=np.bool_), np.zeros((1, 3)), np.zeros((1, 6)), np.zeros((1, 6)), index)
+    warm_up_pair_kernels()  # the screen's exact curvatures (pair_scalar_kernel.curvature_rows_kernel)
     return time.perf_counter() - t0
 
 
-__all__ = ["curvature_rows_kernel", "screen_need_kernel", "warm_up"]
+__all__ = ["screen_need_kernel", "warm_up"]
