@@ -13,9 +13,15 @@ the per-slot dictionary.
 
 from __future__ import annotations
 
+from operator import attrgetter
 from typing import NamedTuple
 
 import numpy as np
+from pydrake.geometry import GeometryId
+
+_ID_A, _ID_B, _DISTANCE = attrgetter("id_A"), attrgetter("id_B"), attrgetter("distance")
+_P_ACA, _P_BCB, _NHAT = attrgetter("p_ACa"), attrgetter("p_BCb"), attrgetter("nhat_BA_W")
+_value = GeometryId.get_value
 
 
 class WitnessTerms(NamedTuple):
@@ -67,27 +73,31 @@ class WitnessQuery:
         """The :class:`WitnessTerms` of the closest reported pair of each slot (only of those in
         ``slots`` if given) among ``results`` (SceneGraph's signed-distance pairs); ``witness``:
         also keep each one's witness geometry."""
-        entry = self._entry
-        found = [(entry.get((p.id_A.get_value(), p.id_B.get_value())), p) for p in results]
-        chosen = [(e, p, p.distance) for e, p in found if e is not None and (slots is None or e[0] in slots)]
-        if len({c[0][0] for c in chosen}) < len(chosen):
-            chosen = _closest_per_slot(chosen)
+        results = results if isinstance(results, list) else list(results)
+        # The reads below are pybind attribute reads, most of this method's time: map() runs
+        # them without a Python loop.
+        es = list(map(self._entry.get, zip(map(_value, map(_ID_A, results)), map(_value, map(_ID_B, results)))))
+        if slots is None and None not in es:
+            ps = results
+        else:
+            keep = [j for j, e in enumerate(es) if e is not None and (slots is None or e[0] in slots)]
+            es, ps = [es[j] for j in keep], [results[j] for j in keep]
+        ds = list(map(_DISTANCE, ps))
+        if len({e[0] for e in es}) < len(es):
+            es, ps, ds = (list(x) for x in zip(*_closest_per_slot(list(zip(es, ps, ds)))))
         wit = {} if witness else None
-        if not chosen:
+        if not es:
             return WitnessTerms([], [], np.zeros((0, self.kinematics.plant.num_velocities())), [], wit)
-        ps = [c[1] for c in chosen]
-        pa = [p.p_ACa for p in ps]
-        pb = [p.p_BCb for p in ps]
-        nh = [p.nhat_BA_W for p in ps]
+        pa, pb, nh = list(map(_P_ACA, ps)), list(map(_P_BCB, ps)), list(map(_NHAT, ps))
         if witness:
-            for (e, p, _), a, b, n in zip(chosen, pa, pb, nh):
+            for e, p, a, b, n in zip(es, ps, pa, pb, nh):
                 wit[e[0]] = (p.id_A, np.asarray(a, float), np.asarray(b, float), np.asarray(n, float))
         # Entries: every pair's A point (rows 0..m−1) then its B point.
-        g = np.array([c[0][1] for c in chosen] + [c[0][2] for c in chosen], dtype=np.int64)
+        g = np.array([e[1] for e in es] + [e[2] for e in es], dtype=np.int64)
         p_G = np.array(pa + pb, dtype=float).reshape(-1, 3)
         n = np.array(nh, dtype=float).reshape(-1, 3)
         J, drift = self.kinematics.witness_rows(g, p_G, n, self._g_slot, self._g_R, self._g_p, with_bias)
-        return WitnessTerms([c[0][0] for c in chosen], [float(c[2]) for c in chosen], J, drift.tolist(), wit)
+        return WitnessTerms([e[0] for e in es], list(map(float, ds)), J, drift.tolist(), wit)
 
 
 def _closest_per_slot(chosen: list) -> list:
