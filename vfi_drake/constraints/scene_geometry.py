@@ -13,6 +13,7 @@ from pydrake.multibody.tree import BodyIndex
 
 from vfi_drake.core.geometry import cross
 from vfi_drake.core.kinematics import FrameKinematics
+from vfi_drake.core.rate_kernel import point_rates_kernel, warm_up as warm_up_rates
 from vfi_drake.core.row_kernel import NO_BIAS, normal_rows_kernel, warm_up as warm_up_rows, witness_rows_kernel
 from vfi_drake.core.shape_features import ConvexCore, box_core, capsule_core, cylinder_core, polytope_core, sphere_core
 
@@ -81,6 +82,7 @@ class SceneKinematics:
         self._fresh = False
         self._other = None
         warm_up_rows()  # the row kernels compiled (or loaded from numba's cache) here, not in a step
+        warm_up_rates()
 
     def invalidate(self) -> None:
         self._fresh = False
@@ -162,17 +164,17 @@ class SceneKinematics:
                            n: np.ndarray) -> np.ndarray:
         """:meth:`point_rates` from :meth:`body_motion`'s poses and twists (``bodies_*``: body
         indices per point)."""
-        # Each body's twist and origin once, then gathered per point.
+        # Each body's twist and origin once, then one compiled loop over the points
+        # (vfi_drake.core.rate_kernel: the arithmetic of v_o + ω × (p − o) and n̂ᵀ(v_A − v_B)).
         keys = list(twist)
         row = {b: j for j, b in enumerate(keys)}
-        W = np.array([twist[b][0] for b in keys]).reshape(-1, 3)
-        V_o = np.array([twist[b][1] for b in keys]).reshape(-1, 3)
-        O = np.array([pose[b][:3, 3] for b in keys]).reshape(-1, 3)
-        # Both sides' point velocities in one pass (row-wise arithmetic: the same values as per side).
-        m = len(bodies_A)
+        W = np.array([twist[b][0] for b in keys], dtype=float).reshape(-1, 3)
+        V_o = np.array([twist[b][1] for b in keys], dtype=float).reshape(-1, 3)
+        O = np.array([pose[b][:3, 3] for b in keys], dtype=float).reshape(-1, 3)
         j = np.array([row[b] for b in bodies_A] + [row[b] for b in bodies_B], dtype=np.intp)
-        v = V_o[j] + cross(W[j], np.concatenate((np.reshape(p_A, (-1, 3)), np.reshape(p_B, (-1, 3)))) - O[j])
-        return np.einsum("mk,mk->m", n, v[:m] - v[m:])
+        P = np.concatenate((np.reshape(p_A, (-1, 3)), np.reshape(p_B, (-1, 3)))).astype(float, copy=False)
+        c = np.ascontiguousarray
+        return point_rates_kernel(W, V_o, O, j, c(P), c(n, dtype=float))
 
     def point_rates(self, slots_A: np.ndarray, p_A: np.ndarray, slots_B: np.ndarray, p_B: np.ndarray,
                     n: np.ndarray) -> np.ndarray:
