@@ -144,3 +144,36 @@ def test_body_jacobians_from_one_call_per_branch() -> None:
             np.testing.assert_allclose(V[i], kin.J[i] @ u, atol=1e-12)
             np.testing.assert_allclose(A[i], accs[int(body.index())].get_coeffs(), atol=1e-12)
         np.testing.assert_allclose(omega, V[:, :3])
+
+
+def test_bodies_welded_to_the_world_read_once() -> None:
+    """A body welded to the world (Poppy's pelvis) takes the slots after the moving bodies and no
+    Drake call per update: its pose (read once per context), zero Jacobian and zero bias equal
+    Drake's own bit for bit, as do the moving bodies' poses."""
+    from vfi_drake.robot.model import add_poppy
+
+    plant = MultibodyPlant(0.0)
+    add_poppy(plant)
+    plant.Finalize()
+    names = ["pelvis", "l_forearm", "chest"]
+    kin = FrameKinematics(plant, [plant.GetBodyByName(n).body_frame() for n in names])
+    assert [b.name() for b in kin.bodies] == ["l_forearm", "chest", "pelvis"]
+    assert [b.name() for b in kin._static_bodies] == ["pelvis"]
+    rng = np.random.default_rng(3)
+    W = plant.world_frame()
+    for ctx in (plant.CreateDefaultContext(), plant.CreateDefaultContext()):
+        for _ in range(2):
+            plant.SetPositions(ctx, rng.uniform(-1.0, 1.0, plant.num_positions()))
+            plant.SetVelocities(ctx, rng.normal(size=plant.num_velocities()))
+            kin.update(ctx)
+            accs = plant.CalcSpatialAccelerationsFromVdot(ctx, np.zeros(plant.num_velocities()))
+            for i, body in enumerate(kin.bodies):
+                X = plant.EvalBodyPoseInWorld(ctx, body).GetAsMatrix34()
+                np.testing.assert_array_equal(kin.R[i], X[:, :3])
+                np.testing.assert_array_equal(kin.p[i], X[:, 3])
+                np.testing.assert_array_equal(kin.A_bias[i], accs[int(body.index())].get_coeffs())
+            J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, plant.GetBodyByName("pelvis").body_frame(),
+                                                  np.zeros(3), W, W)
+            np.testing.assert_array_equal(J, 0.0)
+            np.testing.assert_array_equal(kin.J_origin[2], 0.0)
+            np.testing.assert_array_equal(kin.V[2], 0.0)

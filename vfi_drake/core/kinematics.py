@@ -68,6 +68,36 @@ def check_frame_in_plant(plant: Any, frame: Any, argument: str = "frame") -> Non
         )
 
 
+def _welded_to_world(plant: Any, bodies: list[Any]) -> set[int]:
+    """Indices of those of ``bodies`` joined to the world by welds only (constant pose, zero
+    Jacobian and zero bias acceleration, checked against Drake at a random state)."""
+    inboard = {}
+    for j in plant.GetJointIndices():
+        joint = plant.get_joint(j)
+        inboard[int(joint.child_body().index())] = joint
+    world = int(plant.world_body().index())
+    out = set()
+    for body in bodies:
+        b = int(body.index())
+        while b != world and b in inboard and inboard[b].type_name() == "weld":
+            b = int(inboard[b].parent_body().index())
+        if b == world:
+            out.add(int(body.index()))
+    if out:
+        ctx = plant.CreateDefaultContext()
+        rng = np.random.default_rng(1)
+        plant.SetPositions(ctx, plant.GetPositions(ctx) + rng.uniform(-0.5, 0.5, plant.num_positions()))
+        plant.SetVelocities(ctx, rng.uniform(-1.0, 1.0, plant.num_velocities()))
+        accs = plant.CalcSpatialAccelerationsFromVdot(ctx, np.zeros(plant.num_velocities()))
+        W = plant.world_frame()
+        for body in bodies:
+            b = int(body.index())
+            if b in out and (np.any(accs[b].get_coeffs() != 0.0) or np.any(plant.CalcJacobianSpatialVelocity(
+                    ctx, JacobianWrtVariable.kV, body.body_frame(), _ZERO3, W, W) != 0.0)):
+                out.discard(b)
+    return out
+
+
 class FrameKinematics:
     """Cache of the kinematics of the frames of one plant, refreshed by :meth:`update`.
 
@@ -97,27 +127,37 @@ class FrameKinematics:
         # frame index -> (body slot or -1 for world, R_BF, p_BF)
         self._frame_map: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}
         world_body = int(plant.world_body().index())
+        entries: list[tuple[int, int, np.ndarray]] = []  # (frame index, body index or -1, X_BF)
+        bodies: dict[int, Any] = {}
         for i, frame in enumerate(frames):
             check_frame_in_plant(plant, frame, f"frames[{i}]")
             key = int(frame.index())
-            if key in self._frame_map:
-                continue
             body = frame.body()
             bkey = int(body.index())
-            if bkey == world_body:
-                slot = -1
-            else:
-                if bkey not in self._body_slot:
-                    self._body_slot[bkey] = len(self._bodies)
-                    self._bodies.append(body)
-                slot = self._body_slot[bkey]
-            X_BF = frame.GetFixedPoseInBodyFrame().GetAsMatrix34()
-            self._frame_map[key] = (slot, X_BF[:, :3].copy(), X_BF[:, 3].copy())
+            if bkey != world_body:
+                bodies.setdefault(bkey, body)
+            entries.append((key, -1 if bkey == world_body else bkey, frame.GetFixedPoseInBodyFrame().GetAsMatrix34()))
+        # Bodies welded to the world (directly or through other welds) come last: their pose is
+        # constant (read once per context), their Jacobian and bias zero, so update makes no
+        # Drake call for them.
+        static = _welded_to_world(plant, list(bodies.values()))
+        for bkey in sorted(bodies, key=lambda b: b in static):  # stable: first-seen order otherwise
+            self._body_slot[bkey] = len(self._bodies)
+            self._bodies.append(bodies[bkey])
+        for key, bkey, X_BF in entries:
+            if key not in self._frame_map:
+                self._frame_map[key] = (-1 if bkey < 0 else self._body_slot[bkey], X_BF[:, :3].copy(), X_BF[:, 3].copy())
+        self._num_moving = len(self._bodies) - len(static)
+        self._moving_bodies = self._bodies[:self._num_moving]
+        self._static_bodies = self._bodies[self._num_moving:]
+        self._static_poses: list[np.ndarray] = []
+        self._static_context = None
         m = len(self._bodies)
         #: Slot of the world body in the stacked arrays (the last one).
         self.world_slot: int = m
         self._body_frames = [body.body_frame() for body in self._bodies]
         self._body_indices = [int(body.index()) for body in self._bodies]
+        self._moving_indices = self._body_indices[:self._num_moving]
         self.R = np.zeros((m + 1, 3, 3))
         self.R[m] = np.eye(3)
         self.p = np.zeros((m + 1, 3))
@@ -214,7 +254,11 @@ class FrameKinematics:
             W, jw = self._world, self._jw
             # Lists first and one bulk copy each: per-element numpy assignment costs more
             # than the Drake calls themselves (this runs every control step).
-            X = np.array([plant.EvalBodyPoseInWorld(context, b).GetAsMatrix34() for b in self._bodies])
+            pose = plant.EvalBodyPoseInWorld
+            if self._static_bodies and context is not self._static_context:
+                self._static_poses = [pose(context, b).GetAsMatrix34() for b in self._static_bodies]
+                self._static_context = context
+            X = np.array([pose(context, b).GetAsMatrix34() for b in self._moving_bodies] + self._static_poses)
             # One Jacobian at the world origin per branch (_plan_jacobians), transposed: Drake's
             # are column-major, their transposes C-ordered views.
             O = body_origins_kernel(X, self._source_slots)  # the world origin in each source's frame
@@ -262,7 +306,8 @@ class FrameKinematics:
         origin_velocity_kernel(self._J_origin, np.ascontiguousarray(v, dtype=float), self.p, omega, V)
         if m:
             accs = self.plant.CalcSpatialAccelerationsFromVdot(context, self._vdot0)
-            A[:m] = np.array([accs[i].get_coeffs() for i in self._body_indices])  # faster than from a list
+            if self._num_moving:  # faster than from a list; the static bodies' rows stay zero
+                A[:self._num_moving] = np.array([accs[i].get_coeffs() for i in self._moving_indices])
         return V, A, omega
 
     def reach_bound(self) -> np.ndarray:
@@ -329,7 +374,8 @@ class FrameKinematics:
         m = len(self._bodies)
         if m and not self._bias_valid:
             accs = self.plant.CalcSpatialAccelerationsFromVdot(self._bias_context, self._vdot0)
-            self._A_bias[:m] = np.array([accs[i].get_coeffs() for i in self._body_indices])
+            if self._num_moving:  # the static bodies' rows stay zero
+                self._A_bias[:self._num_moving] = np.array([accs[i].get_coeffs() for i in self._moving_indices])
         self._bias_valid = True
 
     @property
