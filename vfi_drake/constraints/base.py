@@ -40,6 +40,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import RevoluteJoint
 
+from vfi_drake.constraints.row_kernels import fill_measures, signed_rows
 from vfi_drake.core.config import ConfigError
 from vfi_drake.core.primitives import Line, Plane, Point
 from vfi_drake.core.vfi import Side, VfiGains, vfi_rhs
@@ -189,9 +190,26 @@ def assemble_rows(D: np.ndarray, J: np.ndarray, bias: np.ndarray | None, step: S
         sign = np.where(keep_in, 1.0, -1.0)
     b = vfi_rhs(step.order, keep_in, D - D_safe, step.gains if gains is None else gains, rate=rate, bias=bias,
                 zeta=zeta, zeta_dot=zeta_dot, dt=step.dt)
+    if measure is None and spec is not None and _compiled_rows(spec, sign, J, D):
+        # σJ and the measures in two compiled loops around one np.arccos (row_kernels).
+        A, x = signed_rows(sign, J, D, spec.measure_kind, len(spec._angle))
+        return RowBlock(A, b, names, fill_measures(D, spec.measure_kind, np.arccos(x)), limit, keep_in, rate, D,
+                        D_safe, moving)
     if measure is None:
         measure = spec.measure(D) if spec is not None else D
     return RowBlock(sign[:, None] * J, b, names, measure, limit, keep_in, rate, D, D_safe, moving)
+
+
+_F64 = np.dtype(np.float64)
+
+
+def _compiled_rows(spec: RowSpec, sign, J, D) -> bool:
+    """Whether :func:`assemble_rows` may take the compiled loops: C-contiguous float64 rows of
+    the spec's size (other layouts keep numpy's, whose result layout follows them)."""
+    return (type(J) is np.ndarray and type(D) is np.ndarray and type(sign) is np.ndarray and J.dtype == _F64
+            and D.dtype == _F64 and sign.dtype == _F64 and J.ndim == 2 and D.ndim == 1 and sign.ndim == 1
+            and J.flags.c_contiguous and D.flags.c_contiguous and sign.flags.c_contiguous
+            and D.shape[0] == J.shape[0] == sign.shape[0] == spec.measure_kind.shape[0])
 
 
 @dataclass

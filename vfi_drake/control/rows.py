@@ -167,6 +167,8 @@ class RowStack:
             self.segments.append(_OwnSegment(c, sl))
         if run:
             self.segments.append(_SpecSegment(run))
+        #: Every row a plain VFI row of one pair (screen_terms applies).
+        self._all_spec = bool(self.segments) and all(isinstance(seg, _SpecSegment) for seg in self.segments)
         self.batch = DistanceBatch(plant, pairs)
         self.nv = plant.num_velocities()
 
@@ -198,11 +200,11 @@ class RowStack:
     def screen_terms(self, ev, step: StepState, first: list[RowBlock]):
         """Per stacked row, ``(pairs, σ, b0)`` (:meth:`_SpecSegment.screen_terms`) when every
         row is a plain VFI row of one pair (``s = σ·cmdᵀ∇²D_pair cmd``), else ``None``."""
-        if not self.segments or not all(isinstance(seg, _SpecSegment) for seg in self.segments):
+        if not self._all_spec:
             return None
+        if len(self.segments) == 1:
+            return self.segments[0].screen_terms(ev, step, first[0])
         parts = [seg.screen_terms(ev, step, blk) for seg, blk in zip(self.segments, first)]
-        if len(parts) == 1:
-            return parts[0]
         return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
 
     def stack(self, blocks: list[RowBlock]) -> Stacked:

@@ -91,6 +91,7 @@ class VfiTorqueController(VfiControllerBase):
         A = take_columns(A_full, cols)
         b = b - take_columns(A_full, unc) @ a_unc if A_full.shape[0] else b
         lb = ub = None
+        vc = v[cols]  # the controlled joints' velocities
         if self.constrained:
             # Eq. (3): γ = k(±1·g − q̇), g = ‖x̃̇‖ (+ g_error_gain·‖x̃‖, see ControllerConfig).
             # ‖·‖ as sqrt(x·x): np.linalg.norm's own arithmetic, without its ~3 µs of dispatch.
@@ -100,11 +101,11 @@ class VfiTorqueController(VfiControllerBase):
                 # least-squares joint motion), so that it damps the rest and not the tracking.
                 qd_ff, qdd_ff = self._feedforward_motion(J_task, task, take_columns(J_full, unc) @ v[unc],
                                                          J_held_acc)
-                lb = qdd_ff + cfg.k * (-g - (v[cols] - qd_ff))
-                ub = qdd_ff + cfg.k * (g - (v[cols] - qd_ff))
+                lb = qdd_ff + cfg.k * (-g - (vc - qd_ff))
+                ub = qdd_ff + cfg.k * (g - (vc - qd_ff))
             else:
-                lb = cfg.k * (-g - v[cols])
-                ub = cfg.k * (g - v[cols])
+                lb = cfg.k * (-g - vc)
+                ub = cfg.k * (g - vc)
         t2 = time.perf_counter()
         H = self._task_hessian(J_task)
         f = 2.0 * J_task.T @ beta
@@ -122,7 +123,7 @@ class VfiTorqueController(VfiControllerBase):
             return A_mixed[:, cols], b_mixed - A_mixed[:, unc] @ a_unc
 
         qp = StepQp(H, f, A, b, names, self._moving_mask(blocks), lb, ub, cfg, self._solvers, diag,
-                    constrained=self.constrained, qd=v[cols], static_rows_at=static_rows_at, hierarchy=hierarchy)
+                    constrained=self.constrained, qd=vc, static_rows_at=static_rows_at, hierarchy=hierarchy)
         attempt = run_stages(TORQUE_STAGES, qp)
         qdd = np.zeros(self._nv)
         qdd[cols] = attempt.command

@@ -122,8 +122,9 @@ class VfiVelocityController(VfiControllerBase):
         pairs, sign, b0 = terms
         A_u1 = A @ u1
         # screen_needs_exact on curvature_bounds, in one compiled loop.
-        need = np.flatnonzero(self._batch.screen_need(float(np.abs(u1).sum()), pairs, A_u1, b0, self._dt,
-                                                      self.config.qp.tolerance, CURVATURE_SCREEN_FRACTION))
+        # (np.add.reduce: what ndarray.sum calls; nonzero()[0]: flatnonzero of a 1-D array.)
+        need = self._batch.screen_need(float(np.add.reduce(np.abs(u1))), pairs, A_u1, b0, self._dt,
+                                       self.config.qp.tolerance, CURVATURE_SCREEN_FRACTION).nonzero()[0]
         s = np.zeros(len(b0))
         if len(need):
             s[need] = sign[need] * np.array(self._batch.curvature_at(self._plant_context, cmd, pairs[need]))
