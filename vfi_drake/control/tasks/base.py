@@ -121,6 +121,7 @@ class Target:
         self._x = np.asarray(x_d, dtype=float).reshape(-1).copy()
         self._rate = np.zeros_like(self._x)
         self._acc = np.zeros_like(self._x)
+        self._moving = False  # any nonzero rate or acceleration (set() keeps it; at() reads it)
         self._motions = list(motions or [])
         for start, _ in self._motions:
             if not 0 <= start <= self._x.size - 3:
@@ -151,13 +152,13 @@ class Target:
         r = np.zeros_like(x) if rate is None else vec("rate", rate)
         a = np.zeros_like(x) if acceleration is None else vec("acceleration", acceleration)
         self._x, self._rate, self._acc = x, r, a
+        self._moving = bool(r.any() or a.any())
         self._motions = []
 
     def at(self, t: float) -> TargetState:
         """The target at time ``t``."""
         if not self._motions:
-            moving = bool(self._rate.any() or self._acc.any())
-            return TargetState(self._x, self._rate, self._acc, moving)
+            return TargetState(self._x, self._rate, self._acc, self._moving)
         x, r, a = self._x.copy(), self._rate.copy(), self._acc.copy()
         for start, traj in self._motions:
             sl = slice(start, start + 3)
