@@ -21,9 +21,12 @@ A world-frame primitive has ``J = 0`` and ``a = 0`` and triggers no Drake calls.
 
 from __future__ import annotations
 
+from operator import itemgetter
 from typing import Any, Iterable
 
 import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialAcceleration
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from vfi_drake.core.geometry import cross
@@ -33,6 +36,9 @@ from vfi_drake.core.motion_kernel import warm_up as warm_up_motion
 from vfi_drake.core.primitives import Line, Plane, Point, Primitive
 
 _ZERO3 = np.zeros(3)
+# Unbound pybind methods for map(): the per-body conversions iterate in C, not in bytecode.
+_MATRIX34 = RigidTransform.GetAsMatrix34
+_COEFFS = SpatialAcceleration.get_coeffs
 # r @ _NEG_SKEW_3x18 is the row-major flattening of the 3×6 block [−[r]× | 0].
 _NEG_SKEW_3x18 = np.zeros((3, 18))
 for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
@@ -158,6 +164,9 @@ class FrameKinematics:
         self._body_frames = [body.body_frame() for body in self._bodies]
         self._body_indices = [int(body.index()) for body in self._bodies]
         self._moving_indices = self._body_indices[:self._num_moving]
+        # The moving bodies' entries of CalcSpatialAccelerationsFromVdot's list, picked in C.
+        self._pick_moving = (itemgetter(*self._moving_indices) if self._num_moving > 1
+                             else (lambda accs: (accs[self._moving_indices[0]],)) if self._num_moving else None)
         self.R = np.zeros((m + 1, 3, 3))
         self.R[m] = np.eye(3)
         self.p = np.zeros((m + 1, 3))
@@ -258,7 +267,8 @@ class FrameKinematics:
             if self._static_bodies and context is not self._static_context:
                 self._static_poses = [pose(context, b).GetAsMatrix34() for b in self._static_bodies]
                 self._static_context = context
-            X = np.array([pose(context, b).GetAsMatrix34() for b in self._moving_bodies] + self._static_poses)
+            X = np.array([*map(_MATRIX34, map(pose, [context] * self._num_moving, self._moving_bodies)),
+                          *self._static_poses])
             # One Jacobian at the world origin per branch (_plan_jacobians), transposed: Drake's
             # are column-major, their transposes C-ordered views.
             O = body_origins_kernel(X, self._source_slots)  # the world origin in each source's frame
@@ -307,7 +317,7 @@ class FrameKinematics:
         if m:
             accs = self.plant.CalcSpatialAccelerationsFromVdot(context, self._vdot0)
             if self._num_moving:  # faster than from a list; the static bodies' rows stay zero
-                A[:self._num_moving] = np.array([accs[i].get_coeffs() for i in self._moving_indices])
+                A[:self._num_moving] = np.array([*map(_COEFFS, self._pick_moving(accs))])
         return V, A, omega
 
     def reach_bound(self) -> np.ndarray:
@@ -375,7 +385,7 @@ class FrameKinematics:
         if m and not self._bias_valid:
             accs = self.plant.CalcSpatialAccelerationsFromVdot(self._bias_context, self._vdot0)
             if self._num_moving:  # the static bodies' rows stay zero
-                self._A_bias[:self._num_moving] = np.array([accs[i].get_coeffs() for i in self._moving_indices])
+                self._A_bias[:self._num_moving] = np.array([*map(_COEFFS, self._pick_moving(accs))])
         self._bias_valid = True
 
     @property
