@@ -16,7 +16,12 @@ import time
 import numpy as np
 
 from vfi_drake.core.shape_features import ConvexCore, Features, box_core, capsule_core, cylinder_core, sphere_core
+from vfi_drake.core.candidate_kernel import edge_candidates_kernel
 from vfi_drake.core.shape_kernel import feature_kernel, packed
+
+#: How much wider (m) :func:`candidate_ids` searches than asked: rounding never drops a feature
+#: the numpy search keeps.
+CANDIDATE_SLACK = 1e-9
 
 
 def features_at(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB: np.ndarray, ids: np.ndarray,
@@ -42,11 +47,32 @@ def features_at(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB: 
             for k, m in enumerate(count.tolist())]
 
 
+def candidate_ids(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB: np.ndarray,
+                  max_distance: float) -> np.ndarray:
+    """The ids (sorted) of :func:`~vfi_drake.core.shape_features.pair_features` with
+    ``candidates=True`` within ``max_distance`` (finite), or a few more: the vertices within it
+    (the compiled feature kernel) and the edge pairs whose segments come that close
+    (:mod:`vfi_drake.core.candidate_kernel`), both searched ``CANDIDATE_SLACK`` wider."""
+    pa, pb = packed(core_A), packed(core_B)
+    VA, VB = len(pa[8]), len(pb[8])
+    far = float(max_distance) + CANDIDATE_SLACK
+    XA = np.require(np.asarray(X_WA, float).reshape(4, 4), float, ("C", "W"))
+    XB = np.require(np.asarray(X_WB, float).reshape(4, 4), float, ("C", "W"))
+    md = np.full(1, far)
+    *_, out_ids, count = feature_kernel(XA[None], XB[None], md, np.arange(VA + VB, dtype=np.int64), *pa, *pb)
+    vertices = out_ids[0, :count[0]]
+    if not (len(pa[9]) and len(pb[9])):
+        return vertices.copy()
+    edges = edge_candidates_kernel(XA, XB, pa[9], pb[9], pa[2], pb[2], float(core_A.bounding_radius),
+                                   float(core_B.bounding_radius), far, VA + VB)
+    return np.concatenate((vertices, edges))
+
+
 def warm_up() -> float:
     """Compile (or load from numba's cache) the kernel through :func:`features_at`, which gives it
     its one signature; returns the seconds it took (0 when this process has it already: every
     scene-collision constraint built calls this)."""
-    if feature_kernel.signatures:
+    if feature_kernel.signatures and edge_candidates_kernel.signatures:
         return 0.0
     t0 = time.perf_counter()
     cores = (box_core([0.1, 0.2, 0.3]), cylinder_core(0.05, 0.2), capsule_core(0.02, 0.1), sphere_core(0.03))
@@ -56,7 +82,8 @@ def warm_up() -> float:
         for b in cores:
             ids = np.arange(len(a.vertices) + len(b.vertices) + len(a.edges) * len(b.edges))
             features_at(a, np.stack([np.eye(4)] * 2), b, np.stack([X_B] * 2), ids, [0.1, np.inf], ids_sorted=True)
+            candidate_ids(a, np.eye(4), b, X_B, 0.1)
     return time.perf_counter() - t0
 
 
-__all__ = ["features_at", "warm_up"]
+__all__ = ["features_at", "candidate_ids", "CANDIDATE_SLACK", "warm_up"]

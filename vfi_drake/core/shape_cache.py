@@ -23,8 +23,8 @@ import math
 
 import numpy as np
 
-from vfi_drake.core.shape_batch import features_at
-from vfi_drake.core.shape_features import ConvexCore, pair_features
+from vfi_drake.core.shape_batch import candidate_ids, features_at
+from vfi_drake.core.shape_features import ConvexCore
 
 #: Default margin (m): the relative motion a candidate set stays valid for. Near contact the
 #: scene's pairs move by well under a millimetre per control period.
@@ -87,7 +87,8 @@ class FeatureCache:
             ids = entry[4]
         else:
             self.misses += 1
-            ids = np.unique(pair_features(core_A, X_WA, core_B, X_WB, max_distance + self.margin, candidates=True).ids)
+            # The compiled search (a superset of pair_features' candidates: the same features).
+            ids = candidate_ids(core_A, X_WA, core_B, X_WB, max_distance + self.margin)
             self._entries[key] = (core_A, core_B, max_distance, pose, ids)
         if shifted is None:
             return features_at(core_A, X_WA, core_B, X_WB, ids, max_distance, ids_sorted=True)[0]

@@ -1,0 +1,104 @@
+"""The compiled edge-pair part of a :class:`~vfi_drake.core.shape_cache.FeatureCache` search: the
+edge pairs of two shapes whose segments come within a distance, crossing or not (numba,
+``@njit(cache=True)``).
+
+A cache miss used to run :func:`~vfi_drake.core.shape_features.pair_features` with
+``candidates=True`` in numpy, about a millisecond on two convex hulls (thousands of edge pairs);
+the candidates only have to contain every feature that can come within range while the cache
+entry lives, so any superset of that set gives the same features (each feature is evaluated on
+its own, :func:`~vfi_drake.core.shape_batch.features_at`). This loop tests each pair's bounding
+balls (about the edges' midpoints, radius half the length plus the core's radius) and then
+Ericson's segment–segment distance, the arithmetic of :mod:`vfi_drake.core.shape_kernel`;
+the caller widens the distance by a hair so that rounding cannot drop a pair the numpy search
+keeps (``tests/test_candidate_kernel.py`` checks the superset).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def edge_candidates_kernel(XA, XB, edgesA, edgesB, radA, radB, ballA, ballB, far, base):
+    """Ids ``base + ia·E_B + ib`` (increasing) of the edge pairs of A (pose ``XA`` 4×4, edges
+    ``edgesA`` (E_A, 2, 3) in its frame, core radius ``radA``) and B whose segment distance minus
+    both radii is below ``far``; ``ballA``, ``ballB``: the radii of balls about the shapes' origins
+    holding them (an edge farther than ``far`` from the other's ball has no candidate)."""
+    EA, EB = edgesA.shape[0], edgesB.shape[0]
+    wA = np.empty((EA, 2, 3))
+    wB = np.empty((EB, 2, 3))
+    for e in range(EA):
+        for s in range(2):
+            for j in range(3):
+                wA[e, s, j] = (XA[j, 0] * edgesA[e, s, 0] + XA[j, 1] * edgesA[e, s, 1] + XA[j, 2] * edgesA[e, s, 2]
+                               + XA[j, 3])
+    for e in range(EB):
+        for s in range(2):
+            for j in range(3):
+                wB[e, s, j] = (XB[j, 0] * edgesB[e, s, 0] + XB[j, 1] * edgesB[e, s, 1] + XB[j, 2] * edgesB[e, s, 2]
+                               + XB[j, 3])
+    mA, mB = np.empty((EA, 3)), np.empty((EB, 3))
+    hA, hB = np.empty(EA), np.empty(EB)
+    for e in range(EA):
+        L = 0.0
+        for j in range(3):
+            mA[e, j] = 0.5 * (wA[e, 0, j] + wA[e, 1, j])
+            L += (wA[e, 1, j] - wA[e, 0, j]) ** 2
+        hA[e] = 0.5 * math.sqrt(L) + radA
+    for e in range(EB):
+        L = 0.0
+        for j in range(3):
+            mB[e, j] = 0.5 * (wB[e, 0, j] + wB[e, 1, j])
+            L += (wB[e, 1, j] - wB[e, 0, j]) ** 2
+        hB[e] = 0.5 * math.sqrt(L) + radB
+    # Edges whose ball stays ``far`` from the other shape's ball (about its origin) drop out first.
+    nearA = np.empty(EA, dtype=np.int64)
+    nearB = np.empty(EB, dtype=np.int64)
+    kA = kB = 0
+    for e in range(EA):
+        g0, g1, g2 = mA[e, 0] - XB[0, 3], mA[e, 1] - XB[1, 3], mA[e, 2] - XB[2, 3]
+        if math.sqrt(g0 * g0 + g1 * g1 + g2 * g2) - hA[e] - ballB < far:
+            nearA[kA] = e
+            kA += 1
+    for e in range(EB):
+        g0, g1, g2 = mB[e, 0] - XA[0, 3], mB[e, 1] - XA[1, 3], mB[e, 2] - XA[2, 3]
+        if math.sqrt(g0 * g0 + g1 * g1 + g2 * g2) - hB[e] - ballA < far:
+            nearB[kB] = e
+            kB += 1
+    out = np.empty(kA * kB, dtype=np.int64)
+    w = 0
+    for xa in range(kA):
+        ia = nearA[xa]
+        for xb in range(kB):
+            ib = nearB[xb]
+            g0, g1, g2 = mA[ia, 0] - mB[ib, 0], mA[ia, 1] - mB[ib, 1], mA[ia, 2] - mB[ib, 2]
+            if math.sqrt(g0 * g0 + g1 * g1 + g2 * g2) - hA[ia] - hB[ib] >= far:
+                continue  # the segments lie in these balls: no closer than their gap
+            u0, u1, u2 = wA[ia, 1, 0] - wA[ia, 0, 0], wA[ia, 1, 1] - wA[ia, 0, 1], wA[ia, 1, 2] - wA[ia, 0, 2]
+            v0, v1, v2 = wB[ib, 1, 0] - wB[ib, 0, 0], wB[ib, 1, 1] - wB[ib, 0, 1], wB[ib, 1, 2] - wB[ib, 0, 2]
+            r0, r1, r2 = wA[ia, 0, 0] - wB[ib, 0, 0], wA[ia, 0, 1] - wB[ib, 0, 1], wA[ia, 0, 2] - wB[ib, 0, 2]
+            a = u0 * u0 + u1 * u1 + u2 * u2
+            e = v0 * v0 + v1 * v1 + v2 * v2
+            b = u0 * v0 + u1 * v1 + u2 * v2
+            c = u0 * r0 + u1 * r1 + u2 * r2
+            f = v0 * r0 + v1 * r1 + v2 * r2
+            denom = a * e - b * b
+            sp = (b * f - c * e) / denom if denom > 1e-18 * max(a * e, 1e-300) else 0.0
+            sp = min(max(sp, 0.0), 1.0)
+            t = (b * sp + f) / e if e > 0.0 else 0.0
+            tc = min(max(t, 0.0), 1.0)
+            if t != tc:
+                sp = min(max((b * tc - c) / a if a > 0.0 else 0.0, 0.0), 1.0)
+            d0 = r0 + sp * u0 - tc * v0
+            d1 = r1 + sp * u1 - tc * v1
+            d2 = r2 + sp * u2 - tc * v2
+            if math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - radA - radB < far:
+                out[w] = base + ia * EB + ib
+                w += 1
+    return out[:w].copy()
+
+
+__all__ = ["edge_candidates_kernel"]
