@@ -16,6 +16,8 @@ are read on a context of their own, so the scene model and its kinematics stay a
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from vfi_drake.core.shape_batch import warm_up as warm_up_features
 from vfi_drake.core.shape_cache import FeatureCache
@@ -141,7 +143,7 @@ class FeatureRows:
         kin = self.kinematics
         if not state_is_set:
             self.set_state(q, v)
-        speed = float(np.linalg.norm(v))
+        speed = math.sqrt(float(np.dot(v, v)))  # np.linalg.norm's arithmetic (sqrt of the dot), without its wrapper
         shift = with_drift and speed > 0.0
         pose1 = twist1 = None
         if shift:

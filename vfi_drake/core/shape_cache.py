@@ -92,7 +92,9 @@ class FeatureCache:
             self._entries[key] = (core_A, core_B, max_distance, pose, ids)
         if shifted is None:
             return features_at(core_A, X_WA, core_B, X_WB, ids, max_distance, ids_sorted=True)[0]
-        f0, f1 = features_at(core_A, np.stack([X_WA, shifted[0]]), core_B, np.stack([X_WB, shifted[1]]), ids,
+        # np.array stacks the two 4×4 poses as np.stack does, without its wrapper's cost.
+        f0, f1 = features_at(core_A, np.array([X_WA, shifted[0]], dtype=float), core_B,
+                             np.array([X_WB, shifted[1]], dtype=float), ids,
                              [max_distance, np.inf], ids_sorted=True)
         return f0, f1
 
