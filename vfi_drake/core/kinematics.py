@@ -444,7 +444,10 @@ class FrameKinematics:
             x, _, _ = vector_motion_kernel(self.R, self.p, self.V, self._A_bias, self.omega, plan.slots, plan.r_F,
                                            plan.h, False)
             return x, None, None
-        V, A, omega = (self.V, self.A_bias, self.omega) if motion is None else motion
+        if motion is None:  # the cache's own arrays, C-ordered
+            return vector_motion_kernel(self.R, self.p, self.V, self.A_bias, self.omega, plan.slots, plan.r_F, plan.h,
+                                        True)
+        V, A, omega = motion
         return vector_motion_kernel(self.R, self.p, np.ascontiguousarray(V), np.ascontiguousarray(A),
                                     np.ascontiguousarray(omega), plan.slots, plan.r_F, plan.h, True)
 
