@@ -27,3 +27,23 @@ def test_candidate_ids_are_a_superset_of_the_numpy_search(tmp_path):
             total += len(ref)
     assert total > 0
     assert extra <= 0.01 * total + 5  # a superset by rounding only, not a blanket one
+
+
+def test_relative_motion_kernel_is_relative_pose_and_motion_bound():
+    """FeatureCache's compiled validity test against relative_pose and motion_bound (1e-12)."""
+    from vfi_drake.core.candidate_kernel import relative_motion_kernel
+    from vfi_drake.core.shape_cache import motion_bound, relative_pose
+
+    rng = np.random.default_rng(5)
+    core = box_core([0.05, 0.03, 0.08])
+    c, r = core.vertex_ball
+    for _ in range(200):
+        X_A, X_B = random_pose(rng).GetAsMatrix4(), random_pose(rng).GetAsMatrix4()
+        Y_A = random_pose(rng, spread=0.01).GetAsMatrix4() @ X_A
+        R0, p0 = relative_pose(X_A, X_B)
+        R, p, moved = relative_motion_kernel(Y_A, X_B, R0, p0, c, float(r), True)
+        R1, p1 = relative_pose(Y_A, X_B)
+        np.testing.assert_allclose(R, R1, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(p, p1, rtol=0, atol=1e-12)
+        assert abs(moved - motion_bound(core, (R0, p0), (R1, p1))) < 1e-12
+        assert relative_motion_kernel(Y_A, X_B, R0, p0, c, float(r), False)[2] == np.inf

@@ -1,6 +1,11 @@
-"""The compiled edge-pair part of a :class:`~vfi_drake.core.shape_cache.FeatureCache` search: the
-edge pairs of two shapes whose segments come within a distance, crossing or not (numba,
-``@njit(cache=True)``).
+"""The compiled parts of a :class:`~vfi_drake.core.shape_cache.FeatureCache` (numba,
+``@njit(cache=True)``): its validity test (:func:`relative_motion_kernel`, the relative pose and
+:func:`~vfi_drake.core.shape_cache.motion_bound` in one call) and the edge-pair part of its
+search, the edge pairs of two shapes whose segments come within a distance, crossing or not.
+
+The validity test only decides whether the cached candidates are reused; either answer gives
+the same features, so it need not round like the numpy functions (it agrees with them to
+1e-12, ``tests/test_candidate_kernel.py``).
 
 A cache miss used to run :func:`~vfi_drake.core.shape_features.pair_features` with
 ``candidates=True`` in numpy, about a millisecond on two convex hulls (thousands of edge pairs);
@@ -19,6 +24,32 @@ import math
 
 import numpy as np
 from numba import njit
+
+
+@njit(cache=True)
+def relative_motion_kernel(XA, XB, R0, p0, c, r, has0):
+    """``(R, p, δ)``: A's geometry frame in B's (``XA``, ``XB``: 4×4 world poses) and, if
+    ``has0``, how far any point of A's core (vertex ball ``c``, ``r``) moved relative to B since
+    the relative pose ``(R0, p0)`` (:func:`~vfi_drake.core.shape_cache.motion_bound`; ∞ without)."""
+    R = np.empty((3, 3))
+    p = np.empty(3)
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = XB[0, i] * XA[0, j] + XB[1, i] * XA[1, j] + XB[2, i] * XA[2, j]
+        p[i] = XB[0, i] * (XA[0, 3] - XB[0, 3]) + XB[1, i] * (XA[1, 3] - XB[1, 3]) + XB[2, i] * (XA[2, 3] - XB[2, 3])
+    if not has0:
+        return R, p, np.inf
+    tr = 0.0
+    for i in range(3):
+        for j in range(3):
+            tr += R0[i, j] * R[i, j]
+    spin = math.sqrt(max(3.0 - tr, 0.0) + 1e-12)
+    mm = 0.0
+    for i in range(3):
+        mi = ((R[i, 0] - R0[i, 0]) * c[0] + (R[i, 1] - R0[i, 1]) * c[1] + (R[i, 2] - R0[i, 2]) * c[2]
+              + p[i] - p0[i])
+        mm += mi * mi
+    return R, p, math.sqrt(mm) + spin * r
 
 
 @njit(cache=True)
@@ -101,4 +132,4 @@ def edge_candidates_kernel(XA, XB, edgesA, edgesB, radA, radB, ballA, ballB, far
     return out[:w].copy()
 
 
-__all__ = ["edge_candidates_kernel"]
+__all__ = ["relative_motion_kernel", "edge_candidates_kernel"]

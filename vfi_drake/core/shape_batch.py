@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from vfi_drake.core.shape_features import ConvexCore, Features, box_core, capsule_core, cylinder_core, sphere_core
-from vfi_drake.core.candidate_kernel import edge_candidates_kernel
+from vfi_drake.core.candidate_kernel import edge_candidates_kernel, relative_motion_kernel
 from vfi_drake.core.shape_kernel import feature_kernel, packed
 
 #: How much wider (m) :func:`candidate_ids` searches than asked: rounding never drops a feature
@@ -72,7 +72,7 @@ def warm_up() -> float:
     """Compile (or load from numba's cache) the kernel through :func:`features_at`, which gives it
     its one signature; returns the seconds it took (0 when this process has it already: every
     scene-collision constraint built calls this)."""
-    if feature_kernel.signatures and edge_candidates_kernel.signatures:
+    if feature_kernel.signatures and edge_candidates_kernel.signatures and relative_motion_kernel.signatures:
         return 0.0
     t0 = time.perf_counter()
     cores = (box_core([0.1, 0.2, 0.3]), cylinder_core(0.05, 0.2), capsule_core(0.02, 0.1), sphere_core(0.03))
@@ -83,6 +83,7 @@ def warm_up() -> float:
             ids = np.arange(len(a.vertices) + len(b.vertices) + len(a.edges) * len(b.edges))
             features_at(a, np.stack([np.eye(4)] * 2), b, np.stack([X_B] * 2), ids, [0.1, np.inf], ids_sorted=True)
             candidate_ids(a, np.eye(4), b, X_B, 0.1)
+    relative_motion_kernel(np.eye(4), X_B, np.eye(3), np.zeros(3), np.zeros(3), 0.1, True)  # FeatureCache's test
     return time.perf_counter() - t0
 
 

@@ -23,6 +23,7 @@ import math
 
 import numpy as np
 
+from vfi_drake.core.candidate_kernel import relative_motion_kernel
 from vfi_drake.core.shape_batch import candidate_ids, features_at
 from vfi_drake.core.shape_features import ConvexCore
 
@@ -52,6 +53,14 @@ def motion_bound(core_A: ConvexCore, pose0: tuple, pose1: tuple) -> float:
     return math.sqrt(float(m.dot(m))) + spin * r  # np.linalg.norm's own arithmetic, without its wrapper
 
 
+_NO_POSE = (np.eye(3), np.zeros(3))
+
+
+def _c44(X: np.ndarray) -> np.ndarray:
+    """A 4×4 pose as a C-ordered float array (one compiled signature)."""
+    return X if type(X) is np.ndarray and X.dtype == float and X.flags.c_contiguous else np.ascontiguousarray(X, float)
+
+
 class FeatureCache:
     """Candidate features per key, re-validated by the motion bound (module docstring).
 
@@ -79,10 +88,14 @@ class FeatureCache:
         batch of array operations."""
         if not np.isfinite(max_distance):
             raise ValueError("FeatureCache: max_distance must be finite (the candidates lie within it)")
-        pose = relative_pose(X_WA, X_WB)
         entry = self._entries.get(key)
-        if (entry is not None and entry[0] is core_A and entry[1] is core_B and entry[2] == max_distance
-                and motion_bound(core_A, entry[3], pose) <= self.margin):
+        same = entry is not None and entry[0] is core_A and entry[1] is core_B and entry[2] == max_distance
+        # relative_pose and motion_bound in one compiled call (it only decides the reuse).
+        R0, p0 = entry[3] if same else _NO_POSE
+        c, r = core_A.vertex_ball
+        R, p, moved = relative_motion_kernel(_c44(X_WA), _c44(X_WB), R0, p0, np.asarray(c, float), float(r), same)
+        pose = (R, p)
+        if same and moved <= self.margin:
             self.hits += 1
             ids = entry[4]
         else:
