@@ -182,6 +182,7 @@ class FrameKinematics:
         self._J_body_valid = True
         self._J_origin = np.zeros((m + 1, 6, self.nv))
         self._reach: np.ndarray | None = None
+        self._motion_plans: dict[tuple, tuple] = {}  # body_motion's slots -> (kept slots, frames, index)
         self._plan_jacobians()
         self._updated = False
 
@@ -365,20 +366,26 @@ class FrameKinematics:
         velocity ``v`` and the positions of the last :meth:`update` (their positions: :attr:`p`).
         ``context`` must hold those positions and velocities ``v`` (the caller sets them). Leaves
         the cache as it was."""
-        slots = [s for s in slots if s != self.world_slot]
+        key = tuple(slots)
+        plan = self._motion_plans.get(key)
+        if plan is None:  # the slots' frames and kernel index, the same ones step after step
+            kept = [s for s in key if s != self.world_slot]
+            if len(self._motion_plans) >= 256:
+                self._motion_plans.clear()
+            plan = self._motion_plans[key] = (kept, [self._body_frames[s] for s in kept],
+                                              np.array(kept, dtype=np.intp))
+        slots, frames, index = plan
         if not slots:
             m1 = len(self._bodies) + 1
             return np.zeros((m1, 6)), np.zeros((m1, 6))
         plant = self.plant
         if len(slots) <= 4:  # one bias call per body costs less than all bodies' accelerations
-            W = self._world
-            A = [plant.CalcBiasSpatialAcceleration(context, self._jw, self._body_frames[s], _ZERO3, W, W).get_coeffs()
-                 for s in slots]
+            W, jw, bias = self._world, self._jw, plant.CalcBiasSpatialAcceleration
+            A = [bias(context, jw, f, _ZERO3, W, W).get_coeffs() for f in frames]
         else:
             accs = plant.CalcSpatialAccelerationsFromVdot(context, self._vdot0)
             A = [accs[self._body_indices[s]].get_coeffs() for s in slots]
-        return body_rows_kernel(self._J_origin, np.ascontiguousarray(v, dtype=float), np.array(slots, dtype=np.intp),
-                                np.array(A))
+        return body_rows_kernel(self._J_origin, np.ascontiguousarray(v, dtype=float), index, np.array(A))
 
     def _calc_bias(self) -> None:
         m = len(self._bodies)
