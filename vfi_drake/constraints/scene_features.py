@@ -48,6 +48,8 @@ class FeatureRows:
         self._labels: dict = {}
         #: Per featured slot, its bodies' plant indices (A, B): read once, not per feature and step.
         self._body_index = {i: (int(bodies[ga].index()), int(bodies[gb].index())) for i, (ga, gb) in featured.items()}
+        #: Per featured slot, its bodies' kinematics slots (A, B), likewise.
+        self._kin_slots = {i: (kinematics.slot(bodies[ga]), kinematics.slot(bodies[gb])) for i, (ga, gb) in featured.items()}
         if featured:
             warm_up_features()  # the feature kernel compiled (or loaded from numba's cache) here, not in a step
 
@@ -78,7 +80,6 @@ class FeatureRows:
         state) then also fill :attr:`last_shifted`: per visited slot, its candidates' features at
         the second state (any distance), from the same evaluation."""
         kin = self.kinematics
-        slot_of = self._slot_of
         order = sorted(slots, key=lambda i: pair_distance[i]) if pair_distance is not None else list(slots)
         cached = ids is None and np.isfinite(max_distance)
         self.last_shifted = {}
@@ -96,8 +97,8 @@ class FeatureRows:
                 X_WA = kin.pose(A) @ self.X_BG[ga]
                 X_WB = kin.pose(B) @ self.X_BG[gb]
             else:
-                X_WA = poses[int(A.index())] @ self.X_BG[ga]
-                X_WB = poses[int(B.index())] @ self.X_BG[gb]
+                X_WA = poses[self._body_index[i][0]] @ self.X_BG[ga]
+                X_WB = poses[self._body_index[i][1]] @ self.X_BG[gb]
             if not cached:
                 f = pair_features(self.cores[ga], X_WA, self.cores[gb], X_WB, max_distance,
                                   None if ids is None else ids[i])
@@ -106,8 +107,9 @@ class FeatureRows:
             else:
                 f, self.last_shifted[i] = self.cache.pair_features(
                     i, self.cores[ga], X_WA, self.cores[gb], X_WB, max_distance,
-                    (shifted_poses[int(A.index())] @ self.X_BG[ga], shifted_poses[int(B.index())] @ self.X_BG[gb]))
-            sA, sB = slot_of(A), slot_of(B)
+                    (shifted_poses[self._body_index[i][0]] @ self.X_BG[ga],
+                     shifted_poses[self._body_index[i][1]] @ self.X_BG[gb]))
+            sA, sB = self._kin_slots[i]
             out.extend((d_j, n_j, pA_j, pB_j, A, B, (i, id_j), f, j, sA, sB)
                        for j, (d_j, n_j, pA_j, pB_j, id_j) in enumerate(zip(f.d.tolist(), f.n, f.p_A, f.p_B, f.ids.tolist())))
         out.sort(key=lambda e: e[0])
