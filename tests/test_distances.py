@@ -336,3 +336,24 @@ def test_screen_need_is_screen_needs_exact_on_curvature_bounds(make) -> None:
             np.testing.assert_array_equal(got, want)
             both += int(want.any() and not want.all())
     assert both > 10  # both verdicts met, not one of them throughout
+
+
+def test_every_evaluation_owns_its_arrays() -> None:
+    """Fresh arrays per evaluate (the fused step writes into them): callers keep one evaluation while
+    taking another (e.g. the velocity controller's second pass)."""
+    plant = _poppy()
+    batch = D.DistanceBatch(plant, _poppy_pairs(plant))
+    ctx = plant.CreateDefaultContext()
+    rng = np.random.default_rng(5)
+    evs, kept = [], []
+    for bias in (True, False, True):
+        plant.SetPositions(ctx, rng.uniform(-0.5, 0.5, plant.num_positions()))
+        plant.SetVelocities(ctx, rng.normal(size=plant.num_velocities()))
+        ev = batch.evaluate(ctx, bias=bias)
+        evs.append(ev)
+        kept.append([np.array(getattr(ev, f)) for f in ("values", "jacobians", "biases", "xa", "xb", "grad_a", "grad_b")])
+    for ev, copy in zip(evs, kept):  # the later evaluations left the earlier ones' arrays alone
+        for f, c in zip(("values", "jacobians", "biases", "xa", "xb", "grad_a", "grad_b"), copy):
+            assert np.array_equal(getattr(ev, f), c), f
+    assert not np.array_equal(evs[0].values, evs[2].values)
+    assert not evs[1].biases.any()

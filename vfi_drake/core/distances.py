@@ -11,10 +11,10 @@ primitive contributes ``J = 0``, ``a = 0``. With ``v = q̇`` (revolute joints) `
 paper's ``J_d``.
 
 :class:`DistanceBatch` is the control-loop path: the pair list is compiled once into index
-arrays, and :meth:`DistanceBatch.evaluate` does one :class:`FrameKinematics` update plus three
-compiled calls (the vectors' states, the pairs' kernels, the Jacobian and bias contraction:
-:mod:`vfi_drake.core.motion_kernel`, :mod:`vfi_drake.core.pair_scalar_kernel`) and one vectorised
-kernel per large line-kind group. The one-pair functions (:func:`point_to_point`,
+arrays, and :meth:`DistanceBatch.evaluate` does one :class:`FrameKinematics` update plus the
+vectors' states, the pairs' kernels and the Jacobian and bias contraction: one compiled call
+(:func:`~vfi_drake.core.pair_scalar_kernel.batch_step_kernel`) for one group of small kinds,
+else three and one vectorised kernel per large line-kind group. The one-pair functions (:func:`point_to_point`,
 …) are thin wrappers around a 1-pair batch, so both paths share every formula.
 """
 
@@ -28,9 +28,9 @@ import numpy as np
 
 from vfi_drake.core.geometry import CURVATURE_KERNELS, PAIR_KERNELS, PAIR_KINDS, vecdot
 from vfi_drake.core.kinematics import FrameKinematics, check_frame_in_plant
-from vfi_drake.core.motion_kernel import distance_rows_kernel
 from vfi_drake.core.pair_scalar import QUADRATIC_KINDS, SCALAR_MAX_PAIRS
-from vfi_drake.core.pair_scalar_kernel import KIND_CODES, curvature_rows_kernel, scalar_group_kernel
+from vfi_drake.core.pair_scalar_kernel import (KIND_CODES, batch_step_kernel, curvature_rows_kernel, distance_rows_kernel,
+                                               scalar_group_kernel, warm_up as warm_up_step)
 from vfi_drake.core.primitives import Line, Plane, Point, Primitive
 from vfi_drake.core.screen_kernel import screen_need_kernel
 
@@ -190,6 +190,14 @@ class DistanceBatch:
         )
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._plan_bounds(plant, [checked[i][0] for i in order])
+        # One group of small kinds (the paper's and whole-body batches): evaluate's arithmetic in
+        # one compiled call (batch_step_kernel), its scratch (T, Xd, a, curv) allocated here once.
+        self._step_scratch: tuple | None = None
+        if len(self._groups) == 1 and in_scalar and self.num_pairs:
+            k, n = self.num_pairs, len(slots)
+            self._step_scratch = (codes, np.empty((self.kinematics.R.shape[0], 9, 4)), np.empty((k, 12)),
+                                  np.empty((n, 3)), np.empty(k))
+            warm_up_step()  # compiled (or loaded from numba's cache) here, not in a step
 
     def _plan_bounds(self, plant: Any, kinds: list[str]) -> None:
         """The constants of :meth:`curvature_bounds`, per pair in the caller's order."""
@@ -259,6 +267,18 @@ class DistanceBatch:
         if k == 0:
             z6 = np.zeros((0, 6))
             return BatchEvaluation(np.zeros(0), np.zeros((0, nv)), np.zeros(0), z6, z6, z6, z6)
+        scratch = self._step_scratch
+        if scratch is not None:
+            # Fresh outputs every call (callers keep an evaluation while taking another one).
+            codes, T, Xd, a, curv = scratch
+            X, grad, values = np.empty((k, 12)), np.empty((k, 12)), np.empty(k)
+            jacobians, biases = np.empty((k, nv)), np.empty(k)
+            plan = self._plan
+            batch_step_kernel(kin.R, kin.p, kin.V, kin.A_bias if bias else kin.V, kin.omega, plan.slots, plan.r_F,
+                              plan.h, codes, kin.J_origin, kin.world_slot, self._dest, bias, X, grad, values,
+                              jacobians, biases, T, Xd, a, curv)
+            self._last = (X, grad, values)
+            return BatchEvaluation(values, jacobians, biases, X[:, :6], X[:, 6:], grad[:, :6], grad[:, 6:])
         x, xd, a = kin.vector_motion(self._plan, rates=bias)
         X = x.reshape(k, 12)
         Xd = xd.reshape(k, 12) if bias else None

@@ -10,7 +10,8 @@ each) on arrays of a dozen bodies and a few dozen vectors.
 * :func:`origin_velocity_kernel`: those velocities alone, at another ``v`` (``motion_along``);
 * :func:`body_jacobian_kernel`: the bodies' Jacobians at their origins (``FrameKinematics.J``);
 * :func:`body_rows_kernel`: ``FrameKinematics.body_motion``'s velocity and acceleration rows;
-* :func:`vector_motion_kernel`: :meth:`FrameKinematics.vector_motion`, per body the 9×4 matrix
+* (re-exported from :mod:`vfi_drake.core.pair_scalar_kernel`, where they live beside the fused step
+  kernel that runs them) :func:`vector_motion_kernel`: :meth:`FrameKinematics.vector_motion`, per body the 9×4 matrix
   ``T_B = [[R, p], [[ω]×R, v_B], [([α]× + [ω]×²)R, a_B]]`` and per vector ``T_B [r_B; δ_point]``;
 * :func:`distance_rows_kernel`: :meth:`DistanceBatch.evaluate`'s Jacobians
   ``J_D = Σ_vectors [x × g; δ_point g]·J_origin[slot]`` and biases ``∇g·a + curvature``.
@@ -27,6 +28,10 @@ import time
 
 import numpy as np
 from numba import njit
+
+# Moved beside the fused step kernel that runs them (numba's cache follows a kernel's own file);
+# re-exported here for FrameKinematics and the tests.
+from vfi_drake.core.pair_scalar_kernel import distance_rows_kernel, vector_motion_kernel
 
 
 @njit(cache=True)
@@ -123,96 +128,6 @@ def body_jacobian_kernel(J_origin, p):
             out[b, 4, c] = J_origin[b, 4, c] - (p2 * w0 - p0 * w2)
             out[b, 5, c] = J_origin[b, 5, c] - (p0 * w1 - p1 * w0)
     return out
-
-
-@njit(cache=True)
-def vector_motion_kernel(R, p, V, A, omega, slots, r_B, pt, rates):
-    """``(x, ẋ, a)`` (each (n, 3); ``ẋ`` and ``a`` (0, 3) without ``rates``) of the ``n`` vectors
-    ``r_B[i]`` fixed in body slots ``slots[i]`` (``pt[i]`` 1 for a point, 0 for a direction), from
-    the slots' ``R`` (3, 3), ``p``, ``V = [ω; v_B]``, ``A = [α; a_B]`` and ``ω``."""
-    m1 = R.shape[0]
-    n = slots.shape[0]
-    x = np.empty((n, 3))
-    if not rates:
-        for i in range(n):
-            s = slots[i]
-            q0, q1, q2, h = r_B[i, 0], r_B[i, 1], r_B[i, 2], pt[i]
-            for row in range(3):
-                x[i, row] = R[s, row, 0] * q0 + R[s, row, 1] * q1 + R[s, row, 2] * q2 + p[s, row] * h
-        return x, np.empty((0, 3)), np.empty((0, 3))
-    # Per slot the 9×4 matrix T = [[R, p], [[ω]×R, v_B], [([α]× + [ω]×²)R, a_B]].
-    T = np.empty((m1, 9, 4))
-    Wx = np.empty((3, 3))
-    S = np.empty((3, 3))
-    for b in range(m1):
-        o0, o1, o2 = omega[b, 0], omega[b, 1], omega[b, 2]
-        a0, a1, a2 = A[b, 0], A[b, 1], A[b, 2]
-        Wx[0, 0], Wx[0, 1], Wx[0, 2] = 0.0, -o2, o1
-        Wx[1, 0], Wx[1, 1], Wx[1, 2] = o2, 0.0, -o0
-        Wx[2, 0], Wx[2, 1], Wx[2, 2] = -o1, o0, 0.0
-        for i in range(3):
-            for j in range(3):
-                S[i, j] = Wx[i, 0] * Wx[0, j] + Wx[i, 1] * Wx[1, j] + Wx[i, 2] * Wx[2, j]
-        S[0, 1] += -a2
-        S[0, 2] += a1
-        S[1, 0] += a2
-        S[1, 2] += -a0
-        S[2, 0] += -a1
-        S[2, 1] += a0
-        for i in range(3):
-            for j in range(3):
-                T[b, i, j] = R[b, i, j]
-                T[b, 3 + i, j] = Wx[i, 0] * R[b, 0, j] + Wx[i, 1] * R[b, 1, j] + Wx[i, 2] * R[b, 2, j]
-                T[b, 6 + i, j] = S[i, 0] * R[b, 0, j] + S[i, 1] * R[b, 1, j] + S[i, 2] * R[b, 2, j]
-            T[b, i, 3] = p[b, i]
-            T[b, 3 + i, 3] = V[b, 3 + i]
-            T[b, 6 + i, 3] = A[b, 3 + i]
-    xd = np.empty((n, 3))
-    a = np.empty((n, 3))
-    for i in range(n):
-        s = slots[i]
-        q0, q1, q2, h = r_B[i, 0], r_B[i, 1], r_B[i, 2], pt[i]
-        for row in range(3):
-            x[i, row] = T[s, row, 0] * q0 + T[s, row, 1] * q1 + T[s, row, 2] * q2 + T[s, row, 3] * h
-            xd[i, row] = T[s, 3 + row, 0] * q0 + T[s, 3 + row, 1] * q1 + T[s, 3 + row, 2] * q2 + T[s, 3 + row, 3] * h
-            a[i, row] = T[s, 6 + row, 0] * q0 + T[s, 6 + row, 1] * q1 + T[s, 6 + row, 2] * q2 + T[s, 6 + row, 3] * h
-    return x, xd, a
-
-
-@njit(cache=True)
-def distance_rows_kernel(x, grad, a, curv, slots, pt, J_origin, world, dest, with_bias):
-    """``(jacobians (k, nv), biases (k,))`` of ``k`` pairs of four vectors each (vector ``4j + b``
-    of pair ``j``: coordinates ``x`` (4k, 3), gradient ``grad[j, 3b:3b+3]``, acceleration ``a``
-    (4k, 3), body slot ``slots``, ``pt`` 1 for a point): ``J_D = Σ_b [x × g; δ_point g]·J_origin[slot]``
-    (the gradient as a wrench on the body's velocity field at the world origin; vectors on the
-    ``world`` slot add nothing) and ``bias = ∇g·a + curv[j]`` (``with_bias``; else 0), written to
-    row ``dest[j]``."""
-    k = grad.shape[0]
-    nv = J_origin.shape[2]
-    jac = np.zeros((k, nv))
-    biases = np.zeros(k)
-    for j in range(k):
-        d = dest[j]
-        for b in range(4):
-            i = 4 * j + b
-            s = slots[i]
-            if s == world:
-                continue
-            g0, g1, g2 = grad[j, 3 * b], grad[j, 3 * b + 1], grad[j, 3 * b + 2]
-            x0, x1, x2 = x[i, 0], x[i, 1], x[i, 2]
-            h = pt[i]
-            w0, w1, w2 = x1 * g2 - x2 * g1, x2 * g0 - x0 * g2, x0 * g1 - x1 * g0
-            w3, w4, w5 = h * g0, h * g1, h * g2
-            for c in range(nv):
-                jac[d, c] += (w0 * J_origin[s, 0, c] + w1 * J_origin[s, 1, c] + w2 * J_origin[s, 2, c]
-                              + w3 * J_origin[s, 3, c] + w4 * J_origin[s, 4, c] + w5 * J_origin[s, 5, c])
-        if with_bias:
-            acc = 0.0
-            for b in range(4):
-                i = 4 * j + b
-                acc += grad[j, 3 * b] * a[i, 0] + grad[j, 3 * b + 1] * a[i, 1] + grad[j, 3 * b + 2] * a[i, 2]
-            biases[d] = acc + curv[j]
-    return jac, biases
 
 
 _WARM = [False]

@@ -10,6 +10,12 @@ the parallel branch of line–line included). The Python kernels cost ~3 µs a s
 ~4–6 µs a line pair in the interpreter; this call costs ~2.4 µs for the paper's three
 torso–arm pairs (11.7 µs before, thread CPU at load 2).
 
+:func:`batch_step_kernel` is :meth:`DistanceBatch.evaluate
+<vfi_drake.core.distances.DistanceBatch.evaluate>`'s whole step for one group of small kinds:
+:func:`vector_motion_kernel`, the group and :func:`distance_rows_kernel` (which live here for it:
+numba's cache follows a kernel's own file) in one call into the caller's arrays, the same loops
+(``tests/test_batch_step_kernel.py``: bit for bit).
+
 The first call compiles the kernel (a few seconds without numba's cache beside this file).
 """
 
@@ -110,6 +116,14 @@ def scalar_group_kernel(codes, X, Xd, with_rates):
     values = np.zeros(k)
     g = np.zeros((k, 12))
     curv = np.zeros(k)
+    _scalar_group_into(codes, X, Xd, with_rates, values, g, curv)
+    return values, g, curv
+
+
+@njit(cache=True)
+def _scalar_group_into(codes, X, Xd, with_rates, values, g, curv):
+    """:func:`scalar_group_kernel` into zeroed ``values`` (k,), ``g`` (k, 12), ``curv`` (k,)."""
+    k = X.shape[0]
     for i in range(k):
         x = X[i]
         xd = Xd[i] if with_rates else X[i]
@@ -154,7 +168,6 @@ def scalar_group_kernel(codes, X, Xd, with_rates):
             if with_rates:
                 f0, f1, f2 = xd[3] - xd[9], xd[4] - xd[10], xd[5] - xd[11]
                 curv[i] = 2.0 * (f0 * f0 + f1 * f1 + f2 * f2)
-    return values, g, curv
 
 
 @njit(cache=True)
@@ -211,6 +224,143 @@ def curvature_rows_kernel(js, X, grad, blk_slot, blk_point, P, VO, A, codes):
     return out
 
 
+@njit(cache=True)
+def vector_motion_kernel(R, p, V, A, omega, slots, r_B, pt, rates):
+    """``(x, ẋ, a)`` (each (n, 3); ``ẋ`` and ``a`` (0, 3) without ``rates``) of the ``n`` vectors
+    ``r_B[i]`` fixed in body slots ``slots[i]`` (``pt[i]`` 1 for a point, 0 for a direction), from
+    the slots' ``R`` (3, 3), ``p``, ``V = [ω; v_B]``, ``A = [α; a_B]`` and ``ω``."""
+    n = slots.shape[0]
+    x = np.empty((n, 3))
+    if not rates:
+        _vector_motion_into(R, p, V, A, omega, slots, r_B, pt, False, x, x, x, np.empty((0, 9, 4)))
+        return x, np.empty((0, 3)), np.empty((0, 3))
+    xd = np.empty((n, 3))
+    a = np.empty((n, 3))
+    _vector_motion_into(R, p, V, A, omega, slots, r_B, pt, True, x, xd, a, np.empty((R.shape[0], 9, 4)))
+    return x, xd, a
+
+
+@njit(cache=True)
+def _vector_motion_into(R, p, V, A, omega, slots, r_B, pt, rates, x, xd, a, T):
+    """:func:`vector_motion_kernel` into ``x``, ``ẋ``, ``a`` (n, 3), with the scratch ``T``
+    (slots, 9, 4) (``ẋ``, ``a`` and ``T`` untouched without ``rates``)."""
+    m1 = R.shape[0]
+    n = slots.shape[0]
+    if not rates:
+        for i in range(n):
+            s = slots[i]
+            q0, q1, q2, h = r_B[i, 0], r_B[i, 1], r_B[i, 2], pt[i]
+            for row in range(3):
+                x[i, row] = R[s, row, 0] * q0 + R[s, row, 1] * q1 + R[s, row, 2] * q2 + p[s, row] * h
+        return
+    # Per slot the 9×4 matrix T = [[R, p], [[ω]×R, v_B], [([α]× + [ω]×²)R, a_B]].
+    Wx = np.empty((3, 3))
+    S = np.empty((3, 3))
+    for b in range(m1):
+        o0, o1, o2 = omega[b, 0], omega[b, 1], omega[b, 2]
+        a0, a1, a2 = A[b, 0], A[b, 1], A[b, 2]
+        Wx[0, 0], Wx[0, 1], Wx[0, 2] = 0.0, -o2, o1
+        Wx[1, 0], Wx[1, 1], Wx[1, 2] = o2, 0.0, -o0
+        Wx[2, 0], Wx[2, 1], Wx[2, 2] = -o1, o0, 0.0
+        for i in range(3):
+            for j in range(3):
+                S[i, j] = Wx[i, 0] * Wx[0, j] + Wx[i, 1] * Wx[1, j] + Wx[i, 2] * Wx[2, j]
+        S[0, 1] += -a2
+        S[0, 2] += a1
+        S[1, 0] += a2
+        S[1, 2] += -a0
+        S[2, 0] += -a1
+        S[2, 1] += a0
+        for i in range(3):
+            for j in range(3):
+                T[b, i, j] = R[b, i, j]
+                T[b, 3 + i, j] = Wx[i, 0] * R[b, 0, j] + Wx[i, 1] * R[b, 1, j] + Wx[i, 2] * R[b, 2, j]
+                T[b, 6 + i, j] = S[i, 0] * R[b, 0, j] + S[i, 1] * R[b, 1, j] + S[i, 2] * R[b, 2, j]
+            T[b, i, 3] = p[b, i]
+            T[b, 3 + i, 3] = V[b, 3 + i]
+            T[b, 6 + i, 3] = A[b, 3 + i]
+    for i in range(n):
+        s = slots[i]
+        q0, q1, q2, h = r_B[i, 0], r_B[i, 1], r_B[i, 2], pt[i]
+        for row in range(3):
+            x[i, row] = T[s, row, 0] * q0 + T[s, row, 1] * q1 + T[s, row, 2] * q2 + T[s, row, 3] * h
+            xd[i, row] = T[s, 3 + row, 0] * q0 + T[s, 3 + row, 1] * q1 + T[s, 3 + row, 2] * q2 + T[s, 3 + row, 3] * h
+            a[i, row] = T[s, 6 + row, 0] * q0 + T[s, 6 + row, 1] * q1 + T[s, 6 + row, 2] * q2 + T[s, 6 + row, 3] * h
+
+
+@njit(cache=True)
+def distance_rows_kernel(x, grad, a, curv, slots, pt, J_origin, world, dest, with_bias):
+    """``(jacobians (k, nv), biases (k,))`` of ``k`` pairs of four vectors each (vector ``4j + b``
+    of pair ``j``: coordinates ``x`` (4k, 3), gradient ``grad[j, 3b:3b+3]``, acceleration ``a``
+    (4k, 3), body slot ``slots``, ``pt`` 1 for a point): ``J_D = Σ_b [x × g; δ_point g]·J_origin[slot]``
+    (the gradient as a wrench on the body's velocity field at the world origin; vectors on the
+    ``world`` slot add nothing) and ``bias = ∇g·a + curv[j]`` (``with_bias``; else 0), written to
+    row ``dest[j]``."""
+    k = grad.shape[0]
+    jac = np.zeros((k, J_origin.shape[2]))
+    biases = np.zeros(k)
+    _distance_rows_into(x, grad, a, curv, slots, pt, J_origin, world, dest, with_bias, jac, biases)
+    return jac, biases
+
+
+@njit(cache=True)
+def _distance_rows_into(x, grad, a, curv, slots, pt, J_origin, world, dest, with_bias, jac, biases):
+    """:func:`distance_rows_kernel` into zeroed ``jac`` (k, nv) and ``biases`` (k,)."""
+    k = grad.shape[0]
+    nv = J_origin.shape[2]
+    for j in range(k):
+        d = dest[j]
+        for b in range(4):
+            i = 4 * j + b
+            s = slots[i]
+            if s == world:
+                continue
+            g0, g1, g2 = grad[j, 3 * b], grad[j, 3 * b + 1], grad[j, 3 * b + 2]
+            x0, x1, x2 = x[i, 0], x[i, 1], x[i, 2]
+            h = pt[i]
+            w0, w1, w2 = x1 * g2 - x2 * g1, x2 * g0 - x0 * g2, x0 * g1 - x1 * g0
+            w3, w4, w5 = h * g0, h * g1, h * g2
+            for c in range(nv):
+                jac[d, c] += (w0 * J_origin[s, 0, c] + w1 * J_origin[s, 1, c] + w2 * J_origin[s, 2, c]
+                              + w3 * J_origin[s, 3, c] + w4 * J_origin[s, 4, c] + w5 * J_origin[s, 5, c])
+        if with_bias:
+            acc = 0.0
+            for b in range(4):
+                i = 4 * j + b
+                acc += grad[j, 3 * b] * a[i, 0] + grad[j, 3 * b + 1] * a[i, 1] + grad[j, 3 * b + 2] * a[i, 2]
+            biases[d] = acc + curv[j]
+
+
+@njit(cache=True)
+def batch_step_kernel(R, p, V, A, omega, slots, r_B, pt, codes, J_origin, world, dest, with_bias,
+                      X, grad, values, jac, biases, T, Xd, a, curv):
+    """:meth:`DistanceBatch.evaluate <vfi_drake.core.distances.DistanceBatch.evaluate>` for one
+    group of small kinds, in one call: :func:`vector_motion_kernel` into ``X`` (k, 12) (and the
+    rates ``Xd`` (k, 12), accelerations ``a`` (4k, 3) with ``with_bias``), :func:`scalar_group_kernel`
+    into ``values``, ``grad`` and ``curv``, then :func:`distance_rows_kernel` into ``jac`` and
+    ``biases`` — the same loops in the same order, so the same bits. ``T`` (slots, 9, 4), ``Xd``,
+    ``a`` and ``curv`` are scratch; every output is overwritten."""
+    k = X.shape[0]
+    n = slots.shape[0]
+    x = X.reshape((n, 3))
+    xd = Xd.reshape((n, 3))
+    _vector_motion_into(R, p, V, A, omega, slots, r_B, pt, with_bias, x, xd, a, T)
+    values[:] = 0.0
+    grad[:] = 0.0
+    curv[:] = 0.0
+    if with_bias:
+        _scalar_group_into(codes, X, Xd, True, values, grad, curv)
+    else:
+        _scalar_group_into(codes, X, X, False, values, grad, curv)
+    jac[:] = 0.0
+    biases[:] = 0.0
+    if with_bias:
+        _distance_rows_into(x, grad, a, curv, slots, pt, J_origin, world, dest, True, jac, biases)
+    else:
+        _distance_rows_into(x, grad, x, curv, slots, pt, J_origin, world, dest, False, jac, biases)
+    return k
+
+
 def warm_up() -> float:
     """Compile (or load from numba's cache) the kernel with the argument types its callers give
     it; returns the seconds it took."""
@@ -221,7 +371,14 @@ def warm_up() -> float:
     index = np.zeros(1, dtype=np.intp)
     curvature_rows_kernel(index, np.zeros((1, 12)), np.zeros((1, 12)), np.full((1, 4), -1, dtype=np.intp),
                           np.zeros((1, 4), dtype=np.bool_), np.zeros((1, 3)), np.zeros((1, 6)), np.zeros((1, 6)), index)
+    none, z3, z12 = np.zeros(0, dtype=np.intp), np.zeros((0, 3)), np.zeros((0, 12))
+    for with_bias in (True, False):
+        batch_step_kernel(np.zeros((1, 3, 3)), np.zeros((1, 3)), np.zeros((1, 6)), np.zeros((1, 6)), np.zeros((1, 3)),
+                          none, z3, np.zeros(0), none, np.zeros((1, 6, 2)), 0, none, with_bias, z12, z12.copy(),
+                          np.zeros(0), np.zeros((0, 2)), np.zeros(0), np.zeros((1, 9, 4)), z12.copy(), z3.copy(),
+                          np.zeros(0))
     return time.perf_counter() - t0
 
 
-__all__ = ["KIND_CODES", "curvature_rows_kernel", "scalar_group_kernel", "warm_up"]
+__all__ = ["KIND_CODES", "batch_step_kernel", "curvature_rows_kernel", "distance_rows_kernel", "scalar_group_kernel",
+           "vector_motion_kernel", "warm_up"]
