@@ -7,8 +7,8 @@ The validity test only decides whether the cached candidates are reused; either 
 the same features, so it need not round like the numpy functions (it agrees with them to
 1e-12, ``tests/test_candidate_kernel.py``).
 
-A cache miss used to run :func:`~vfi_drake.core.shape_features.pair_features` with
-``candidates=True`` in numpy, about a millisecond on two convex hulls (thousands of edge pairs);
+The numpy search (:func:`~vfi_drake.core.shape_features.pair_features` with ``candidates=True``)
+costs about a millisecond on two convex hulls (thousands of edge pairs) at every cache miss;
 the candidates only have to contain every feature that can come within range while the cache
 entry lives, so any superset of that set gives the same features (each feature is evaluated on
 its own, :func:`~vfi_drake.core.shape_batch.features_at`). This loop tests each pair's bounding
