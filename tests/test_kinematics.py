@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from chains import ad_gradient, autodiff_world_coordinates, chain_link_frame, make_chain_plant, random_state
 from pydrake.autodiffutils import ExtractValue, InitializeAutoDiff
+from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
@@ -146,10 +147,11 @@ def test_body_jacobians_from_one_call_per_branch() -> None:
         np.testing.assert_allclose(omega, V[:, :3])
 
 
-def test_bodies_welded_to_the_world_read_once() -> None:
+def test_bodies_welded_to_the_world_cost_no_jacobian_or_bias_call() -> None:
     """A body welded to the world (Poppy's pelvis) takes the slots after the moving bodies and no
-    Drake call per update: its pose (read once per context), zero Jacobian and zero bias equal
-    Drake's own bit for bit, as do the moving bodies' poses."""
+    Jacobian or bias call per update: its pose, zero Jacobian and zero bias equal Drake's own bit
+    for bit, as do the moving bodies' poses; its pose follows the weld's offset, a parameter of
+    the context that a caller may change between updates."""
     from vfi_drake.robot.model import add_poppy
 
     plant = MultibodyPlant(0.0)
@@ -177,3 +179,10 @@ def test_bodies_welded_to_the_world_read_once() -> None:
             np.testing.assert_array_equal(J, 0.0)
             np.testing.assert_array_equal(kin.J_origin[2], 0.0)
             np.testing.assert_array_equal(kin.V[2], 0.0)
+    ctx = plant.CreateDefaultContext()
+    kin.update(ctx)
+    plant.GetJointByName("world_to_pelvis").frame_on_child().SetPoseInParentFrame(ctx, RigidTransform([0.1, 0.0, 0.0]))
+    kin.update(ctx)
+    X = plant.EvalBodyPoseInWorld(ctx, plant.GetBodyByName("pelvis")).GetAsMatrix34()
+    assert X[0, 3] == pytest.approx(-0.1)
+    np.testing.assert_array_equal(kin.p[2], X[:, 3])

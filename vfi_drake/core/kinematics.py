@@ -143,9 +143,9 @@ class FrameKinematics:
             if bkey != world_body:
                 bodies.setdefault(bkey, body)
             entries.append((key, -1 if bkey == world_body else bkey, frame.GetFixedPoseInBodyFrame().GetAsMatrix34()))
-        # Bodies welded to the world (directly or through other welds) come last: their pose is
-        # constant (read once per context), their Jacobian and bias zero, so update makes no
-        # Drake call for them.
+        # Bodies welded to the world (directly or through other welds) come last: their Jacobian
+        # and bias are zero, so update makes no Jacobian or bias call for them (their pose is read
+        # every update: a weld's offset is a context parameter).
         static = _welded_to_world(plant, list(bodies.values()))
         for bkey in sorted(bodies, key=lambda b: b in static):  # stable: first-seen order otherwise
             self._body_slot[bkey] = len(self._bodies)
@@ -156,8 +156,6 @@ class FrameKinematics:
         self._num_moving = len(self._bodies) - len(static)
         self._moving_bodies = self._bodies[:self._num_moving]
         self._static_bodies = self._bodies[self._num_moving:]
-        self._static_poses: list[np.ndarray] = []
-        self._static_context = None
         m = len(self._bodies)
         #: Slot of the world body in the stacked arrays (the last one).
         self.world_slot: int = m
@@ -265,11 +263,9 @@ class FrameKinematics:
             # Lists first and one bulk copy each: per-element numpy assignment costs more
             # than the Drake calls themselves (this runs every control step).
             pose = plant.EvalBodyPoseInWorld
-            if self._static_bodies and context is not self._static_context:
-                self._static_poses = [pose(context, b).GetAsMatrix34() for b in self._static_bodies]
-                self._static_context = context
-            X = np.array([*map(_MATRIX34, map(pose, [context] * self._num_moving, self._moving_bodies)),
-                          *self._static_poses])
+            # Every pose read, the static bodies' too: a weld's offset is a context parameter
+            # (FixedOffsetFrame), which a caller may change between updates.
+            X = np.array([*map(_MATRIX34, map(pose, [context] * len(self._bodies), self._bodies))])
             # One Jacobian at the world origin per branch (_plan_jacobians), transposed: Drake's
             # are column-major, their transposes C-ordered views.
             O = body_origins_kernel(X, self._source_slots)  # the world origin in each source's frame
