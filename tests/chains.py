@@ -12,6 +12,8 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame, RevoluteJoint, SpatialInertia, UnitInertia
 
+from vfi_drake.core.primitives import Line, Plane, Point
+
 #: Joint axes (in each joint frame); deliberately skewed so the chain is not planar.
 CHAIN_AXES: tuple[tuple[float, float, float], ...] = (
     (0.0, 0.0, 1.0),
@@ -90,6 +92,29 @@ def make_chain_plant(time_step: float = 0.0) -> MultibodyPlant:
 def chain_link_frame(plant: MultibodyPlant, i: int, prefix: str = "chain"):
     """Body frame of link ``i`` (1-based)."""
     return plant.GetBodyByName(f"{prefix}_link{i}").body_frame()
+
+
+def chain_pairs(plant: MultibodyPlant) -> list[tuple]:
+    """``(kind, a, b)`` of every pair kind on the chain, each once against the world and once
+    between two moving links."""
+    W = plant.world_frame()
+    f2, f4, f5, f7 = (chain_link_frame(plant, i) for i in (2, 4, 5, 7))
+    tip = Point(f7, [0.03, 0.02, 0.1])
+    elbow_line = Line(f4, [0.2, 1.0, 0.1], [0.0, 0.02, 0.04])
+    return [
+        # static vs moving
+        ("point_to_point", tip, Point(W, [0.3, -0.2, 0.8])),
+        ("point_to_line", tip, Line(W, [0.1, 0.3, 1.0], [0.2, 0.1, 0.0])),
+        ("point_to_plane", tip, Plane(W, [0.2, -0.1, 1.0], [0.0, 0.0, 0.5])),
+        ("line_to_line", Line(f7, [1.0, 0.2, 0.1]), Line(W, [0.0, 1.0, 0.3], [0.5, 0.0, 0.6])),
+        ("line_to_line_angle", Line(f7, [0.0, 0.3, 1.0]), Line(W, [0, 0, 1])),
+        # moving vs moving
+        ("point_to_point", tip, Point(f2, [0.05, 0.0, 0.1])),
+        ("point_to_line", tip, elbow_line),
+        ("point_to_plane", Point(f5, [0.1, 0.0, 0.0]), Plane(f2, [1.0, 1.0, 0.0], [0.0, 0.0, 0.1])),
+        ("line_to_line", Line(f7, [1.0, 0.2, 0.1], [0.0, 0.0, 0.05]), elbow_line),
+        ("line_to_line_angle", Line(f7, [0.0, 0.3, 1.0]), elbow_line),
+    ]
 
 
 def random_state(plant: MultibodyPlant, rng: np.random.Generator, scale: float = 1.5):

@@ -6,7 +6,7 @@ import functools
 
 import numpy as np
 import pytest
-from chains import ad_gradient, autodiff_world_coordinates, chain_link_frame, make_chain_plant, random_state
+from chains import ad_gradient, autodiff_world_coordinates, chain_link_frame, chain_pairs, make_chain_plant, random_state
 from pydrake.autodiffutils import InitializeAutoDiff
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RotationMatrix
@@ -15,27 +15,6 @@ from pydrake.multibody.plant import MultibodyPlant
 from vfi_drake.core import distances as D
 from vfi_drake.core import geometry as G
 from vfi_drake.core.primitives import Line, Plane, Point
-
-
-def _chain_pairs(plant):
-    W = plant.world_frame()
-    f2, f4, f5, f7 = (chain_link_frame(plant, i) for i in (2, 4, 5, 7))
-    tip = Point(f7, [0.03, 0.02, 0.1])
-    elbow_line = Line(f4, [0.2, 1.0, 0.1], [0.0, 0.02, 0.04])
-    return [
-        # static vs moving
-        ("point_to_point", tip, Point(W, [0.3, -0.2, 0.8])),
-        ("point_to_line", tip, Line(W, [0.1, 0.3, 1.0], [0.2, 0.1, 0.0])),
-        ("point_to_plane", tip, Plane(W, [0.2, -0.1, 1.0], [0.0, 0.0, 0.5])),
-        ("line_to_line", Line(f7, [1.0, 0.2, 0.1]), Line(W, [0.0, 1.0, 0.3], [0.5, 0.0, 0.6])),
-        ("line_to_line_angle", Line(f7, [0.0, 0.3, 1.0]), Line(W, [0, 0, 1])),
-        # moving vs moving
-        ("point_to_point", tip, Point(f2, [0.05, 0.0, 0.1])),
-        ("point_to_line", tip, elbow_line),
-        ("point_to_plane", Point(f5, [0.1, 0.0, 0.0]), Plane(f2, [1.0, 1.0, 0.0], [0.0, 0.0, 0.1])),
-        ("line_to_line", Line(f7, [1.0, 0.2, 0.1], [0.0, 0.0, 0.05]), elbow_line),
-        ("line_to_line_angle", Line(f7, [0.0, 0.3, 1.0]), elbow_line),
-    ]
 
 
 def _poppy():
@@ -118,7 +97,7 @@ def _check_against_autodiff(plant, pairs, n_configs: int, seed: int) -> None:
 
 def test_chain_jacobians_and_biases() -> None:
     plant = make_chain_plant()
-    _check_against_autodiff(plant, _chain_pairs(plant), n_configs=5, seed=0)
+    _check_against_autodiff(plant, chain_pairs(plant), n_configs=5, seed=0)
 
 
 def test_poppy_jacobians_and_biases() -> None:
@@ -149,7 +128,7 @@ def test_joint_angle_distance_is_exact(q0: float) -> None:
 
 def test_batch_identical_to_one_pair_functions() -> None:
     plant = make_chain_plant()
-    pairs = _chain_pairs(plant)
+    pairs = chain_pairs(plant)
     shuffled = [pairs[j] for j in np.random.default_rng(3).permutation(len(pairs))]
     ctx = plant.CreateDefaultContext()
     q, v = random_state(plant, np.random.default_rng(4))
@@ -167,7 +146,7 @@ def test_batch_identical_to_one_pair_functions() -> None:
 
 def test_batch_padding_and_shapes() -> None:
     plant = make_chain_plant()
-    pairs = _chain_pairs(plant)
+    pairs = chain_pairs(plant)
     ctx = plant.CreateDefaultContext()
     res = D.DistanceBatch(plant, pairs).evaluate(ctx)
     k = len(pairs)
@@ -211,7 +190,7 @@ def test_large_groups_take_the_vectorised_kernels() -> None:
     from vfi_drake.core.pair_scalar import SCALAR_MAX_PAIRS
 
     plant = make_chain_plant()
-    pairs = _chain_pairs(plant) * 9
+    pairs = chain_pairs(plant) * 9
     batch = D.DistanceBatch(plant, pairs)
     assert sum(not isinstance(kernel, functools.partial) for kernel, _, _ in batch._groups) == 2
     assert max(SCALAR_MAX_PAIRS.values()) < 9
@@ -224,7 +203,7 @@ def test_curvature_along_a_velocity(make) -> None:
     curvature re-check's screen): the biases of a fresh evaluation with velocity u, and the
     derivative of J(q + εu)·u."""
     plant = make_chain_plant() if make == "chain" else _poppy()
-    pairs = _chain_pairs(plant) if make == "chain" else _poppy_pairs(plant)
+    pairs = chain_pairs(plant) if make == "chain" else _poppy_pairs(plant)
     batch = D.DistanceBatch(plant, pairs)
     ctx = plant.CreateDefaultContext()
     rng = np.random.default_rng(5)
@@ -253,7 +232,7 @@ def test_curvature_bounds_hold_and_curvature_at_is_curvature_along(make) -> None
     every shape — one joint, sign patterns, all joints; curvature_at (plain floats, a few pairs)
     gives curvature_along's values to rounding."""
     plant = make_chain_plant() if make == "chain" else _poppy()
-    pairs = _chain_pairs(plant) if make == "chain" else _poppy_pairs(plant)
+    pairs = chain_pairs(plant) if make == "chain" else _poppy_pairs(plant)
     batch = D.DistanceBatch(plant, pairs)
     assert batch.bounds_curvature
     ctx = plant.CreateDefaultContext()
@@ -311,7 +290,7 @@ def test_screen_need_is_screen_needs_exact_on_curvature_bounds(make) -> None:
     from vfi_drake.control.fallback import CURVATURE_SCREEN_FRACTION, screen_needs_exact
 
     plant = make_chain_plant() if make == "chain" else _poppy()
-    pairs = _chain_pairs(plant) if make == "chain" else _poppy_pairs(plant)
+    pairs = chain_pairs(plant) if make == "chain" else _poppy_pairs(plant)
     batch = D.DistanceBatch(plant, pairs)
     ctx = plant.CreateDefaultContext()
     rng = np.random.default_rng(5)

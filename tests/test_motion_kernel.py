@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from chains import chain_link_frame, make_chain_plant, random_state
+from chains import chain_pairs, make_chain_plant, random_state
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex
 
@@ -85,26 +85,6 @@ def reference_distance_rows(x, grad, a, curv, slots, pt, J_origin, unsort, with_
     jac = (w @ J_origin[slots].reshape(k, 24, nv))[:, 0]
     bias = vecdot(grad, a.reshape(k, 12)) + curv if with_bias else np.zeros(k)
     return (jac, bias) if unsort is None else (jac[unsort], bias[unsort])
-
-
-def chain_pairs(plant):
-    """Every kind, static and moving, on the chain."""
-    W = plant.world_frame()
-    f2, f4, f5, f7 = (chain_link_frame(plant, i) for i in (2, 4, 5, 7))
-    tip = Point(f7, [0.03, 0.02, 0.1])
-    elbow_line = Line(f4, [0.2, 1.0, 0.1], [0.0, 0.02, 0.04])
-    return [
-        ("point_to_point", tip, Point(W, [0.3, -0.2, 0.8])),
-        ("point_to_line", tip, Line(W, [0.1, 0.3, 1.0], [0.2, 0.1, 0.0])),
-        ("point_to_plane", tip, Plane(W, [0.2, -0.1, 1.0], [0.0, 0.0, 0.5])),
-        ("line_to_line", Line(f7, [1.0, 0.2, 0.1]), Line(W, [0.0, 1.0, 0.3], [0.5, 0.0, 0.6])),
-        ("line_to_line_angle", Line(f7, [0.0, 0.3, 1.0]), Line(W, [0, 0, 1])),
-        ("point_to_point", tip, Point(f2, [0.05, 0.0, 0.1])),
-        ("point_to_line", tip, elbow_line),
-        ("point_to_plane", Point(f5, [0.1, 0.0, 0.0]), Plane(f2, [1.0, 1.0, 0.0], [0.0, 0.0, 0.1])),
-        ("line_to_line", Line(f7, [1.0, 0.2, 0.1], [0.0, 0.0, 0.05]), elbow_line),
-        ("line_to_line_angle", Line(f7, [0.0, 0.3, 1.0]), elbow_line),
-    ]
 
 
 def poppy_plant_and_pairs():
