@@ -173,7 +173,8 @@ def test_bodies_welded_to_the_world_cost_no_jacobian_or_bias_call() -> None:
                 X = plant.EvalBodyPoseInWorld(ctx, body).GetAsMatrix34()
                 np.testing.assert_array_equal(kin.R[i], X[:, :3])
                 np.testing.assert_array_equal(kin.p[i], X[:, 3])
-                np.testing.assert_array_equal(kin.A_bias[i], accs[int(body.index())].get_coeffs())
+                # The moving bodies' bias comes from their twists (test_twist_bias_*): Drake's to rounding.
+                np.testing.assert_allclose(kin.A_bias[i], accs[int(body.index())].get_coeffs(), rtol=0.0, atol=1e-12)
             J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, plant.GetBodyByName("pelvis").body_frame(),
                                                   np.zeros(3), W, W)
             np.testing.assert_array_equal(J, 0.0)
@@ -186,3 +187,83 @@ def test_bodies_welded_to_the_world_cost_no_jacobian_or_bias_call() -> None:
     X = plant.EvalBodyPoseInWorld(ctx, plant.GetBodyByName("pelvis")).GetAsMatrix34()
     assert X[0, 3] == pytest.approx(-0.1)
     np.testing.assert_array_equal(kin.p[2], X[:, 3])
+
+
+def test_twist_bias_is_drakes_bias_acceleration() -> None:
+    """On Poppy (revolute joints and welds) the bodies' bias accelerations come from their joints'
+    twists (motion_kernel.twist_bias_kernel): Drake's CalcBiasSpatialAcceleration of every body,
+    to rounding, at random states; likewise ``body_motion`` at another velocity and
+    ``motion_along``; a deferred bias (``update(bias=False)``) is that of the update's velocity
+    even when the caller's array changes afterwards."""
+    from vfi_drake.robot.model import add_poppy
+
+    plant = MultibodyPlant(0.0)
+    add_poppy(plant)
+    plant.Finalize()
+    from pydrake.multibody.tree import BodyIndex
+
+    bodies = [plant.get_body(BodyIndex(i)) for i in range(1, plant.num_bodies())]  # every body but the world
+    kin = FrameKinematics(plant, [b.body_frame() for b in bodies])
+    assert kin._twist_bias
+    W, jw = plant.world_frame(), JacobianWrtVariable.kV
+    ctx = plant.CreateDefaultContext()
+    rng = np.random.default_rng(11)
+
+    def drake_bias(v):
+        plant.SetVelocities(ctx, v)
+        return np.array([plant.CalcBiasSpatialAcceleration(ctx, jw, b.body_frame(), np.zeros(3), W, W).get_coeffs()
+                         for b in kin.bodies])
+
+    for _ in range(10):
+        plant.SetPositions(ctx, rng.uniform(-1.5, 1.5, plant.num_positions()))
+        v = rng.uniform(-3.0, 3.0, plant.num_velocities())
+        ref = drake_bias(v)
+        scale = 1e-12 * (1.0 + np.max(np.abs(ref)))
+        plant.SetVelocities(ctx, v)
+        kin.update(ctx, bias=True)
+        np.testing.assert_allclose(kin.A_bias[:-1], ref, rtol=0.0, atol=scale)
+        np.testing.assert_array_equal(kin.A_bias[-1], 0.0)  # the world slot
+        v_own = v.copy()
+        kin.update(ctx, bias=False, v=v_own)
+        v_own[:] = 0.0  # the caller's array changes before the bias is asked for
+        np.testing.assert_allclose(kin.A_bias[:-1], ref, rtol=0.0, atol=scale)
+        u = rng.uniform(-3.0, 3.0, plant.num_velocities())
+        ref_u = drake_bias(u)
+        slots = [0, 2, len(kin.bodies) - 1]
+        VO, A = kin.body_motion(ctx, u, slots)
+        for s in range(len(kin.bodies)):
+            expect = ref_u[s] if s in slots else np.zeros(6)
+            np.testing.assert_allclose(A[s], expect, rtol=0.0, atol=1e-12 * (1.0 + np.max(np.abs(ref_u))))
+        _, A_along, _ = kin.motion_along(ctx, u)
+        np.testing.assert_allclose(A_along[:-1], ref_u, rtol=0.0, atol=1e-12 * (1.0 + np.max(np.abs(ref_u))))
+
+
+def test_twist_bias_falls_back_to_drake_where_it_does_not_hold() -> None:
+    """A floating body (quaternion joint: its rotation's twist moves with its own translation)
+    breaks the twist identity, so the construction-time check keeps Drake's call: the bias is
+    Drake's bit for bit, where the twist formula would be wrong."""
+    from pydrake.multibody.tree import RevoluteJoint, SpatialInertia, UnitInertia
+
+    from vfi_drake.core.motion_kernel import twist_bias_kernel
+
+    plant = MultibodyPlant(0.0)
+    inertia = SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidSphere(0.1))
+    base = plant.AddRigidBody("base", inertia)  # floating: a quaternion joint at Finalize
+    arm = plant.AddRigidBody("arm", inertia)
+    plant.AddJoint(RevoluteJoint("elbow", base.body_frame(), arm.body_frame(), [0.0, 1.0, 0.0]))
+    plant.Finalize()
+    kin = FrameKinematics(plant, [arm.body_frame(), base.body_frame()])
+    assert not kin._twist_bias
+    ctx = plant.CreateDefaultContext()
+    rng = np.random.default_rng(5)
+    q = plant.GetPositions(ctx)
+    q[4:] = rng.uniform(-1.0, 1.0, len(q) - 4)
+    plant.SetPositions(ctx, q)
+    plant.SetVelocities(ctx, rng.uniform(-2.0, 2.0, plant.num_velocities()))
+    kin.update(ctx, bias=True)
+    accs = plant.CalcSpatialAccelerationsFromVdot(ctx, np.zeros(plant.num_velocities()))
+    for i, body in enumerate(kin.bodies):
+        np.testing.assert_array_equal(kin.A_bias[i], accs[int(body.index())].get_coeffs())
+    wrong = np.zeros_like(kin.A_bias)
+    twist_bias_kernel(kin.J_origin, kin.v, kin.p, len(kin.bodies), wrong)
+    assert np.max(np.abs(wrong[:-1] - kin.A_bias[:-1])) > 1e-3

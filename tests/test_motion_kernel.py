@@ -241,7 +241,7 @@ def test_frame_kinematics_update_and_motion_are_the_numpy_reference():
         ref = reference_vector_motion(kin.R, kin.p, *motion, plan.slots, plan.r_F, plan.h, True)
         for g, r in zip(got, ref):
             np.testing.assert_allclose(g, r, rtol=0, atol=TOL)
-        # body_motion: a few bodies (one bias call each) and many (all bodies' accelerations).
+        # body_motion: a few bodies and many.
         for n_slots in (3, 7):
             chosen = [int(s) for s in rng.choice(m, n_slots, replace=False)]
             VO, A = kin.body_motion(context, u, chosen + [kin.world_slot])
@@ -254,7 +254,9 @@ def test_frame_kinematics_update_and_motion_are_the_numpy_reference():
                 accs = plant.CalcSpatialAccelerationsFromVdot(context, np.zeros(plant.num_velocities()))
                 A_ref[chosen] = [accs[int(kin.bodies[s].index())].get_coeffs() for s in chosen]
             np.testing.assert_allclose(VO, VO_ref, rtol=0, atol=TOL)
-            np.testing.assert_array_equal(A, A_ref)
+            # From the bodies' twists (FrameKinematics._check_twist_bias): Drake's to rounding.
+            assert kin._twist_bias
+            np.testing.assert_allclose(A, A_ref, rtol=0, atol=TOL)
 
 
 @pytest.mark.parametrize("make", ["chain", "poppy", "chain_shuffled", "quadratic"])

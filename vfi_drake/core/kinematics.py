@@ -31,9 +31,11 @@ from pydrake.multibody.tree import JacobianWrtVariable
 
 from vfi_drake.core.geometry import cross
 from vfi_drake.core.motion_kernel import (body_jacobian_kernel, body_origins_kernel, body_rows_kernel,
-                                          body_update_kernel, origin_velocity_kernel, vector_motion_kernel)
+                                          body_update_kernel, origin_velocity_kernel, twist_bias_kernel,
+                                          twist_rows_kernel, vector_motion_kernel)
 from vfi_drake.core.motion_kernel import warm_up as warm_up_motion
 from vfi_drake.core.primitives import Line, Plane, Point, Primitive
+from vfi_drake.core.tree import reach_bounds, welded_to_world
 
 _ZERO3 = np.zeros(3)
 # Unbound pybind methods for map(): the per-body conversions iterate in C, not in bytecode.
@@ -74,36 +76,6 @@ def check_frame_in_plant(plant: Any, frame: Any, argument: str = "frame") -> Non
         )
 
 
-def _welded_to_world(plant: Any, bodies: list[Any]) -> set[int]:
-    """Indices of those of ``bodies`` joined to the world by welds only (constant pose, zero
-    Jacobian and zero bias acceleration, checked against Drake at a random state)."""
-    inboard = {}
-    for j in plant.GetJointIndices():
-        joint = plant.get_joint(j)
-        inboard[int(joint.child_body().index())] = joint
-    world = int(plant.world_body().index())
-    out = set()
-    for body in bodies:
-        b = int(body.index())
-        while b != world and b in inboard and inboard[b].type_name() == "weld":
-            b = int(inboard[b].parent_body().index())
-        if b == world:
-            out.add(int(body.index()))
-    if out:
-        ctx = plant.CreateDefaultContext()
-        rng = np.random.default_rng(1)
-        plant.SetPositions(ctx, plant.GetPositions(ctx) + rng.uniform(-0.5, 0.5, plant.num_positions()))
-        plant.SetVelocities(ctx, rng.uniform(-1.0, 1.0, plant.num_velocities()))
-        accs = plant.CalcSpatialAccelerationsFromVdot(ctx, np.zeros(plant.num_velocities()))
-        W = plant.world_frame()
-        for body in bodies:
-            b = int(body.index())
-            if b in out and (np.any(accs[b].get_coeffs() != 0.0) or np.any(plant.CalcJacobianSpatialVelocity(
-                    ctx, JacobianWrtVariable.kV, body.body_frame(), _ZERO3, W, W) != 0.0)):
-                out.discard(b)
-    return out
-
-
 class FrameKinematics:
     """Cache of the kinematics of the frames of one plant, refreshed by :meth:`update`.
 
@@ -111,8 +83,9 @@ class FrameKinematics:
     frames (and the primitives on them) are mapped once, at construction, to body
     coordinates with ``X_BF``, and :meth:`update` computes per body ``R_WB``, ``p_WB``, the
     6×nv Jacobian ``J_WB`` (angular rows first) and ``ω = J_ω v``, plus all bodies' bias
-    spatial accelerations in one ``CalcSpatialAccelerationsFromVdot(v̇ = 0)`` call (which
-    equals ``J̇ v`` at each body origin, i.e. ``CalcBiasSpatialAcceleration``). Several
+    spatial accelerations ``J̇ v`` at their origins (Drake's ``CalcBiasSpatialAcceleration``):
+    from the joints' twists in one compiled loop where that is exact (``_check_twist_bias``),
+    else in one ``CalcSpatialAccelerationsFromVdot(v̇ = 0)`` call. Several
     frames on one body (joint frames, hand/elbow markers) thus cost one Drake Jacobian.
 
     The world body occupies a constant slot (identity pose, zero Jacobian and bias) so
@@ -146,7 +119,7 @@ class FrameKinematics:
         # Bodies welded to the world (directly or through other welds) come last: their Jacobian
         # and bias are zero, so update makes no Jacobian or bias call for them (their pose is read
         # every update: a weld's offset is a context parameter).
-        static = _welded_to_world(plant, list(bodies.values()))
+        static = welded_to_world(plant, list(bodies.values()))
         for bkey in sorted(bodies, key=lambda b: b in static):  # stable: first-seen order otherwise
             self._body_slot[bkey] = len(self._bodies)
             self._bodies.append(bodies[bkey])
@@ -182,6 +155,7 @@ class FrameKinematics:
         self._reach: np.ndarray | None = None
         self._motion_plans: dict[tuple, tuple] = {}  # body_motion's slots -> (kept slots, frames, index)
         self._plan_jacobians()
+        self._twist_bias = self._check_twist_bias()
         self._updated = False
 
     def _plan_jacobians(self) -> None:
@@ -218,6 +192,27 @@ class FrameKinematics:
             self._mask[i] = masks[i]
         self._source_frames = [self._body_frames[i] for i in self._sources]
         self._source_slots = np.array(self._sources, dtype=np.intp)
+
+    def _check_twist_bias(self) -> bool:
+        """Whether the bias accelerations can come from the joints' twists, the columns of
+        ``J_origin`` (:func:`~vfi_drake.core.motion_kernel.twist_bias_kernel`: exact for trees of
+        1-DOF joints whose twists are fixed in their parents, numbered parent first, as Drake
+        numbers revolute and prismatic joints) instead of Drake's ``CalcSpatialAccelerationsFromVdot``
+        (~10 µs a step, most of it converting its list). Checked here, at a random state,
+        against Drake; a plant that fails (e.g. a ball or floating joint) keeps Drake's call."""
+        if not self._num_moving:
+            return False
+        plant = self.plant
+        ctx = plant.CreateDefaultContext()
+        rng = np.random.default_rng(2)
+        plant.SetPositions(ctx, plant.GetPositions(ctx) + rng.uniform(-0.5, 0.5, plant.num_positions()))
+        plant.SetVelocities(ctx, rng.uniform(-1.0, 1.0, self.nv))
+        self._twist_bias = False
+        self.update(ctx, bias=True)
+        ref = self._A_bias.copy()
+        got = np.zeros_like(ref)
+        twist_bias_kernel(self._J_origin, self.v, self.p, self._num_moving, got)
+        return bool(np.allclose(got, ref, rtol=1e-9, atol=1e-9 * (1.0 + float(np.max(np.abs(ref))))))
 
     @property
     def bodies(self) -> tuple[Any, ...]:
@@ -284,6 +279,8 @@ class FrameKinematics:
         self._bias_valid = not m
         if bias:
             self._calc_bias()
+        elif m and self._twist_bias:
+            self.v = self.v.copy()  # the deferred twist bias reads it later; the caller's array may change
         self._updated = True
 
     @property
@@ -311,7 +308,9 @@ class FrameKinematics:
         m = len(self._bodies)
         V, A, omega = np.empty((m + 1, 6)), np.zeros((m + 1, 6)), np.empty((m + 1, 3))
         origin_velocity_kernel(self._J_origin, np.ascontiguousarray(v, dtype=float), self.p, omega, V)
-        if m:
+        if m and self._twist_bias:
+            twist_bias_kernel(self._J_origin, np.ascontiguousarray(v, dtype=float), self.p, self._num_moving, A)
+        elif m:
             accs = self.plant.CalcSpatialAccelerationsFromVdot(context, self._vdot0)
             if self._num_moving:  # faster than from a list; the static bodies' rows stay zero
                 A[:self._num_moving] = np.array([*map(_COEFFS, self._pick_moving(accs))])
@@ -325,34 +324,7 @@ class FrameKinematics:
         (body origin → inboard joint's origin → parent's origin, every offset fixed in one
         body). ``inf`` for a body below a joint that is neither revolute nor a weld."""
         if self._reach is None:
-            plant = self.plant
-            inboard = {}
-            for j in plant.GetJointIndices():
-                joint = plant.get_joint(j)
-                inboard[int(joint.child_body().index())] = joint
-            world = int(plant.world_body().index())
-            out = np.zeros(len(self._bodies) + 1)
-            for slot, body in enumerate(self._bodies):
-                d, tau, b = 0.0, 0.0, int(body.index())
-                while b != world:
-                    joint = inboard.get(b)
-                    if joint is None:
-                        tau = np.inf
-                        break
-                    to_joint = float(np.linalg.norm(joint.frame_on_child().GetFixedPoseInBodyFrame().translation()))
-                    if joint.type_name() == "revolute":
-                        tau = max(tau, d + to_joint)
-                        across = 0.0
-                    elif joint.type_name() == "weld":
-                        across = float(np.linalg.norm(joint.X_FM().translation()))
-                    else:
-                        tau = np.inf
-                        break
-                    d += to_joint + across + float(np.linalg.norm(
-                        joint.frame_on_parent().GetFixedPoseInBodyFrame().translation()))
-                    b = int(joint.parent_body().index())
-                out[slot] = tau
-            self._reach = out
+            self._reach = reach_bounds(self.plant, self._bodies)
         return self._reach
 
     def body_motion(self, context: Any, v: np.ndarray, slots: Iterable[int]) -> tuple[np.ndarray, np.ndarray]:
@@ -374,6 +346,8 @@ class FrameKinematics:
         if not slots:
             m1 = len(self._bodies) + 1
             return np.zeros((m1, 6)), np.zeros((m1, 6))
+        if self._twist_bias:
+            return twist_rows_kernel(self._J_origin, np.ascontiguousarray(v, dtype=float), self.p, index)
         plant = self.plant
         if len(slots) <= 4:  # one bias call per body costs less than all bodies' accelerations
             W, jw, bias = self._world, self._jw, plant.CalcBiasSpatialAcceleration
@@ -385,7 +359,9 @@ class FrameKinematics:
 
     def _calc_bias(self) -> None:
         m = len(self._bodies)
-        if m and not self._bias_valid:
+        if m and not self._bias_valid and self._twist_bias:
+            twist_bias_kernel(self._J_origin, self.v, self.p, self._num_moving, self._A_bias)
+        elif m and not self._bias_valid:
             accs = self.plant.CalcSpatialAccelerationsFromVdot(self._bias_context, self._vdot0)
             if self._num_moving:  # the static bodies' rows stay zero
                 self._A_bias[:self._num_moving] = np.array([*map(_COEFFS, self._pick_moving(accs))])

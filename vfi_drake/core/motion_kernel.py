@@ -10,6 +10,8 @@ each) on arrays of a dozen bodies and a few dozen vectors.
 * :func:`origin_velocity_kernel`: those velocities alone, at another ``v`` (``motion_along``);
 * :func:`body_jacobian_kernel`: the bodies' Jacobians at their origins (``FrameKinematics.J``);
 * :func:`body_rows_kernel`: ``FrameKinematics.body_motion``'s velocity and acceleration rows;
+* :func:`twist_bias_kernel`, :func:`twist_rows_kernel`: the bodies' bias accelerations from their
+  joints' twists (``J_origin``'s columns), no Drake call (``FrameKinematics``' twist bias);
 * (re-exported from :mod:`vfi_drake.core.pair_scalar_kernel`, where they live beside the fused step
   kernel that runs them) :func:`vector_motion_kernel`: :meth:`FrameKinematics.vector_motion`, per body the 9×4 matrix
   ``T_B = [[R, p], [[ω]×R, v_B], [([α]× + [ω]×²)R, a_B]]`` and per vector ``T_B [r_B; δ_point]``;
@@ -130,6 +132,71 @@ def body_jacobian_kernel(J_origin, p):
     return out
 
 
+@njit(cache=True)
+def _twist_bias_row(J_origin, b, v, p, A, row):
+    """``A[row] = [α; a_Bo]`` of slot ``b`` at ``v`` (``v̇ = 0``) from its joints' twists: with
+    1-DOF joints whose twists ``S_j`` (``J_origin[b]``'s columns, at the world origin) are fixed in
+    their parent bodies and numbered parent first, ``Ṡ_j = V_<j ×ₘ S_j`` (``V_<j = Σ_{k<j} S_k v_k``,
+    the parent's twist; ``S_j ×ₘ S_j = 0``), so the spatial acceleration at the world origin is
+    ``Σ_j (V_<j ×ₘ S_j) v_j`` (``[ω; u] ×ₘ [w; s] = [ω × w; u × w + ω × s]``). The body origin's
+    acceleration is then ``a_Bo = a_O + α × p + ω × v_Bo``, ``v_Bo = u + ω × p``. A zero column (a
+    joint that does not move the body) adds nothing."""
+    nv = v.shape[0]
+    W0 = W1 = W2 = 0.0
+    U0 = U1 = U2 = 0.0
+    a0 = a1 = a2 = 0.0
+    l0 = l1 = l2 = 0.0
+    for c in range(nv):
+        u = v[c]
+        w0, w1, w2 = J_origin[b, 0, c], J_origin[b, 1, c], J_origin[b, 2, c]
+        s0, s1, s2 = J_origin[b, 3, c], J_origin[b, 4, c], J_origin[b, 5, c]
+        a0 += (W1 * w2 - W2 * w1) * u
+        a1 += (W2 * w0 - W0 * w2) * u
+        a2 += (W0 * w1 - W1 * w0) * u
+        l0 += ((U1 * w2 - U2 * w1) + (W1 * s2 - W2 * s1)) * u
+        l1 += ((U2 * w0 - U0 * w2) + (W2 * s0 - W0 * s2)) * u
+        l2 += ((U0 * w1 - U1 * w0) + (W0 * s1 - W1 * s0)) * u
+        W0 += w0 * u
+        W1 += w1 * u
+        W2 += w2 * u
+        U0 += s0 * u
+        U1 += s1 * u
+        U2 += s2 * u
+    p0, p1, p2 = p[b, 0], p[b, 1], p[b, 2]
+    v0 = U0 + (W1 * p2 - W2 * p1)
+    v1 = U1 + (W2 * p0 - W0 * p2)
+    v2 = U2 + (W0 * p1 - W1 * p0)
+    A[row, 0], A[row, 1], A[row, 2] = a0, a1, a2
+    A[row, 3] = l0 + (a1 * p2 - a2 * p1) + (W1 * v2 - W2 * v1)
+    A[row, 4] = l1 + (a2 * p0 - a0 * p2) + (W2 * v0 - W0 * v2)
+    A[row, 5] = l2 + (a0 * p1 - a1 * p0) + (W0 * v1 - W1 * v0)
+
+
+@njit(cache=True)
+def twist_bias_kernel(J_origin, v, p, count, A):
+    """In place: ``A[b]`` for the slots ``b < count`` (the moving bodies), :func:`_twist_bias_row`."""
+    for b in range(count):
+        _twist_bias_row(J_origin, b, v, p, A, b)
+
+
+@njit(cache=True)
+def twist_rows_kernel(J_origin, v, p, slots):
+    """:func:`body_rows_kernel` with the bias accelerations of the bodies ``slots`` from their
+    twists (:func:`_twist_bias_row`) instead of Drake's."""
+    m1, nv = J_origin.shape[0], v.shape[0]
+    VO = np.zeros((m1, 6))
+    A_out = np.zeros((m1, 6))
+    for e in range(slots.shape[0]):
+        s = slots[e]
+        for r in range(6):
+            acc = 0.0
+            for c in range(nv):
+                acc += J_origin[s, r, c] * v[c]
+            VO[s, r] = acc
+        _twist_bias_row(J_origin, s, v, p, A_out, s)
+    return VO, A_out
+
+
 _WARM = [False]
 
 
@@ -150,6 +217,8 @@ def warm_up() -> float:
     body_jacobian_kernel(J, p)
     body_origins_kernel(np.zeros((m, 3, 4)), np.zeros(m, dtype=np.intp))
     body_rows_kernel(J, np.zeros(nv), np.zeros(1, dtype=np.intp), np.zeros((1, 6)))
+    twist_bias_kernel(J, np.zeros(nv), p, m, A)
+    twist_rows_kernel(J, np.zeros(nv), p, np.zeros(1, dtype=np.intp))
     r_B, pt = np.zeros((n, 3)), np.zeros(n)
     for rates in (True, False):
         vector_motion_kernel(R, p, V, A, omega, slots, r_B, pt, rates)
@@ -160,5 +229,5 @@ def warm_up() -> float:
     return time.perf_counter() - t0
 
 
-__all__ = ["body_jacobian_kernel", "body_origins_kernel", "body_rows_kernel", "body_update_kernel", "distance_rows_kernel", "origin_velocity_kernel",
-           "vector_motion_kernel", "warm_up"]
+__all__ = ["body_jacobian_kernel", "body_origins_kernel", "body_rows_kernel", "body_update_kernel", "distance_rows_kernel",
+           "origin_velocity_kernel", "twist_bias_kernel", "twist_rows_kernel", "vector_motion_kernel", "warm_up"]
