@@ -47,3 +47,79 @@ def test_relative_motion_kernel_is_relative_pose_and_motion_bound():
         np.testing.assert_allclose(p, p1, rtol=0, atol=1e-12)
         assert abs(moved - motion_bound(core, (R0, p0), (R1, p1))) < 1e-12
         assert relative_motion_kernel(Y_A, X_B, R0, p0, c, float(r), False)[2] == np.inf
+
+
+def _world(R_B, p_B, R_G, p_G):
+    X = np.eye(4)
+    X[:3, :3], X[:3, 3] = R_B @ R_G, R_B @ p_G + p_B
+    return X
+
+
+def test_pair_cull_kernel_leaves_out_exactly_the_pairs_the_motion_bound_rules_out():
+    """The scene query's cull (pair_cull_kernel) against the bound written out in numpy: a pair is
+    left out iff its last distance minus how far its moving geometry's ball can have moved relative
+    to the other geometry exceeds the threshold; pairs without a ball or a last query are asked."""
+    from vfi_drake.core.candidate_kernel import pair_cull_kernel
+    from vfi_drake.core.shape_cache import relative_pose
+
+    rng = np.random.default_rng(3)
+    cores = [box_core([0.05, 0.03, 0.08]), capsule_core(0.015, 0.09), cylinder_core(0.03, 0.1), sphere_core(0.02)]
+    G, m = len(cores), 3
+    g_slot = np.array([0, 1, 2, 1], dtype=np.int64)
+    g_R = np.array([random_pose(rng).rotation().matrix() for _ in range(G)])
+    g_p = rng.uniform(-0.05, 0.05, (G, 3))
+    ball_c = np.array([c.vertex_ball[0] for c in cores])
+    ball_r = np.array([c.vertex_ball[1] + c.radius for c in cores])
+    ball_r[3] = -1.0  # no ball: always asked
+    mg = np.array([0, 1, 2, 3, 0, -1], dtype=np.int64)
+    fg = np.array([1, 2, 0, 0, 2, 1], dtype=np.int64)
+    S = len(mg)
+    R0, p0, d0 = np.zeros((S, 3, 3)), np.zeros((S, 3)), np.zeros(S)
+    valid = np.zeros(S, dtype=bool)
+    out = np.zeros(S, dtype=np.int64)
+    poses = [random_pose(rng) for _ in range(m)]
+    R = np.array([X.rotation().matrix() for X in poses] + [np.eye(3)])
+    p = np.array([X.translation() for X in poses] + [np.zeros(3)])
+    assert pair_cull_kernel(mg, fg, g_slot, g_R, g_p, R, p, ball_c, ball_r, R0, p0, d0, valid, 0.05, out) == S
+    assert out.tolist() == list(range(S)) and not valid.any()
+
+    def rel(s, R, p):
+        a, f = mg[s], fg[s]
+        return relative_pose(_world(R[g_slot[a]], p[g_slot[a]], g_R[a], g_p[a]),
+                             _world(R[g_slot[f]], p[g_slot[f]], g_R[f], g_p[f]))
+
+    for s in range(S - 1):
+        if s == 3:
+            continue  # no ball: nothing to bound, no pose kept
+        Rr, pr = rel(s, R, p)
+        np.testing.assert_allclose(R0[s], Rr, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(p0[s], pr, rtol=0, atol=1e-12)
+    checked = 0
+    for trial in range(100):
+        valid[:] = True
+        R0_, p0_ = R0.copy(), p0.copy()
+        moved = [random_pose(rng, spread=0.01) for _ in range(m)]
+        R1 = np.array([Y.rotation().matrix() @ R[i] for i, Y in enumerate(moved)] + [np.eye(3)])
+        p1 = np.array([Y.rotation().matrix() @ p[i] + Y.translation() for i, Y in enumerate(moved)] + [np.zeros(3)])
+        delta = np.zeros(S)
+        for s in range(S - 1):
+            Rr, pr = rel(s, R1, p1)
+            a = mg[s]
+            spin = np.sqrt(max(3.0 - np.sum(R0_[s] * Rr), 0.0) + 1e-12)
+            delta[s] = np.linalg.norm((Rr - R0_[s]) @ ball_c[a] + pr - p0_[s]) + spin * ball_r[a]
+        thr = 0.05
+        d0[:] = thr + delta + rng.choice([-1e-6, 1e-6], S)
+        k = pair_cull_kernel(mg, fg, g_slot, g_R, g_p, R1, p1, ball_c, ball_r, R0, p0, d0, valid, thr, out)
+        expect = [s for s in range(S) if s in (3, 5) or not d0[s] - delta[s] > thr]
+        assert out[:k].tolist() == expect
+        assert not valid[expect].any() and valid[[s for s in range(S) if s not in expect]].all()
+        checked += len(expect) < S
+        for s in range(S):
+            if s in expect and s not in (3, 5):  # taken with a bound: its current relative pose kept
+                Rr, pr = rel(s, R1, p1)
+                np.testing.assert_allclose(R0[s], Rr, rtol=0, atol=1e-12)
+                np.testing.assert_allclose(p0[s], pr, rtol=0, atol=1e-12)
+            else:
+                assert np.array_equal(R0[s], R0_[s]) and np.array_equal(p0[s], p0_[s])
+        R0[:], p0[:] = R0_, p0_  # the next trial moves from the same last poses
+    assert checked > 10

@@ -112,3 +112,41 @@ def test_a_slot_reported_twice_keeps_its_closest_pair_at_its_first_place(constra
     assert twice.slots == base.slots
     assert twice.d[0] == closer.distance and twice.d[1] == base.d[1]
     np.testing.assert_array_equal(twice.J, base.J)
+
+
+def _by_slot(terms):
+    return {i: (terms.d[j], terms.J[j], terms.drift[j]) for j, i in enumerate(terms.slots)}
+
+
+def test_query_pair_by_pair_is_the_all_pairs_answer(constraint):
+    """WitnessQuery.query (per-pair queries, culled by the motion bound) reports the pairs of the
+    all-pairs query with the same distance, J_d, drift and witness geometry bit for bit, along a
+    smooth motion (where the cull leaves pairs out) and across jumps; with ``slots``, those only."""
+    c, scenario = constraint
+    rng = np.random.default_rng(4)
+    q = scenario.initial_q().astype(float)
+    v = rng.uniform(-0.5, 0.5, q.shape)
+    c._witness.forget()
+    asked = total = 0
+    for step in range(60):
+        q = q + 0.02 * v if step % 20 else q + rng.uniform(-0.3, 0.3, q.shape)
+        results = _query(c, q, v)
+        ref = c._witness.terms(results, witness=True)
+        qo = c.plant.get_geometry_query_input_port().Eval(c._plant_context)
+        got = c._witness.query(qo, 0.08, witness=True)
+        assert got.slots == sorted(ref.slots)
+        a, b = _by_slot(ref), _by_slot(got)
+        for i in ref.slots:
+            assert a[i][0] == b[i][0] and a[i][2] == b[i][2]
+            np.testing.assert_array_equal(a[i][1], b[i][1])
+            (ia, pa, pb, n), (ja, qa, qb, m) = ref.witness[i], got.witness[i]
+            assert ia == ja
+            for x, y in ((pa, qa), (pb, qb), (n, m)):
+                np.testing.assert_array_equal(x, y)
+        asked += c._witness.last_asked
+        total += len(c._slot_gids)
+        some = set(ref.slots[::2])
+        part = c._witness.query(qo, 0.08, slots=some, with_bias=False)
+        assert part.slots == sorted(some) and c._witness.last_asked == len(some)
+        assert all(x == 0.0 for x in part.drift)
+    assert asked < 0.7 * total  # the cull left pairs out

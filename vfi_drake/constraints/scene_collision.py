@@ -226,17 +226,19 @@ class SceneCollisionConstraint(Constraint):
         #: Per geometry of a plant body: (its body's kinematics slot, R_BG, p_BG).
         self._point_info = {g: (self.kinematics.slot(self._gid_body[g]), self._R_BG[g], self._p_BG[g])
                             for g in self._X_BG if g not in self._obstacle}
+        cores = {g: convex_core(inspector.GetShape(g)) for g in {g for r in rows for g in r[:2]} if g not in self._obstacle}
         # The same as stacked arrays, indexed by a geometry's position (none: a moving obstacle's),
-        # for the witness terms of the query's pairs.
+        # for the witness terms of the query's pairs; each core's ball bounds its motion (the cull).
         plant_gids = list(self._point_info)
+        balls = {g: (c.vertex_ball[0], c.vertex_ball[1] + c.radius) for g, c in cores.items() if c is not None}
         self._witness = WitnessQuery(self._slot_gids, plant_gids, self.kinematics,
                                      np.array([self._point_info[g][0] for g in plant_gids], dtype=np.int64),
                                      np.array([self._point_info[g][1] for g in plant_gids], dtype=float).reshape(-1, 3, 3),
-                                     np.array([self._point_info[g][2] for g in plant_gids], dtype=float).reshape(-1, 3))
+                                     np.array([self._point_info[g][2] for g in plant_gids], dtype=float).reshape(-1, 3),
+                                     balls)
         # Feature rows (shape_features): the slots of two shapes with corners between plant
         # bodies, whose distance is a minimum over several smooth features; SceneGraph's witness
         # row sees one.
-        cores = {g: convex_core(inspector.GetShape(g)) for g in {g for r in rows for g in r[:2]} if g not in self._obstacle}
         featured = {i: (r[0], r[1]) for i, r in enumerate(rows)
                     if r[0] in cores and r[1] in cores and is_featured((cores[r[0]], cores[r[1]]))}
         self.features = FeatureRows(self.kinematics, featured, self._gid_body, cores,
@@ -309,9 +311,9 @@ class SceneCollisionConstraint(Constraint):
         """:meth:`_live_terms` as arrays (:class:`~vfi_drake.constraints.scene_witness.WitnessTerms`)."""
         self.set_state(q, v, t)
         qo = self.plant.get_geometry_query_input_port().Eval(self._plant_context)
-        results = qo.ComputeSignedDistancePairwiseClosestPoints(
-            self.config.influence_distance if max_distance is None else max_distance)
-        return self._witness.terms(results, slots, with_bias, witness)
+        # Pair by pair, the pairs the all-pairs query would report (scene_witness: the same answer).
+        return self._witness.query(qo, self.config.influence_distance if max_distance is None else max_distance,
+                                   slots, with_bias, witness)
 
     def obstacle_terms(self, witness: dict, t: float) -> dict:
         """Per slot with a moving obstacle, ``(ζ, ζ̇)``: the obstacle's part of the distance's

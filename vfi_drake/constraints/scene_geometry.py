@@ -104,6 +104,12 @@ class SceneKinematics:
         X[:3, :3], X[:3, 3] = kin.R[i], kin.p[i]
         return X
 
+    def poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every body's world rotation (m+1, 3, 3) and origin (m+1, 3), by :meth:`slot` (the
+        cache's own arrays: read them, do not write)."""
+        kin = self._cache()
+        return kin.R, kin.p
+
     def to_body(self, slots: np.ndarray, p_W: np.ndarray) -> np.ndarray:
         """World points ``p_W`` (m, 3) in the frames of the bodies ``slots`` (m,)."""
         kin = self._cache()

@@ -9,6 +9,15 @@ reported pair costs a handful of pybind attribute reads (its ids, distance, witn
 normal), one dictionary look-up gives its slot and both geometries' indices in the stacked
 per-geometry arrays, and the terms stay arrays (:class:`WitnessTerms`) until a caller asks for
 the per-slot dictionary.
+
+:meth:`WitnessQuery.query` asks SceneGraph pair by pair instead of for every pair within
+range: a pair's distance is 1-Lipschitz in its geometries' relative motion, so a pair that was
+at ``d₀`` and has since moved by at most δ (the bound of
+:func:`~vfi_drake.core.candidate_kernel.pair_cull_kernel`, from the bodies' poses) is still
+farther than the range when ``d₀ − δ`` exceeds it (plus ``CULL_SLACK`` for SceneGraph's
+tolerance), and is not asked. Drake's per-pair query is its all-pairs query's narrow phase on
+that pair (the same numbers bit for bit, ``tests/test_scene_witness.py``), and it reports the
+pair as ``id_A < id_B``, so neither id needs reading back.
 """
 
 from __future__ import annotations
@@ -19,9 +28,15 @@ from typing import NamedTuple
 import numpy as np
 from pydrake.geometry import GeometryId
 
+from vfi_drake.core.candidate_kernel import pair_cull_kernel
+
 _ID_A, _ID_B, _DISTANCE = attrgetter("id_A"), attrgetter("id_B"), attrgetter("distance")
 _P_ACA, _P_BCB, _NHAT = attrgetter("p_ACa"), attrgetter("p_BCb"), attrgetter("nhat_BA_W")
 _value = GeometryId.get_value
+
+#: How much farther than the range (m) a pair's motion bound must keep it before it is not asked:
+#: covers SceneGraph's own tolerance on a distance (the bound holds for exact distances).
+CULL_SLACK = 1e-3
 
 
 class WitnessTerms(NamedTuple):
@@ -51,7 +66,7 @@ class WitnessQuery:
     obstacle's geometry is in none (its point adds nothing to ``J_d``)."""
 
     def __init__(self, slot_gids: list, plant_gids: list, kinematics, g_slot: np.ndarray, g_R: np.ndarray,
-                 g_p: np.ndarray) -> None:
+                 g_p: np.ndarray, balls: dict | None = None) -> None:
         self.kinematics = kinematics
         self._g_slot, self._g_R, self._g_p = g_slot, g_R, g_p
         gidx = {g.get_value(): j for j, g in enumerate(plant_gids)}
@@ -63,11 +78,80 @@ class WitnessQuery:
             ia, ib = gidx.get(va, -1), gidx.get(vb, -1)
             self._entry[(va, vb)] = (i, ia, ib)
             self._entry[(vb, va)] = (i, ib, ia)
+        # Per slot, as Drake reports the pair (id_A < id_B): the ids and the stacked-array indices.
+        ordered = [(a, b) if a.get_value() < b.get_value() else (b, a) for a, b in slot_gids]
+        self._gid_A, self._gid_B = [a for a, _ in ordered], [b for _, b in ordered]
+        self._ix = [(i, gidx.get(a.get_value(), -1), gidx.get(b.get_value(), -1)) for i, (a, b) in enumerate(ordered)]
+        # The cull's per-geometry balls ((c, r) in the geometry frame holding it; none: always asked)
+        # and per slot the geometry whose motion is bounded (the smaller ball) and the other one.
+        balls = balls or {}
+        G = len(plant_gids)
+        self._ball_c, self._ball_r = np.zeros((G, 3)), np.full(G, -1.0)
+        for j, g in enumerate(plant_gids):
+            if balls.get(g) is not None:
+                self._ball_c[j], self._ball_r[j] = balls[g][0], balls[g][1]
+        mg, fg = [], []
+        for _, ia, ib in self._ix:
+            swap = ia >= 0 and ib >= 0 and self._ball_r[ib] >= 0.0 and (self._ball_r[ia] < 0.0
+                                                                        or self._ball_r[ib] < self._ball_r[ia])
+            mg.append(ib if swap else ia)
+            fg.append(ia if swap else ib)
+        S = len(slot_gids)
+        self._mg, self._fg = np.array(mg, dtype=np.int64), np.array(fg, dtype=np.int64)
+        #: Per slot, the distance and relative pose of its last query (``_valid``: there was one).
+        self._d0, self._R0, self._p0 = np.zeros(S), np.zeros((S, 3, 3)), np.zeros((S, 3))
+        self._valid = np.zeros(S, dtype=bool)
+        self._out = np.zeros(S, dtype=np.int64)
+        #: Pairs asked by the last :meth:`query` (all slots without a cull).
+        self.last_asked = 0
 
     def slot_of(self, pair) -> int | None:
         """The row slot of a reported pair (None: not one of the constraint's)."""
         e = self._entry.get((pair.id_A.get_value(), pair.id_B.get_value()))
         return None if e is None else e[0]
+
+    def forget(self) -> None:
+        """Drop every pair's last distance: the next :meth:`query` asks all of them."""
+        self._valid[:] = False
+
+    def query(self, qo, max_distance: float, slots=None, with_bias: bool = True, witness: bool = False) -> WitnessTerms:
+        """:meth:`terms` of SceneGraph's pairs within ``max_distance`` (those its all-pairs query
+        reports, ``qo`` a QueryObject at the kinematics' state), asked pair by pair: of the
+        ``slots`` given, else of every slot the motion bound does not rule out (module
+        docstring). Slots come in increasing order."""
+        f = qo.ComputeSignedDistancePairClosestPoints
+        if slots is None:
+            R, p = self.kinematics.poses()
+            k = pair_cull_kernel(self._mg, self._fg, self._g_slot, self._g_R, self._g_p, R, p, self._ball_c,
+                                 self._ball_r, self._R0, self._p0, self._d0, self._valid,
+                                 float(max_distance) + CULL_SLACK, self._out)
+            asked = self._out[:k].tolist()
+        else:
+            asked = sorted(slots)
+        gA, gB = self._gid_A, self._gid_B
+        ps = [f(gA[i], gB[i]) for i in asked]
+        ds = list(map(_DISTANCE, ps))
+        if slots is None and asked:
+            at = self._out[:k]
+            self._d0[at] = ds
+            self._valid[at] = True
+        self.last_asked = len(asked)
+        keep = [j for j, d in enumerate(ds) if d <= max_distance]
+        wit = {} if witness else None
+        if not keep:
+            return WitnessTerms([], [], np.zeros((0, self.kinematics.plant.num_velocities())), [], wit)
+        if len(keep) < len(ps):
+            ps, ds, asked = [ps[j] for j in keep], [ds[j] for j in keep], [asked[j] for j in keep]
+        es = [self._ix[i] for i in asked]
+        pa, pb, nh = list(map(_P_ACA, ps)), list(map(_P_BCB, ps)), list(map(_NHAT, ps))
+        if witness:
+            for i, a, b, n in zip(asked, pa, pb, nh):
+                wit[i] = (gA[i], np.asarray(a, float), np.asarray(b, float), np.asarray(n, float))
+        g = np.array([e[1] for e in es] + [e[2] for e in es], dtype=np.int64)
+        p_G = np.array(pa + pb, dtype=float).reshape(-1, 3)
+        n = np.array(nh, dtype=float).reshape(-1, 3)
+        J, drift = self.kinematics.witness_rows(g, p_G, n, self._g_slot, self._g_R, self._g_p, with_bias)
+        return WitnessTerms(asked, ds, J, drift.tolist(), wit)
 
     def terms(self, results, slots=None, with_bias: bool = True, witness: bool = False) -> WitnessTerms:
         """The :class:`WitnessTerms` of the closest reported pair of each slot (only of those in
@@ -116,4 +200,4 @@ def _closest_per_slot(chosen: list) -> list:
     return out
 
 
-__all__ = ["WitnessTerms", "WitnessQuery"]
+__all__ = ["WitnessTerms", "WitnessQuery", "CULL_SLACK"]

@@ -16,6 +16,10 @@ balls (about the edges' midpoints, radius half the length plus the core's radius
 Ericson's segment–segment distance, the arithmetic of :mod:`vfi_drake.core.shape_kernel`;
 the caller widens the distance by a hair so that rounding cannot drop a pair the numpy search
 keeps (``tests/test_candidate_kernel.py`` checks the superset).
+
+:func:`pair_cull_kernel` applies the same motion bound to SceneGraph's geometry pairs: which of
+them may have come within a distance since their last query (the scene-collision constraint
+queries only those, :mod:`vfi_drake.constraints.scene_witness`).
 """
 
 from __future__ import annotations
@@ -132,4 +136,69 @@ def edge_candidates_kernel(XA, XB, edgesA, edgesB, radA, radB, ballA, ballB, far
     return out[:w].copy()
 
 
-__all__ = ["relative_motion_kernel", "edge_candidates_kernel"]
+@njit(cache=True)
+def pair_cull_kernel(mg, fg, g_slot, g_R, g_p, R, p, ball_c, ball_r, R0, p0, d0, valid, threshold, out):
+    """The geometry pairs that may lie within ``threshold`` now: writes their indices
+    (increasing) into ``out`` and returns how many.
+
+    Pair ``s`` moves geometry ``mg[s]`` relative to ``fg[s]`` (indices into the per-geometry
+    arrays: body slot ``g_slot``, pose in the body ``g_R``, ``g_p``, a ball ``ball_c``,
+    ``ball_r`` in its frame holding it, ``ball_r < 0``: none; ``mg < 0``: a geometry without a
+    body pose here); ``R``, ``p``: the bodies' world poses. A pair with ``valid[s]`` was at
+    distance ``d0[s]`` at the relative pose ``(R0[s], p0[s])``; every distance is 1-Lipschitz in
+    the relative motion, so it is at least ``d0[s] − δ`` now (δ as in
+    :func:`relative_motion_kernel`) and the pair is left out when that exceeds ``threshold``.
+    Every pair taken gets its current relative pose written into ``R0``, ``p0`` and
+    ``valid[s] = False`` (the caller sets ``d0`` and ``valid`` once it has the distance)."""
+    k = 0
+    for s in range(mg.shape[0]):
+        a, f = mg[s], fg[s]
+        if a < 0 or f < 0 or ball_r[a] < 0.0:
+            valid[s] = False
+            out[k] = s
+            k += 1
+            continue
+        ba, bf = g_slot[a], g_slot[f]
+        # World poses of both geometries: R_WG = R_WB R_BG, p_WG = R_WB p_BG + p_WB.
+        RA = np.empty((3, 3))
+        RF = np.empty((3, 3))
+        pA = np.empty(3)
+        pF = np.empty(3)
+        for i in range(3):
+            for j in range(3):
+                RA[i, j] = R[ba, i, 0] * g_R[a, 0, j] + R[ba, i, 1] * g_R[a, 1, j] + R[ba, i, 2] * g_R[a, 2, j]
+                RF[i, j] = R[bf, i, 0] * g_R[f, 0, j] + R[bf, i, 1] * g_R[f, 1, j] + R[bf, i, 2] * g_R[f, 2, j]
+            pA[i] = R[ba, i, 0] * g_p[a, 0] + R[ba, i, 1] * g_p[a, 1] + R[ba, i, 2] * g_p[a, 2] + p[ba, i]
+            pF[i] = R[bf, i, 0] * g_p[f, 0] + R[bf, i, 1] * g_p[f, 1] + R[bf, i, 2] * g_p[f, 2] + p[bf, i]
+        # A's frame in F's: Rr = R_WFᵀ R_WA, pr = R_WFᵀ (p_WA − p_WF).
+        Rr = np.empty((3, 3))
+        pr = np.empty(3)
+        for i in range(3):
+            for j in range(3):
+                Rr[i, j] = RF[0, i] * RA[0, j] + RF[1, i] * RA[1, j] + RF[2, i] * RA[2, j]
+            pr[i] = RF[0, i] * (pA[0] - pF[0]) + RF[1, i] * (pA[1] - pF[1]) + RF[2, i] * (pA[2] - pF[2])
+        if valid[s]:
+            tr = 0.0
+            for i in range(3):
+                for j in range(3):
+                    tr += R0[s, i, j] * Rr[i, j]
+            spin = math.sqrt(max(3.0 - tr, 0.0) + 1e-12)
+            c = ball_c[a]
+            mm = 0.0
+            for i in range(3):
+                mi = ((Rr[i, 0] - R0[s, i, 0]) * c[0] + (Rr[i, 1] - R0[s, i, 1]) * c[1]
+                      + (Rr[i, 2] - R0[s, i, 2]) * c[2] + pr[i] - p0[s, i])
+                mm += mi * mi
+            if d0[s] - (math.sqrt(mm) + spin * ball_r[a]) > threshold:
+                continue
+        for i in range(3):
+            for j in range(3):
+                R0[s, i, j] = Rr[i, j]
+            p0[s, i] = pr[i]
+        valid[s] = False
+        out[k] = s
+        k += 1
+    return k
+
+
+__all__ = ["relative_motion_kernel", "edge_candidates_kernel", "pair_cull_kernel"]
