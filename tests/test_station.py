@@ -173,17 +173,59 @@ def _slump(scenario, steps: int = 300):
 
 def test_torque_referee_reports_what_scenegraph_reports_at_every_step():
     # Under zero torque the robot slumps into itself and the table; at every step the torque
-    # station's referee must report SceneGraph's pairs and depths.
+    # station's referee (which reads the plant's contact results, its step's own point-pair
+    # query) must report SceneGraph's pairs and depths, in SceneGraph's order.
     seen = 0
     for station, ctx in _slump(load_scenario("cup_on_table_torque")):
         referee = station.referee
+        assert referee.reads_contact_results
         ours = station.GetOutputPort("collisions").Eval(ctx)
         query = station.GetOutputPort("query_object").Eval(ctx)
         truth = [(referee.body_name(p.id_A), referee.body_name(p.id_B), float(p.depth))
                  for p in query.ComputePointPairPenetration()]
-        assert sorted((p.body_a, p.body_b, p.depth) for p in ours) == sorted(truth)
+        assert [(p.body_a, p.body_b, p.depth) for p in ours] == truth
         seen += len(truth)
     assert seen > 0
+
+
+def test_the_torque_stations_painter_reads_a_query_only_referee():
+    # Meshcat publishes between control steps; the contact results there would evaluate the
+    # controller at an extra time, so the painter's referee queries SceneGraph itself.
+    from vfi_drake.robot.station import CollisionReferee
+
+    station = MakePoppyStation(load_scenario("cup_on_table_torque"), Meshcat(MeshcatParams(host="localhost", port=0)))
+    assert station.painter is not None and station.referee.reads_contact_results
+    sources = {dst[0].get_name(): src[0] for dst, src in station.connection_map().items()
+               if dst[0] is station.painter}
+    (source,) = sources.values()
+    assert isinstance(source, CollisionReferee) and source is not station.referee and not source.reads_contact_results
+
+
+def test_the_referee_reads_contact_results_only_of_a_point_contact_plant():
+    # A hydroelastic geometry's contacts are surfaces, not point pairs: a referee reading the
+    # plant's contact results would miss them, so it refuses such a plant.
+    from pydrake.geometry import AddCompliantHydroelasticProperties, ProximityProperties, SceneGraph, Sphere
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+    from pydrake.multibody.tree import SpatialInertia
+
+    from vfi_drake.robot.station import CollisionReferee, uses_point_contact_only
+
+    for hydro in (False, True):
+        builder = DiagramBuilder()
+        plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.001), builder)
+        body = plant.AddRigidBody("ball", SpatialInertia.SolidSphereWithMass(1.0, 0.1))
+        props = ProximityProperties()
+        if hydro:
+            AddCompliantHydroelasticProperties(0.1, 1e6, props)
+        plant.RegisterCollisionGeometry(body, RigidTransform(), Sphere(0.1), "ball", props)
+        plant.Finalize()
+        assert uses_point_contact_only(plant, scene_graph) is not hydro
+        if hydro:
+            with pytest.raises(ValueError, match="hydroelastic"):
+                CollisionReferee(plant, scene_graph, contact_results=True)
+        else:
+            assert CollisionReferee(plant, scene_graph, contact_results=True).reads_contact_results
 
 
 def test_torque_station_referees_a_moving_obstacle_the_plant_does_not_own():

@@ -40,7 +40,7 @@ from pydrake.geometry import (
     SceneGraph,
 )
 from pydrake.multibody.tree import BodyIndex
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.plant import AddMultibodyPlant, ContactResults, MultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
@@ -99,20 +99,32 @@ class KinematicJointIntegrator(LeafSystem):
 class CollisionReferee(LeafSystem):
     """Reports every penetrating pair of collision geometry (SceneGraph's point-pair query).
 
-    The query depends on the geometry poses alone, never on a command: reading the discrete
-    plant's contact results instead would save one query a step, but those depend on the
-    actuation, so every read (a Meshcat publish between steps, say) would evaluate the
-    controller at an extra time, and a referee must not change the run it scores. The moving
-    obstacles are filtered out of the torque plant's SceneGraph (they are no bodies of it, and
-    exert no contact forces); ``moving_scene`` (a :class:`~vfi_drake.robot.scene.SceneModel` of
-    the same scene, posed from the ``state`` input and the time) gives their pairs there.
+    With ``contact_results`` (the torque station's referee) the pairs are read from the discrete
+    plant's contact results instead: the plant's step runs SceneGraph's same point-pair query
+    at the same poses (its contact model falls back to point pairs for every pair, no geometry
+    being hydroelastic; :func:`uses_point_contact_only` checks that at build time), and the
+    referee at a step's time evaluates the results the step then reuses from its cache, so the
+    query runs once a step instead of twice, with the same pairs, order and depths (tests/
+    test_station.py). Those results depend on the command too: a read at a step's time adds no
+    work (the step evaluates the command there), a read between steps would evaluate the
+    controller at an extra time, so the station's Meshcat painter reads its own query-only
+    referee. The moving obstacles are filtered out of the torque plant's SceneGraph (they are no
+    bodies of it, and exert no contact forces); ``moving_scene`` (a
+    :class:`~vfi_drake.robot.scene.SceneModel` of the same scene, posed from the ``state`` input
+    and the time) gives their pairs there.
     """
 
-    def __init__(self, plant: MultibodyPlant, scene_graph: SceneGraph, moving_scene: SceneModel | None = None) -> None:
+    def __init__(self, plant: MultibodyPlant, scene_graph: SceneGraph, moving_scene: SceneModel | None = None,
+                 contact_results: bool = False) -> None:
         super().__init__()
         self._plant = plant
         self._inspector = scene_graph.model_inspector()
         self._query = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
+        if contact_results and not uses_point_contact_only(plant, scene_graph):
+            raise ValueError("contact_results: the plant's contact results hold point pairs only when no "
+                             "collision geometry is hydroelastic or deformable")
+        self._contacts = (self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+                          if contact_results else None)
         self._moving = moving_scene
         if moving_scene is not None:
             self._state = self.DeclareVectorInputPort("state", plant.num_multibody_states())
@@ -120,12 +132,21 @@ class CollisionReferee(LeafSystem):
             self._moving_ids = {g for f in moving_scene.moving_frames for g in inspector.GetGeometries(f)}
         self.DeclareAbstractOutputPort("collisions", lambda: AbstractValue.Make([]), self._calc)
 
+    @property
+    def reads_contact_results(self) -> bool:
+        """Whether the pairs come from the plant's contact results (see the class docstring)."""
+        return self._contacts is not None
+
     def body_name(self, geometry_id) -> str:
         body = self._plant.GetBodyFromFrameId(self._inspector.GetFrameId(geometry_id))
         return body.name() if body is not None else self._inspector.GetName(geometry_id)
 
     def _calc(self, context, output) -> None:
-        found = self._query.Eval(context).ComputePointPairPenetration()
+        if self._contacts is not None:
+            results = self._contacts.EvalAbstract(context).get_value()
+            found = [results.point_pair_contact_info(i).point_pair() for i in range(results.num_point_pair_contacts())]
+        else:
+            found = self._query.Eval(context).ComputePointPairPenetration()
         pairs = [CollisionPair(self.body_name(p.id_A), self.body_name(p.id_B), float(p.depth)) for p in found]
         if self._moving is not None:
             pairs += self._moving_pairs(context)
@@ -144,6 +165,18 @@ class CollisionReferee(LeafSystem):
         return [CollisionPair(name(p.id_A), name(p.id_B), float(p.depth))
                 for p in scene.query_object().ComputePointPairPenetration()
                 if p.id_A in self._moving_ids or p.id_B in self._moving_ids]
+
+
+def uses_point_contact_only(plant: MultibodyPlant, scene_graph: SceneGraph) -> bool:
+    """Whether every contact of ``plant`` is a point pair of SceneGraph's point-pair query: no
+    collision geometry has a hydroelastic compliance type and no body is deformable (so the
+    hydroelastic-with-fallback model falls back for every pair)."""
+    inspector = scene_graph.model_inspector()
+    for gid in inspector.GetAllGeometryIds(Role.kProximity):
+        props = inspector.GetProximityProperties(gid)
+        if props is not None and props.HasProperty("hydroelastic", "compliance_type"):
+            return False
+    return plant.deformable_model().num_bodies() == 0
 
 
 class CollisionPainter(LeafSystem):
@@ -285,8 +318,13 @@ class PoppyStation(Diagram):
             self._kinematic_plant = plant
         physics = scenario.mode == "torque" and not hardware
         moving_scene = build_scene_model(scenario) if physics and self.obstacle_poses is not None else None
-        referee = builder.AddSystem(CollisionReferee(plant, scene_graph, moving_scene=moving_scene))
+        # The torque plant's step runs the referee's query at the same poses: the referee reads it.
+        shared = physics and uses_point_contact_only(plant, scene_graph)
+        referee = builder.AddSystem(CollisionReferee(plant, scene_graph, moving_scene=moving_scene,
+                                                     contact_results=shared))
         builder.Connect(scene_graph.get_query_output_port(), referee.get_input_port(0))
+        if shared:
+            builder.Connect(plant.get_contact_results_output_port(), referee.GetInputPort("contact_results"))
         if moving_scene is not None:
             builder.Connect(plant.get_state_output_port(), referee.GetInputPort("state"))
         builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
@@ -299,12 +337,25 @@ class PoppyStation(Diagram):
             if scenario.visualization.color_collisions:
                 painter = builder.AddSystem(CollisionPainter(meshcat, self.visualizer, plant, scene_graph,
                                                              scenario.visualization.publish_period))
-                builder.Connect(referee.get_output_port(0), painter.get_input_port(0))
+                builder.Connect(self._query_referee(builder, referee, plant, scene_graph, moving_scene).get_output_port(0),
+                                painter.get_input_port(0))
                 self.painter = painter
         self.referee = referee
         self.scene_graph = scene_graph
         self._n = n
         builder.BuildInto(self)
+
+    @staticmethod
+    def _query_referee(builder, referee, plant, scene_graph, moving_scene) -> CollisionReferee:
+        """``referee`` if it queries SceneGraph itself, else a query-only twin (for readers between
+        steps: see :class:`CollisionReferee`)."""
+        if not referee.reads_contact_results:
+            return referee
+        twin = builder.AddSystem(CollisionReferee(plant, scene_graph, moving_scene=moving_scene))
+        builder.Connect(scene_graph.get_query_output_port(), twin.get_input_port(0))
+        if moving_scene is not None:
+            builder.Connect(plant.get_state_output_port(), twin.GetInputPort("state"))
+        return twin
 
 
 def MakePoppyStation(scenario: Scenario, meshcat: Meshcat | None = None, hardware: bool = False) -> PoppyStation:
@@ -322,4 +373,5 @@ __all__ = [
     "CollisionPainter",
     "KinematicJointIntegrator",
     "physics_config",
+    "uses_point_contact_only",
 ]
