@@ -313,3 +313,27 @@ def test_curvature_screen_leaves_every_command_as_the_finite_difference_recheck_
     b = np.array([r[2] for r in plain.logger.rows])
     assert a.shape == b.shape and len(a) > 100
     np.testing.assert_array_equal(a, b)
+
+
+def test_screen_with_exact_curvatures_or_bounds_gives_the_same_commands(monkeypatch):
+    """On the paper's scene (every row a plain VFI row of one pair) the screen takes every row's
+    exact curvature when the bias comes from the joints' twists, and otherwise the bounds first
+    (exact values only where a bound cannot clear a row): both, and no screen at all, give the
+    same commands bit for bit."""
+    from vfi_drake.control import velocity
+    from vfi_drake.core.kinematics import FrameKinematics
+    from vfi_drake.runs.closed_loop import run_closed_loop
+
+    sc = load_scenario("cup_on_table").replace(duration=6.0)
+    runs = {}
+    loop_exact, _ = run_closed_loop(sc)
+    assert loop_exact.controller._batch.kinematics.bias_from_twists and loop_exact.controller._batch.bounds_curvature
+    runs["exact"] = loop_exact
+    monkeypatch.setattr(FrameKinematics, "bias_from_twists", property(lambda self: False))
+    runs["bounds"], _ = run_closed_loop(sc)
+    monkeypatch.setattr(velocity.VfiVelocityController, "_curvature_screen", lambda self, *a: None)
+    runs["none"], _ = run_closed_loop(sc)
+    cmds = {k: np.array([r[2] for r in loop.logger.rows]) for k, loop in runs.items()}
+    assert len(cmds["exact"]) > 200
+    np.testing.assert_array_equal(cmds["exact"], cmds["bounds"])
+    np.testing.assert_array_equal(cmds["exact"], cmds["none"])

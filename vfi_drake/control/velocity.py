@@ -101,8 +101,10 @@ class VfiVelocityController(VfiControllerBase):
     def _curvature_screen(self, ev, t, q, blocks, u1, A) -> CurvatureScreen | None:
         """The curvature of the rows along ``u₁`` for the re-check's screen (no second
         kinematics pass). When every row is a plain VFI row of one pair and the batch bounds
-        curvatures (``DistanceBatch.curvature_bounds``), only the rows the bound cannot clear get
-        their exact value (``DistanceBatch.curvature_at``, plain floats), the others ``s = 0``
+        curvatures (``DistanceBatch.curvature_bounds``), every row's exact value
+        (``DistanceBatch.curvature_at``, plain floats) where the bias accelerations come from the
+        joints' twists (``FrameKinematics.bias_from_twists``: cheaper than the bounds), else only
+        the rows the bound cannot clear, the others ``s = 0``
         (:func:`~vfi_drake.control.fallback.screen_needs_exact`: the same verdict); otherwise every
         row's, from the batch's ``vᵀ∇²D v`` per pair (``RowStack.curvature_terms``). Rows of
         moving obstacles take their Jacobians from the kinematics cache instead: with any of them
@@ -117,10 +119,13 @@ class VfiVelocityController(VfiControllerBase):
             kappa = self._batch.curvature_along(self._plant_context, cmd)
             s, b0 = self._row_stack.curvature_terms(ev, kappa, cmd, step, blocks)
             return CurvatureScreen(s, b0)
-        # Only the rows a bound on their curvature cannot clear get the exact value (the
-        # others' s = 0 gives the same verdict, screen_needs_exact); usually a few of them.
         pairs, sign, b0 = terms
         A_u1 = A @ u1
+        if self._batch.kinematics.bias_from_twists:
+            # Every row's exact curvature costs less than its bound here (no Drake call).
+            return CurvatureScreen(sign * self._batch.curvature_at(self._plant_context, cmd, pairs), b0, A_u1)
+        # Only the rows a bound on their curvature cannot clear get the exact value (the
+        # others' s = 0 gives the same verdict, screen_needs_exact); usually a few of them.
         # screen_needs_exact on curvature_bounds, in one compiled loop.
         # (np.add.reduce: what ndarray.sum calls; nonzero()[0]: flatnonzero of a 1-D array.)
         need = self._batch.screen_need(float(np.add.reduce(np.abs(u1))), pairs, A_u1, b0, self._dt,

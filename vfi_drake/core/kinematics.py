@@ -215,6 +215,13 @@ class FrameKinematics:
         return bool(np.allclose(got, ref, rtol=1e-9, atol=1e-9 * (1.0 + float(np.max(np.abs(ref))))))
 
     @property
+    def bias_from_twists(self) -> bool:
+        """Whether the bias accelerations come from the joints' twists (``_check_twist_bias``):
+        then a bias at another velocity (:meth:`body_motion`, :meth:`motion_along`) costs one
+        compiled loop and no Drake call."""
+        return self._twist_bias
+
+    @property
     def bodies(self) -> tuple[Any, ...]:
         """The distinct non-world bodies carrying the registered frames, in slot order."""
         return tuple(self._bodies)
