@@ -79,6 +79,18 @@ class FeatureRows:
         (:mod:`vfi_drake.core.shape_cache`); ``shifted_poses`` (body index → 4×4, a second
         state) then also fill :attr:`last_shifted`: per visited slot, its candidates' features at
         the second state (any distance), from the same evaluation."""
+        out = []
+        for d_j, i, j, f in self._closest(slots, max_distance, count, pair_distance, ids, poses, shifted_poses):
+            ga, gb = self.featured[i]
+            sA, sB = self._kin_slots[i]
+            out.append((d_j, f.n[j], f.p_A[j], f.p_B[j], self.bodies[ga], self.bodies[gb], (i, int(f.ids[j])), f, j,
+                        sA, sB))
+        return out
+
+    def _closest(self, slots, max_distance: float, count: int | None, pair_distance: dict | None, ids: dict | None,
+                 poses: dict | None, shifted_poses: dict | None) -> list[tuple]:
+        """:meth:`features` as ``(d, slot, j, features)`` entries (the same features in the same
+        order; the rest of each tuple is read only for the ones kept)."""
         kin = self.kinematics
         order = sorted(slots, key=lambda i: pair_distance[i]) if pair_distance is not None else list(slots)
         cached = ids is None and np.isfinite(max_distance)
@@ -92,8 +104,8 @@ class FeatureRows:
                 slack = SCENEGRAPH_TOLERANCE + self.cores[ga].excess + self.cores[gb].excess
                 if out[count - 1][0] < pair_distance[i] - slack:
                     break
-            A, B = self.bodies[ga], self.bodies[gb]
             if poses is None:
+                A, B = self.bodies[ga], self.bodies[gb]
                 X_WA = kin.pose(A) @ self.X_BG[ga]
                 X_WB = kin.pose(B) @ self.X_BG[gb]
             else:
@@ -109,18 +121,9 @@ class FeatureRows:
                     i, self.cores[ga], X_WA, self.cores[gb], X_WB, max_distance,
                     (shifted_poses[self._body_index[i][0]] @ self.X_BG[ga],
                      shifted_poses[self._body_index[i][1]] @ self.X_BG[gb]))
-            sA, sB = self._kin_slots[i]
-            out.extend((d_j, n_j, pA_j, pB_j, A, B, (i, id_j), f, j, sA, sB)
-                       for j, (d_j, n_j, pA_j, pB_j, id_j) in enumerate(zip(f.d.tolist(), f.n, f.p_A, f.p_B, f.ids.tolist())))
+            out.extend((d_j, i, j, f) for j, d_j in enumerate(f.d.tolist()))
         out.sort(key=lambda e: e[0])
         return out if count is None else out[:count]
-
-    def _label(self, f: tuple) -> str:
-        """``body_A|body_B: feature`` of a feature tuple (cached per key: the same every step)."""
-        label = self._labels.get(f[6])
-        if label is None:
-            label = self._labels[f[6]] = f"{f[4].name()}|{f[5].name()}: {f[7].label(f[8])}"
-        return label
 
     def _batch(self, feats: list[tuple]):
         """Per feature: body slots of A and B, the points p_A, p_B and the normal, as arrays."""
@@ -154,10 +157,14 @@ class FeatureRows:
             h = fd_step / speed
             bodies = self._unique_bodies((i, side) for i in slots for side in (0, 1))
             pose1, twist1 = kin.body_motion_at(bodies, q + h * v, v)
-        feats = self.features(slots, zone, count, pair_distance, shifted_poses=pose1)
+        feats = self._closest(slots, zone, count, pair_distance, None, None, pose1)
         k = len(feats)
-        d = np.array([f[0] for f in feats])
-        sA, sB, pA, pB, n = self._batch(feats)
+        d = np.array([e[0] for e in feats])
+        fslots = [e[1] for e in feats]
+        keys = [(e[1], int(e[3].ids[e[2]])) for e in feats]
+        sA = np.array([self._kin_slots[i][0] for i in fslots], dtype=np.intp)
+        sB = np.array([self._kin_slots[i][1] for i in fslots], dtype=np.intp)
+        n, pA, pB = _gather([(e[3], e[2]) for e in feats], ("n", "p_A", "p_B"))
         rows = np.concatenate([np.arange(k), np.arange(k)])
         body_slots = np.concatenate([sA, sB])
         J, _ = kin.normal_rows(rows, body_slots, kin.to_body(body_slots, np.concatenate([pA, pB])),
@@ -166,31 +173,57 @@ class FeatureRows:
         if shift and k:
             # Both rates from the plant's own body poses and twists of the few bodies involved
             # (the same arithmetic on both sides of the difference).
-            pose0, twist0 = kin.body_motion(self._unique_bodies([(f[6][0], 0) for f in feats]
-                                                                + [(f[6][0], 1) for f in feats]))
-            iA = [self._body_index[f[6][0]][0] for f in feats]
-            iB = [self._body_index[f[6][0]][1] for f in feats]
+            pose0, twist0 = kin.body_motion(self._unique_bodies([(i, 0) for i in fslots] + [(i, 1) for i in fslots]))
+            iA = [self._body_index[i][0] for i in fslots]
+            iB = [self._body_index[i][1] for i in fslots]
             rate0 = kin.direct_point_rates(pose0, twist0, iA, pA, iB, pB, n)
             # Each feature at q + h v, from the same evaluation as at q. One that ends over h
             # (an edge crossing reaching an edge's end, where the vertex features take over)
             # keeps drift 0.
             moved, g1 = [], []
             where = {i: dict(zip(f1.ids.tolist(), range(len(f1)))) for i, f1 in self.last_shifted.items()}
-            for j, f in enumerate(feats):
-                i, fid = f[6]
+            for j, (i, fid) in enumerate(keys):
                 m = where[i].get(fid)
                 if m is not None:
                     moved.append(j)
                     g1.append((self.last_shifted[i], m))
             if moved:
-                rate1 = kin.direct_point_rates(pose1, twist1, [iA[j] for j in moved],
-                                               np.array([f1.p_A[m] for f1, m in g1]).reshape(-1, 3),
-                                               [iB[j] for j in moved],
-                                               np.array([f1.p_B[m] for f1, m in g1]).reshape(-1, 3),
-                                               np.array([f1.n[m] for f1, m in g1]).reshape(-1, 3))
+                p1A, p1B, n1 = _gather(g1, ("p_A", "p_B", "n"))
+                rate1 = kin.direct_point_rates(pose1, twist1, [iA[j] for j in moved], p1A, [iB[j] for j in moved], p1B,
+                                               n1)
                 drift[moved] = (rate1 - rate0[moved]) / h
-        labels = [self._label(f) for f in feats]
-        return d, J, drift, labels, [f[6][0] for f in feats]
+        labels = [self._label_of(key, e[3], e[2]) for key, e in zip(keys, feats)]
+        return d, J, drift, labels, fslots
+
+    def _label_of(self, key: tuple, f, j: int) -> str:
+        """``body_A|body_B: feature`` of the feature ``key = (slot, id)``, index ``j`` of ``f``
+        (cached per key: the same every step)."""
+        label = self._labels.get(key)
+        if label is None:
+            ga, gb = self.featured[key[0]]
+            label = self._labels[key] = f"{self.bodies[ga].name()}|{self.bodies[gb].name()}: {f.label(j)}"
+        return label
+
+
+def _gather(picks: list, names: tuple) -> list:
+    """Per attribute name, the rows ``getattr(f, name)[j]`` of the ``(features, j)`` picks stacked
+    (k, 3): one fancy index per attribute when the picks share one evaluation."""
+    if not picks:
+        return [np.zeros((0, 3)) for _ in names]
+    first = picks[0][0]
+    if all(f is first for f, _ in picks):
+        idx = [j for _, j in picks]
+        return [getattr(first, name)[idx] for name in names]
+    offset: dict = {}
+    stack = []
+    total = 0
+    for f, _ in picks:
+        if id(f) not in offset:
+            offset[id(f)] = total
+            total += len(f)
+            stack.append(f)
+    idx = [offset[id(f)] + j for f, j in picks]
+    return [np.concatenate([getattr(f, name) for f in stack])[idx] for name in names]
 
 
 def is_featured(cores: tuple[ConvexCore | None, ConvexCore | None]) -> bool:

@@ -151,6 +151,13 @@ def pair_cull_kernel(mg, fg, g_slot, g_R, g_p, R, p, ball_c, ball_r, R0, p0, d0,
     Every pair taken gets its current relative pose written into ``R0``, ``p0`` and
     ``valid[s] = False`` (the caller sets ``d0`` and ``valid`` once it has the distance)."""
     k = 0
+    # Scratch, allocated once (an allocation per pair would cost more than its arithmetic).
+    RA = np.empty((3, 3))
+    RF = np.empty((3, 3))
+    Rr = np.empty((3, 3))
+    pA = np.empty(3)
+    pF = np.empty(3)
+    pr = np.empty(3)
     for s in range(mg.shape[0]):
         a, f = mg[s], fg[s]
         if a < 0 or f < 0 or ball_r[a] < 0.0:
@@ -160,10 +167,6 @@ def pair_cull_kernel(mg, fg, g_slot, g_R, g_p, R, p, ball_c, ball_r, R0, p0, d0,
             continue
         ba, bf = g_slot[a], g_slot[f]
         # World poses of both geometries: R_WG = R_WB R_BG, p_WG = R_WB p_BG + p_WB.
-        RA = np.empty((3, 3))
-        RF = np.empty((3, 3))
-        pA = np.empty(3)
-        pF = np.empty(3)
         for i in range(3):
             for j in range(3):
                 RA[i, j] = R[ba, i, 0] * g_R[a, 0, j] + R[ba, i, 1] * g_R[a, 1, j] + R[ba, i, 2] * g_R[a, 2, j]
@@ -171,8 +174,6 @@ def pair_cull_kernel(mg, fg, g_slot, g_R, g_p, R, p, ball_c, ball_r, R0, p0, d0,
             pA[i] = R[ba, i, 0] * g_p[a, 0] + R[ba, i, 1] * g_p[a, 1] + R[ba, i, 2] * g_p[a, 2] + p[ba, i]
             pF[i] = R[bf, i, 0] * g_p[f, 0] + R[bf, i, 1] * g_p[f, 1] + R[bf, i, 2] * g_p[f, 2] + p[bf, i]
         # A's frame in F's: Rr = R_WFᵀ R_WA, pr = R_WFᵀ (p_WA − p_WF).
-        Rr = np.empty((3, 3))
-        pr = np.empty(3)
         for i in range(3):
             for j in range(3):
                 Rr[i, j] = RF[0, i] * RA[0, j] + RF[1, i] * RA[1, j] + RF[2, i] * RA[2, j]
