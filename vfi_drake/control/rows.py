@@ -135,7 +135,10 @@ class _OwnSegment:
         """``(s, b0)`` as :meth:`_SpecSegment.curvature_terms`, for rows built by the constraint:
         they are linear in their pairs' Jacobians (A = σ·J, or constant, or — SceneGraph rows —
         kept from the first pass), so the rows of the Jacobians ``J + κ·cmdᵀ/‖cmd‖²`` differ from
-        the first pass's by ``σκ`` along ``cmd``."""
+        the first pass's by ``σκ`` along ``cmd``. SceneGraph rows are the first pass's whatever
+        the Jacobians (:meth:`rows` keeps them): ``s = 0``, without bending the evaluation."""
+        if self.constraint.queries_scene:
+            return np.zeros(len(first.b)), first.b
         bent = dataclasses.replace(ev, jacobians=ev.jacobians + np.outer(kappa, cmd / (cmd @ cmd)))
         blk = self.rows(bent, step, first)
         return blk.A @ cmd - first.A @ cmd, blk.b
