@@ -143,7 +143,7 @@ def parsed_plant(config):
     return make
 
 
-def test_unsampled_output_ports_step_the_same_physics_as_drakes_default():
+def test_unsampled_output_ports_and_point_contact_step_the_same_physics_as_drakes_default():
     from pydrake.multibody.plant import MultibodyPlantConfig
 
     from vfi_drake.robot.station import physics_config
@@ -151,6 +151,7 @@ def test_unsampled_output_ports_step_the_same_physics_as_drakes_default():
     ours, plant, ctx = _torque_trajectory(parsed_plant(physics_config))
     default, _, _ = _torque_trajectory(parsed_plant(lambda dt: MultibodyPlantConfig(time_step=dt)))
     assert not physics_config(0.001).use_sampled_output_ports and MultibodyPlantConfig().use_sampled_output_ports
+    assert physics_config(0.001).contact_model == "point" != MultibodyPlantConfig().contact_model
     # Contact acted during the fall (else the comparison would not cover the contact solver).
     assert plant.get_contact_results_output_port().Eval(ctx).num_point_pair_contacts() > 0
     np.testing.assert_array_equal(ours, default)
@@ -202,8 +203,9 @@ def test_the_torque_stations_painter_reads_a_query_only_referee():
 
 
 def test_the_referee_reads_contact_results_only_of_a_point_contact_plant():
-    # A hydroelastic geometry's contacts are surfaces, not point pairs: a referee reading the
-    # plant's contact results would miss them, so it refuses such a plant.
+    # A hydroelastic geometry's contacts are surfaces, not point pairs (unless the plant uses
+    # point contact): a referee reading the plant's contact results would miss them, so it
+    # refuses such a plant.
     from pydrake.geometry import AddCompliantHydroelasticProperties, ProximityProperties, SceneGraph, Sphere
     from pydrake.math import RigidTransform
     from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
@@ -211,17 +213,18 @@ def test_the_referee_reads_contact_results_only_of_a_point_contact_plant():
 
     from vfi_drake.robot.station import CollisionReferee, uses_point_contact_only
 
-    for hydro in (False, True):
+    for hydro, model in ((False, "hydroelastic_with_fallback"), (True, "hydroelastic_with_fallback"), (True, "point")):
         builder = DiagramBuilder()
-        plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.001), builder)
+        plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.001, contact_model=model), builder)
         body = plant.AddRigidBody("ball", SpatialInertia.SolidSphereWithMass(1.0, 0.1))
         props = ProximityProperties()
         if hydro:
             AddCompliantHydroelasticProperties(0.1, 1e6, props)
         plant.RegisterCollisionGeometry(body, RigidTransform(), Sphere(0.1), "ball", props)
         plant.Finalize()
-        assert uses_point_contact_only(plant, scene_graph) is not hydro
-        if hydro:
+        point_pairs = not hydro or model == "point"
+        assert uses_point_contact_only(plant, scene_graph) is point_pairs
+        if not point_pairs:
             with pytest.raises(ValueError, match="hydroelastic"):
                 CollisionReferee(plant, scene_graph, contact_results=True)
         else:

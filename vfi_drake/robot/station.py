@@ -40,7 +40,8 @@ from pydrake.geometry import (
     SceneGraph,
 )
 from pydrake.multibody.tree import BodyIndex
-from pydrake.multibody.plant import AddMultibodyPlant, ContactResults, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.plant import (AddMultibodyPlant, ContactModel, ContactResults, MultibodyPlant,
+                                     MultibodyPlantConfig)
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
@@ -60,13 +61,18 @@ class CollisionPair:
 
 
 def physics_config(time_step: float) -> MultibodyPlantConfig:
-    """The torque backend's discrete plant: Drake's defaults (SAP, hydroelastic with point-contact
-    fallback) except ``use_sampled_output_ports=False``. Sampled output ports make every step
-    store the plant's outputs as state (contact results, reaction forces, ...), through an
-    unrestricted update; the station exports only the state, which is the same either way, and
-    nothing reads the others, so the step computes the same ``x_{n+1}`` bit for bit without that
-    work (tests/test_station.py holds both)."""
-    return MultibodyPlantConfig(time_step=time_step, use_sampled_output_ports=False)
+    """The torque backend's discrete plant: Drake's defaults (SAP) except two settings that
+    compute the same ``x_{n+1}`` bit for bit with less work (tests/test_station.py holds both):
+
+    - ``use_sampled_output_ports=False``. Sampled output ports make every step store the plant's
+      outputs as state (contact results, reaction forces, ...), through an unrestricted update;
+      the station exports only the state, which is the same either way, and its referee reads
+      the contact results at the step's own state (:class:`CollisionReferee`);
+    - ``contact_model="point"`` instead of the default hydroelastic with point-contact fallback:
+      no collision geometry of the scenes is hydroelastic, so the default falls back to point
+      pairs for every pair anyway, after a per-pair hydroelastic lookup (about 1 µs a step
+      without contact, 9 µs with the robot slumped into itself and the table)."""
+    return MultibodyPlantConfig(time_step=time_step, use_sampled_output_ports=False, contact_model="point")
 
 
 class KinematicJointIntegrator(LeafSystem):
@@ -101,8 +107,8 @@ class CollisionReferee(LeafSystem):
 
     With ``contact_results`` (the torque station's referee) the pairs are read from the discrete
     plant's contact results instead: the plant's step runs SceneGraph's same point-pair query
-    at the same poses (its contact model falls back to point pairs for every pair, no geometry
-    being hydroelastic; :func:`uses_point_contact_only` checks that at build time), and the
+    at the same poses (point contact, :func:`physics_config`; :func:`uses_point_contact_only`
+    checks at build time that every contact is a point pair), and the
     referee at a step's time evaluates the results the step then reuses from its cache, so the
     query runs once a step instead of twice, with the same pairs, order and depths (tests/
     test_station.py). Those results depend on the command too: a read at a step's time adds no
@@ -121,8 +127,8 @@ class CollisionReferee(LeafSystem):
         self._inspector = scene_graph.model_inspector()
         self._query = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
         if contact_results and not uses_point_contact_only(plant, scene_graph):
-            raise ValueError("contact_results: the plant's contact results hold point pairs only when no "
-                             "collision geometry is hydroelastic or deformable")
+            raise ValueError("contact_results: the plant's contact results hold point pairs only with point "
+                             "contact or no hydroelastic collision geometry, and no deformable body")
         self._contacts = (self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
                           if contact_results else None)
         self._moving = moving_scene
@@ -169,14 +175,19 @@ class CollisionReferee(LeafSystem):
 
 def uses_point_contact_only(plant: MultibodyPlant, scene_graph: SceneGraph) -> bool:
     """Whether every contact of ``plant`` is a point pair of SceneGraph's point-pair query: no
-    collision geometry has a hydroelastic compliance type and no body is deformable (so the
-    hydroelastic-with-fallback model falls back for every pair)."""
+    body is deformable, and the contact model is point contact or no collision geometry has a
+    hydroelastic compliance type (so the hydroelastic-with-fallback model falls back for every
+    pair)."""
+    if plant.deformable_model().num_bodies() != 0:
+        return False
+    if plant.get_contact_model() == ContactModel.kPoint:
+        return True
     inspector = scene_graph.model_inspector()
     for gid in inspector.GetAllGeometryIds(Role.kProximity):
         props = inspector.GetProximityProperties(gid)
         if props is not None and props.HasProperty("hydroelastic", "compliance_type"):
             return False
-    return plant.deformable_model().num_bodies() == 0
+    return True
 
 
 class CollisionPainter(LeafSystem):
