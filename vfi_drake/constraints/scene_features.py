@@ -176,7 +176,6 @@ class FeatureRows:
             pose0, twist0 = kin.body_motion(self._unique_bodies([(i, 0) for i in fslots] + [(i, 1) for i in fslots]))
             iA = [self._body_index[i][0] for i in fslots]
             iB = [self._body_index[i][1] for i in fslots]
-            rate0 = kin.direct_point_rates(pose0, twist0, iA, pA, iB, pB, n)
             # Each feature at q + h v, from the same evaluation as at q. One that ends over h
             # (an edge crossing reaching an edge's end, where the vertex features take over)
             # keeps drift 0.
@@ -188,9 +187,11 @@ class FeatureRows:
                     moved.append(j)
                     g1.append((self.last_shifted[i], m))
             if moved:
+                # The rates at q and at q + h v in one compiled call.
                 p1A, p1B, n1 = _gather(g1, ("p_A", "p_B", "n"))
-                rate1 = kin.direct_point_rates(pose1, twist1, [iA[j] for j in moved], p1A, [iB[j] for j in moved], p1B,
-                                               n1)
+                rate0, rate1 = kin.direct_point_rates_of([
+                    (pose0, twist0, iA, pA, iB, pB, n),
+                    (pose1, twist1, [iA[j] for j in moved], p1A, [iB[j] for j in moved], p1B, n1)])
                 drift[moved] = (rate1 - rate0[moved]) / h
         labels = [self._label_of(key, e[3], e[2]) for key, e in zip(keys, feats)]
         return d, J, drift, labels, fslots

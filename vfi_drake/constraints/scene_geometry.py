@@ -170,17 +170,37 @@ class SceneKinematics:
                            n: np.ndarray) -> np.ndarray:
         """:meth:`point_rates` from :meth:`body_motion`'s poses and twists (``bodies_*``: body
         indices per point)."""
-        # Each body's twist and origin once, then one compiled loop over the points
-        # (vfi_drake.core.rate_kernel: the arithmetic of v_o + ω × (p − o) and n̂ᵀ(v_A − v_B)).
-        keys = list(twist)
-        row = {b: j for j, b in enumerate(keys)}
-        W = np.array([twist[b][0] for b in keys], dtype=float).reshape(-1, 3)
-        V_o = np.array([twist[b][1] for b in keys], dtype=float).reshape(-1, 3)
-        O = np.array([pose[b][:3, 3] for b in keys], dtype=float).reshape(-1, 3)
-        j = np.array([row[b] for b in bodies_A] + [row[b] for b in bodies_B], dtype=np.intp)
-        P = np.concatenate((np.reshape(p_A, (-1, 3)), np.reshape(p_B, (-1, 3)))).astype(float, copy=False)
+        return SceneKinematics.direct_point_rates_of([(pose, twist, bodies_A, p_A, bodies_B, p_B, n)])[0]
+
+    @staticmethod
+    def direct_point_rates_of(groups: list) -> list[np.ndarray]:
+        """:meth:`direct_point_rates` of several ``(pose, twist, bodies_A, p_A, bodies_B, p_B, n)``
+        groups (e.g. two states) in one compiled call, one rate array per group."""
+        # Each group's bodies' twists and origins once, then one compiled loop over all points
+        # (vfi_drake.core.rate_kernel: the arithmetic of v_o + ω × (p − o) and n̂ᵀ(v_A − v_B),
+        # per point, so grouping changes no value).
+        W, V_o, O, jA, jB, PA, PB, N, sizes = [], [], [], [], [], [], [], [], []
+        for pose, twist, bodies_A, p_A, bodies_B, p_B, n in groups:
+            row = {b: len(W) + j for j, b in enumerate(twist)}
+            for b, (w, v_o) in twist.items():
+                W.append(w)
+                V_o.append(v_o)
+                O.append(pose[b][:3, 3])
+            jA.extend(map(row.__getitem__, bodies_A))
+            jB.extend(map(row.__getitem__, bodies_B))
+            PA.append(np.reshape(p_A, (-1, 3)))
+            PB.append(np.reshape(p_B, (-1, 3)))
+            N.append(np.reshape(n, (-1, 3)))
+            sizes.append(len(PA[-1]))
         c = np.ascontiguousarray
-        return point_rates_kernel(W, V_o, O, j, c(P), c(n, dtype=float))
+        rates = point_rates_kernel(np.array(W, dtype=float).reshape(-1, 3), np.array(V_o, dtype=float).reshape(-1, 3),
+                                   np.array(O, dtype=float).reshape(-1, 3), np.array(jA + jB, dtype=np.intp),
+                                   c(np.concatenate(PA + PB), dtype=float), c(np.concatenate(N), dtype=float))
+        out, start = [], 0
+        for m in sizes:
+            out.append(rates[start:start + m])
+            start += m
+        return out
 
     def point_rates(self, slots_A: np.ndarray, p_A: np.ndarray, slots_B: np.ndarray, p_B: np.ndarray,
                     n: np.ndarray) -> np.ndarray:
