@@ -14,7 +14,11 @@ driven by the run's logged torques (a C++ zero-order-hold source), with the clos
 logger and referee, so the floor the rest of the diagram sets is measured rather than inferred
 from ``wall - controller``; ``max_abs_q_diff`` checks that the replay steps the same physics.
 Every run also gives ``realtime_factor_cpu`` (sim s / the process's CPU s over the same
-window), which time spent waiting for a core on a loaded machine does not inflate.
+window), which time spent waiting for a core on a loaded machine does not inflate, and ``gc``:
+the cyclic garbage collector's collections per generation and their time inside the window (a
+full collection scans every tracked object of the process, ~0.1 s here, and lands in whatever
+step allocates at that moment, often the QP solve). Each timed run starts after a
+``gc.collect()``, so that the garbage of the runs before it does not trigger a collection in it.
 
     python benchmarks/sim_speed.py [--solvers osqp daqp] [--torque-duration 5] [--repeat 3] [--json out.json]
                                    [--no-warm-up]
@@ -23,8 +27,10 @@ window), which time spent waiting for a core on a loaded machine does not inflat
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +64,28 @@ class FixedDiagnostics(LeafSystem):
                                        lambda context, output: output.set_value(self._value))
 
 
+@contextmanager
+def gc_watch():
+    """Yields a dict filled on exit with the garbage collector's collections per generation and
+    their total time (ms) inside the block; starts with a ``gc.collect()`` (module docstring)."""
+    gc.collect()
+    out = {"collections": [0, 0, 0], "ms": 0.0}
+    start = [0.0]
+
+    def callback(phase, info):
+        if phase == "start":
+            start[0] = time.perf_counter()
+        else:
+            out["collections"][info["generation"]] += 1
+            out["ms"] += 1e3 * (time.perf_counter() - start[0])
+
+    gc.callbacks.append(callback)
+    try:
+        yield out
+    finally:
+        gc.callbacks.remove(callback)
+
+
 def station_replay(scenario, log) -> dict:
     """The torque run ``log`` of ``scenario`` replayed without its controller (module docstring)."""
     n = len(POPPY_JOINTS)
@@ -73,14 +101,15 @@ def station_replay(scenario, log) -> dict:
     builder.Connect(diagnostics.get_output_port(0), logger.diagnostics)
     simulator = Simulator(builder.Build())
     simulator.Initialize()
-    start, cpu = time.perf_counter(), time.process_time()
-    simulator.AdvanceTo(scenario.duration)
-    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
+    with gc_watch() as collected:
+        start, cpu = time.perf_counter(), time.process_time()
+        simulator.AdvanceTo(scenario.duration)
+        wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     q = np.array([r[1][:n] for r in logger.rows])
     m = min(len(q), len(log.q))
     return {"wall_s": wall, "realtime_factor": scenario.duration / wall, "us_per_step": 1e6 * wall / len(logger.rows),
             "cpu_s": cpu, "realtime_factor_cpu": scenario.duration / cpu,
-            "max_abs_q_diff": float(np.max(np.abs(q[:m] - log.q[:m]))) if m else float("nan")}
+            "max_abs_q_diff": float(np.max(np.abs(q[:m] - log.q[:m]))) if m else float("nan"), "gc": collected}
 
 
 def measure(solvers: list[str], torque_duration: float | None) -> dict:
@@ -90,7 +119,8 @@ def measure(solvers: list[str], torque_duration: float | None) -> dict:
             s = with_solver(load_scenario(name), solver)
             if name.endswith("torque") and torque_duration:
                 s = s.replace(duration=torque_duration)
-            log = simulate(s)
+            with gc_watch() as collected:
+                log = simulate(s)
             step_us = float(np.median(log.step_time_s[1:])) * 1e6
             # The controller's own share of the wall time (its diagnostics' step_time_s, every
             # step); the rest is the plant's discrete step, SceneGraph, the logger and the
@@ -106,7 +136,10 @@ def measure(solvers: list[str], torque_duration: float | None) -> dict:
                                                "rest_us_per_step": 1e6 * rest_s / max(len(log.t), 1),
                                                "realtime_factor_without_controller": s.duration / rest_s,
                                                "cpu_s": log.cpu_time_s,
-                                               "realtime_factor_cpu": s.duration / log.cpu_time_s}
+                                               "realtime_factor_cpu": s.duration / log.cpu_time_s,
+                                               "solve_us_median": float(np.median(log.solve_time_s[1:])) * 1e6,
+                                               "solve_us_mean": float(np.mean(log.solve_time_s[1:])) * 1e6,
+                                               "gc": collected}
             if name.endswith("torque"):
                 rep["runs"][f"{name}/{solver}"]["station_replay"] = station_replay(s, log)
     torque = {k: r for k, r in rep["runs"].items() if k.startswith("cup_on_table_torque/")}
@@ -163,6 +196,9 @@ def main(argv=None) -> dict:
                   f" the rest {r['rest_wall_s']:6.2f} s ({r['rest_us_per_step']:.0f} µs a step):"
                   f" {r['realtime_factor_without_controller']:6.2f}× real time at most with a free controller"
                   f" ({r['realtime_factor_cpu']:.2f}× real time by process CPU time)")
+            print(f"{'':36s} QP solve {r['solve_us_median']:.0f} µs median, {r['solve_us_mean']:.0f} µs mean;"
+                  f" garbage collector {r['gc']['ms']:.0f} ms in the run (collections by generation"
+                  f" {r['gc']['collections']})")
             if "station_replay" in r:
                 p = r["station_replay"]
                 print(f"{'':36s} replayed without the controller: {p['us_per_step']:.0f} µs a step ="
