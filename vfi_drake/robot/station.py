@@ -117,7 +117,8 @@ class CollisionReferee(LeafSystem):
     referee. The moving obstacles are filtered out of the torque plant's SceneGraph (they are no
     bodies of it, and exert no contact forces); ``moving_scene`` (a
     :class:`~vfi_drake.robot.scene.SceneModel` of the same scene, posed from the ``state`` input
-    and the time) gives their pairs there.
+    and the time; the referee filters every pair without a moving obstacle out of its query)
+    gives their pairs there.
     """
 
     def __init__(self, plant: MultibodyPlant, scene_graph: SceneGraph, moving_scene: SceneModel | None = None,
@@ -136,6 +137,12 @@ class CollisionReferee(LeafSystem):
             self._state = self.DeclareVectorInputPort("state", plant.num_multibody_states())
             inspector = moving_scene.scene_graph.model_inspector()
             self._moving_ids = {g for f in moving_scene.moving_frames for g in inspector.GetGeometries(f)}
+            # Only pairs with a moving obstacle are reported from this scene (the rest come from
+            # the station's own SceneGraph): the others are filtered out of its query.
+            fixed = [g for g in inspector.GetAllGeometryIds(Role.kProximity) if g not in self._moving_ids]
+            if fixed:
+                moving_scene.scene_graph.collision_filter_manager(moving_scene.scene_graph_context).Apply(
+                    CollisionFilterDeclaration().ExcludeWithin(GeometrySet(fixed)))
         self.DeclareAbstractOutputPort("collisions", lambda: AbstractValue.Make([]), self._calc)
 
     @property
