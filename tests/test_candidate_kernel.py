@@ -57,8 +57,10 @@ def _world(R_B, p_B, R_G, p_G):
 
 def test_pair_cull_kernel_leaves_out_exactly_the_pairs_the_motion_bound_rules_out():
     """The scene query's cull (pair_cull_kernel) against the bound written out in numpy: a pair is
-    left out iff its last distance minus how far its moving geometry's ball can have moved relative
-    to the other geometry exceeds the threshold; pairs without a ball or a last query are asked."""
+    left out iff both its last two readings, each its distance minus how far the moving
+    geometry's ball can have moved relative to the other geometry since, exceed the threshold;
+    pairs without a ball or without two readings are asked, and a pair asked has its latest
+    reading moved back and its current relative pose kept."""
     from vfi_drake.core.candidate_kernel import pair_cull_kernel
     from vfi_drake.core.shape_cache import relative_pose
 
@@ -74,52 +76,63 @@ def test_pair_cull_kernel_leaves_out_exactly_the_pairs_the_motion_bound_rules_ou
     mg = np.array([0, 1, 2, 3, 0, -1], dtype=np.int64)
     fg = np.array([1, 2, 0, 0, 2, 1], dtype=np.int64)
     S = len(mg)
-    R0, p0, d0 = np.zeros((S, 3, 3)), np.zeros((S, 3)), np.zeros(S)
-    valid = np.zeros(S, dtype=bool)
+    bounded = [s for s in range(S) if s not in (3, 5)]
+    R0, p0, d0 = np.zeros((S, 2, 3, 3)), np.zeros((S, 2, 3)), np.zeros((S, 2))
+    valid = np.zeros((S, 2), dtype=bool)
     out = np.zeros(S, dtype=np.int64)
-    poses = [random_pose(rng) for _ in range(m)]
-    R = np.array([X.rotation().matrix() for X in poses] + [np.eye(3)])
-    p = np.array([X.translation() for X in poses] + [np.zeros(3)])
-    assert pair_cull_kernel(mg, fg, g_slot, g_R, g_p, R, p, ball_c, ball_r, R0, p0, d0, valid, 0.05, out) == S
-    assert out.tolist() == list(range(S)) and not valid.any()
+
+    def poses():
+        X = [random_pose(rng) for _ in range(m)]
+        return (np.array([x.rotation().matrix() for x in X] + [np.eye(3)]),
+                np.array([x.translation() for x in X] + [np.zeros(3)]))
 
     def rel(s, R, p):
         a, f = mg[s], fg[s]
         return relative_pose(_world(R[g_slot[a]], p[g_slot[a]], g_R[a], g_p[a]),
                              _world(R[g_slot[f]], p[g_slot[f]], g_R[f], g_p[f]))
 
-    for s in range(S - 1):
-        if s == 3:
-            continue  # no ball: nothing to bound, no pose kept
-        Rr, pr = rel(s, R, p)
-        np.testing.assert_allclose(R0[s], Rr, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(p0[s], pr, rtol=0, atol=1e-12)
+    # Two readings at two poses: every pair is asked both times (no two readings yet).
+    for reading in range(2):
+        R, p = poses()
+        assert pair_cull_kernel(mg, fg, g_slot, g_R, g_p, R, p, ball_c, ball_r, R0, p0, d0, valid, 0.05, out) == S
+        assert out.tolist() == list(range(S)) and not valid[:, 0].any()
+        for s in bounded:
+            Rr, pr = rel(s, R, p)
+            np.testing.assert_allclose(R0[s, 0], Rr, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(p0[s, 0], pr, rtol=0, atol=1e-12)
+        valid[:, 0] = True
+    assert valid[bounded].all()
     checked = 0
-    for trial in range(100):
+    for trial in range(200):
         valid[:] = True
         R0_, p0_ = R0.copy(), p0.copy()
         moved = [random_pose(rng, spread=0.01) for _ in range(m)]
         R1 = np.array([Y.rotation().matrix() @ R[i] for i, Y in enumerate(moved)] + [np.eye(3)])
         p1 = np.array([Y.rotation().matrix() @ p[i] + Y.translation() for i, Y in enumerate(moved)] + [np.zeros(3)])
-        delta = np.zeros(S)
-        for s in range(S - 1):
+        delta = np.zeros((S, 2))
+        for s in bounded:
             Rr, pr = rel(s, R1, p1)
             a = mg[s]
-            spin = np.sqrt(max(3.0 - np.sum(R0_[s] * Rr), 0.0) + 1e-12)
-            delta[s] = np.linalg.norm((Rr - R0_[s]) @ ball_c[a] + pr - p0_[s]) + spin * ball_r[a]
+            for k in range(2):
+                spin = np.sqrt(max(3.0 - np.sum(R0_[s, k] * Rr), 0.0) + 1e-12)
+                delta[s, k] = np.linalg.norm((Rr - R0_[s, k]) @ ball_c[a] + pr - p0_[s, k]) + spin * ball_r[a]
         thr = 0.05
-        d0[:] = thr + delta + rng.choice([-1e-6, 1e-6], S)
+        d0[:] = thr + delta + rng.choice([-1e-6, 1e-6], (S, 2))
+        d0_ = d0.copy()
         k = pair_cull_kernel(mg, fg, g_slot, g_R, g_p, R1, p1, ball_c, ball_r, R0, p0, d0, valid, thr, out)
-        expect = [s for s in range(S) if s in (3, 5) or not d0[s] - delta[s] > thr]
+        expect = [s for s in range(S) if s not in bounded or not (d0_[s] - delta[s] > thr).all()]
         assert out[:k].tolist() == expect
-        assert not valid[expect].any() and valid[[s for s in range(S) if s not in expect]].all()
-        checked += len(expect) < S
+        checked += 0 < len(expect) < S
         for s in range(S):
-            if s in expect and s not in (3, 5):  # taken with a bound: its current relative pose kept
+            if s in expect:
+                assert not valid[s, 0]
+            if s in expect and s in bounded:  # asked: latest reading moved back, current pose kept
                 Rr, pr = rel(s, R1, p1)
-                np.testing.assert_allclose(R0[s], Rr, rtol=0, atol=1e-12)
-                np.testing.assert_allclose(p0[s], pr, rtol=0, atol=1e-12)
-            else:
-                assert np.array_equal(R0[s], R0_[s]) and np.array_equal(p0[s], p0_[s])
-        R0[:], p0[:] = R0_, p0_  # the next trial moves from the same last poses
-    assert checked > 10
+                np.testing.assert_allclose(R0[s, 0], Rr, rtol=0, atol=1e-12)
+                np.testing.assert_allclose(p0[s, 0], pr, rtol=0, atol=1e-12)
+                assert np.array_equal(R0[s, 1], R0_[s, 0]) and np.array_equal(p0[s, 1], p0_[s, 0])
+                assert d0[s, 1] == d0_[s, 0] and valid[s, 1]
+            elif s not in expect:
+                assert np.array_equal(R0[s], R0_[s]) and np.array_equal(p0[s], p0_[s]) and valid[s].all()
+        R0[:], p0[:] = R0_, p0_  # the next trial moves from the same readings
+    assert checked > 20

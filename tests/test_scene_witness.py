@@ -150,3 +150,22 @@ def test_query_pair_by_pair_is_the_all_pairs_answer(constraint):
         assert part.slots == sorted(some) and c._witness.last_asked == len(some)
         assert all(x == 0.0 for x in part.drift)
     assert asked < 0.7 * total  # the cull left pairs out
+
+
+def test_one_overstated_answer_does_not_hide_a_pair(constraint):
+    """A GJK answer that overstates a pair's distance (SceneGraph did by 6.6 mm once in the 1 kHz
+    whole-body torque run) must not let the cull skip the pair at the next query: the other of
+    its last two answers still rules it in."""
+    c, scenario = constraint
+    q, v = _states(scenario, 1)[0]
+    c._witness.forget()
+    for _ in range(2):
+        _query(c, q, v)
+        qo = c.plant.get_geometry_query_input_port().Eval(c._plant_context)
+        first = c._witness.query(qo, 0.08)
+    assert first.slots
+    c._witness._d0[first.slots, 0] = 1.0  # the latest answers, as if each had come out 1 m
+    again = c._witness.query(qo, 0.08)
+    assert again.slots == first.slots
+    c._witness._d0[first.slots, :] = 1.0  # both answers overstated: only then is a pair skipped
+    assert c._witness.query(qo, 0.08).slots == []

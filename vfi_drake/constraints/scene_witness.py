@@ -15,7 +15,9 @@ range: a pair's distance is 1-Lipschitz in its geometries' relative motion, so a
 at ``d₀`` and has since moved by at most δ (the bound of
 :func:`~vfi_drake.core.candidate_kernel.pair_cull_kernel`, from the bodies' poses) is still
 farther than the range when ``d₀ − δ`` exceeds it (plus ``CULL_SLACK`` for SceneGraph's
-tolerance), and is not asked. Drake's per-pair query is its all-pairs query's narrow phase on
+tolerance), and is not asked. SceneGraph's GJK answer can overstate a distance by far more than
+that tolerance at a single pose (6.6 mm once in the 1 kHz whole-body torque run), so a pair is
+left out only when its last *two* answers both rule it out. Drake's per-pair query is its all-pairs query's narrow phase on
 that pair (the same numbers bit for bit, ``tests/test_scene_witness.py``), and it reports the
 pair as ``id_A < id_B``, so neither id needs reading back.
 """
@@ -98,9 +100,9 @@ class WitnessQuery:
             fg.append(ia if swap else ib)
         S = len(slot_gids)
         self._mg, self._fg = np.array(mg, dtype=np.int64), np.array(fg, dtype=np.int64)
-        #: Per slot, the distance and relative pose of its last query (``_valid``: there was one).
-        self._d0, self._R0, self._p0 = np.zeros(S), np.zeros((S, 3, 3)), np.zeros((S, 3))
-        self._valid = np.zeros(S, dtype=bool)
+        #: Per slot, the distance and relative pose of its last two queries (``_valid``: there was one).
+        self._d0, self._R0, self._p0 = np.zeros((S, 2)), np.zeros((S, 2, 3, 3)), np.zeros((S, 2, 3))
+        self._valid = np.zeros((S, 2), dtype=bool)
         self._out = np.zeros(S, dtype=np.int64)
         #: Pairs asked by the last :meth:`query` (all slots without a cull).
         self.last_asked = 0
@@ -133,8 +135,8 @@ class WitnessQuery:
         ds = list(map(_DISTANCE, ps))
         if slots is None and asked:
             at = self._out[:k]
-            self._d0[at] = ds
-            self._valid[at] = True
+            self._d0[at, 0] = ds
+            self._valid[at, 0] = True
         self.last_asked = len(asked)
         keep = [j for j, d in enumerate(ds) if d <= max_distance]
         wit = {} if witness else None

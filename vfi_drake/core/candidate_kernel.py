@@ -137,6 +137,23 @@ def edge_candidates_kernel(XA, XB, edgesA, edgesB, radA, radB, ballA, ballB, far
 
 
 @njit(cache=True)
+def _reading_bound(Rr, pr, R0, p0, c, r, d0):
+    """``d0 − δ``: what a distance of ``d0`` at the relative pose ``(R0, p0)`` still guarantees at
+    ``(Rr, pr)`` (δ as in :func:`relative_motion_kernel`, about the ball ``c``, ``r``)."""
+    tr = 0.0
+    for i in range(3):
+        for j in range(3):
+            tr += R0[i, j] * Rr[i, j]
+    spin = math.sqrt(max(3.0 - tr, 0.0) + 1e-12)
+    mm = 0.0
+    for i in range(3):
+        mi = ((Rr[i, 0] - R0[i, 0]) * c[0] + (Rr[i, 1] - R0[i, 1]) * c[1] + (Rr[i, 2] - R0[i, 2]) * c[2]
+              + pr[i] - p0[i])
+        mm += mi * mi
+    return d0 - (math.sqrt(mm) + spin * r)
+
+
+@njit(cache=True)
 def pair_cull_kernel(mg, fg, g_slot, g_R, g_p, R, p, ball_c, ball_r, R0, p0, d0, valid, threshold, out):
     """The geometry pairs that may lie within ``threshold`` now: writes their indices
     (increasing) into ``out`` and returns how many.
@@ -144,12 +161,15 @@ def pair_cull_kernel(mg, fg, g_slot, g_R, g_p, R, p, ball_c, ball_r, R0, p0, d0,
     Pair ``s`` moves geometry ``mg[s]`` relative to ``fg[s]`` (indices into the per-geometry
     arrays: body slot ``g_slot``, pose in the body ``g_R``, ``g_p``, a ball ``ball_c``,
     ``ball_r`` in its frame holding it, ``ball_r < 0``: none; ``mg < 0``: a geometry without a
-    body pose here); ``R``, ``p``: the bodies' world poses. A pair with ``valid[s]`` was at
-    distance ``d0[s]`` at the relative pose ``(R0[s], p0[s])``; every distance is 1-Lipschitz in
-    the relative motion, so it is at least ``d0[s] − δ`` now (δ as in
-    :func:`relative_motion_kernel`) and the pair is left out when that exceeds ``threshold``.
-    Every pair taken gets its current relative pose written into ``R0``, ``p0`` and
-    ``valid[s] = False`` (the caller sets ``d0`` and ``valid`` once it has the distance)."""
+    body pose here); ``R``, ``p``: the bodies' world poses. Each pair keeps its last two
+    readings ``k = 0`` (the latest), ``1``: with ``valid[s, k]``, it was at distance
+    ``d0[s, k]`` at the relative pose ``(R0[s, k], p0[s, k])``. Every distance is 1-Lipschitz in
+    the relative motion, so a reading guarantees ``d0 − δ`` now (δ as in
+    :func:`relative_motion_kernel`), and the pair is left out when both readings guarantee more
+    than ``threshold``: a reading that overstates its distance (a GJK outlier) is not enough.
+    Every pair taken has its latest reading moved to ``k = 1`` and its current relative pose
+    written into ``R0[s, 0]``, ``p0[s, 0]`` with ``valid[s, 0] = False`` (the caller sets
+    ``d0[s, 0]`` and ``valid[s, 0]`` once it has the distance)."""
     k = 0
     # Scratch, allocated once (an allocation per pair would cost more than its arithmetic).
     RA = np.empty((3, 3))
@@ -161,7 +181,7 @@ def pair_cull_kernel(mg, fg, g_slot, g_R, g_p, R, p, ball_c, ball_r, R0, p0, d0,
     for s in range(mg.shape[0]):
         a, f = mg[s], fg[s]
         if a < 0 or f < 0 or ball_r[a] < 0.0:
-            valid[s] = False
+            valid[s, 0] = valid[s, 1] = False
             out[k] = s
             k += 1
             continue
@@ -178,25 +198,20 @@ def pair_cull_kernel(mg, fg, g_slot, g_R, g_p, R, p, ball_c, ball_r, R0, p0, d0,
             for j in range(3):
                 Rr[i, j] = RF[0, i] * RA[0, j] + RF[1, i] * RA[1, j] + RF[2, i] * RA[2, j]
             pr[i] = RF[0, i] * (pA[0] - pF[0]) + RF[1, i] * (pA[1] - pF[1]) + RF[2, i] * (pA[2] - pF[2])
-        if valid[s]:
-            tr = 0.0
-            for i in range(3):
-                for j in range(3):
-                    tr += R0[s, i, j] * Rr[i, j]
-            spin = math.sqrt(max(3.0 - tr, 0.0) + 1e-12)
-            c = ball_c[a]
-            mm = 0.0
-            for i in range(3):
-                mi = ((Rr[i, 0] - R0[s, i, 0]) * c[0] + (Rr[i, 1] - R0[s, i, 1]) * c[1]
-                      + (Rr[i, 2] - R0[s, i, 2]) * c[2] + pr[i] - p0[s, i])
-                mm += mi * mi
-            if d0[s] - (math.sqrt(mm) + spin * ball_r[a]) > threshold:
+        if valid[s, 0] and valid[s, 1]:
+            c, r = ball_c[a], ball_r[a]
+            if (_reading_bound(Rr, pr, R0[s, 0], p0[s, 0], c, r, d0[s, 0]) > threshold
+                    and _reading_bound(Rr, pr, R0[s, 1], p0[s, 1], c, r, d0[s, 1]) > threshold):
                 continue
         for i in range(3):
             for j in range(3):
-                R0[s, i, j] = Rr[i, j]
-            p0[s, i] = pr[i]
-        valid[s] = False
+                R0[s, 1, i, j] = R0[s, 0, i, j]
+                R0[s, 0, i, j] = Rr[i, j]
+            p0[s, 1, i] = p0[s, 0, i]
+            p0[s, 0, i] = pr[i]
+        d0[s, 1] = d0[s, 0]
+        valid[s, 1] = valid[s, 0]
+        valid[s, 0] = False
         out[k] = s
         k += 1
     return k
