@@ -380,7 +380,8 @@ class SceneCollisionConstraint(Constraint):
             self.set_state(step.q, step.v)
         if slots:
             at = np.array(slots, dtype=np.intp)
-            D[at], J[at], bias[at], live[at], measure[at] = dist, terms.J, drift, True, dist
+            da = np.array(dist, dtype=float)
+            D[at], J[at], bias[at], live[at], measure[at] = da, terms.J, drift, True, da
         zeta, zeta_dot = 0.0, 0.0
         if self.covers_moving:
             zeta, zeta_dot = np.zeros(k), np.zeros(k)
@@ -417,8 +418,9 @@ class SceneCollisionConstraint(Constraint):
         block = assemble_rows(D, J, bias, step, names=list(names), D_safe=D_safe, keep_in=np.zeros(k, bool),
                               limit=D_safe.copy(), measure=measure, gains=gains, zeta=zeta, zeta_dot=zeta_dot,
                               moving=self.moving)
-        block.A[~live] = 0.0
-        block.b[~live] = _INACTIVE_RHS
+        dead = ~live
+        block.A[dead] = 0.0
+        block.b[dead] = _INACTIVE_RHS
         return block
 
     # ------------------------------------------------------------------ referee
