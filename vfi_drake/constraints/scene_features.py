@@ -161,7 +161,11 @@ class FeatureRows:
         k = len(feats)
         d = np.array([e[0] for e in feats])
         fslots = [e[1] for e in feats]
-        keys = [(e[1], int(e[3].ids[e[2]])) for e in feats]
+        ids = {}  # each evaluation's ids as Python ints, once
+        for e in feats:
+            if id(e[3]) not in ids:
+                ids[id(e[3])] = e[3].ids.tolist()
+        keys = [(e[1], ids[id(e[3])][e[2]]) for e in feats]
         sA = np.array([self._kin_slots[i][0] for i in fslots], dtype=np.intp)
         sB = np.array([self._kin_slots[i][1] for i in fslots], dtype=np.intp)
         n, pA, pB = _gather([(e[3], e[2]) for e in feats], ("n", "p_A", "p_B"))
@@ -213,7 +217,7 @@ def _gather(picks: list, names: tuple) -> list:
         return [np.zeros((0, 3)) for _ in names]
     first = picks[0][0]
     if all(f is first for f, _ in picks):
-        idx = [j for _, j in picks]
+        idx = np.array([j for _, j in picks], dtype=np.intp)
         return [getattr(first, name)[idx] for name in names]
     offset: dict = {}
     stack = []
@@ -223,7 +227,7 @@ def _gather(picks: list, names: tuple) -> list:
             offset[id(f)] = total
             total += len(f)
             stack.append(f)
-    idx = [offset[id(f)] + j for f, j in picks]
+    idx = np.array([offset[id(f)] + j for f, j in picks], dtype=np.intp)
     return [np.concatenate([getattr(f, name) for f in stack])[idx] for name in names]
 
 
