@@ -47,8 +47,7 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from vfi_drake.robot.model import POPPY_JOINTS
 from vfi_drake.robot.scenario import Scenario
-from vfi_drake.robot.scene import (SceneModel, add_scene, add_scene_sources, build_scene_model, check_joint_order,
-                                  scene_prototype)
+from vfi_drake.robot.scene import add_scene, add_scene_sources, check_joint_order, scene_prototype
 
 
 @dataclass(frozen=True)
@@ -115,13 +114,13 @@ class CollisionReferee(LeafSystem):
     work (the step evaluates the command there), a read between steps would evaluate the
     controller at an extra time, so the station's Meshcat painter reads its own query-only
     referee. The moving obstacles are filtered out of the torque plant's SceneGraph (they are no
-    bodies of it, and exert no contact forces); ``moving_scene`` (a
-    :class:`~vfi_drake.robot.scene.SceneModel` of the same scene, posed from the ``state`` input
-    and the time; the referee filters every pair without a moving obstacle out of its query)
-    gives their pairs there.
+    bodies of it, and exert no contact forces); with ``moving_ids`` (their geometry ids) the
+    ``moving_query`` input gives their pairs there: the query object of a copy of the station's
+    SceneGraph, posed by the same sources (the plant's poses, the obstacles' pose system), in
+    which every pair without a moving obstacle is filtered out instead (:class:`PoppyStation`).
     """
 
-    def __init__(self, plant: MultibodyPlant, scene_graph: SceneGraph, moving_scene: SceneModel | None = None,
+    def __init__(self, plant: MultibodyPlant, scene_graph: SceneGraph, moving_ids=None,
                  contact_results: bool = False) -> None:
         super().__init__()
         self._plant = plant
@@ -132,17 +131,9 @@ class CollisionReferee(LeafSystem):
                              "contact or no hydroelastic collision geometry, and no deformable body")
         self._contacts = (self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
                           if contact_results else None)
-        self._moving = moving_scene
-        if moving_scene is not None:
-            self._state = self.DeclareVectorInputPort("state", plant.num_multibody_states())
-            inspector = moving_scene.scene_graph.model_inspector()
-            self._moving_ids = {g for f in moving_scene.moving_frames for g in inspector.GetGeometries(f)}
-            # Only pairs with a moving obstacle are reported from this scene (the rest come from
-            # the station's own SceneGraph): the others are filtered out of its query.
-            fixed = [g for g in inspector.GetAllGeometryIds(Role.kProximity) if g not in self._moving_ids]
-            if fixed:
-                moving_scene.scene_graph.collision_filter_manager(moving_scene.scene_graph_context).Apply(
-                    CollisionFilterDeclaration().ExcludeWithin(GeometrySet(fixed)))
+        self._moving_ids = None if moving_ids is None else set(moving_ids)
+        if moving_ids is not None:
+            self._moving_query = self.DeclareAbstractInputPort("moving_query", AbstractValue.Make(QueryObject()))
         self.DeclareAbstractOutputPort("collisions", lambda: AbstractValue.Make([]), self._calc)
 
     @property
@@ -161,23 +152,15 @@ class CollisionReferee(LeafSystem):
         else:
             found = self._query.Eval(context).ComputePointPairPenetration()
         pairs = [CollisionPair(self.body_name(p.id_A), self.body_name(p.id_B), float(p.depth)) for p in found]
-        if self._moving is not None:
+        if self._moving_ids is not None:
             pairs += self._moving_pairs(context)
         output.set_value(pairs)
 
     def _moving_pairs(self, context) -> list[CollisionPair]:
-        scene = self._moving
-        scene.set_positions(self._state.Eval(context)[: scene.plant.num_positions()])
-        scene.set_time(context.get_time())
-        inspector = scene.scene_graph.model_inspector()
-
-        def name(gid) -> str:
-            body = scene.plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
-            return body.name() if body is not None else inspector.GetName(gid)
-
-        return [CollisionPair(name(p.id_A), name(p.id_B), float(p.depth))
-                for p in scene.query_object().ComputePointPairPenetration()
-                if p.id_A in self._moving_ids or p.id_B in self._moving_ids]
+        moving = self._moving_ids
+        return [CollisionPair(self.body_name(p.id_A), self.body_name(p.id_B), float(p.depth))
+                for p in self._moving_query.Eval(context).ComputePointPairPenetration()
+                if p.id_A in moving or p.id_B in moving]
 
 
 def uses_point_contact_only(plant: MultibodyPlant, scene_graph: SceneGraph) -> bool:
@@ -304,9 +287,11 @@ class PoppyStation(Diagram):
         if scenario.mode == "torque" and not hardware:
             plant, scene_graph = _physics_pair(builder, scenario)
             self.obstacle_poses = add_scene_sources(builder, scene_graph, plant, scenario)
+            moving_scene_graph = None
             if self.obstacle_poses is not None:
+                moving_scene_graph = self._moving_obstacle_scene_graph(builder, plant, scene_graph)
                 # The plant's contact query must not meet geometry it does not own (its step
-                # stops with an error); the referee poses the moving ones in a scene model.
+                # stops with an error); the referee sees the moving ones in the copy above.
                 own = [g for b in range(plant.num_bodies())
                        for g in plant.GetCollisionGeometriesForBody(plant.get_body(BodyIndex(b)))]
                 scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeBetween(
@@ -335,16 +320,11 @@ class PoppyStation(Diagram):
             # MultibodyPositionToGeometryPose keeps only a reference: the station owns the plant.
             self._kinematic_plant = plant
         physics = scenario.mode == "torque" and not hardware
-        moving_scene = build_scene_model(scenario) if physics and self.obstacle_poses is not None else None
+        if not physics:
+            moving_scene_graph = None
         # The torque plant's step runs the referee's query at the same poses: the referee reads it.
         shared = physics and uses_point_contact_only(plant, scene_graph)
-        referee = builder.AddSystem(CollisionReferee(plant, scene_graph, moving_scene=moving_scene,
-                                                     contact_results=shared))
-        builder.Connect(scene_graph.get_query_output_port(), referee.get_input_port(0))
-        if shared:
-            builder.Connect(plant.get_contact_results_output_port(), referee.GetInputPort("contact_results"))
-        if moving_scene is not None:
-            builder.Connect(plant.get_state_output_port(), referee.GetInputPort("state"))
+        referee = self._add_referee(builder, plant, scene_graph, moving_scene_graph, contact_results=shared)
         builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
         builder.ExportOutput(referee.get_output_port(0), "collisions")
         self.visualizer = None
@@ -355,25 +335,42 @@ class PoppyStation(Diagram):
             if scenario.visualization.color_collisions:
                 painter = builder.AddSystem(CollisionPainter(meshcat, self.visualizer, plant, scene_graph,
                                                              scenario.visualization.publish_period))
-                builder.Connect(self._query_referee(builder, referee, plant, scene_graph, moving_scene).get_output_port(0),
-                                painter.get_input_port(0))
+                painter_referee = (self._add_referee(builder, plant, scene_graph, moving_scene_graph)
+                                   if referee.reads_contact_results else referee)
+                builder.Connect(painter_referee.get_output_port(0), painter.get_input_port(0))
                 self.painter = painter
         self.referee = referee
         self.scene_graph = scene_graph
         self._n = n
         builder.BuildInto(self)
 
-    @staticmethod
-    def _query_referee(builder, referee, plant, scene_graph, moving_scene) -> CollisionReferee:
-        """``referee`` if it queries SceneGraph itself, else a query-only twin (for readers between
-        steps: see :class:`CollisionReferee`)."""
-        if not referee.reads_contact_results:
-            return referee
-        twin = builder.AddSystem(CollisionReferee(plant, scene_graph, moving_scene=moving_scene))
-        builder.Connect(scene_graph.get_query_output_port(), twin.get_input_port(0))
-        if moving_scene is not None:
-            builder.Connect(plant.get_state_output_port(), twin.GetInputPort("state"))
-        return twin
+    def _moving_obstacle_scene_graph(self, builder, plant: MultibodyPlant, scene_graph: SceneGraph) -> SceneGraph:
+        """A copy of the torque station's ``scene_graph`` (before the moving obstacles are
+        filtered against the plant's geometry there), posed by the same sources, in which only
+        pairs with a moving obstacle are left: the referee's view of them."""
+        copy = builder.AddSystem(scene_graph.Clone())
+        copy.set_name("moving_obstacle_scene_graph")
+        poses = self.obstacle_poses
+        builder.Connect(plant.get_geometry_pose_output_port(), copy.get_source_pose_port(plant.get_source_id()))
+        builder.Connect(poses.get_output_port(0), copy.get_source_pose_port(poses.source_id))
+        moving = set(poses.geometry_ids)
+        rest = [g for g in copy.model_inspector().GetAllGeometryIds(Role.kProximity) if g not in moving]
+        if rest:
+            copy.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeWithin(GeometrySet(rest)))
+        return copy
+
+    def _add_referee(self, builder, plant, scene_graph, moving_scene_graph, contact_results: bool = False):
+        """A :class:`CollisionReferee` of ``scene_graph`` (and the moving obstacles' copy of it),
+        reading the plant's contact results with ``contact_results``."""
+        moving_ids = None if moving_scene_graph is None else list(self.obstacle_poses.geometry_ids)
+        referee = builder.AddSystem(CollisionReferee(plant, scene_graph, moving_ids=moving_ids,
+                                                     contact_results=contact_results))
+        builder.Connect(scene_graph.get_query_output_port(), referee.get_input_port(0))
+        if contact_results:
+            builder.Connect(plant.get_contact_results_output_port(), referee.GetInputPort("contact_results"))
+        if moving_scene_graph is not None:
+            builder.Connect(moving_scene_graph.get_query_output_port(), referee.GetInputPort("moving_query"))
+        return referee
 
 
 def MakePoppyStation(scenario: Scenario, meshcat: Meshcat | None = None, hardware: bool = False) -> PoppyStation:
