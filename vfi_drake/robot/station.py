@@ -284,10 +284,10 @@ class PoppyStation(Diagram):
         n = len(POPPY_JOINTS)
         self.scenario = scenario
         self.hardware_interface = None
+        moving_scene_graph = None  # the torque referee's view of the moving obstacles
         if scenario.mode == "torque" and not hardware:
             plant, scene_graph = _physics_pair(builder, scenario)
             self.obstacle_poses = add_scene_sources(builder, scene_graph, plant, scenario)
-            moving_scene_graph = None
             if self.obstacle_poses is not None:
                 moving_scene_graph = self._moving_obstacle_scene_graph(builder, plant, scene_graph)
                 # The plant's contact query must not meet geometry it does not own (its step
@@ -320,8 +320,6 @@ class PoppyStation(Diagram):
             # MultibodyPositionToGeometryPose keeps only a reference: the station owns the plant.
             self._kinematic_plant = plant
         physics = scenario.mode == "torque" and not hardware
-        if not physics:
-            moving_scene_graph = None
         # The torque plant's step runs the referee's query at the same poses: the referee reads it.
         shared = physics and uses_point_contact_only(plant, scene_graph)
         referee = self._add_referee(builder, plant, scene_graph, moving_scene_graph, contact_results=shared)
