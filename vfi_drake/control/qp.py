@@ -292,7 +292,9 @@ class VfiQp:
         x, _, flag, _ = self._module.solve(
             H, f, A, upper, lower, primal_tol=self.config.eps, iter_limit=int(self.config.max_iter))
         status = self._DAQP_STATUS.get(int(flag))
-        return np.asarray(x), flag in (1, 2), f"daqp exitflag {flag}" if status is None else status
+        # A copy, not a view: a view keeps daqp's buffer chain alive in every logged step (more
+        # objects for the garbage collector to walk in a long run).
+        return np.array(x), flag in (1, 2), f"daqp exitflag {flag}" if status is None else status
 
     def _setup_osqp(self, H, f, A, b, lb, ub) -> None:
         import scipy.sparse as sp  # scipy comes with the osqp package

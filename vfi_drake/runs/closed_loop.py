@@ -9,6 +9,7 @@ independently of what the controller enforced.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import sys
 import time
 from collections.abc import Callable
@@ -169,6 +170,14 @@ def run_closed_loop(scenario: Scenario, *, meshcat: Meshcat | None = None, html:
             if system is not None:
                 system.set_recording(True)
     simulator.Initialize()
+    # Every object alive now (models, contexts, the caller's own) moved out of the collector's
+    # reach for the run: a full collection then walks only what the run creates (the logged
+    # steps), not the whole heap, ~0.1 s each inside a long run. A caller that froze its own
+    # heap (the campaign's workers) keeps it frozen.
+    own_freeze = gc.get_freeze_count() == 0
+    if own_freeze:
+        gc.collect()
+        gc.freeze()
     start, cpu = time.perf_counter(), time.process_time()
     chunks = 20
     try:
@@ -177,6 +186,8 @@ def run_closed_loop(scenario: Scenario, *, meshcat: Meshcat | None = None, html:
             if progress is not None:
                 progress(i / chunks)
     finally:
+        if own_freeze:
+            gc.unfreeze()
         if loop.station.hardware_interface is not None:
             loop.station.hardware_interface.shutdown()
     wall = time.perf_counter() - start
