@@ -169,10 +169,7 @@ class FeatureRows:
         sA = np.array([self._kin_slots[i][0] for i in fslots], dtype=np.intp)
         sB = np.array([self._kin_slots[i][1] for i in fslots], dtype=np.intp)
         n, pA, pB = _gather([(e[3], e[2]) for e in feats], ("n", "p_A", "p_B"))
-        rows = np.concatenate([np.arange(k), np.arange(k)])
-        body_slots = np.concatenate([sA, sB])
-        J, _ = kin.normal_rows(rows, body_slots, kin.to_body(body_slots, np.concatenate([pA, pB])),
-                               np.concatenate([n, -n]), k)
+        J = kin.feature_rows(sA, sB, pA, pB, n)  # to_body and normal_rows of both points, one call
         drift = np.zeros(k)
         if shift and k:
             # Both rates from the plant's own body poses and twists of the few bodies involved

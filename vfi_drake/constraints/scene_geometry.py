@@ -12,6 +12,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex
 
 from vfi_drake.core.geometry import cross
+from vfi_drake.core.feature_row_kernel import feature_rows_kernel, warm_up as warm_up_feature_rows
 from vfi_drake.core.kinematics import FrameKinematics
 from vfi_drake.core.rate_kernel import point_rates_kernel, warm_up as warm_up_rates
 from vfi_drake.core.row_kernel import NO_BIAS, normal_rows_kernel, warm_up as warm_up_rows, witness_rows_kernel
@@ -83,6 +84,7 @@ class SceneKinematics:
         self._other = None
         warm_up_rows()  # the row kernels compiled (or loaded from numba's cache) here, not in a step
         warm_up_rates()
+        warm_up_feature_rows()
 
     def invalidate(self) -> None:
         self._fresh = False
@@ -129,6 +131,17 @@ class SceneKinematics:
         return normal_rows_kernel(c(rows, dtype=np.int64), c(slots, dtype=np.int64), c(p_B, dtype=float),
                                   c(n, dtype=float), kin.R, kin.J, kin.A_bias if with_bias else NO_BIAS, kin.omega,
                                   int(k), bool(with_bias))
+
+    def feature_rows(self, s_A: np.ndarray, s_B: np.ndarray, p_A: np.ndarray, p_B: np.ndarray,
+                     n: np.ndarray) -> np.ndarray:
+        """``J[j] = n̂ᵀ(J_pA − J_pB)`` of k pairs of world points ``p_A[j]`` (fixed in body slot
+        ``s_A[j]``) and ``p_B[j]``, ``n[j]`` from B to A: :meth:`to_body` and :meth:`normal_rows`
+        of both points in one compiled call (:mod:`vfi_drake.core.feature_row_kernel`, the same
+        values)."""
+        kin = self._cache()
+        c = np.ascontiguousarray
+        return feature_rows_kernel(c(s_A, dtype=np.intp), c(s_B, dtype=np.intp), c(p_A, dtype=float),
+                                   c(p_B, dtype=float), c(n, dtype=float), kin.R, kin.p, kin.J)
 
     def witness_rows(self, g: np.ndarray, p_G: np.ndarray, n: np.ndarray, g_slot: np.ndarray, g_R: np.ndarray,
                      g_p: np.ndarray, with_bias: bool = True) -> tuple[np.ndarray, np.ndarray]:
