@@ -93,7 +93,7 @@ class FeatureRows:
         order; the rest of each tuple is read only for the ones kept)."""
         kin = self.kinematics
         order = sorted(slots, key=lambda i: pair_distance[i]) if pair_distance is not None else list(slots)
-        cached = ids is None and np.isfinite(max_distance)
+        cached = ids is None and math.isfinite(max_distance)
         self.last_shifted = {}
         out: list[tuple] = []
         for i in order:
@@ -105,9 +105,9 @@ class FeatureRows:
                 if out[count - 1][0] < pair_distance[i] - slack:
                     break
             if poses is None:
-                A, B = self.bodies[ga], self.bodies[gb]
-                X_WA = kin.pose(A) @ self.X_BG[ga]
-                X_WB = kin.pose(B) @ self.X_BG[gb]
+                sA, sB = self._kin_slots[i]
+                X_WA = kin.slot_pose(sA) @ self.X_BG[ga]
+                X_WB = kin.slot_pose(sB) @ self.X_BG[gb]
             else:
                 X_WA = poses[self._body_index[i][0]] @ self.X_BG[ga]
                 X_WB = poses[self._body_index[i][1]] @ self.X_BG[gb]
@@ -174,7 +174,7 @@ class FeatureRows:
         if shift and k:
             # Both rates from the plant's own body poses and twists of the few bodies involved
             # (the same arithmetic on both sides of the difference).
-            pose0, twist0 = kin.body_motion(self._unique_bodies([(i, 0) for i in fslots] + [(i, 1) for i in fslots]))
+            pose0, twist0 = kin.body_motion(bodies)  # those of every featured slot, as at q + h v
             iA = [self._body_index[i][0] for i in fslots]
             iB = [self._body_index[i][1] for i in fslots]
             # Each feature at q + h v, from the same evaluation as at q. One that ends over h

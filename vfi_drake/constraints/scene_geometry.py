@@ -101,7 +101,11 @@ class SceneKinematics:
 
     def pose(self, body) -> np.ndarray:
         """4×4 pose of ``body`` in the world."""
-        kin, i = self._cache(), self._slot[int(body.index())]
+        return self.slot_pose(self._slot[int(body.index())])
+
+    def slot_pose(self, i: int) -> np.ndarray:
+        """4×4 world pose of the body in slot ``i`` (:meth:`slot`)."""
+        kin = self._cache()
         X = np.eye(4)
         X[:3, :3], X[:3, 3] = kin.R[i], kin.p[i]
         return X
