@@ -247,6 +247,7 @@ class SceneCollisionConstraint(Constraint):
         k_feat = config.feature_rows if featured else 0
         self.row_names += [f"{self.name}[feature#{j}]" for j in range(k_feat)]
         self.last_jumps: list[int] = []
+        self._feature_row_names: dict = {}  # feature label → its row name
         self._check_tunnelling(context.time_step)
 
     # ------------------------------------------------------------------ public helpers
@@ -408,14 +409,21 @@ class SceneCollisionConstraint(Constraint):
                     live[i] = False
                     measure[i] = np.nan
             names = list(names)
+            full = self._feature_row_names
             for j, lab in enumerate(labels):
-                names[self._n_pair_rows + j] = f"{self.name}[{lab}]"
+                name = full.get(lab)
+                if name is None:
+                    name = full[lab] = f"{self.name}[{lab}]"
+                names[self._n_pair_rows + j] = name
         D_safe = np.full(k, cfg.d_safe)
         gains = None
         if cfg.eta1 is not None:
             g = step.gains
             gains = VfiGains(eta=g.eta, eta1=cfg.eta1, eta2=cfg.eta2, braking=g.braking)
-        block = assemble_rows(D, J, bias, step, names=list(names), D_safe=D_safe, keep_in=np.zeros(k, bool),
+        # A fresh list of names per block (callers keep blocks): the feature rows' is one already.
+        if names is self.row_names:
+            names = list(names)
+        block = assemble_rows(D, J, bias, step, names=names, D_safe=D_safe, keep_in=np.zeros(k, bool),
                               limit=D_safe.copy(), measure=measure, gains=gains, zeta=zeta, zeta_dot=zeta_dot,
                               moving=self.moving)
         dead = ~live
