@@ -277,13 +277,16 @@ class VfiControllerBase(LeafSystem):
         st = self._row_stack.stack(blocks)
         return st.A, st.b, st.names, st.measure, st.limit
 
-    def _task_hessian(self, J: np.ndarray) -> np.ndarray:
-        """``H = 2(JᵀJ + λ²I)`` of eqs. (1)/(2), λ = ``config.damping`` (``λ²I`` kept between
-        steps while λ stays)."""
+    def _regularizer(self) -> np.ndarray:
+        """``λ²I`` of eqs. (1)/(2), λ = ``config.damping`` (kept between steps while λ stays)."""
         damping = self.config.damping
         if damping != self._reg_damping:
             self._reg, self._reg_damping = damping**2 * self._eye, damping
-        return 2.0 * (J.T @ J + self._reg)
+        return self._reg
+
+    def _task_hessian(self, J: np.ndarray) -> np.ndarray:
+        """``H = 2(JᵀJ + λ²I)`` of eqs. (1)/(2)."""
+        return 2.0 * (J.T @ J + self._regularizer())
 
     def _moving_mask(self, blocks: list[RowBlock]) -> np.ndarray:
         """Per stacked row, whether its block keeps the robot from a moving obstacle (the

@@ -23,7 +23,7 @@ from vfi_drake.control.base import ControlStep, VfiControllerBase
 from vfi_drake.control.config import ControllerConfig
 from vfi_drake.control.diagnostics import STATUS_NONFINITE, VfiDiagnostics, new_diagnostics
 from vfi_drake.control.fallback import TORQUE_STAGES, StepQp, run_stages
-from vfi_drake.control.step_kernels import take_columns
+from vfi_drake.control.step_kernels import take_columns, torque_objective
 from vfi_drake.core.vfi import VfiGains
 
 
@@ -74,41 +74,21 @@ class VfiTorqueController(VfiControllerBase):
         a_unc = self._hold_acceleration(q, v)
         task = self._task_rows(ev, t, drift=True)
         x_err = task.error
-        J_full = task.jacobian
-        x_rate = J_full @ v
-        J_task = take_columns(J_full, cols)
-        J_held_acc = take_columns(J_full, unc) @ a_unc  # the held joints' known acceleration, in task space
-        moving = task.target_rate is not None
-        if moving:
-            x_rate = x_rate - task.target_rate
-        # β = (k_d J + J̇) q̇ + k_p x̃, plus the held joints' known acceleration (eq. 2); a moving
-        # target adds −k_d ẋ_d (in x_rate) and −ẍ_d, so that x̃̈ = −k_d x̃̇ − k_p x̃ while it moves.
-        beta = cfg.kd * x_rate + task.drift + cfg.kp * x_err + J_held_acc
-        if moving:
-            beta = beta - task.target_acceleration
         blocks = self._rows(ev, t, q, v)
         A_full, b, names, measure, limit = self._stack(blocks)
-        A = take_columns(A_full, cols)
-        b = b - take_columns(A_full, unc) @ a_unc if A_full.shape[0] else b
-        lb = ub = None
         vc = v[cols]  # the controlled joints' velocities
-        if self.constrained:
-            # Eq. (3): γ = k(±1·g − q̇), g = ‖x̃̇‖ (+ g_error_gain·‖x̃‖, see ControllerConfig).
-            # ‖·‖ as sqrt(x·x): np.linalg.norm's own arithmetic, without its ~3 µs of dispatch.
-            g = math.sqrt(float(x_rate @ x_rate)) + cfg.g_error_gain * math.sqrt(float(x_err @ x_err))
-            if moving:
-                # Eq. (3) about the motion the target asks for (q̇_ff, q̈_ff: its damped
-                # least-squares joint motion), so that it damps the rest and not the tracking.
-                qd_ff, qdd_ff = self._feedforward_motion(J_task, task, take_columns(J_full, unc) @ v[unc],
-                                                         J_held_acc)
-                lb = qdd_ff + cfg.k * (-g - (vc - qd_ff))
-                ub = qdd_ff + cfg.k * (g - (vc - qd_ff))
-            else:
-                lb = cfg.k * (-g - vc)
-                ub = cfg.k * (g - vc)
+        if task.target_rate is None:
+            # β = (k_d J + J̇) q̇ + k_p x̃ plus the held joints' known acceleration (eq. 2), the rows
+            # with that acceleration moved to b, eq. (3)'s box γ = k(±1·g − q̇), g = ‖x̃̇‖
+            # (+ g_error_gain·‖x̃‖, see ControllerConfig), and H, f: one compiled loop.
+            c = np.ascontiguousarray  # the kernel's compiled layout, whatever a task returns
+            J_task, x_rate, beta, A, b, box_lb, box_ub, H, f = torque_objective(
+                c(task.jacobian, dtype=float), v, a_unc, cols, unc, c(x_err, dtype=float), c(task.drift, dtype=float),
+                c(A_full, dtype=float), c(b, dtype=float), cfg.kd, cfg.kp, cfg.k, cfg.g_error_gain, self._regularizer(), vc)
+            lb, ub = (box_lb, box_ub) if self.constrained else (None, None)
+        else:
+            J_task, x_rate, beta, A, b, lb, ub, H, f = self._moving_target_objective(task, v, a_unc, A_full, b, vc)
         t2 = time.perf_counter()
-        H = self._task_hessian(J_task)
-        f = 2.0 * J_task.T @ beta
         hierarchy = self._hierarchy(J_task, beta)
         if hierarchy:
             H, f = hierarchy[0].H, hierarchy[0].f
@@ -131,6 +111,30 @@ class VfiTorqueController(VfiControllerBase):
         tau = n_bias + M @ qdd  # eq. (4)
         command = self._B.T @ tau
         return self._finish(diag, attempt, command, A, b, names, measure, limit, (t0, t1, t2))
+
+    def _moving_target_objective(self, task, v, a_unc, A_full, b, vc):
+        """:func:`~vfi_drake.control.step_kernels.torque_objective`'s outputs for a moving target:
+        ``−k_d ẋ_d`` (in ``x_rate``) and ``−ẍ_d`` in β, so that ``x̃̈ = −k_d x̃̇ − k_p x̃`` while it
+        moves, and eq. (3)'s box about the joint motion it asks for."""
+        cfg, cols, unc = self.config, self._cols, self._unc
+        x_err, J_full = task.error, task.jacobian
+        J_task = take_columns(J_full, cols)
+        J_held_acc = take_columns(J_full, unc) @ a_unc  # the held joints' known acceleration, in task space
+        x_rate = J_full @ v - task.target_rate
+        beta = cfg.kd * x_rate + task.drift + cfg.kp * x_err + J_held_acc - task.target_acceleration
+        A = take_columns(A_full, cols)
+        b = b - take_columns(A_full, unc) @ a_unc if A_full.shape[0] else b
+        lb = ub = None
+        if self.constrained:
+            # Eq. (3) about the target's damped least-squares joint motion (q̇_ff, q̈_ff), so that
+            # it damps the rest and not the tracking. ‖·‖ as sqrt(x·x), without np.linalg.norm's dispatch.
+            g = math.sqrt(float(x_rate @ x_rate)) + cfg.g_error_gain * math.sqrt(float(x_err @ x_err))
+            qd_ff, qdd_ff = self._feedforward_motion(J_task, task, take_columns(J_full, unc) @ v[unc], J_held_acc)
+            lb = qdd_ff + cfg.k * (-g - (vc - qd_ff))
+            ub = qdd_ff + cfg.k * (g - (vc - qd_ff))
+        H = self._task_hessian(J_task)
+        f = 2.0 * J_task.T @ beta
+        return J_task, x_rate, beta, A, b, lb, ub, H, f
 
     def _feedforward_motion(self, J: np.ndarray, task, held_rate: np.ndarray, held_acc: np.ndarray):
         """``q̇_ff = J⁺(ẋ_d − J_h q̇_h)`` and ``q̈_ff = J⁺(ẍ_d − J̇v − J_h q̈_h)`` with the damped

@@ -18,7 +18,7 @@ from vfi_drake.control.base import ControlStep, VfiControllerBase
 from vfi_drake.control.diagnostics import STATUS_NONFINITE, VfiDiagnostics, new_diagnostics
 from vfi_drake.control.fallback import (CURVATURE_SCREEN_FRACTION, VELOCITY_STAGES, CurvatureRows, CurvatureScreen,
                                         StepQp, run_stages)
-from vfi_drake.control.step_kernels import acceleration_box, take_columns
+from vfi_drake.control.step_kernels import acceleration_box, take_columns, velocity_objective
 from vfi_drake.core.screen_kernel import warm_up as warm_up_screen
 
 
@@ -39,22 +39,25 @@ class VfiVelocityController(VfiControllerBase):
         t1 = time.perf_counter()
         task = self._task_rows(ev, t, drift=False)
         x_err = task.error
-        J_task = take_columns(task.jacobian, self._cols)
         blocks = self._rows(ev, t, q, v)
         A_full, b, names, measure, limit = self._stack(blocks)
         # Held joints have q̇ = 0, so only the controlled columns remain.
-        A = take_columns(A_full, self._cols)
-        t2 = time.perf_counter()
-        H = self._task_hessian(J_task)
-        x_rate = task.jacobian @ v
         if task.target_rate is None:
-            c = cfg.eta * x_err
-            f = 2.0 * cfg.eta * J_task.T @ x_err
+            # J_task, A, H, f of eq. (1) and x̃̇ in one compiled loop.
+            arr = np.ascontiguousarray  # the kernel's compiled layout, whatever a task returns
+            J_task, x_rate, c, A, H, f = velocity_objective(arr(task.jacobian, dtype=float), v, self._cols,
+                                                            arr(x_err, dtype=float), arr(A_full, dtype=float),
+                                                            cfg.eta, self._regularizer())
+            t2 = time.perf_counter()
         else:
+            J_task = take_columns(task.jacobian, self._cols)
+            A = take_columns(A_full, self._cols)
+            t2 = time.perf_counter()
+            H = self._task_hessian(J_task)
             # A moving target: J q̇ = ẋ_d − η x̃, so that x̃̇ = −η x̃ holds while it moves.
             c = cfg.eta * x_err - task.target_rate
             f = 2.0 * J_task.T @ c
-            x_rate = x_rate - task.target_rate
+            x_rate = task.jacobian @ v - task.target_rate
         hierarchy = self._hierarchy(J_task, c)
         if hierarchy:
             H, f = hierarchy[0].H, hierarchy[0].f
