@@ -262,8 +262,11 @@ class SceneCollisionConstraint(Constraint):
     def set_state(self, q: np.ndarray, v: np.ndarray | None = None, t: float | None = None) -> None:
         """Set the scene model's state (same q/v indexing as the controller plant) and, for
         moving obstacles, its time."""
-        self.plant.SetPositions(self._plant_context, q)
-        self.plant.SetVelocities(self._plant_context, np.zeros(self.plant.num_velocities()) if v is None else v)
+        if v is None:
+            self.plant.SetPositions(self._plant_context, q)
+            self.plant.SetVelocities(self._plant_context, np.zeros(self.plant.num_velocities()))
+        else:  # one Drake call for both (the same state)
+            self.plant.SetPositionsAndVelocities(self._plant_context, np.concatenate((q, v)))
         self.kinematics.invalidate()
         if t is not None and self._obstacle:
             self._scene.set_time(t)
