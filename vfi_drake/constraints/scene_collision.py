@@ -248,6 +248,7 @@ class SceneCollisionConstraint(Constraint):
         self.row_names += [f"{self.name}[feature#{j}]" for j in range(k_feat)]
         self.last_jumps: list[int] = []
         self._feature_row_names: dict = {}  # feature label → its row name
+        self._templates: tuple | None = None
         self._check_tunnelling(context.time_step)
 
     # ------------------------------------------------------------------ public helpers
@@ -366,11 +367,15 @@ class SceneCollisionConstraint(Constraint):
     def rows(self, data: PairData, step: StepState) -> RowBlock:
         k, nv = self.num_rows, self.plant.num_velocities()
         cfg = self.config
-        D = np.full(k, cfg.influence_distance)
+        key = (k, cfg.influence_distance, cfg.d_safe)
+        if self._templates is None or self._templates[3] != key:
+            # Constant rows copied each step (cheaper than filling new arrays): D, measure, D_safe.
+            self._templates = (np.full(k, cfg.influence_distance), np.full(k, np.nan), np.full(k, cfg.d_safe), key)
+        D = self._templates[0].copy()
         J = np.zeros((k, nv))
         bias = np.zeros(k)
         live = np.zeros(k, bool)
-        measure = np.full(k, np.nan)
+        measure = self._templates[1].copy()
         # The witness geometry serves the second-order drift's jump test and the moving obstacles' terms.
         want_witness = cfg.drift == "hybrid" and step.order == 2 or self.covers_moving
         terms = self._live(step.q, step.v, witness=want_witness, t=step.t)
@@ -418,7 +423,7 @@ class SceneCollisionConstraint(Constraint):
                 if name is None:
                     name = full[lab] = f"{self.name}[{lab}]"
                 names[self._n_pair_rows + j] = name
-        D_safe = np.full(k, cfg.d_safe)
+        D_safe = self._templates[2].copy()
         gains = None
         if cfg.eta1 is not None:
             g = step.gains
