@@ -163,8 +163,7 @@ class SceneKinematics:
         context and this cache keep their state (a finite difference's shifted state)."""
         if self._other is None:
             self._other = self.plant.CreateDefaultContext()
-        self.plant.SetPositions(self._other, q)
-        self.plant.SetVelocities(self._other, v)
+        self.plant.SetPositionsAndVelocities(self._other, np.concatenate((q, v)))  # one Drake call for both
         return self.body_motion(bodies, self._other)
 
     def body_motion(self, bodies, context=None) -> tuple[dict, dict]:

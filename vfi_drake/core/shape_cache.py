@@ -86,7 +86,7 @@ class FeatureCache:
         shifted_features)``: the latter every candidate that exists at the second poses, at any
         distance (every feature of the first that still exists there among them), from the same
         batch of array operations."""
-        if not np.isfinite(max_distance):
+        if not math.isfinite(max_distance):
             raise ValueError("FeatureCache: max_distance must be finite (the candidates lie within it)")
         entry = self._entries.get(key)
         same = entry is not None and entry[0] is core_A and entry[1] is core_B and entry[2] == max_distance
