@@ -119,7 +119,13 @@ class VfiVelocityController(VfiControllerBase):
         step = StepState(t, q, cmd, self.order, self.config.vfi, self._batch.kinematics, 0.0)
         terms = self._row_stack.screen_terms(ev, step, blocks) if self._batch.bounds_curvature else None
         if terms is None:
-            kappa = self._batch.curvature_along(self._plant_context, cmd)
+            batch = self._batch
+            # Every pair's curvature: in plain floats where the bias comes from the joints' twists
+            # (curvature_at, no Drake call), else from the batch's vectorised kernels.
+            if batch.num_pairs and batch.kinematics.bias_from_twists:
+                kappa = batch.curvature_at(self._plant_context, cmd, range(batch.num_pairs))
+            else:
+                kappa = batch.curvature_along(self._plant_context, cmd)
             s, b0 = self._row_stack.curvature_terms(ev, kappa, cmd, step, blocks)
             return CurvatureScreen(s, b0)
         pairs, sign, b0 = terms
