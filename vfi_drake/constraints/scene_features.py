@@ -150,13 +150,13 @@ class FeatureRows:
             self.set_state(q, v)
         speed = math.sqrt(float(np.dot(v, v)))  # np.linalg.norm's arithmetic (sqrt of the dot), without its wrapper
         shift = with_drift and speed > 0.0
-        pose1 = twist1 = None
+        pose1 = None
         if shift:
             # The bodies' poses and twists at q + h v, on a context of their own (the scene
             # model and its kinematics cache stay at (q, v)).
             h = fd_step / speed
             bodies = self._unique_bodies((i, side) for i in slots for side in (0, 1))
-            pose1, twist1 = kin.body_motion_at(bodies, q + h * v, v)
+            pose1, O1, V1 = kin.body_states_at(bodies, q + h * v, v)
         feats = self._closest(slots, zone, count, pair_distance, None, None, pose1)
         k = len(feats)
         d = np.array([e[0] for e in feats])
@@ -172,11 +172,6 @@ class FeatureRows:
         J = kin.feature_rows(sA, sB, pA, pB, n)  # to_body and normal_rows of both points, one call
         drift = np.zeros(k)
         if shift and k:
-            # Both rates from the plant's own body poses and twists of the few bodies involved
-            # (the same arithmetic on both sides of the difference).
-            pose0, twist0 = kin.body_motion(bodies)  # those of every featured slot, as at q + h v
-            iA = [self._body_index[i][0] for i in fslots]
-            iB = [self._body_index[i][1] for i in fslots]
             # Each feature at q + h v, from the same evaluation as at q. One that ends over h
             # (an edge crossing reaching an edge's end, where the vertex features take over)
             # keeps drift 0.
@@ -188,12 +183,16 @@ class FeatureRows:
                     moved.append(j)
                     g1.append((self.last_shifted[i], m))
             if moved:
-                # The rates at q and at q + h v in one compiled call.
+                # Both rates from the plant's own body twists of the few bodies involved (the
+                # same arithmetic on both sides of the difference) and the difference, in one
+                # compiled call.
+                row = {b: r for r, b in enumerate(bodies)}
+                bi = self._body_index
+                jA = np.array([row[bi[i][0]] for i in fslots], dtype=np.intp)
+                jB = np.array([row[bi[i][1]] for i in fslots], dtype=np.intp)
                 p1A, p1B, n1 = _gather(g1, ("p_A", "p_B", "n"))
-                rate0, rate1 = kin.direct_point_rates_of([
-                    (pose0, twist0, iA, pA, iB, pB, n),
-                    (pose1, twist1, [iA[j] for j in moved], p1A, [iB[j] for j in moved], p1B, n1)])
-                drift[moved] = (rate1 - rate0[moved]) / h
+                drift = kin.feature_drift(bodies, O1, V1, jA, jB, pA, pB, n, np.array(moved, dtype=np.intp),
+                                          p1A, p1B, n1, h)
         labels = [self._label_of(key, e[3], e[2]) for key, e in zip(keys, feats)]
         return d, J, drift, labels, fslots
 

@@ -5,6 +5,7 @@ tunnelling guard's bounds (see :mod:`vfi_drake.constraints.scene_collision`)."""
 from __future__ import annotations
 
 import functools
+import operator
 
 import numpy as np
 from pydrake.geometry import Box, Capsule, Convex, Cylinder, Mesh, Sphere
@@ -12,11 +13,14 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex
 
 from vfi_drake.core.geometry import cross
-from vfi_drake.core.feature_row_kernel import feature_rows_kernel, warm_up as warm_up_feature_rows
+from vfi_drake.core.feature_row_kernel import feature_drift_kernel, feature_rows_kernel, warm_up as warm_up_feature_rows
 from vfi_drake.core.kinematics import FrameKinematics
 from vfi_drake.core.rate_kernel import point_rates_kernel, warm_up as warm_up_rates
 from vfi_drake.core.row_kernel import NO_BIAS, normal_rows_kernel, warm_up as warm_up_rows, witness_rows_kernel
 from vfi_drake.core.shape_features import ConvexCore, box_core, capsule_core, cylinder_core, polytope_core, sphere_core
+
+
+_COEFFS = operator.methodcaller("get_coeffs")
 
 
 def witness_jump(w0, w1, tol: float) -> bool:
@@ -165,6 +169,42 @@ class SceneKinematics:
             self._other = self.plant.CreateDefaultContext()
         self.plant.SetPositionsAndVelocities(self._other, np.concatenate((q, v)))  # one Drake call for both
         return self.body_motion(bodies, self._other)
+
+    def body_states_at(self, bodies: dict, q: np.ndarray, v: np.ndarray) -> tuple[dict, np.ndarray, np.ndarray]:
+        """The ``bodies`` (a dict by body index) at the state ``(q, v)`` on the context of
+        :meth:`body_motion_at`: per body index its 4×4 world pose (Drake's matrix), and, in the
+        dict's order, the origins (nb, 3) and twists ``[ω; v_o]`` (nb, 6) stacked for
+        :meth:`feature_drift`."""
+        if self._other is None:
+            self._other = self.plant.CreateDefaultContext()
+        ctx = self._other
+        self.plant.SetPositionsAndVelocities(ctx, np.concatenate((q, v)))  # one Drake call for both
+        bs = list(bodies.values())
+        ctxs = [ctx] * len(bs)
+        mats = [X.GetAsMatrix4() for X in map(self.plant.EvalBodyPoseInWorld, ctxs, bs)]
+        V = np.array([*map(_COEFFS, map(self.plant.EvalBodySpatialVelocityInWorld, ctxs, bs))], dtype=float)
+        O = np.array([X[:3, 3] for X in mats], dtype=float).reshape(-1, 3)
+        return dict(zip(bodies, mats)), O, V.reshape(-1, 6)
+
+    def feature_drift(self, bodies: dict, O1: np.ndarray, V1: np.ndarray, jA: np.ndarray, jB: np.ndarray,
+                      pA: np.ndarray, pB: np.ndarray, n: np.ndarray, moved: np.ndarray, p1A: np.ndarray,
+                      p1B: np.ndarray, n1: np.ndarray, h: float) -> np.ndarray:
+        """The finite-difference drift ``(rate₁ − rate₀)/h`` of the features ``moved`` (0 for the
+        others): ``rate₀`` at the owner's state from the plant's twists of ``bodies`` (a dict by
+        body index; their origins from this cache, the same numbers as the plant's poses),
+        ``rate₁`` from :meth:`body_states_at`'s ``O1``, ``V1``; ``jA``, ``jB`` rows into
+        ``bodies``. One compiled call (:func:`~vfi_drake.core.feature_row_kernel.feature_drift_kernel`),
+        the values of :meth:`direct_point_rates_of` on both states and numpy's difference."""
+        kin = self._cache()
+        ctx = self.context
+        bs = list(bodies.values())
+        V0 = np.array([*map(_COEFFS, map(self.plant.EvalBodySpatialVelocityInWorld, [ctx] * len(bs), bs))],
+                      dtype=float).reshape(-1, 6)
+        O0 = kin.p[np.array([self._slot[b] for b in bodies], dtype=np.intp)]
+        c = np.ascontiguousarray
+        return feature_drift_kernel(O0, V0, O1, V1, c(jA, dtype=np.intp), c(jB, dtype=np.intp), c(pA, dtype=float),
+                                    c(pB, dtype=float), c(n, dtype=float), c(moved, dtype=np.intp),
+                                    c(p1A, dtype=float), c(p1B, dtype=float), c(n1, dtype=float), float(h))
 
     def body_motion(self, bodies, context=None) -> tuple[dict, dict]:
         """``(pose, twist)`` of ``bodies`` straight from the plant at the context's current state,

@@ -50,16 +50,57 @@ def feature_rows_kernel(s_A, s_B, p_A, p_B, n, R, p, J):
     return out
 
 
+@njit(cache=True)
+def _point_rate(O, V, a, b, pa0, pa1, pa2, pb0, pb1, pb2, n0, n1, n2):
+    """``n̂ᵀ(v_pA − v_pB)``, ``v_p = v_o + ω × (p − o)`` of bodies ``a``, ``b`` (origins ``O``,
+    twists ``V = [ω; v_o]``): :func:`vfi_drake.core.rate_kernel.point_rates_kernel`'s arithmetic."""
+    ra0, ra1, ra2 = pa0 - O[a, 0], pa1 - O[a, 1], pa2 - O[a, 2]
+    rb0, rb1, rb2 = pb0 - O[b, 0], pb1 - O[b, 1], pb2 - O[b, 2]
+    wa0, wa1, wa2 = V[a, 0], V[a, 1], V[a, 2]
+    wb0, wb1, wb2 = V[b, 0], V[b, 1], V[b, 2]
+    va0 = V[a, 3] + (wa1 * ra2 - wa2 * ra1)
+    va1 = V[a, 4] + (wa2 * ra0 - wa0 * ra2)
+    va2 = V[a, 5] + (wa0 * ra1 - wa1 * ra0)
+    vb0 = V[b, 3] + (wb1 * rb2 - wb2 * rb1)
+    vb1 = V[b, 4] + (wb2 * rb0 - wb0 * rb2)
+    vb2 = V[b, 5] + (wb0 * rb1 - wb1 * rb0)
+    # numpy's einsum sums a 3-vector's products as (x0 + x2) + x1 (its paired loop).
+    return (n0 * (va0 - vb0) + n2 * (va2 - vb2)) + n1 * (va1 - vb1)
+
+
+@njit(cache=True)
+def feature_drift_kernel(O0, V0, O1, V1, jA, jB, pA, pB, n, moved, p1A, p1B, n1, h):
+    """``drift (k,)``: the finite difference ``(rate₁ − rate₀)/h`` of the features ``moved[e]``
+    (0 for the others), ``rate₀`` of feature ``j``'s points ``pA[j]``, ``pB[j]`` and normal
+    ``n[j]`` at q (bodies ``jA[j]``, ``jB[j]`` with origins ``O0`` and twists ``V0``
+    (bodies, 6) ``[ω; v_o]``), ``rate₁`` of ``p1A[e]``, ``p1B[e]``, ``n1[e]`` at q + h v (the same
+    bodies' ``O1``, ``V1``). Each rate is ``point_rates_kernel``'s arithmetic, so the drift is
+    bit-identical to two ``direct_point_rates`` and numpy's difference."""
+    k = n.shape[0]
+    out = np.zeros(k)
+    for e in range(moved.shape[0]):
+        j = moved[e]
+        a, b = jA[j], jB[j]
+        r0 = _point_rate(O0, V0, a, b, pA[j, 0], pA[j, 1], pA[j, 2], pB[j, 0], pB[j, 1], pB[j, 2],
+                         n[j, 0], n[j, 1], n[j, 2])
+        r1 = _point_rate(O1, V1, a, b, p1A[e, 0], p1A[e, 1], p1A[e, 2], p1B[e, 0], p1B[e, 1], p1B[e, 2],
+                         n1[e, 0], n1[e, 1], n1[e, 2])
+        out[j] = (r1 - r0) / h
+    return out
+
+
 def warm_up() -> float:
-    """Compile (or load from numba's cache) the kernel with the argument types its caller gives
-    it; returns the seconds it took (0 when this process has it already)."""
-    if feature_rows_kernel.signatures:
+    """Compile (or load from numba's cache) the kernels with the argument types their caller
+    gives them; returns the seconds it took (0 when this process has them already)."""
+    if feature_rows_kernel.signatures and feature_drift_kernel.signatures:
         return 0.0
     t0 = time.perf_counter()
     s = np.zeros(1, dtype=np.intp)
     z = np.zeros((1, 3))
     feature_rows_kernel(s, s, z, z, z, np.zeros((1, 3, 3)), z, np.zeros((1, 6, 2)))
+    V = np.zeros((1, 6))
+    feature_drift_kernel(z, V, z, V, s, s, z, z, z, s, z, z, z, 1.0)
     return time.perf_counter() - t0
 
 
-__all__ = ["feature_rows_kernel", "warm_up"]
+__all__ = ["feature_rows_kernel", "feature_drift_kernel", "warm_up"]
