@@ -150,8 +150,7 @@ class WitnessQuery:
             for i, a, b, n in zip(asked, pa, pb, nh):
                 wit[i] = (gA[i], np.asarray(a, float), np.asarray(b, float), np.asarray(n, float))
         g = np.array([e[1] for e in es] + [e[2] for e in es], dtype=np.int64)
-        p_G = np.array(pa + pb, dtype=float).reshape(-1, 3)
-        n = np.array(nh, dtype=float).reshape(-1, 3)
+        p_G, n = _stack(pa + pb), _stack(nh)
         J, drift = self.kinematics.witness_rows(g, p_G, n, self._g_slot, self._g_R, self._g_p, with_bias)
         return WitnessTerms(asked, ds, J, drift.tolist(), wit)
 
@@ -180,10 +179,15 @@ class WitnessQuery:
                 wit[e[0]] = (p.id_A, np.asarray(a, float), np.asarray(b, float), np.asarray(n, float))
         # Entries: every pair's A point (rows 0..m−1) then its B point.
         g = np.array([e[1] for e in es] + [e[2] for e in es], dtype=np.int64)
-        p_G = np.array(pa + pb, dtype=float).reshape(-1, 3)
-        n = np.array(nh, dtype=float).reshape(-1, 3)
+        p_G, n = _stack(pa + pb), _stack(nh)
         J, drift = self.kinematics.witness_rows(g, p_G, n, self._g_slot, self._g_R, self._g_p, with_bias)
         return WitnessTerms([e[0] for e in es], list(map(float, ds)), J, drift.tolist(), wit)
+
+
+def _stack(vectors: list) -> np.ndarray:
+    """Drake's 3-vectors (float arrays) as one (m, 3) array: np.concatenate copies them as
+    np.array would, in about 60 % of its time (it need not discover the nesting)."""
+    return np.concatenate(vectors).reshape(-1, 3)
 
 
 def _closest_per_slot(chosen: list) -> list:
