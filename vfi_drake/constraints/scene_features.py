@@ -193,7 +193,8 @@ class FeatureRows:
                 p1A, p1B, n1 = _gather(g1, ("p_A", "p_B", "n"))
                 drift = kin.feature_drift(bodies, O1, V1, jA, jB, pA, pB, n, np.array(moved, dtype=np.intp),
                                           p1A, p1B, n1, h)
-        labels = [self._label_of(key, e[3], e[2]) for key, e in zip(keys, feats)]
+        known = self._labels.get  # a label is never empty: `or` computes only the missing ones
+        labels = [known(key) or self._label_of(key, e[3], e[2]) for key, e in zip(keys, feats)]
         return d, J, drift, labels, fslots
 
     def _label_of(self, key: tuple, f, j: int) -> str:

@@ -84,6 +84,9 @@ class WitnessQuery:
         ordered = [(a, b) if a.get_value() < b.get_value() else (b, a) for a, b in slot_gids]
         self._gid_A, self._gid_B = [a for a, _ in ordered], [b for _, b in ordered]
         self._ix = [(i, gidx.get(a.get_value(), -1), gidx.get(b.get_value(), -1)) for i, (a, b) in enumerate(ordered)]
+        #: Per slot, the stacked-array indices of its A and B geometries (as ``_ix``), for array indexing.
+        self._ia = np.array([e[1] for e in self._ix], dtype=np.int64)
+        self._ib = np.array([e[2] for e in self._ix], dtype=np.int64)
         # The cull's per-geometry balls ((c, r) in the geometry frame holding it; none: always asked)
         # and per slot the geometry whose motion is bounded (the smaller ball) and the other one.
         balls = balls or {}
@@ -144,12 +147,14 @@ class WitnessQuery:
             return WitnessTerms([], [], np.zeros((0, self.kinematics.plant.num_velocities())), [], wit)
         if len(keep) < len(ps):
             ps, ds, asked = [ps[j] for j in keep], [ds[j] for j in keep], [asked[j] for j in keep]
-        es = [self._ix[i] for i in asked]
+            at = np.array(asked, dtype=np.intp)
+        elif slots is not None:
+            at = np.array(asked, dtype=np.intp)
         pa, pb, nh = list(map(_P_ACA, ps)), list(map(_P_BCB, ps)), list(map(_NHAT, ps))
         if witness:
             for i, a, b, n in zip(asked, pa, pb, nh):
                 wit[i] = (gA[i], np.asarray(a, float), np.asarray(b, float), np.asarray(n, float))
-        g = np.array([e[1] for e in es] + [e[2] for e in es], dtype=np.int64)
+        g = np.concatenate((self._ia[at], self._ib[at]))  # every pair's A geometry, then its B geometry
         p_G, n = _stack(pa + pb), _stack(nh)
         J, drift = self.kinematics.witness_rows(g, p_G, n, self._g_slot, self._g_R, self._g_p, with_bias)
         return WitnessTerms(asked, ds, J, drift.tolist(), wit)
