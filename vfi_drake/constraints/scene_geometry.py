@@ -21,6 +21,7 @@ from vfi_drake.core.shape_features import ConvexCore, box_core, capsule_core, cy
 
 
 _COEFFS = operator.methodcaller("get_coeffs")
+_EYE4 = np.eye(4)
 
 
 def witness_jump(w0, w1, tol: float) -> bool:
@@ -110,7 +111,7 @@ class SceneKinematics:
     def slot_pose(self, i: int) -> np.ndarray:
         """4×4 world pose of the body in slot ``i`` (:meth:`slot`)."""
         kin = self._cache()
-        X = np.eye(4)
+        X = _EYE4.copy()  # np.eye(4)'s values, without its Python wrapper
         X[:3, :3], X[:3, 3] = kin.R[i], kin.p[i]
         return X
 

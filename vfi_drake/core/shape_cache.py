@@ -105,11 +105,15 @@ class FeatureCache:
             self._entries[key] = (core_A, core_B, max_distance, pose, ids)
         if shifted is None:
             return features_at(core_A, X_WA, core_B, X_WB, ids, max_distance, ids_sorted=True)[0]
-        # np.array stacks the two 4×4 poses as np.stack does, without its wrapper's cost.
-        f0, f1 = features_at(core_A, np.array([X_WA, shifted[0]], dtype=float), core_B,
-                             np.array([X_WB, shifted[1]], dtype=float), ids,
+        # np.concatenate stacks the two 4×4 poses as np.stack does, without its wrapper's cost.
+        f0, f1 = features_at(core_A, _pair(X_WA, shifted[0]), core_B, _pair(X_WB, shifted[1]), ids,
                              [max_distance, np.inf], ids_sorted=True)
         return f0, f1
+
+
+def _pair(X0: np.ndarray, X1: np.ndarray) -> np.ndarray:
+    """Two 4×4 poses stacked (2, 4, 4), C-ordered float."""
+    return np.concatenate((X0, X1), axis=0, dtype=float).reshape(2, 4, 4)
 
 
 __all__ = ["FeatureCache", "MARGIN", "relative_pose", "motion_bound"]
