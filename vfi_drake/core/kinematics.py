@@ -250,12 +250,12 @@ class FrameKinematics:
     def update(self, context: Any, bias: bool = True, v: np.ndarray | None = None) -> None:
         """Recompute every body's pose, Jacobian, velocity and (``bias``) bias acceleration.
 
-        ``bias=False`` defers the bias accelerations (one ``CalcSpatialAccelerationsFromVdot``,
-        the most expensive call here) until something asks for them (:meth:`vector_states`,
-        :meth:`state`, ``vector_motion(rates=True)``, the ``A_bias`` attribute): first-order
-        (velocity-level) control never does. ``context`` must then be left unchanged until the
-        next update. ``v``: the context's velocities, when the caller has them (saves reading
-        them back).
+        ``bias=False`` defers the bias accelerations until something asks for them
+        (:meth:`vector_states`, :meth:`state`, ``vector_motion(rates=True)``, the ``A_bias``
+        attribute): first-order (velocity-level) control without a discrete-time correction never
+        does. Where they come from Drake (no twist identity, :attr:`bias_from_twists`),
+        ``context`` must then be left unchanged until the next update. ``v``: the context's
+        velocities, when the caller has them (saves reading them back).
         """
         plant = self.plant
         m = len(self._bodies)
