@@ -43,17 +43,24 @@ def relative_motion_kernel(XA, XB, R0, p0, c, r, has0):
         p[i] = XB[0, i] * (XA[0, 3] - XB[0, 3]) + XB[1, i] * (XA[1, 3] - XB[1, 3]) + XB[2, i] * (XA[2, 3] - XB[2, 3])
     if not has0:
         return R, p, np.inf
+    return R, p, _motion_bound(R, p, R0, p0, c, r)
+
+
+@njit(cache=True)
+def _motion_bound(Rr, pr, R0, p0, c, r):
+    """δ: how far any point of the ball ``c``, ``r`` moved between the relative poses ``(R0, p0)``
+    and ``(Rr, pr)`` (:func:`~vfi_drake.core.shape_cache.motion_bound`)."""
     tr = 0.0
     for i in range(3):
         for j in range(3):
-            tr += R0[i, j] * R[i, j]
+            tr += R0[i, j] * Rr[i, j]
     spin = math.sqrt(max(3.0 - tr, 0.0) + 1e-12)
     mm = 0.0
     for i in range(3):
-        mi = ((R[i, 0] - R0[i, 0]) * c[0] + (R[i, 1] - R0[i, 1]) * c[1] + (R[i, 2] - R0[i, 2]) * c[2]
-              + p[i] - p0[i])
+        mi = ((Rr[i, 0] - R0[i, 0]) * c[0] + (Rr[i, 1] - R0[i, 1]) * c[1] + (Rr[i, 2] - R0[i, 2]) * c[2]
+              + pr[i] - p0[i])
         mm += mi * mi
-    return R, p, math.sqrt(mm) + spin * r
+    return math.sqrt(mm) + spin * r
 
 
 @njit(cache=True)
@@ -140,17 +147,7 @@ def edge_candidates_kernel(XA, XB, edgesA, edgesB, radA, radB, ballA, ballB, far
 def _reading_bound(Rr, pr, R0, p0, c, r, d0):
     """``d0 − δ``: what a distance of ``d0`` at the relative pose ``(R0, p0)`` still guarantees at
     ``(Rr, pr)`` (δ as in :func:`relative_motion_kernel`, about the ball ``c``, ``r``)."""
-    tr = 0.0
-    for i in range(3):
-        for j in range(3):
-            tr += R0[i, j] * Rr[i, j]
-    spin = math.sqrt(max(3.0 - tr, 0.0) + 1e-12)
-    mm = 0.0
-    for i in range(3):
-        mi = ((Rr[i, 0] - R0[i, 0]) * c[0] + (Rr[i, 1] - R0[i, 1]) * c[1] + (Rr[i, 2] - R0[i, 2]) * c[2]
-              + pr[i] - p0[i])
-        mm += mi * mi
-    return d0 - (math.sqrt(mm) + spin * r)
+    return d0 - _motion_bound(Rr, pr, R0, p0, c, r)
 
 
 @njit(cache=True)

@@ -101,18 +101,25 @@ def body_rows_kernel(J_origin, v, slots, A):
     """``(VO, A_out)`` (each (slots of J_origin, 6), zero but on the rows ``slots``): the velocity
     fields at the world origin ``J_origin[s] v`` and the bias accelerations ``A`` (len(slots), 6)
     of the bodies ``slots`` (``FrameKinematics.body_motion``)."""
-    m1, nv = J_origin.shape[0], v.shape[0]
+    m1 = J_origin.shape[0]
     VO = np.zeros((m1, 6))
     A_out = np.zeros((m1, 6))
     for e in range(slots.shape[0]):
         s = slots[e]
+        _velocity_field_row(J_origin, s, v, VO)
         for r in range(6):
-            acc = 0.0
-            for c in range(nv):
-                acc += J_origin[s, r, c] * v[c]
-            VO[s, r] = acc
             A_out[s, r] = A[e, r]
     return VO, A_out
+
+
+@njit(cache=True)
+def _velocity_field_row(J_origin, s, v, VO):
+    """``VO[s] = J_origin[s] v``, the body's velocity field at the world origin."""
+    for r in range(6):
+        acc = 0.0
+        for c in range(v.shape[0]):
+            acc += J_origin[s, r, c] * v[c]
+        VO[s, r] = acc
 
 
 @njit(cache=True)
@@ -183,16 +190,12 @@ def twist_bias_kernel(J_origin, v, p, count, A):
 def twist_rows_kernel(J_origin, v, p, slots):
     """:func:`body_rows_kernel` with the bias accelerations of the bodies ``slots`` from their
     twists (:func:`_twist_bias_row`) instead of Drake's."""
-    m1, nv = J_origin.shape[0], v.shape[0]
+    m1 = J_origin.shape[0]
     VO = np.zeros((m1, 6))
     A_out = np.zeros((m1, 6))
     for e in range(slots.shape[0]):
         s = slots[e]
-        for r in range(6):
-            acc = 0.0
-            for c in range(nv):
-                acc += J_origin[s, r, c] * v[c]
-            VO[s, r] = acc
+        _velocity_field_row(J_origin, s, v, VO)
         _twist_bias_row(J_origin, s, v, p, A_out, s)
     return VO, A_out
 
