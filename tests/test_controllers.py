@@ -337,3 +337,36 @@ def test_screen_with_exact_curvatures_or_bounds_gives_the_same_commands(monkeypa
     assert len(cmds["exact"]) > 200
     np.testing.assert_array_equal(cmds["exact"], cmds["bounds"])
     np.testing.assert_array_equal(cmds["exact"], cmds["none"])
+
+
+def test_velocity_controller_starts_osqp_at_its_velocity():
+    """QpConfig.warm_start: Drake's OSQP gets the controlled joints' velocity (in closed loop the
+    last command) as its start, and the command is the cold start's to OSQP's accuracy."""
+    import dataclasses
+
+    s = load_scenario("cup_on_table")
+    plant = make_controller_plant(s)
+    commands, guesses = {}, []
+    for warm in (True, False):
+        cfg = dataclasses.replace(s.controller, qp=dataclasses.replace(s.controller.qp, warm_start=warm))
+        ctrl = make_controller("velocity", plant, cfg, s.controlled_joints, s)
+        main = ctrl._solvers.main
+        real = main._solver
+
+        class Spy:
+            def Solve(self, prog, guess, options):
+                guesses.append((warm, None if guess is None else np.array(guess)))
+                return real.Solve(prog, guess, options)
+
+        main._solver = Spy()
+        ctx = ctrl.CreateDefaultContext()
+        v = np.zeros(15)
+        cols = [plant.GetJointByName(j).velocity_start() for j in s.controlled_joints]
+        v[cols] = np.linspace(-0.02, 0.02, len(cols))
+        ctrl.GetInputPort("state").FixValue(ctx, np.concatenate([s.initial_q(), v]))
+        commands[warm] = ctrl.GetOutputPort("command").Eval(ctx).copy()
+        assert ctrl.GetOutputPort("status").Eval(ctx)[0] == STATUS_OK
+    first_warm = next(g for w, g in guesses if w)
+    np.testing.assert_array_equal(first_warm, v[cols])
+    assert all(g is None for w, g in guesses if not w)
+    np.testing.assert_allclose(commands[True], commands[False], atol=1e-5)

@@ -184,3 +184,53 @@ def test_violation_compiled_loop_gives_the_numpy_residual():
             expect = max(want, float(np.maximum(lb - u, u - ub).max())) if box else want
             assert got == expect
             assert violated == ([int(i) for i in np.flatnonzero(res > tol)] if want > tol else [])
+
+
+class _SpySolver:
+    """Drake's OSQP behind a recorder of the guess it gets and the iterations it takes."""
+
+    def __init__(self, solver):
+        self._solver, self.calls = solver, []
+
+    def Solve(self, prog, guess, options):
+        result = self._solver.Solve(prog, guess, options)
+        self.calls.append((None if guess is None else np.array(guess), result.get_solver_details().iter))
+        return result
+
+
+def test_warm_start_starts_osqp_at_the_guess_and_gives_the_same_solution():
+    # Consecutive control steps: each QP a small change of the last, the guess the last solution,
+    # the rows inactive near it (as a control step's rows mostly are).
+    rng = np.random.default_rng(3)
+    H, f, A, b, lb, ub = random_feasible_qp(rng, 15, True)
+    u0 = np.linalg.solve(H, -f)
+    b, lb, ub = A @ u0 + 2.0, u0 - 1.0, u0 + 1.0
+    cold, warm = VfiQp(N, QpConfig(warm_start=False)), VfiQp(N, QpConfig())
+    cold._solver, warm._solver = _SpySolver(cold._solver), _SpySolver(warm._solver)
+    last, given = np.zeros(N), []
+    for _ in range(20):
+        given.append(last)
+        f = f + 0.02 * rng.standard_normal(N)
+        r_cold = cold.solve(H, f, A, b, lb, ub, initial_guess=last)
+        r_warm = warm.solve(H, f, A, b, lb, ub, initial_guess=last)
+        assert r_cold.success and r_warm.success
+        np.testing.assert_allclose(r_warm.u, r_cold.u, atol=1e-6)
+        last = r_warm.u
+    assert all(g is None for g, _ in cold._solver.calls)  # warm_start=False: OSQP starts at zero
+    assert all(np.array_equal(g, u) for (g, _), u in zip(warm._solver.calls, given, strict=True))
+    iters_cold = sum(i for _, i in cold._solver.calls)
+    iters_warm = sum(i for _, i in warm._solver.calls)
+    assert iters_warm < iters_cold, (iters_warm, iters_cold)
+    assert all(w <= c for (_, w), (_, c) in zip(warm._solver.calls, cold._solver.calls))
+
+
+def test_bad_initial_guess_is_a_clear_error():
+    rng = np.random.default_rng(3)
+    H, f, A, b, lb, ub = random_feasible_qp(rng, 15, True)
+    qp = VfiQp(N)
+    with pytest.raises(ValueError, match="initial_guess"):
+        qp.solve(H, f, A, b, lb, ub, initial_guess=np.full(N, np.nan))
+    with pytest.raises(ValueError, match="initial_guess"):
+        qp.solve(H, f, A, b, lb, ub, initial_guess=np.zeros(N + 1))
+    with pytest.raises(ConfigError, match="warm_start"):
+        QpConfig(warm_start="yes")

@@ -155,7 +155,9 @@ class StepQp:
     ``gains``, the moving ones as they are) are the controller's callbacks. The stages write ``diag``. ``hierarchy``: the priority levels when the task has
     more than one (``H``, ``f`` are then the first level's); every solve of the QP proper then
     solves them in turn (:func:`~vfi_drake.control.priorities.solve_hierarchy`), the fallback
-    commands optimise the first level only.
+    commands optimise the first level only. ``initial_guess``: where a solver that takes one
+    starts the QP proper (``QpConfig.warm_start``; velocity: the controlled joints' current
+    velocity, the last command in closed loop); the curvature re-check starts from ``u₁``.
     """
 
     H: np.ndarray
@@ -177,6 +179,7 @@ class StepQp:
     curvature_screen: Callable[[np.ndarray], "CurvatureScreen | None"] | None = None
     static_rows_at: Callable[[VfiGains], tuple[np.ndarray, np.ndarray]] | None = None
     hierarchy: tuple[PriorityLevel, ...] = ()
+    initial_guess: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -224,13 +227,16 @@ def run_stages(stages: Sequence[Stage], qp: StepQp) -> Attempt:
     return attempt
 
 
-def _solve_rows(qp: StepQp, A, b, lb, ub, description: str, curvature: bool = False) -> QpResult:
-    """The QP proper against rows ``A u ≤ b`` in ``lb ≤ u ≤ ub``: one solve, or one per priority level."""
+def _solve_rows(qp: StepQp, A, b, lb, ub, description: str, curvature: bool = False,
+                initial_guess: np.ndarray | None = None) -> QpResult:
+    """The QP proper against rows ``A u ≤ b`` in ``lb ≤ u ≤ ub``: one solve, or one per priority
+    level; ``initial_guess`` (default: ``qp.initial_guess``) where a solver that takes one starts."""
     if len(qp.hierarchy) > 1:
         return solve_hierarchy(qp.hierarchy, lambda k: qp.solvers.level(k, curvature), A, b, lb, ub, description,
                                qp.config.qp.tolerance)
     solver = qp.solvers.curvature if curvature else qp.solvers.main
-    return solver.solve(qp.H, qp.f, A, b, lb, ub, description=description)
+    guess = qp.initial_guess if initial_guess is None else initial_guess
+    return solver.solve(qp.H, qp.f, A, b, lb, ub, description=description, initial_guess=guess)
 
 
 def _solve(qp: StepQp, lb, ub) -> QpResult:
@@ -337,7 +343,7 @@ def curvature_at_command(qp: StepQp, attempt: Attempt) -> Attempt | None:
     b_t[~broken] = 1.0
     A2, b2 = np.vstack([A, A_t]), np.concatenate([b, b_t])
     res = _solve_rows(qp, A2, b2, attempt.lb, attempt.ub, f"{2 * A.shape[0]} VFI rows (curvature at the command)",
-                      curvature=True)
+                      curvature=True, initial_guess=u1)
     diag = qp.diag
     diag.solve_time_s += res.solve_time_s
     diag.solver_status, diag.max_violation = res.status, res.max_violation

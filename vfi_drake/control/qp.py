@@ -106,6 +106,7 @@ class QpConfig:
     max_iter: int = 20000
     tolerance: float = 1e-6
     retry_solver: Literal["clarabel", "none"] = "clarabel"
+    warm_start: bool = True
 
     def __post_init__(self) -> None:
         require(self.solver in SOLVERS, "solver", self.solver, f"must be one of {SOLVERS}")
@@ -114,6 +115,7 @@ class QpConfig:
         require_positive("tolerance", self.tolerance)
         require(self.retry_solver in ("clarabel", "none"), "retry_solver", self.retry_solver,
                 "must be one of ['clarabel', 'none']")
+        require(isinstance(self.warm_start, bool), "warm_start", self.warm_start, "must be True or False")
 
 
 @dataclass
@@ -226,11 +228,13 @@ class VfiQp:
     # ------------------------------------------------------------ solving
 
     def solve(self, H: np.ndarray, f: np.ndarray, A: np.ndarray, b: np.ndarray,
-              lb: np.ndarray | None = None, ub: np.ndarray | None = None, description: str = "VFI rows") -> QpResult:
+              lb: np.ndarray | None = None, ub: np.ndarray | None = None, description: str = "VFI rows",
+              initial_guess: np.ndarray | None = None) -> QpResult:
         """Solve ``min ½uᵀHu + fᵀu s.t. A u ≤ b (, lb ≤ u ≤ ub)`` and verify the solution;
         on failure try ``retry_solver`` (the status then reads ``"<retry status> (after <first
-        status>)"``)."""
-        first = self._solve_once(H, f, A, b, lb, ub, description)
+        status>)"``). ``initial_guess`` (``n`` values): where Drake's OSQP starts when
+        ``QpConfig.warm_start`` (the other backends take no guess)."""
+        first = self._solve_once(H, f, A, b, lb, ub, description, initial_guess)
         if first.success or self._retry is None:
             return first
         second = self._retry.solve(H, f, A, b, lb, ub, description)
@@ -239,7 +243,7 @@ class VfiQp:
         out.solve_time_s = first.solve_time_s + second.solve_time_s
         return out
 
-    def _solve_once(self, H, f, A, b, lb, ub, description) -> QpResult:
+    def _solve_once(self, H, f, A, b, lb, ub, description, initial_guess=None) -> QpResult:
         rows = A.shape[0]
         bounds = lb is not None
         if rows != self._rows or bounds != self._has_bounds:
@@ -250,8 +254,13 @@ class VfiQp:
             self._sync(H, f, A, b, lb, ub)
             self._synced = True
             if solver == "osqp":
+                guess = None
+                if initial_guess is not None and self.config.warm_start:
+                    guess = np.asarray(initial_guess, dtype=float)
+                    if guess.shape != (self.n,) or not is_finite(guess):
+                        raise ValueError(f"VfiQp.solve: initial_guess must be {self.n} finite values, got {guess!r}")
                 with _quiet_c_stdout():
-                    result = self._solver.Solve(self._prog, None, self._options)
+                    result = self._solver.Solve(self._prog, guess, self._options)
             else:
                 result = self._solver.Solve(self._prog, None, self._options)
             # The program's only variables are u, in order: its x is u (GetSolution's lookup

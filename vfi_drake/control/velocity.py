@@ -81,7 +81,8 @@ class VfiVelocityController(VfiControllerBase):
 
         qp = StepQp(H, f, A, b, names, self._moving_mask(blocks), lb, ub, cfg, self._solvers, diag,
                     constrained=self.constrained, speed_limit=self._speed, dt=self._dt,
-                    rows_at_command=rows_at_command, curvature_screen=curvature_screen, hierarchy=hierarchy)
+                    rows_at_command=rows_at_command, curvature_screen=curvature_screen, hierarchy=hierarchy,
+                    initial_guess=v[self._cols])
         attempt = run_stages(VELOCITY_STAGES, qp)
         command = np.zeros(self._nv)
         command[self._cols] = attempt.command
