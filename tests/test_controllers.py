@@ -218,8 +218,8 @@ def test_lemma1_report_and_solver_accuracy(monkeypatch):
     solves = []
     solve = qp_module.VfiQp.solve
 
-    def recording(self, H, f, A, b, lb=None, ub=None, description="VFI rows"):
-        result = solve(self, H, f, A, b, lb, ub, description)
+    def recording(self, H, f, A, b, lb=None, ub=None, description="VFI rows", initial_guess=None):
+        result = solve(self, H, f, A, b, lb, ub, description, initial_guess)
         solves.append((self.config, *(None if m is None else np.array(m, float) for m in (H, f, A, b, lb, ub)),
                        result.u.copy(), result.success))
         return result
@@ -370,3 +370,46 @@ def test_velocity_controller_starts_osqp_at_its_velocity():
     np.testing.assert_array_equal(first_warm, v[cols])
     assert all(g is None for w, g in guesses if not w)
     np.testing.assert_allclose(commands[True], commands[False], atol=1e-5)
+
+
+def test_torque_command_is_eq4_at_the_step_state():
+    """τ = n + M q̈ (eq. 4), whichever way it is computed: the plant's forward dynamics under
+    the command give the QP's accelerations on the controlled joints."""
+    s = load_scenario("cup_on_table_torque")
+    plant = make_controller_plant(s)
+    ctrl = make_controller("torque", plant, s.controller, s.controlled_joints, s)
+    assert ctrl._one_pass  # gravity is the Poppy plant's only force element
+    ctx = ctrl.CreateDefaultContext()
+    rng = np.random.default_rng(5)
+    pctx = plant.CreateDefaultContext()
+    cols = [plant.GetJointByName(j).velocity_start() for j in s.controlled_joints]
+    B = plant.MakeActuationMatrix()
+    for _ in range(3):
+        x = np.concatenate([s.initial_q() + rng.uniform(-0.05, 0.05, 15), rng.uniform(-0.3, 0.3, 15)])
+        ctrl.GetInputPort("state").FixValue(ctx, x)
+        tau = ctrl.GetOutputPort("command").Eval(ctx)
+        diag = ctrl.GetOutputPort("diagnostics").Eval(ctx)
+        plant.SetPositionsAndVelocities(pctx, x)
+        M = plant.CalcMassMatrix(pctx)
+        n = plant.CalcBiasTerm(pctx) - plant.CalcGravityGeneralizedForces(pctx)
+        vdot = np.linalg.solve(M, B @ tau - n)
+        np.testing.assert_allclose(vdot[cols], diag.u, atol=1e-8)
+
+
+def test_one_pass_inverse_dynamics_only_where_gravity_is_the_only_force_element():
+    from types import SimpleNamespace
+
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import MultibodyForces, RevoluteSpring
+
+    from chains import add_chain
+
+    for spring in (False, True):
+        plant = MultibodyPlant(0.0)
+        joints = add_chain(plant)
+        if spring:
+            plant.AddForceElement(RevoluteSpring(joints[2], 0.3, 5.0))
+        plant.Finalize()
+        probe = SimpleNamespace(_plant=plant, _forces=MultibodyForces(plant))
+        # A spring's torque would be compensated by the one pass, which eq. (4) does not ask.
+        assert VfiTorqueController._check_inverse_dynamics(probe) is (not spring)

@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import MultibodyForces
 
 from vfi_drake.constraints.base import BuildContext
 from vfi_drake.control.base import ControlStep, VfiControllerBase
@@ -44,16 +45,42 @@ class VfiTorqueController(VfiControllerBase):
         self._B = plant.MakeActuationMatrix()
         self._hold_q = None if hold_positions is None else np.asarray(hold_positions, float).copy()
         self._held_for = None  # the _hold_q that _held (its held joints' entries) was taken from
+        self._forces = MultibodyForces(plant)
+        self._one_pass = self._check_inverse_dynamics()
 
     def _command_size(self) -> int:
         return self._plant.num_actuators()
 
-    def _dynamics(self, q, v):
-        """Mass matrix and ``n = C(q,v)v − τ_g`` of eq. (4) (Drake: ``M v̇ + C v = τ_g + τ``)."""
-        ctx = self._plant_context
-        M = self._plant.CalcMassMatrix(ctx)
-        n = self._plant.CalcBiasTerm(ctx) - self._plant.CalcGravityGeneralizedForces(ctx)
-        return M, n
+    def _computed_torque(self, qdd: np.ndarray) -> np.ndarray:
+        """Eq. (4), ``τ = n + M q̈`` with ``n = C(q,v)v − τ_g`` (Drake: ``M v̇ + C v = τ_g + τ``),
+        at the state of the controller's context. Where gravity is the plant's only force
+        element (:meth:`_check_inverse_dynamics`) that is Drake's inverse dynamics with the force
+        elements' contribution as applied forces: one pass over the tree and one for gravity
+        (~13 µs) instead of the mass matrix, the bias term and gravity (~26 µs)."""
+        plant, ctx = self._plant, self._plant_context
+        if self._one_pass:
+            plant.CalcForceElementsContribution(ctx, self._forces)
+            return plant.CalcInverseDynamics(ctx, qdd, self._forces)
+        M = plant.CalcMassMatrix(ctx)
+        n = plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx)
+        return n + M @ qdd
+
+    def _check_inverse_dynamics(self) -> bool:
+        """Whether :meth:`_computed_torque`'s one pass is eq. (4): gravity is the plant's only
+        force element (a spring or bushing would be compensated too), and at a random state and
+        acceleration it gives ``C v − τ_g + M q̈`` to rounding."""
+        plant = self._plant
+        if plant.num_force_elements() != 1:
+            return False
+        ctx = plant.CreateDefaultContext()
+        rng = np.random.default_rng(4)
+        plant.SetPositions(ctx, plant.GetPositions(ctx) + rng.uniform(-0.5, 0.5, plant.num_positions()))
+        plant.SetVelocities(ctx, rng.uniform(-1.0, 1.0, plant.num_velocities()))
+        qdd = rng.uniform(-1.0, 1.0, plant.num_velocities())
+        ref = plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx) + plant.CalcMassMatrix(ctx) @ qdd
+        plant.CalcForceElementsContribution(ctx, self._forces)
+        got = plant.CalcInverseDynamics(ctx, qdd, self._forces)
+        return bool(np.allclose(got, ref, rtol=1e-9, atol=1e-9 * (1.0 + float(np.max(np.abs(ref))))))
 
     def _hold_acceleration(self, q, v) -> np.ndarray:
         if self._hold_q is None:
@@ -68,7 +95,6 @@ class VfiTorqueController(VfiControllerBase):
         cfg = self.config
         t0 = time.perf_counter()
         ev = self._evaluate(q, v)
-        M, n_bias = self._dynamics(q, v)
         t1 = time.perf_counter()
         cols, unc = self._cols, self._unc
         a_unc = self._hold_acceleration(q, v)
@@ -108,8 +134,7 @@ class VfiTorqueController(VfiControllerBase):
         qdd = np.zeros(self._nv)
         qdd[cols] = attempt.command
         qdd[unc] = a_unc
-        tau = n_bias + M @ qdd  # eq. (4)
-        command = self._B.T @ tau
+        command = self._B.T @ self._computed_torque(qdd)  # eq. (4)
         return self._finish(diag, attempt, command, A, b, names, measure, limit, (t0, t1, t2))
 
     def _moving_target_objective(self, task, v, a_unc, A_full, b, vc):
