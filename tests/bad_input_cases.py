@@ -100,6 +100,8 @@ CASES: list[Case] = [
     Case("unknown solver", "`qp: {solver: gurobi}`", "scenario.controller.qp.solver = 'gurobi': must be one of ['osqp', 'clarabel', 'osqp_persistent', 'daqp']", lambda d: ctrl(d).__setitem__("qp", {"solver": "gurobi"})),
     Case("unknown retry solver", "`qp: {retry_solver: gurobi}`", "scenario.controller.qp.retry_solver = 'gurobi': must be one of ['clarabel', 'none']",
          lambda d: ctrl(d).__setitem__("qp", {"retry_solver": "gurobi"})),
+    Case("non-boolean warm start", "`qp: {warm_start: 'yes'}`", "scenario.controller.qp.warm_start = 'yes': must be true or false",
+         lambda d: ctrl(d).__setitem__("qp", {"warm_start": "yes"})),
     Case("negative feature-row count", "`scene_collision` `feature_rows: -1`", 'scenario.controller.constraints[7].feature_rows = -1: must be an integer >= 0',
          lambda d: ctrl(d)["constraints"].append(scene(feature_rows=-1))),
     Case("non-integer feature-row count", "`scene_collision` `feature_rows: 2.5`", 'scenario.controller.constraints[7].feature_rows = 2.5: must be an integer',
