@@ -99,6 +99,15 @@ class QpConfig:
     campaign episode 103 of 251 steps hit ``max_iter`` — while Clarabel (interior point) solved
     each of those QPs in under a millisecond. ``max_iter`` bounds what a stalled first attempt
     costs.
+
+    ``warm_start``: Drake's OSQP starts from the caller's guess (:meth:`VfiQp.solve`'s
+    ``initial_guess``; the velocity controller's is its current velocity, which is the last
+    command in closed loop, and the curvature re-check's the first solution) instead of zero:
+    ADMM then needs fewer iterations when consecutive steps' solutions lie close together
+    (``tests/test_qp.py::test_warm_start_starts_osqp_at_the_guess_and_gives_the_same_solution``),
+    and the solution moves within OSQP's accuracy (``eps``), never beyond ``tolerance``. The
+    other backends take no guess (daqp is exact; ``osqp_persistent`` warm starts from its own
+    workspace).
     """
 
     solver: SolverName = "osqp"
