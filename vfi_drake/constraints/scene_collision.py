@@ -221,8 +221,11 @@ class SceneCollisionConstraint(Constraint):
         self._X_BG = {g: inspector.GetPoseInFrame(g) for r in rows for g in r[:2]}
         self._R_BG = {g: X.rotation().matrix() for g, X in self._X_BG.items()}
         self._p_BG = {g: X.translation() for g, X in self._X_BG.items()}
+        # The rows at the step's state copy the controller's kinematics of the same bodies
+        # (StepState.kinematics, SceneKinematics.share); moving obstacles' constraints keep their own.
         self.kinematics = SceneKinematics(plant, self._plant_context,
-                                          [b for b in self._gid_body.values() if b is not None])
+                                          [b for b in self._gid_body.values() if b is not None],
+                                          source_plant=None if self.covers_moving else controller_plant)
         #: Per geometry of a plant body: (its body's kinematics slot, R_BG, p_BG).
         self._point_info = {g: (self.kinematics.slot(self._gid_body[g]), self._R_BG[g], self._p_BG[g])
                             for g in self._X_BG if g not in self._obstacle}
@@ -260,15 +263,19 @@ class SceneCollisionConstraint(Constraint):
     def pairs(self):
         return []
 
-    def set_state(self, q: np.ndarray, v: np.ndarray | None = None, t: float | None = None) -> None:
+    def set_state(self, q: np.ndarray, v: np.ndarray | None = None, t: float | None = None, shared=None) -> None:
         """Set the scene model's state (same q/v indexing as the controller plant) and, for
-        moving obstacles, its time."""
+        moving obstacles, its time. ``shared``: a kinematics cache of the controller plant that may
+        be at this state (``StepState.kinematics``), whose arrays the scene's then copies
+        (:meth:`~vfi_drake.constraints.scene_geometry.SceneKinematics.share`)."""
         if v is None:
             self.plant.SetPositions(self._plant_context, q)
             self.plant.SetVelocities(self._plant_context, np.zeros(self.plant.num_velocities()))
         else:  # one Drake call for both (the same state)
             self.plant.SetPositionsAndVelocities(self._plant_context, np.concatenate((q, v)))
         self.kinematics.invalidate()
+        if shared is not None and v is not None:
+            self.kinematics.share(shared, q, v)
         if t is not None and self._obstacle:
             self._scene.set_time(t)
 
@@ -312,9 +319,10 @@ class SceneCollisionConstraint(Constraint):
         return terms.as_dict()
 
     def _live(self, q, v, max_distance=None, witness: bool = False, t: float | None = None, slots=None,
-              with_bias: bool = True) -> WitnessTerms:
-        """:meth:`_live_terms` as arrays (:class:`~vfi_drake.constraints.scene_witness.WitnessTerms`)."""
-        self.set_state(q, v, t)
+              with_bias: bool = True, shared=None) -> WitnessTerms:
+        """:meth:`_live_terms` as arrays (:class:`~vfi_drake.constraints.scene_witness.WitnessTerms`);
+        ``shared`` as in :meth:`set_state`."""
+        self.set_state(q, v, t, shared)
         qo = self.plant.get_geometry_query_input_port().Eval(self._plant_context)
         # Pair by pair, the pairs the all-pairs query would report (scene_witness: the same answer).
         return self._witness.query(qo, self.config.influence_distance if max_distance is None else max_distance,
@@ -378,7 +386,7 @@ class SceneCollisionConstraint(Constraint):
         measure = self._templates[1].copy()
         # The witness geometry serves the second-order drift's jump test and the moving obstacles' terms.
         want_witness = cfg.drift == "hybrid" and step.order == 2 or self.covers_moving
-        terms = self._live(step.q, step.v, witness=want_witness, t=step.t)
+        terms = self._live(step.q, step.v, witness=want_witness, t=step.t, shared=step.kinematics)
         witness = terms.witness if want_witness else {}
         slots, dist, drift = terms.slots, terms.d, terms.drift
         # Rows of moving obstacles keep the fixed-normal drift: the finite difference along v
@@ -386,7 +394,7 @@ class SceneCollisionConstraint(Constraint):
         if step.order == 2 and cfg.drift != "fixed_normal" and slots and not self.covers_moving:
             fd = self.drift_finite_difference(step.q, step.v, terms.as_dict(), witness if cfg.drift == "hybrid" else None)
             drift = [fd[i] for i in slots]
-            self.set_state(step.q, step.v)
+            self.set_state(step.q, step.v, shared=step.kinematics)
         if slots:
             at = np.array(slots, dtype=np.intp)
             da = np.array(dist, dtype=float)

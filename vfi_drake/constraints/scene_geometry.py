@@ -17,7 +17,9 @@ from vfi_drake.core.feature_row_kernel import feature_drift_kernel, feature_rows
 from vfi_drake.core.kinematics import FrameKinematics
 from vfi_drake.core.rate_kernel import point_rates_kernel, warm_up as warm_up_rates
 from vfi_drake.core.row_kernel import NO_BIAS, normal_rows_kernel, warm_up as warm_up_rows, witness_rows_kernel
+from vfi_drake.core.share_kernel import warm_up as warm_up_share
 from vfi_drake.core.shape_features import ConvexCore, box_core, capsule_core, cylinder_core, polytope_core, sphere_core
+from vfi_drake.core.tree import inboard_joints
 
 
 _COEFFS = operator.methodcaller("get_coeffs")
@@ -77,9 +79,20 @@ class SceneKinematics:
     the rows of many points at once (:class:`~vfi_drake.core.kinematics.FrameKinematics`: one
     Drake Jacobian per kinematic branch and one bias call per state, instead of one of each per
     body and query). Refreshed on first use after :meth:`invalidate` (the owner calls it
-    whenever it sets the plant's state)."""
+    whenever it sets the plant's state).
 
-    def __init__(self, plant: MultibodyPlant, context, bodies) -> None:
+    ``source_plant``: another copy of the model (the controller's plant, the same q/v indexing):
+    at a state where a :class:`FrameKinematics` of that plant is already up to date, :meth:`share`
+    has the refresh copy its arrays instead of asking Drake again (:meth:`FrameKinematics.copy_from`),
+    for every body here that is one of its bodies (by model instance and name) or welded to one
+    of them or to the world. Which bodies correspond is checked here, at a random state, against
+    this plant's own update (``SHARE_TOLERANCE``); the weld offsets are this plant's default
+    parameters. ``sharing`` (on) switches it off."""
+
+    #: How close (absolute, scaled by the largest entry) shared arrays must be to the own update's.
+    SHARE_TOLERANCE = 1e-12
+
+    def __init__(self, plant: MultibodyPlant, context, bodies, source_plant: MultibodyPlant | None = None) -> None:
         self.context = context
         self.plant = plant
         bodies = sorted({int(b.index()): b for b in bodies}.values(), key=lambda b: int(b.index()))
@@ -87,18 +100,138 @@ class SceneKinematics:
         self._slot = {int(b.index()): self._kin.slot(b.body_frame()) for b in bodies}
         self._fresh = False
         self._other = None
+        self._armed = None  # (source, its slots) for the next refresh (share)
+        self._plan: tuple | None = None  # (source, its slots) of the last share
+        #: Whether :meth:`share` may be used; whether the last refresh copied a source's arrays.
+        self.sharing, self.last_shared = True, False
+        self._source_plant = source_plant
+        self._attach = self._plan_share(source_plant) if source_plant is not None else None
         warm_up_rows()  # the row kernels compiled (or loaded from numba's cache) here, not in a step
         warm_up_rates()
         warm_up_feature_rows()
+        warm_up_share()
+
+    def _plan_share(self, source_plant: MultibodyPlant) -> tuple | None:
+        """Per body slot, the bodies of ``source_plant`` it is fixed in, nearest first (the body
+        itself, then up its welds), by index, ``-1`` for the world, with the offsets ``R_off``,
+        ``p_off`` per slot and candidate; None when a body has none or the check fails."""
+        plant, kin = self.plant, self._kin
+        if (plant.num_positions(), plant.num_velocities()) != (source_plant.num_positions(), source_plant.num_velocities()):
+            return None
+        inboard, world = inboard_joints(plant), int(plant.world_body().index())
+
+        def key(p, b):
+            return p.GetModelInstanceName(b.model_instance()), b.name()
+
+        source_of = {key(source_plant, source_plant.get_body(i)): i for i in map(BodyIndex, range(source_plant.num_bodies()))}
+        ctx, src_ctx = plant.CreateDefaultContext(), source_plant.CreateDefaultContext()
+        rng = np.random.default_rng(3)
+        x = np.concatenate((plant.GetPositions(ctx) + rng.uniform(-0.5, 0.5, plant.num_positions()),
+                            rng.uniform(-1.0, 1.0, plant.num_velocities())))
+        plant.SetPositionsAndVelocities(ctx, x)
+        source_plant.SetPositionsAndVelocities(src_ctx, x)
+        chains = []  # per slot: [(source body index or -1, X_CB 3x4), ...]
+        for body in kin.bodies:
+            X_WB, chain, b = plant.EvalBodyPoseInWorld(ctx, body), [], body
+            while True:
+                if int(b.index()) == world:
+                    chain.append((-1, X_WB.GetAsMatrix34()))
+                    break
+                i = source_of.get(key(plant, b))
+                if i is not None:  # the body itself at exactly the identity (a copy), else the weld's offset
+                    chain.append((int(i), np.hstack((np.eye(3), np.zeros((3, 1)))) if b is body
+                                  else plant.EvalBodyPoseInWorld(ctx, b).InvertAndCompose(X_WB).GetAsMatrix34()))
+                joint = inboard.get(int(b.index()))
+                if joint is None or joint.type_name() != "weld":
+                    break
+                b = joint.parent_body()
+            if not chain:
+                return None
+            chains.append(chain)
+        # Every candidate against this plant's own update at the random state: pose and velocity
+        # field one by one, then the whole copy (all arrays, the lazy Jacobians and biases too).
+        kin.update(ctx, bias=True)
+        ref = [a.copy() for a in (kin.R, kin.p, kin.J_origin, kin.omega, kin.V, kin.J, kin.A_bias)]
+        cands = sorted({i for chain in chains for i, _ in chain if i >= 0})
+        frames = [source_plant.get_body(BodyIndex(i)).body_frame() for i in cands]
+        src = FrameKinematics(source_plant, frames)
+        src.update(src_ctx, bias=False)
+        src_slot = {i: src.slot(f) for i, f in zip(cands, frames)}
+        src_slot[-1] = src.world_slot
+        close = self._close
+        kept = []
+        for s, chain in enumerate(chains):
+            ok = []
+            for i, X in chain:
+                R_s, p_s = src.R[src_slot[i]], src.p[src_slot[i]]
+                if (close(R_s @ X[:, :3], ref[0][s]) and close(p_s + R_s @ X[:, 3], ref[1][s])
+                        and close(src.J_origin[src_slot[i]], ref[2][s])):
+                    ok.append((i, X))
+            if not ok:
+                return None
+            kept.append(ok)
+        # The whole copy from each slot's nearest candidate (the others' poses and fields were
+        # checked above; the rest follows from them through the same kernels).
+        slots = np.array([src_slot[ok[0][0]] for ok in kept], dtype=np.intp)
+        kin.copy_from(src, slots, *self._offsets([ok[0][1] for ok in kept]), ctx)
+        got = (kin.R, kin.p, kin.J_origin, kin.omega, kin.V, kin.J, kin.A_bias)
+        return kept if all(close(a, b) for a, b in zip(got, ref)) else None
+
+    @staticmethod
+    def _offsets(X: list) -> tuple[np.ndarray, np.ndarray]:
+        """``R_off`` (m, 3, 3) and ``p_off`` (m, 3) of m 3×4 offsets, C-ordered."""
+        X = np.array(X, dtype=float).reshape(-1, 3, 4)
+        return np.ascontiguousarray(X[:, :, :3]), np.ascontiguousarray(X[:, :, 3])
+
+    @classmethod
+    def _close(cls, a: np.ndarray, b: np.ndarray) -> bool:
+        return bool(np.allclose(a, b, rtol=0.0, atol=cls.SHARE_TOLERANCE * (1.0 + float(np.max(np.abs(b), initial=0.0)))))
 
     def invalidate(self) -> None:
         self._fresh = False
+        self._armed = None
+
+    def share(self, source: FrameKinematics, q: np.ndarray, v: np.ndarray) -> bool:
+        """Have the next refresh (until :meth:`invalidate`) copy ``source``'s arrays: when sharing
+        is on and planned (``source_plant``), ``source`` is a cache of that plant covering this
+        one's bodies (themselves or a body they are welded to) and its last update was at exactly
+        ``(q, v)``, the state the owner set. Returns whether it will."""
+        attach = self._attach
+        if attach is None or not self.sharing or getattr(source, "q", None) is None:
+            return False
+        plan = self._plan
+        if plan is None or plan[0] is not source:
+            plan = self._plan = (source, None)
+            if source.plant is self._source_plant:
+                index = {int(b.index()): s for s, b in enumerate(source.bodies)}
+                index[-1] = source.world_slot
+                # Per slot its nearest candidate the source covers (the body, else up its welds).
+                pick = [next(((index[i], X) for i, X in ok if i in index), None) for ok in attach]
+                if None not in pick:
+                    plan = self._plan = (source, np.array([s for s, _ in pick], dtype=np.intp),
+                                         *self._offsets([X for _, X in pick]))
+        if plan[1] is None:
+            return False
+        if source.q.tobytes() != np.asarray(q, dtype=float).tobytes() or \
+                source.v.tobytes() != np.asarray(v, dtype=float).tobytes():
+            return False
+        self._armed = plan
+        return True
 
     def _cache(self) -> FrameKinematics:
         if not self._fresh:
-            self._kin.update(self.context, bias=False)
-            self._fresh = True
+            armed = self._armed
+            if armed is not None:
+                self._kin.copy_from(armed[0], armed[1], armed[2], armed[3], self.context)
+            else:
+                self._kin.update(self.context, bias=False)
+            self._fresh, self.last_shared = True, armed is not None
         return self._kin
+
+    @property
+    def cache(self) -> FrameKinematics:
+        """The per-body cache at the owner's state (refreshed here if it is not)."""
+        return self._cache()
 
     def slot(self, body) -> int:
         """The row of ``body`` in the stacked per-body arrays."""

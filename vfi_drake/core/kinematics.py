@@ -35,6 +35,7 @@ from vfi_drake.core.motion_kernel import (body_jacobian_kernel, body_origins_ker
                                           twist_rows_kernel, vector_motion_kernel)
 from vfi_drake.core.motion_kernel import warm_up as warm_up_motion
 from vfi_drake.core.primitives import Line, Plane, Point, Primitive
+from vfi_drake.core.share_kernel import attached_bodies_kernel
 from vfi_drake.core.tree import reach_bounds, welded_to_world
 
 _ZERO3 = np.zeros(3)
@@ -148,6 +149,7 @@ class FrameKinematics:
         self.omega = np.zeros((m + 1, 3))
         self.V = np.zeros((m + 1, 6))  # V_WB = J v, [ω; v]
         self.v = np.zeros(self.nv)
+        self.q: np.ndarray | None = None  # the positions of the last update (its context's)
         self._vdot0 = np.zeros(self.nv)
         self._jw = JacobianWrtVariable.kV
         self._J_body_valid = True
@@ -260,6 +262,7 @@ class FrameKinematics:
         plant = self.plant
         m = len(self._bodies)
         self.v = plant.GetVelocities(context) if v is None else np.ascontiguousarray(v, dtype=float)
+        self.q = plant.GetPositions(context)
         if m:
             W, jw = self._world, self._jw
             # Lists first and one bulk copy each: per-element numpy assignment costs more
@@ -289,6 +292,23 @@ class FrameKinematics:
         elif m and self._twist_bias:
             self.v = self.v.copy()  # the deferred twist bias reads it later; the caller's array may change
         self._updated = True
+
+    def copy_from(self, source: "FrameKinematics", slots: np.ndarray, R_off: np.ndarray, p_off: np.ndarray,
+                  context: Any) -> None:
+        """:meth:`update` at ``source``'s last state without a Drake call, for bodies rigidly attached
+        to ``source``'s (its plant may be another copy of the model): body slot i is fixed in
+        ``source``'s slot ``slots[i]`` (its ``world_slot``: welded to the world) at the pose
+        ``(R_off[i], p_off[i])`` there, so it has that body's velocity field (``J_origin``) and pose
+        composed with the offset. ``context``: this plant's context at that state (Drake's biases)."""
+        m = len(self._bodies)
+        if len(slots) != m or source.nv != self.nv:
+            raise ValueError(f"copy_from: {len(slots)} slots for {m} bodies, nv {source.nv} for {self.nv}")
+        self.v, self.q = source.v.copy(), source.q
+        if m:  # one compiled loop (the numpy version is tests/test_scene_shared_kinematics.py's reference)
+            attached_bodies_kernel(source.R, source.p, source.J_origin, slots, R_off, p_off, self.R, self.p,
+                                   self._J_origin)
+        origin_velocity_kernel(self._J_origin, self.v, self.p, self.omega, self.V)
+        self._J_body_valid, self._bias_context, self._bias_valid, self._updated = False, context, not m, True
 
     @property
     def J(self) -> np.ndarray:
