@@ -44,7 +44,9 @@ def _robot_source(plant, scene, drop=("cup", "table_top")) -> FrameKinematics:
     """A cache of the controller plant over the scene's bodies but ``drop`` (as the controller's
     batch, which carries no frame on the cup or the table)."""
     names = [b.name() for b in scene.kinematics.cache.bodies if b.name() not in drop]
-    return FrameKinematics(plant, [plant.GetBodyByName(n).body_frame() for n in names])
+    source = FrameKinematics(plant, [plant.GetBodyByName(n).body_frame() for n in names])
+    source.track_positions()
+    return source
 
 
 def _state(plant, rng):
@@ -128,12 +130,15 @@ def test_a_source_that_does_not_fit_keeps_the_own_update(plant, scene):
     fitting = _robot_source(plant, scene)
     fitting.update(ctx)
     never_updated = _robot_source(plant, scene)
+    untracked = FrameKinematics(plant, [b.body_frame() for b in fitting.bodies])
+    untracked.update(ctx)
     kin.sharing = False
     scene.set_state(q, v)
     own = _arrays(kin.cache)
     kin.sharing = True
-    for source, (q1, v1) in ((partial, (q, v)), (other, (q, v)), (never_updated, (q, v)), (fitting, (q, v + 1e-9)),
-                             (fitting, (q + 1e-9, v)), (None, (q, v))):
+    cases = ((partial, (q, v)), (other, (q, v)), (never_updated, (q, v)), (untracked, (q, v)),
+             (fitting, (q, v + 1e-9)), (fitting, (q + 1e-9, v)), (None, (q, v)))
+    for source, (q1, v1) in cases:
         assert not kin.share(source, q1, v1)
         scene.set_state(q1, v1, shared=source)
         got = _arrays(kin.cache)
@@ -209,6 +214,7 @@ def test_commands_with_and_without_the_share(scenario):
     steps = 150
     with_share, hits = _commands(scenario, True, steps)
     without, misses = _commands(scenario, False, steps)
-    assert hits == steps and misses == 0
+    # The scene sees the controller's cache first at step 0 (its positions recorded from then on).
+    assert hits == steps - 1 and misses == 0
     assert np.max(np.abs(with_share)) > 0.0
     np.testing.assert_allclose(with_share, without, rtol=0.0, atol=1e-9)

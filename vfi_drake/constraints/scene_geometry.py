@@ -195,14 +195,16 @@ class SceneKinematics:
         """Have the next refresh (until :meth:`invalidate`) copy ``source``'s arrays: when sharing
         is on and planned (``source_plant``), ``source`` is a cache of that plant covering this
         one's bodies (themselves or a body they are welded to) and its last update was at exactly
-        ``(q, v)``, the state the owner set. Returns whether it will."""
+        ``(q, v)``, the state the owner set (it records its positions from the first call with it
+        on: :meth:`FrameKinematics.track_positions`). Returns whether it will."""
         attach = self._attach
-        if attach is None or not self.sharing or getattr(source, "q", None) is None:
+        if attach is None or not self.sharing or not isinstance(source, FrameKinematics):
             return False
         plan = self._plan
         if plan is None or plan[0] is not source:
             plan = self._plan = (source, None)
             if source.plant is self._source_plant:
+                source.track_positions()  # its q from its next update on
                 index = {int(b.index()): s for s, b in enumerate(source.bodies)}
                 index[-1] = source.world_slot
                 # Per slot its nearest candidate the source covers (the body, else up its welds).
@@ -210,7 +212,7 @@ class SceneKinematics:
                 if None not in pick:
                     plan = self._plan = (source, np.array([s for s, _ in pick], dtype=np.intp),
                                          *self._offsets([X for _, X in pick]))
-        if plan[1] is None:
+        if plan[1] is None or source.q is None:
             return False
         if source.q.tobytes() != np.asarray(q, dtype=float).tobytes() or \
                 source.v.tobytes() != np.asarray(v, dtype=float).tobytes():

@@ -149,7 +149,9 @@ class FrameKinematics:
         self.omega = np.zeros((m + 1, 3))
         self.V = np.zeros((m + 1, 6))  # V_WB = J v, [ω; v]
         self.v = np.zeros(self.nv)
-        self.q: np.ndarray | None = None  # the positions of the last update (its context's)
+        #: The positions of the last update, once :meth:`track_positions` was called (else None).
+        self.q: np.ndarray | None = None
+        self._track_q = False
         self._vdot0 = np.zeros(self.nv)
         self._jw = JacobianWrtVariable.kV
         self._J_body_valid = True
@@ -262,7 +264,8 @@ class FrameKinematics:
         plant = self.plant
         m = len(self._bodies)
         self.v = plant.GetVelocities(context) if v is None else np.ascontiguousarray(v, dtype=float)
-        self.q = plant.GetPositions(context)
+        if self._track_q:
+            self.q = plant.GetPositions(context)
         if m:
             W, jw = self._world, self._jw
             # Lists first and one bulk copy each: per-element numpy assignment costs more
@@ -293,13 +296,16 @@ class FrameKinematics:
             self.v = self.v.copy()  # the deferred twist bias reads it later; the caller's array may change
         self._updated = True
 
+    def track_positions(self) -> None:
+        """From the next :meth:`update` on, record its positions in :attr:`q` (~1 µs an update)."""
+        self._track_q = True
+
     def copy_from(self, source: "FrameKinematics", slots: np.ndarray, R_off: np.ndarray, p_off: np.ndarray,
                   context: Any) -> None:
-        """:meth:`update` at ``source``'s last state without a Drake call, for bodies rigidly attached
-        to ``source``'s (its plant may be another copy of the model): body slot i is fixed in
-        ``source``'s slot ``slots[i]`` (its ``world_slot``: welded to the world) at the pose
-        ``(R_off[i], p_off[i])`` there, so it has that body's velocity field (``J_origin``) and pose
-        composed with the offset. ``context``: this plant's context at that state (Drake's biases)."""
+        """:meth:`update` at ``source``'s last state without a Drake call (its plant may be another
+        copy of the model): body slot i is fixed in ``source``'s slot ``slots[i]`` (``world_slot``:
+        the world) at the pose ``(R_off[i], p_off[i])``, so it has that body's velocity field
+        (``J_origin``) and its pose composed with the offset. ``context``: this plant's at that state."""
         m = len(self._bodies)
         if len(slots) != m or source.nv != self.nv:
             raise ValueError(f"copy_from: {len(slots)} slots for {m} bodies, nv {source.nv} for {self.nv}")
