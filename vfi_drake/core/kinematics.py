@@ -264,8 +264,7 @@ class FrameKinematics:
         plant = self.plant
         m = len(self._bodies)
         self.v = plant.GetVelocities(context) if v is None else np.ascontiguousarray(v, dtype=float)
-        if self._track_q:
-            self.q = plant.GetPositions(context)
+        self.q = plant.GetPositions(context) if self._track_q else None
         if m:
             W, jw = self._world, self._jw
             # Lists first and one bulk copy each: per-element numpy assignment costs more
@@ -309,7 +308,7 @@ class FrameKinematics:
         m = len(self._bodies)
         if len(slots) != m or source.nv != self.nv:
             raise ValueError(f"copy_from: {len(slots)} slots for {m} bodies, nv {source.nv} for {self.nv}")
-        self.v, self.q = source.v.copy(), source.q
+        self.v, self.q = source.v.copy(), source.q if self._track_q else None
         if m:  # one compiled loop (the numpy version is tests/test_scene_shared_kinematics.py's reference)
             attached_bodies_kernel(source.R, source.p, source.J_origin, slots, R_off, p_off, self.R, self.p,
                                    self._J_origin)
