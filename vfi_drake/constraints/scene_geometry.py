@@ -100,8 +100,8 @@ class SceneKinematics:
         self._slot = {int(b.index()): self._kin.slot(b.body_frame()) for b in bodies}
         self._fresh = False
         self._other = None
-        self._armed = None  # (source, its slots) for the next refresh (share)
-        self._plan: tuple | None = None  # (source, its slots) of the last share
+        self._armed = None  # the plan of the next refresh (share)
+        self._plan: tuple | None = None  # (source, its slots, R_off, p_off) of the last source shared
         #: Whether :meth:`share` may be used; whether the last refresh copied a source's arrays.
         self.sharing, self.last_shared = True, False
         self._source_plant = source_plant
@@ -204,12 +204,12 @@ class SceneKinematics:
         if plan is None or plan[0] is not source:
             plan = self._plan = (source, None)
             if source.plant is self._source_plant:
-                source.track_positions()  # its q from its next update on
                 index = {int(b.index()): s for s, b in enumerate(source.bodies)}
                 index[-1] = source.world_slot
                 # Per slot its nearest candidate the source covers (the body, else up its welds).
                 pick = [next(((index[i], X) for i, X in ok if i in index), None) for ok in attach]
                 if None not in pick:
+                    source.track_positions()  # its q from its next update on
                     plan = self._plan = (source, np.array([s for s, _ in pick], dtype=np.intp),
                                          *self._offsets([X for _, X in pick]))
         if plan[1] is None or source.q is None:
