@@ -41,6 +41,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import RevoluteJoint
 
 from vfi_drake.constraints.row_kernels import fill_measures, signed_rows
+from vfi_drake.constraints.spec_rows_kernel import fused_spec_rows
 from vfi_drake.core.config import ConfigError
 from vfi_drake.core.primitives import Line, Plane, Point
 from vfi_drake.core.vfi import Side, VfiGains, vfi_rhs
@@ -203,6 +204,36 @@ def assemble_rows(D: np.ndarray, J: np.ndarray, bias: np.ndarray | None, step: S
 _F64 = np.dtype(np.float64)
 
 
+def assemble_spec_rows(values: np.ndarray, J: np.ndarray, biases: np.ndarray | None, idx: np.ndarray,
+                       step: StepState, spec: RowSpec, names: list[str]) -> RowBlock | None:
+    """:func:`assemble_rows` of a spec's rows (``spec.rows``) whose pairs are ``idx`` in a batch
+    evaluation (``values``, ``biases``: the batch's; ``J``: the rows' gathered Jacobians), with
+    ``D``, the drifts, ``b``, ``A = σJ`` and the measures from one compiled loop
+    (``spec_rows_kernel``) instead of gathered copies and a dozen array calls: the same values
+    bit for bit. ``None`` for layouts the loop does not take (the caller then gathers and calls
+    :func:`assemble_rows`)."""
+    order = step.order
+    with_bias = step.dt > 0.0 and biases is not None
+    r = idx.shape[0]
+    if not ((order == 1 or (order == 2 and biases is not None)) and type(values) is np.ndarray
+            and values.dtype == _F64 and values.ndim == 1 and type(J) is np.ndarray and J.dtype == _F64
+            and J.ndim == 2 and J.flags.c_contiguous and J.shape[0] == r == spec.measure_kind.shape[0]
+            and (biases is None or (type(biases) is np.ndarray and biases.dtype == _F64 and biases.ndim == 1))):
+        return None
+    rate = J @ step.v  # numpy's product (a loop's sum differs in the last bit)
+    if not (rate.dtype == _F64 and rate.shape == (r,)):
+        return None
+    g = step.gains
+    A, b, D, measure, x = fused_spec_rows(values, values if biases is None else biases, J, rate, idx, spec.D_safe,
+                                          spec.keep_in, spec.sign, spec.measure_kind, len(spec._angle), order,
+                                          float(g.eta), float(g.eta1), float(g.eta2),
+                                          g.fast_root if g.braking else 0.0, bool(g.braking), 0.5 * step.dt,
+                                          with_bias)
+    if len(x):
+        measure[spec._angle] = np.arccos(x)
+    return RowBlock(A, b, names, measure, spec.limit, spec.keep_in, rate, D, spec.D_safe)
+
+
 def _compiled_rows(spec: RowSpec, sign, J, D) -> bool:
     """Whether :func:`assemble_rows` may take the compiled loops: C-contiguous float64 rows of
     the spec's size (other layouts keep numpy's, whose result layout follows them)."""
@@ -357,6 +388,7 @@ __all__ = [
     "Drawing",
     "Constraint",
     "assemble_rows",
+    "assemble_spec_rows",
     "MEASURE_VALUE",
     "MEASURE_SQRT",
     "MEASURE_ANGLE",

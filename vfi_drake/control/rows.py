@@ -17,7 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
-from vfi_drake.constraints.base import Constraint, PairData, RowBlock, RowSpec, StepState, assemble_rows
+from vfi_drake.constraints.base import (Constraint, PairData, RowBlock, RowSpec, StepState, assemble_rows,
+                                        assemble_spec_rows)
 from vfi_drake.core.distances import DistanceBatch
 from vfi_drake.core.vfi import vfi_rhs
 
@@ -91,6 +92,10 @@ class _SpecSegment:
     def rows(self, ev, step: StepState, reuse: RowBlock | None) -> RowBlock:
         idx, names = self.pair_index(ev)
         spec = self.spec
+        blk = assemble_spec_rows(ev.values, _rows_of(ev.jacobians, idx), ev.biases,
+                                 self._range if isinstance(idx, slice) else idx, step, spec, names)
+        if blk is not None:
+            return blk
         return assemble_rows(ev.values[idx], _rows_of(ev.jacobians, idx), ev.biases[idx] if ev.biases is not None else None,
                              step, names=names, D_safe=spec.D_safe, keep_in=spec.keep_in, sign=spec.sign,
                              limit=spec.limit, spec=spec)
