@@ -95,3 +95,21 @@ def test_layouts_the_loop_does_not_take():
     assert assemble_spec_rows(values.astype(np.float32), J, biases, idx, step, spec, spec.names) is None
     bad = StepState(0.0, step.q, step.v, 3, step.gains, None, 0.0)
     assert assemble_spec_rows(values, J, biases, idx, bad, spec, spec.names) is None
+
+
+def test_one_spec_across_orders_gains_and_periods():
+    # The spec keeps the step's packed scalars between calls: a change of order, gains or period
+    # must give the new rows, a gains object changed in place included.
+    rng = np.random.default_rng(11)
+    values, jac, biases, idx, spec, _ = _case(rng, 2, True, 0.0)
+    J = jac.take(idx, axis=0)
+    gains = VfiGains(eta=0.5, eta1=2.0, eta2=0.5)
+    for i in range(40):
+        order, dt = ((1, 0.0), (1, 0.02), (2, 0.0))[i % 3]
+        if i % 5 == 0:
+            gains.eta, gains.eta1, gains.braking = float(rng.uniform(0, 2)), float(rng.uniform(1.5, 4)), bool(i % 2)
+        step = StepState(0.0, np.zeros(J.shape[1]), rng.standard_normal(J.shape[1]) * 10.0, order, gains, None, dt)
+        want = _old(values, jac, biases, idx, spec, step)
+        got = assemble_spec_rows(values, J, biases, idx, step, spec, spec.names)
+        for f in FIELDS:
+            assert getattr(want, f).tobytes() == getattr(got, f).tobytes(), (i, f)

@@ -41,7 +41,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import RevoluteJoint
 
 from vfi_drake.constraints.row_kernels import fill_measures, signed_rows
-from vfi_drake.constraints.spec_rows_kernel import fused_spec_rows
+from vfi_drake.constraints.spec_rows_kernel import fused_spec_rows, pack_params, pack_rows
 from vfi_drake.core.config import ConfigError
 from vfi_drake.core.primitives import Line, Plane, Point
 from vfi_drake.core.vfi import Side, VfiGains, vfi_rhs
@@ -145,6 +145,9 @@ class RowSpec:
         self._sqrt = np.flatnonzero(self.measure_kind == MEASURE_SQRT)
         self._angle = np.flatnonzero(self.measure_kind == MEASURE_ANGLE)
         self._all_angle = len(self._angle) == len(self.measure_kind) > 0
+        self._packed = pack_rows(self.D_safe, self.keep_in, self.sign, self.measure_kind)  # assemble_spec_rows
+        self._params_key: tuple | None = None
+        self._params = None
 
     @staticmethod
     def concatenate(specs: list[RowSpec]) -> RowSpec:
@@ -224,11 +227,11 @@ def assemble_spec_rows(values: np.ndarray, J: np.ndarray, biases: np.ndarray | N
     if not (rate.dtype == _F64 and rate.shape == (r,)):
         return None
     g = step.gains
-    A, b, D, measure, x = fused_spec_rows(values, values if biases is None else biases, J, rate, idx, spec.D_safe,
-                                          spec.keep_in, spec.sign, spec.measure_kind, len(spec._angle), order,
-                                          float(g.eta), float(g.eta1), float(g.eta2),
-                                          g.fast_root if g.braking else 0.0, bool(g.braking), 0.5 * step.dt,
-                                          with_bias)
+    key = (order, g.eta, g.eta1, g.eta2, g.braking, step.dt, with_bias)
+    if key != spec._params_key:
+        spec._params, spec._params_key = pack_params(order, g, step.dt, with_bias, len(spec._angle)), key
+    A, b, D, measure, x = fused_spec_rows(values, values if biases is None else biases, J, rate, idx, spec._packed,
+                                          spec._params)
     if len(x):
         measure[spec._angle] = np.arccos(x)
     return RowBlock(A, b, names, measure, spec.limit, spec.keep_in, rate, D, spec.D_safe)

@@ -69,31 +69,34 @@ def _rhs(order, keep_in, Dt, rate, bias, eta, eta1, eta2, fast_root, braking, ha
 
 
 @njit(cache=True)
-def fused_spec_rows(values, biases, J, rate, idx, D_safe, keep_in, sign, kinds, n_angle, order, eta, eta1, eta2,
-                    fast_root, braking, half_dt, with_bias):
+def fused_spec_rows(values, biases, J, rate, idx, rows, params):
     """``(A, b, D, measure, x)`` of the rows whose pairs are ``idx`` in the batch (``values``,
     ``biases``: the batch's; ``J``, ``rate``: the rows' gathered Jacobians and ``J v``).
-    ``measure`` holds the angle rows' places unfilled: ``x`` are their ``arccos`` arguments, in
-    order. ``biases`` is read only when ``order == 2`` or ``with_bias``."""
+    ``rows``: per row ``(D_safe, keep_in, σ, measure_kind)`` (:func:`pack_rows`); ``params``:
+    :func:`pack_params`. ``measure`` holds the angle rows' places unfilled: ``x`` are their
+    ``arccos`` arguments, in order. ``biases`` is read only for second order or with the
+    discrete-time correction."""
+    order, eta, eta1, eta2 = int(params[0]), params[1], params[2], params[3]
+    fast_root, braking, half_dt, with_bias = params[4], params[5] != 0.0, params[6], params[7] != 0.0
     r, n = J.shape
     A = np.empty((r, n))
     b = np.empty(r)
     D = np.empty(r)
     measure = np.empty(r)
-    x = np.empty(n_angle)
+    x = np.empty(int(params[8]))
     use_bias = order == 2 or with_bias
     k = 0
     for i in range(r):
         p = idx[i]
         d = values[p]
         D[i] = d
-        s = sign[i]
+        s = rows[i, 2]
         for j in range(n):
             A[i, j] = s * J[i, j]
         bias = biases[p] if use_bias else 0.0
-        b[i] = _rhs(order, keep_in[i], d - D_safe[i], rate[i], bias, eta, eta1, eta2, fast_root, braking, half_dt,
-                    with_bias)
-        kind = kinds[i]
+        b[i] = _rhs(order, rows[i, 1] != 0.0, d - rows[i, 0], rate[i], bias, eta, eta1, eta2, fast_root, braking,
+                    half_dt, with_bias)
+        kind = int(rows[i, 3])
         if kind == _ANGLE:
             x[k] = _minimum(_maximum(1.0 - 0.5 * d, -1.0), 1.0)
             k += 1
@@ -105,13 +108,24 @@ def fused_spec_rows(values, biases, J, rate, idx, D_safe, keep_in, sign, kinds, 
     return A, b, D, measure, x
 
 
+def pack_rows(D_safe, keep_in, sign, kinds):
+    """A spec's per-row data as :func:`fused_spec_rows` reads it: (r, 4) floats (exact copies)."""
+    return np.ascontiguousarray(np.column_stack([D_safe, keep_in, sign, kinds]), dtype=np.float64)
+
+
+def pack_params(order, gains, dt, with_bias, n_angle):
+    """The step's scalars as :func:`fused_spec_rows` reads them (exact: small integers, flags,
+    the gains and ``½dt`` as floats)."""
+    return np.array([order, gains.eta, gains.eta1, gains.eta2, gains.fast_root if gains.braking else 0.0,
+                     bool(gains.braking), 0.5 * dt, bool(with_bias), n_angle], dtype=np.float64)
+
+
 def _warm_up() -> None:
     z = np.zeros(3)
-    args = (z, z, np.zeros((3, 2)), z, np.arange(3), z, np.zeros(3, dtype=np.bool_), np.ones(3), np.array([0, 1, 2]), 1)
-    fused_spec_rows(*args, 1, 1.0, 1.0, 1.0, -1.0, True, 0.0, False)
-    fused_spec_rows(*args, 2, 1.0, 1.0, 1.0, -1.0, True, 0.0, False)
+    fused_spec_rows(z, z, np.zeros((3, 2)), z, np.arange(3), pack_rows(z, z, z, np.arange(3)),
+                    np.array([2.0, 1.0, 1.5, 0.3, -1.0, 1.0, 0.0, 0.0, 1.0]))
 
 
 _warm_up()  # compiled (or loaded from numba's cache) at import, not in a step
 
-__all__ = ["fused_spec_rows"]
+__all__ = ["fused_spec_rows", "pack_params", "pack_rows"]

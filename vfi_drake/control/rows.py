@@ -92,11 +92,12 @@ class _SpecSegment:
     def rows(self, ev, step: StepState, reuse: RowBlock | None) -> RowBlock:
         idx, names = self.pair_index(ev)
         spec = self.spec
-        blk = assemble_spec_rows(ev.values, _rows_of(ev.jacobians, idx), ev.biases,
-                                 self._range if isinstance(idx, slice) else idx, step, spec, names)
+        J = _rows_of(ev.jacobians, idx)
+        blk = assemble_spec_rows(ev.values, J, ev.biases, self._range if isinstance(idx, slice) else idx, step, spec,
+                                 names)
         if blk is not None:
             return blk
-        return assemble_rows(ev.values[idx], _rows_of(ev.jacobians, idx), ev.biases[idx] if ev.biases is not None else None,
+        return assemble_rows(ev.values[idx], J, ev.biases[idx] if ev.biases is not None else None,
                              step, names=names, D_safe=spec.D_safe, keep_in=spec.keep_in, sign=spec.sign,
                              limit=spec.limit, spec=spec)
 
