@@ -73,12 +73,17 @@ class _SpecSegment:
             return self.slice, self._names
         if ev is self._chosen_for:
             return self._index, self._names
-        chosen = []
-        for _, _, c, sl in self._choosers:
-            data = PairData(ev.values[sl], ev.jacobians[sl], ev.biases[sl] if ev.biases is not None else None,
-                            ev.xa[sl], ev.xb[sl])
-            chosen.append(c.choose(data))
-        key = tuple(pairs for pairs, _ in chosen)
+        biases = ev.biases
+        if len(self._choosers) == 1:  # one choosing kind (the paper's torso–arm): no lists
+            sl = self._choosers[0][3]
+            choice = self._choosers[0][2].choose(PairData(ev.values[sl], ev.jacobians[sl],
+                                                          biases[sl] if biases is not None else None, ev.xa[sl],
+                                                          ev.xb[sl]))
+            chosen, key = (choice,), (choice[0],)
+        else:
+            chosen = [c.choose(PairData(ev.values[sl], ev.jacobians[sl], biases[sl] if biases is not None else None,
+                                        ev.xa[sl], ev.xb[sl])) for _, _, c, sl in self._choosers]
+            key = tuple(pairs for pairs, _ in chosen)
         if key != self._chosen:
             # A new choice: new arrays (blocks of earlier steps keep theirs).
             index, names = self._index.copy(), list(self.spec.names)
@@ -189,6 +194,8 @@ class RowStack:
         """Every segment's rows at the evaluation ``ev``; with ``reuse`` (the blocks of a first
         pass at the same q) the rows of constraints that query SceneGraph are kept."""
         if reuse is None:
+            if len(self.segments) == 1:
+                return [self.segments[0].rows(ev, step, None)]
             return [seg.rows(ev, step, None) for seg in self.segments]
         return [seg.rows(ev, step, blk) for seg, blk in zip(self.segments, reuse)]
 
