@@ -19,9 +19,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from vfi_drake.core.feature_select_kernel import body_stack_kernel, select_kernel
+from vfi_drake.core.feature_select_kernel import warm_up as warm_up_select
+from vfi_drake.core.shape_batch import kernel_features
 from vfi_drake.core.shape_batch import warm_up as warm_up_features
 from vfi_drake.core.shape_cache import FeatureCache
-from vfi_drake.core.shape_features import ConvexCore, pair_features
+from vfi_drake.core.shape_features import ConvexCore, Features, pair_features
 
 # SceneGraph's box/capsule distances can exceed the exact value by this much (tests/test_shape_features.py).
 SCENEGRAPH_TOLERANCE = 1e-4
@@ -50,8 +53,23 @@ class FeatureRows:
         self._body_index = {i: (int(bodies[ga].index()), int(bodies[gb].index())) for i, (ga, gb) in featured.items()}
         #: Per featured slot, its bodies' kinematics slots (A, B), likewise.
         self._kin_slots = {i: (kinematics.slot(bodies[ga]), kinematics.slot(bodies[gb])) for i, (ga, gb) in featured.items()}
+        #: Per featured slot, its geometries' poses in their bodies stacked (side, state, 4, 4) for
+        #: the stacked product of :meth:`_geometry_poses` (two states: at q and shifted).
+        self._G = {i: np.array([[X_BG[ga]] * 2, [X_BG[gb]] * 2], dtype=float) for i, (ga, gb) in featured.items()}
+        #: Per featured slot, its bodies by index (A first), as :meth:`_unique_bodies` gives them.
+        self._slot_bodies = {i: self._unique_bodies(((i, 0), (i, 1))) for i in featured}
+        #: Per featured slot, :func:`~vfi_drake.core.feature_select_kernel.select_kernel`'s
+        #: per-pair arrays when it is the one pair visited (kinematics slots of A and B, rows of
+        #: its bodies in ``_slot_bodies``) and the kinematics slots (A, B) for :meth:`_geometry_poses`.
+        self._slot_rows = {}
+        for i in featured:
+            rows = {b: r for r, b in enumerate(self._slot_bodies[i])}
+            self._slot_rows[i] = tuple(np.array([x], dtype=np.int64) for x in (
+                *self._kin_slots[i], rows[self._body_index[i][0]], rows[self._body_index[i][1]])) + (
+                np.array(self._kin_slots[i], dtype=np.int64),)
         if featured:
-            warm_up_features()  # the feature kernel compiled (or loaded from numba's cache) here, not in a step
+            warm_up_features()
+            warm_up_select()  # the feature kernel compiled (or loaded from numba's cache) here, not in a step
 
     def _unique_bodies(self, pairs) -> dict:
         """The bodies of ``(slot, side)`` entries, each once, in first-seen order, by body index."""
@@ -142,10 +160,18 @@ class FeatureRows:
     def terms(self, q, v, slots, count: int, with_drift: bool, zone: float, fd_step: float,
               pair_distance: dict | None = None, state_is_set: bool = False):
         """``(d, J_d, drift, labels, slots)`` of the ``count`` closest features within ``zone``
-        of the featured ``slots`` at ``(q, v)``; the drift ``J̇_d v`` is the finite difference of
-        the feature rate along ``h v``, ``h = fd_step/‖v‖``. ``state_is_set``: the scene model
-        already holds ``(q, v)`` (its kinematics, if computed there, are reused)."""
+        (finite) of the featured ``slots`` at ``(q, v)``; the drift ``J̇_d v`` is the finite
+        difference of the feature rate along ``h v``, ``h = fd_step/‖v‖``. ``state_is_set``: the
+        scene model already holds ``(q, v)`` (its kinematics, if computed there, are reused).
+
+        The features of :meth:`features` (the same search, bit for bit) kept as the kernel's
+        arrays: the visited pairs' geometry poses at both states in one stacked product, per pair
+        the cache's candidates (:meth:`FeatureCache.candidates`) and one kernel call
+        (:func:`~vfi_drake.core.shape_batch.kernel_features`), then one stable sort and index per
+        quantity (``tests/test_feature_rows_fused.py`` holds them against the per-pair path)."""
         kin = self.kinematics
+        if not math.isfinite(zone):
+            raise ValueError("FeatureRows.terms: zone must be finite (its features come from the candidate cache)")
         if not state_is_set:
             self.set_state(q, v)
         speed = math.sqrt(float(np.dot(v, v)))  # np.linalg.norm's arithmetic (sqrt of the dot), without its wrapper
@@ -155,47 +181,90 @@ class FeatureRows:
             # The bodies' poses and twists at q + h v, on a context of their own (the scene
             # model and its kinematics cache stay at (q, v)).
             h = fd_step / speed
-            bodies = self._unique_bodies((i, side) for i in slots for side in (0, 1))
+            bodies = self._slot_bodies[next(iter(slots))] if len(slots) == 1 else self._unique_bodies(
+                (i, side) for i in slots for side in (0, 1))
             pose1, O1, V1 = kin.body_states_at(bodies, q + h * v, v)
-        feats = self._closest(slots, zone, count, pair_distance, None, None, pose1)
-        k = len(feats)
-        d = np.array([e[0] for e in feats])
-        fslots = [e[1] for e in feats]
-        ids = {}  # each evaluation's ids as Python ints, once
-        for e in feats:
-            if id(e[3]) not in ids:
-                ids[id(e[3])] = e[3].ids.tolist()
-        keys = [(e[1], ids[id(e[3])][e[2]]) for e in feats]
-        sA = np.array([self._kin_slots[i][0] for i in fslots], dtype=np.intp)
-        sB = np.array([self._kin_slots[i][1] for i in fslots], dtype=np.intp)
-        n, pA, pB = _gather([(e[3], e[2]) for e in feats], ("n", "p_A", "p_B"))
+        order = sorted(slots, key=lambda i: pair_distance[i]) if pair_distance is not None else list(slots)
+        W = self._geometry_poses(order, pose1) if order else None
+        md = np.array((zone, np.inf)) if shift else np.array((zone,))
+        visited, d_parts, total = [], [], 0
+        for r, i in enumerate(order):
+            ga, gb = self.featured[i]
+            if pair_distance is not None and total >= count:
+                # A cylinder's prism may lie its excess closer than SceneGraph's cylinder.
+                slack = SCENEGRAPH_TOLERANCE + self.cores[ga].excess + self.cores[gb].excess
+                D = d_parts[0] if len(d_parts) == 1 else np.concatenate(d_parts)
+                if np.partition(D, count - 1)[count - 1] < pair_distance[i] - slack:
+                    break
+            core_A, core_B, XA, XB = self.cores[ga], self.cores[gb], W[r, 0], W[r, 1]
+            ids = self.cache.candidates(i, core_A, XA[0], core_B, XB[0], zone)
+            res = kernel_features(core_A, XA, core_B, XB, ids, md)
+            m0 = int(res[5][0])
+            visited.append((i, res))
+            if pair_distance is not None:
+                d_parts.append(res[0][0, :m0])
+            total += m0
+        if len(visited) == 1:
+            i0, (d, n, pA, pB, fid, cnt) = visited[0]
+            cnt, start = cnt.reshape(1, -1), _ZERO
+        else:  # the pairs' kernel outputs side by side (the kernel reads each pair's columns)
+            P = len(md)
+            d, n, pA, pB, fid = (np.concatenate([res[c] for _, res in visited], axis=1) for c in range(5)) if visited \
+                else (np.zeros((P, 0)), np.zeros((P, 0, 3)), np.zeros((P, 0, 3)), np.zeros((P, 0, 3)),
+                      np.zeros((P, 0), dtype=np.int64))
+            cnt = np.array([res[5] for _, res in visited], dtype=np.int64).reshape(-1, P)
+            start = np.cumsum([0] + [res[0].shape[1] for _, res in visited][:-1], dtype=np.int64)
+        if len(slots) == 1 and visited:
+            slot_A, slot_B, row_A, row_B = self._slot_rows[visited[0][0]][:4]
+        else:
+            row = {b: r for r, b in enumerate(bodies)} if shift else {}
+            bi, ks = self._body_index, self._kin_slots
+            slot_A, slot_B, row_A, row_B = (np.array(x, dtype=np.int64).reshape(-1) for x in (
+                [ks[i][0] for i, _ in visited], [ks[i][1] for i, _ in visited],
+                [row.get(bi[i][0], 0) for i, _ in visited], [row.get(bi[i][1], 0) for i, _ in visited]))
+        # The selection, its rows' data and (shifted) the same features at q + h v, in one call.
+        d, n, pA, pB, fid, rank, sA, sB, jA, jB, moved, p1A, p1B, n1 = select_kernel(
+            d, n, pA, pB, fid, cnt, start, count, slot_A, slot_B, row_A, row_B, shift)
+        k = len(d)
+        fslots = [visited[0][0]] * k if len(visited) == 1 else [visited[r][0] for r in rank.tolist()]
+        keys = list(zip(fslots, fid.tolist()))
         J = kin.feature_rows(sA, sB, pA, pB, n)  # to_body and normal_rows of both points, one call
         drift = np.zeros(k)
-        if shift and k:
-            # Each feature at q + h v, from the same evaluation as at q. One that ends over h
-            # (an edge crossing reaching an edge's end, where the vertex features take over)
-            # keeps drift 0.
-            moved, g1 = [], []
-            where = {i: dict(zip(f1.ids.tolist(), range(len(f1)))) for i, f1 in self.last_shifted.items()}
-            for j, (i, fid) in enumerate(keys):
-                m = where[i].get(fid)
-                if m is not None:
-                    moved.append(j)
-                    g1.append((self.last_shifted[i], m))
-            if moved:
-                # Both rates from the plant's own body twists of the few bodies involved (the
-                # same arithmetic on both sides of the difference) and the difference, in one
-                # compiled call.
-                row = {b: r for r, b in enumerate(bodies)}
-                bi = self._body_index
-                jA = np.array([row[bi[i][0]] for i in fslots], dtype=np.intp)
-                jB = np.array([row[bi[i][1]] for i in fslots], dtype=np.intp)
-                p1A, p1B, n1 = _gather(g1, ("p_A", "p_B", "n"))
-                drift = kin.feature_drift(bodies, O1, V1, jA, jB, pA, pB, n, np.array(moved, dtype=np.intp),
-                                          p1A, p1B, n1, h)
+        if shift and len(moved):
+            # Both rates from the plant's own body twists of the few bodies involved (the same
+            # arithmetic on both sides of the difference) and the difference, in one compiled
+            # call. A feature that ends over h (an edge crossing reaching an edge's end, where
+            # the vertex features take over) is not among ``moved``: it keeps drift 0.
+            drift = kin.feature_drift(bodies, O1, V1, jA, jB, pA, pB, n, moved, p1A, p1B, n1, h)
         known = self._labels.get  # a label is never empty: `or` computes only the missing ones
-        labels = [known(key) or self._label_of(key, e[3], e[2]) for key, e in zip(keys, feats)]
+        labels = [known(key) or self._new_label(key, visited) for key in keys]
         return d, J, drift, labels, fslots
+
+    def _geometry_poses(self, order: list, pose1: dict | None) -> np.ndarray:
+        """The world poses of the slots ``order``'s geometries (n, 2, P, 4, 4): per slot, side
+        (A, B) and state (the kinematics cache's; :meth:`body_states_at`'s ``pose1`` as the
+        second, if given), the body pose times the geometry's pose in it, all in one stacked
+        matmul (numpy's, the same products as one at a time)."""
+        R, p = self.kinematics.poses()
+        if len(order) == 1:
+            i = order[0]
+            ks = self._slot_rows[i][4]
+            S = _NO_S if pose1 is None else np.array([pose1[b] for b in self._body_index[i]])
+            G = self._G[i][None] if pose1 is not None else self._G[i][None, :, :1]
+        else:
+            ks = np.array([s for i in order for s in self._kin_slots[i]], dtype=np.int64)
+            S = _NO_S if pose1 is None else np.array([pose1[b] for i in order for b in self._body_index[i]])
+            G = np.stack([self._G[i] if pose1 is not None else self._G[i][:, :1] for i in order])
+        return np.matmul(body_stack_kernel(R, p, ks, S, 1 if pose1 is None else 2), G)
+
+    def _new_label(self, key: tuple, visited: list) -> str:
+        """:meth:`_label_of` of a feature ``terms`` found in ``visited`` (its slot's features at
+        the first state as a :class:`~vfi_drake.core.shape_features.Features`)."""
+        d, n, pA, pB, ids, count = next(res for i, res in visited if i == key[0])
+        m = int(count[0])
+        ga, gb = self.featured[key[0]]
+        f = Features(d[0, :m], n[0, :m], pA[0, :m], pB[0, :m], ids[0, :m], self.cores[ga], self.cores[gb])
+        return self._label_of(key, f, f.ids.tolist().index(key[1]))
 
     def _label_of(self, key: tuple, f, j: int) -> str:
         """``body_A|body_B: feature`` of the feature ``key = (slot, id)``, index ``j`` of ``f``
@@ -207,25 +276,8 @@ class FeatureRows:
         return label
 
 
-def _gather(picks: list, names: tuple) -> list:
-    """Per attribute name, the rows ``getattr(f, name)[j]`` of the ``(features, j)`` picks stacked
-    (k, 3): one fancy index per attribute when the picks share one evaluation."""
-    if not picks:
-        return [np.zeros((0, 3)) for _ in names]
-    first = picks[0][0]
-    if all(f is first for f, _ in picks):
-        idx = np.array([j for _, j in picks], dtype=np.intp)
-        return [getattr(first, name)[idx] for name in names]
-    offset: dict = {}
-    stack = []
-    total = 0
-    for f, _ in picks:
-        if id(f) not in offset:
-            offset[id(f)] = total
-            total += len(f)
-            stack.append(f)
-    idx = np.array([offset[id(f)] + j for f, j in picks], dtype=np.intp)
-    return [np.concatenate([getattr(f, name) for f in stack])[idx] for name in names]
+_ZERO = np.zeros(1, dtype=np.int64)  # one pair's column offset
+_NO_S = np.zeros((0, 4, 4))  # no second state's body poses
 
 
 def is_featured(cores: tuple[ConvexCore | None, ConvexCore | None]) -> bool:

@@ -47,6 +47,18 @@ def features_at(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB: 
             for k, m in enumerate(count.tolist())]
 
 
+def kernel_features(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB: np.ndarray, ids: np.ndarray,
+                    md: np.ndarray) -> tuple:
+    """:func:`features_at`'s kernel call as it returns, without the :class:`Features` objects:
+    ``(d, n, p_A, p_B, ids, count)``, per pose k (of P) the first ``count[k]`` entries of
+    ``d[k]``, ``n[k]``, ... (the same numbers). ``X_WA``, ``X_WB`` (P, 4, 4) and ``md`` (P,) C-ordered,
+    writable float arrays; ``ids`` sorted, without repeats (int64, as :func:`candidate_ids`
+    returns them)."""
+    if not (type(ids) is np.ndarray and ids.dtype == np.int64 and ids.flags.c_contiguous and ids.flags.writeable):
+        ids = np.require(ids, np.int64, ("C", "W"))
+    return feature_kernel(X_WA, X_WB, md, ids, *packed(core_A), *packed(core_B))
+
+
 def candidate_ids(core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB: np.ndarray,
                   max_distance: float) -> np.ndarray:
     """The ids (sorted) of :func:`~vfi_drake.core.shape_features.pair_features` with
@@ -87,4 +99,4 @@ def warm_up() -> float:
     return time.perf_counter() - t0
 
 
-__all__ = ["features_at", "candidate_ids", "CANDIDATE_SLACK", "warm_up"]
+__all__ = ["features_at", "kernel_features", "candidate_ids", "CANDIDATE_SLACK", "warm_up"]

@@ -86,29 +86,52 @@ class FeatureCache:
         shifted_features)``: the latter every candidate that exists at the second poses, at any
         distance (every feature of the first that still exists there among them), from the same
         batch of array operations."""
-        if not math.isfinite(max_distance):
-            raise ValueError("FeatureCache: max_distance must be finite (the candidates lie within it)")
-        entry = self._entries.get(key)
-        same = entry is not None and entry[0] is core_A and entry[1] is core_B and entry[2] == max_distance
-        # relative_pose and motion_bound in one compiled call (it only decides the reuse).
-        R0, p0 = entry[3] if same else _NO_POSE
-        c, r = core_A.vertex_ball
-        R, p, moved = relative_motion_kernel(_c44(X_WA), _c44(X_WB), R0, p0, np.asarray(c, float), float(r), same)
-        pose = (R, p)
-        if same and moved <= self.margin:
-            self.hits += 1
-            ids = entry[4]
-        else:
-            self.misses += 1
-            # The compiled search (a superset of pair_features' candidates: the same features).
-            ids = candidate_ids(core_A, X_WA, core_B, X_WB, max_distance + self.margin)
-            self._entries[key] = (core_A, core_B, max_distance, pose, ids)
+        X_WA, X_WB = _c44(X_WA), _c44(X_WB)
+        ids = self.candidates(key, core_A, X_WA, core_B, X_WB, max_distance)
         if shifted is None:
             return features_at(core_A, X_WA, core_B, X_WB, ids, max_distance, ids_sorted=True)[0]
         # np.concatenate stacks the two 4×4 poses as np.stack does, without its wrapper's cost.
         f0, f1 = features_at(core_A, _pair(X_WA, shifted[0]), core_B, _pair(X_WB, shifted[1]), ids,
                              [max_distance, np.inf], ids_sorted=True)
         return f0, f1
+
+    def candidates(self, key, core_A: ConvexCore, X_WA: np.ndarray, core_B: ConvexCore, X_WB: np.ndarray,
+                   max_distance: float) -> np.ndarray:
+        """The candidate ids (sorted) of the pair ``key`` at the 4×4 poses ``X_WA``, ``X_WB``
+        (C-ordered float): the cached ones while the motion bound holds, else a new search
+        (cached). :meth:`pair_features` evaluates them; so does
+        :meth:`~vfi_drake.constraints.scene_features.FeatureRows.terms`, through
+        :func:`~vfi_drake.core.shape_batch.kernel_features` on its own stack of poses."""
+        if not math.isfinite(max_distance):
+            raise ValueError("FeatureCache: max_distance must be finite (the candidates lie within it)")
+        entry = self._entries.get(key)
+        same = entry is not None and entry[0] is core_A and entry[1] is core_B and entry[2] == max_distance
+        # relative_pose and motion_bound in one compiled call (it only decides the reuse).
+        R0, p0 = entry[3] if same else _NO_POSE
+        c, r = _ball(core_A)
+        R, p, moved = relative_motion_kernel(X_WA, X_WB, R0, p0, c, r, same)
+        if same and moved <= self.margin:
+            self.hits += 1
+            return entry[4]
+        self.misses += 1
+        # The compiled search (a superset of pair_features' candidates: the same features).
+        ids = candidate_ids(core_A, X_WA, core_B, X_WB, max_distance + self.margin)
+        self._entries[key] = (core_A, core_B, max_distance, (R, p), ids)
+        return ids
+
+
+_BALLS: dict = {}
+
+
+def _ball(core: ConvexCore) -> tuple[np.ndarray, float]:
+    """The core's vertex ball as the kernel's ``(c, r)`` (float array, float), once per core object."""
+    hit = _BALLS.get(id(core))
+    if hit is not None and hit[0] is core:
+        return hit[1]
+    c, r = core.vertex_ball
+    out = (np.asarray(c, float), float(r))
+    _BALLS[id(core)] = (core, out)
+    return out
 
 
 def _pair(X0: np.ndarray, X1: np.ndarray) -> np.ndarray:
