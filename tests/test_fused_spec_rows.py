@@ -7,7 +7,7 @@ import pytest
 
 from vfi_drake.constraints.base import (MEASURE_ANGLE, MEASURE_SQRT, MEASURE_VALUE, RowSpec, StepState,
                                         assemble_rows, assemble_spec_rows)
-from vfi_drake.core.vfi import VfiGains
+from vfi_drake.core.vfi import VfiGains, vfi_rhs
 
 FIELDS = ("A", "b", "rate", "D", "measure", "limit", "keep_in", "D_safe")
 
@@ -32,6 +32,15 @@ def _case(rng, order, braking, dt):
     return values, jac, biases, idx, spec, step
 
 
+def _check_b0(b0, want, spec, step):
+    # First order: the rows' right-hand sides without the discrete-time correction, as vfi_rhs.
+    if step.order != 1:
+        assert b0.shape == (0,)
+        return
+    ref = vfi_rhs(1, spec.keep_in, want.D - spec.D_safe, step.gains, dt=step.dt)
+    assert ref.tobytes() == b0.tobytes()
+
+
 def _old(values, jac, biases, idx, spec, step):
     J = jac.take(idx, axis=0)
     return assemble_rows(values[idx], J, None if biases is None else biases[idx], step, names=spec.names,
@@ -50,8 +59,10 @@ def test_fused_rows_equal_assemble_rows(order, braking, dt, with_biases):
         if not with_biases:
             biases = None
         want = _old(values, jac, biases, idx, spec, step)
-        got = assemble_spec_rows(values, jac.take(idx, axis=0), biases, idx, step, spec, spec.names)
-        assert got is not None
+        fused = assemble_spec_rows(values, jac.take(idx, axis=0), biases, idx, step, spec, spec.names)
+        assert fused is not None
+        got, b0 = fused
+        _check_b0(b0, want, spec, step)
         for f in FIELDS:
             a, b = getattr(want, f), getattr(got, f)
             assert a.dtype == b.dtype and a.shape == b.shape, f
@@ -75,7 +86,7 @@ def test_fused_rows_of_a_slice_view():
     spec = RowSpec([f"r{i}" for i in range(r)], np.full(r, 0.1), np.arange(r) % 2 == 0, np.full(r, 0.3),
                    np.arange(r) % 3)
     idx = np.arange(sl.start, sl.stop)
-    got = assemble_spec_rows(values, jac[sl], biases, idx, step, spec, spec.names)
+    got, _ = assemble_spec_rows(values, jac[sl], biases, idx, step, spec, spec.names)
     want = assemble_rows(values[sl], jac[sl], biases[sl], step, names=spec.names, D_safe=spec.D_safe,
                          keep_in=spec.keep_in, sign=spec.sign, limit=spec.limit, spec=spec)
     for f in FIELDS:
@@ -110,6 +121,7 @@ def test_one_spec_across_orders_gains_and_periods():
             gains.eta, gains.eta1, gains.braking = float(rng.uniform(0, 2)), float(rng.uniform(1.5, 4)), bool(i % 2)
         step = StepState(0.0, np.zeros(J.shape[1]), rng.standard_normal(J.shape[1]) * 10.0, order, gains, None, dt)
         want = _old(values, jac, biases, idx, spec, step)
-        got = assemble_spec_rows(values, J, biases, idx, step, spec, spec.names)
+        got, b0 = assemble_spec_rows(values, J, biases, idx, step, spec, spec.names)
+        _check_b0(b0, want, spec, step)
         for f in FIELDS:
             assert getattr(want, f).tobytes() == getattr(got, f).tobytes(), (i, f)

@@ -208,13 +208,14 @@ _F64 = np.dtype(np.float64)
 
 
 def assemble_spec_rows(values: np.ndarray, J: np.ndarray, biases: np.ndarray | None, idx: np.ndarray,
-                       step: StepState, spec: RowSpec, names: list[str]) -> RowBlock | None:
+                       step: StepState, spec: RowSpec, names: list[str]) -> tuple[RowBlock, np.ndarray] | None:
     """:func:`assemble_rows` of a spec's rows (``spec.rows``) whose pairs are ``idx`` in a batch
     evaluation (``values``, ``biases``: the batch's; ``J``: the rows' gathered Jacobians), with
     ``D``, the drifts, ``b``, ``A = σJ`` and the measures from one compiled loop
     (``spec_rows_kernel``) instead of gathered copies and a dozen array calls: the same values
-    bit for bit. ``None`` for layouts the loop does not take (the caller then gathers and calls
-    :func:`assemble_rows`)."""
+    bit for bit. Returns ``(block, b0)``, ``b0`` (first order; else empty) the right-hand sides
+    without the discrete-time correction, ``vfi_rhs(1, keep_in, D − D_safe, gains)``; ``None``
+    for layouts the loop does not take (the caller then gathers and calls :func:`assemble_rows`)."""
     order = step.order
     with_bias = step.dt > 0.0 and biases is not None
     r = idx.shape[0]
@@ -230,11 +231,11 @@ def assemble_spec_rows(values: np.ndarray, J: np.ndarray, biases: np.ndarray | N
     key = (order, g.eta, g.eta1, g.eta2, g.braking, step.dt, with_bias)
     if key != spec._params_key:
         spec._params, spec._params_key = pack_params(order, g, step.dt, with_bias, len(spec._angle)), key
-    A, b, D, measure, x = fused_spec_rows(values, values if biases is None else biases, J, rate, idx, spec._packed,
+    A, b, D, measure, x, b0 = fused_spec_rows(values, values if biases is None else biases, J, rate, idx, spec._packed,
                                           spec._params)
     if len(x):
         measure[spec._angle] = np.arccos(x)
-    return RowBlock(A, b, names, measure, spec.limit, spec.keep_in, rate, D, spec.D_safe)
+    return RowBlock(A, b, names, measure, spec.limit, spec.keep_in, rate, D, spec.D_safe), b0
 
 
 def _compiled_rows(spec: RowSpec, sign, J, D) -> bool:

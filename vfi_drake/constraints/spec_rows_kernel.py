@@ -3,7 +3,8 @@ gathered distances ``D`` and drifts of the rows' pairs (read through their batch
 right-hand sides ``b`` of :func:`~vfi_drake.core.vfi.vfi_rhs` (eqs. 5–7: first order with the
 discrete-time correction, second order with the braking bound), ``A = σ J`` and the measures
 (``D``, ``√max(D, 0)``; the angle rows' clipped ``arccos`` arguments, for one ``np.arccos`` by the
-caller). :func:`~vfi_drake.constraints.base.assemble_spec_rows` calls it.
+caller), and for first order the right-hand sides without the discrete-time correction.
+:func:`~vfi_drake.constraints.base.assemble_spec_rows` calls it.
 
 Every value is the numpy expression's IEEE operations element by element in its order (no fused
 multiply-adds: numba does not contract without ``fastmath``); the arithmetic of
@@ -70,12 +71,13 @@ def _rhs(order, keep_in, Dt, rate, bias, eta, eta1, eta2, fast_root, braking, ha
 
 @njit(cache=True)
 def fused_spec_rows(values, biases, J, rate, idx, rows, params):
-    """``(A, b, D, measure, x)`` of the rows whose pairs are ``idx`` in the batch (``values``,
+    """``(A, b, D, measure, x, b0)`` of the rows whose pairs are ``idx`` in the batch (``values``,
     ``biases``: the batch's; ``J``, ``rate``: the rows' gathered Jacobians and ``J v``).
     ``rows``: per row ``(D_safe, keep_in, σ, measure_kind)`` (:func:`pack_rows`); ``params``:
     :func:`pack_params`. ``measure`` holds the angle rows' places unfilled: ``x`` are their
     ``arccos`` arguments, in order. ``biases`` is read only for second order or with the
-    discrete-time correction."""
+    discrete-time correction. ``b0``: first order, the right-hand sides without the correction
+    (``vfi_rhs`` without drifts: the curvature re-check's), else empty."""
     order, eta, eta1, eta2 = int(params[0]), params[1], params[2], params[3]
     fast_root, braking, half_dt, with_bias = params[4], params[5] != 0.0, params[6], params[7] != 0.0
     r, n = J.shape
@@ -84,6 +86,7 @@ def fused_spec_rows(values, biases, J, rate, idx, rows, params):
     D = np.empty(r)
     measure = np.empty(r)
     x = np.empty(int(params[8]))
+    b0 = np.empty(r if order == 1 else 0)
     use_bias = order == 2 or with_bias
     k = 0
     for i in range(r):
@@ -94,8 +97,12 @@ def fused_spec_rows(values, biases, J, rate, idx, rows, params):
         for j in range(n):
             A[i, j] = s * J[i, j]
         bias = biases[p] if use_bias else 0.0
-        b[i] = _rhs(order, rows[i, 1] != 0.0, d - rows[i, 0], rate[i], bias, eta, eta1, eta2, fast_root, braking,
-                    half_dt, with_bias)
+        keep_in = rows[i, 1] != 0.0
+        Dt = d - rows[i, 0]
+        b[i] = _rhs(order, keep_in, Dt, rate[i], bias, eta, eta1, eta2, fast_root, braking, half_dt, with_bias)
+        if order == 1:
+            r0 = eta * Dt
+            b0[i] = -r0 if keep_in else r0
         kind = int(rows[i, 3])
         if kind == _ANGLE:
             x[k] = _minimum(_maximum(1.0 - 0.5 * d, -1.0), 1.0)
@@ -105,7 +112,7 @@ def fused_spec_rows(values, biases, J, rate, idx, rows, params):
             measure[i] = math.sqrt(_maximum(d, 0.0))
         else:
             measure[i] = d
-    return A, b, D, measure, x
+    return A, b, D, measure, x, b0
 
 
 def pack_rows(D_safe, keep_in, sign, kinds):

@@ -12,6 +12,7 @@ batch. Both paths end in the same :func:`~vfi_drake.constraints.base.assemble_ro
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,6 +65,8 @@ class _SpecSegment:
         self._names = list(self.spec.names)
         self._chosen: tuple | None = None
         self._chosen_for = None
+        #: (block, η, b0) of the last fused first-order rows: their b0 for the re-check (_b0_of).
+        self._b0: tuple | None = None
 
     def pair_index(self, ev):
         """The batch index (a slice when fixed) of each row's pair, and the rows' names, at the
@@ -98,9 +101,12 @@ class _SpecSegment:
         idx, names = self.pair_index(ev)
         spec = self.spec
         J = _rows_of(ev.jacobians, idx)
-        blk = assemble_spec_rows(ev.values, J, ev.biases, self._range if isinstance(idx, slice) else idx, step, spec,
-                                 names)
-        if blk is not None:
+        fused = assemble_spec_rows(ev.values, J, ev.biases, self._range if isinstance(idx, slice) else idx, step,
+                                   spec, names)
+        if fused is not None:
+            blk, b0 = fused
+            if step.order == 1:
+                self._b0 = (blk, step.gains.eta, b0)
             return blk
         return assemble_rows(ev.values[idx], J, ev.biases[idx] if ev.biases is not None else None,
                              step, names=names, D_safe=spec.D_safe, keep_in=spec.keep_in, sign=spec.sign,
@@ -112,8 +118,7 @@ class _SpecSegment:
         pairs the first pass ``first`` chose."""
         spec = self.spec
         idx, _ = self.pair_index(ev)
-        b0 = vfi_rhs(step.order, spec.keep_in, first.D - spec.D_safe, step.gains, dt=step.dt)
-        return spec.sign * kappa[idx], b0
+        return spec.sign * kappa[idx], self._b0_of(step, first)
 
 
     def screen_terms(self, ev, step: StepState, first: RowBlock):
@@ -123,8 +128,19 @@ class _SpecSegment:
         idx, _ = self.pair_index(ev)
         if isinstance(idx, slice):
             idx = self._range
-        b0 = vfi_rhs(step.order, spec.keep_in, first.D - spec.D_safe, step.gains, dt=step.dt)
-        return idx, spec.sign, b0
+        return idx, spec.sign, self._b0_of(step, first)
+
+    def _b0_of(self, step: StepState, first: RowBlock) -> np.ndarray:
+        """``vfi_rhs(step.order, keep_in, first.D − D_safe, step.gains, dt=step.dt)`` without
+        drifts (first order: no correction whatever ``dt``): the fused loop's ``b0`` when
+        ``first`` is the block it built with the same ``η``, else computed."""
+        spec = self.spec
+        kept = self._b0
+        if kept is not None and kept[0] is first and step.order == 1:
+            eta = step.gains.eta
+            if eta == kept[1] and (eta != 0.0 or math.copysign(1.0, eta) == math.copysign(1.0, kept[1])):
+                return kept[2]
+        return vfi_rhs(step.order, spec.keep_in, first.D - spec.D_safe, step.gains, dt=step.dt)
 
 
 class _OwnSegment:
