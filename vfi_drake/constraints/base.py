@@ -12,8 +12,9 @@ A constraint kind is one module (``vfi_drake/constraints/<kind>.py``) holding a 
   constraints together; a kind whose row switches between its pairs adds
   :meth:`~Constraint.choose`, which names the pair each row takes now) or its own
   :meth:`~Constraint.rows` for rows that change otherwise with the state (rows computed from
-  SceneGraph queries, moving obstacles). Both paths end in :func:`assemble_rows`, the only code
-  that turns distances into ``A u ≤ b`` (eqs. 5–7);
+  SceneGraph queries, moving obstacles). Both paths end in :func:`assemble_rows` (spec rows of a
+  batch: :func:`assemble_spec_rows`, the same rows bit for bit from one compiled loop), the only
+  code that turns distances into ``A u ≤ b`` (eqs. 5–7);
 - :meth:`~Constraint.margin`: its true distance to its boundary recomputed from the plant state
   with its own geometry (numpy from frame poses, or SceneGraph), never from the controller's
   rows — the referee scores every constraint by it;

@@ -3,10 +3,12 @@
 The task's pairs and every constraint's pairs are evaluated in one
 :class:`~vfi_drake.core.distances.DistanceBatch` pass. Consecutive constraints whose rows come from their
 :meth:`~vfi_drake.constraints.base.Constraint.row_spec` alone (``spec_rows``) form one segment whose rows are built
-together — their specs concatenated, one :func:`~vfi_drake.constraints.base.assemble_rows`
-call, a handful of numpy operations for all rows (a kind that chooses its pairs every step, e.g.
-``torso_arm``, joins them with the pairs it chose); any other constraint's :meth:`rows` is called on its slice of the
-batch. Both paths end in the same :func:`~vfi_drake.constraints.base.assemble_rows`.
+together — their specs concatenated, one :func:`~vfi_drake.constraints.base.assemble_spec_rows`
+call (one compiled loop reading the batch through the rows' pair indices, plus numpy's ``J v``) for all rows, or
+:func:`~vfi_drake.constraints.base.assemble_rows` on gathered copies for layouts that loop does not take (a kind
+that chooses its pairs every step, e.g. ``torso_arm``, joins them with the pairs it chose); any other constraint's
+:meth:`rows` is called on its slice of the batch and ends in :func:`~vfi_drake.constraints.base.assemble_rows`.
+Both give the same rows bit for bit (``tests/test_fused_spec_rows.py``).
 """
 
 from __future__ import annotations

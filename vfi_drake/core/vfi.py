@@ -83,7 +83,10 @@ def vfi_rhs(
 ) -> np.ndarray:
     """Right-hand sides ``b`` of the rows ``A u ≤ b`` with ``A = ±J`` (+ keep in, − keep out).
 
-    The one place where eqs. (5)–(7) are written; every constraint uses it.
+    The one place where eqs. (5)–(7) are written in numpy; every constraint uses it (the compiled
+    loops of ``core/rhs_kernel.py`` and ``constraints/spec_rows_kernel.py`` repeat its arithmetic
+    operation for operation, checked bit for bit by ``tests/test_vfi.py`` and
+    ``tests/test_fused_spec_rows.py``).
 
     ``dt > 0`` (first order only) corrects the continuous-time bound for a control period: the
     velocity command is held for ``dt``, so over a step ``D`` changes by
