@@ -184,13 +184,15 @@ def test_select_kernel_is_a_stable_sort_and_an_id_match():
                 cnt[s, k] = m
         per = [rng.integers(0, 9, size=S).astype(np.int64) for _ in range(4)]
         count = int(rng.integers(1, 12))
-        out = select_kernel(d, n, pA, pB, ids, cnt, start, count, *per, True)
+        dd, F, I, Sl, moved_k, F1 = select_kernel(d, n, pA, pB, ids, cnt, start, count, *per, True)
+        out = [dd, *F, *I, *Sl, moved_k, *F1]
         cols = [start[s] + j for s in range(S) for j in range(cnt[s, 0])]
         pair = [s for s in range(S) for _ in range(cnt[s, 0])]
         entries = sorted(range(len(cols)), key=lambda e: d[0, cols[e]])[:count]  # list.sort: stable
         c = np.array([cols[e] for e in entries], dtype=np.intp)
         r = np.array([pair[e] for e in entries], dtype=np.intp)
         ref = [d[0, c], n[0, c], pA[0, c], pB[0, c], ids[0, c], r] + [x[r] for x in per]
+        assert len(ref) == 10
         for a, b in zip(out[:10], ref):
             assert a.shape == b.shape and np.array_equal(a, b), trial
         moved, g = [], []

@@ -48,7 +48,8 @@ class FeatureRows:
         #: Candidate features per slot (:mod:`vfi_drake.core.shape_cache`), kept between calls.
         self.cache = FeatureCache()
         self.last_shifted: dict = {}
-        self._labels: dict = {}
+        self._labels: dict = {}  # slot -> feature id -> label
+        self._md: tuple = (None, None)
         #: Per featured slot, its bodies' plant indices (A, B): read once, not per feature and step.
         self._body_index = {i: (int(bodies[ga].index()), int(bodies[gb].index())) for i, (ga, gb) in featured.items()}
         #: Per featured slot, its bodies' kinematics slots (A, B), likewise.
@@ -184,9 +185,12 @@ class FeatureRows:
             bodies = self._slot_bodies[next(iter(slots))] if len(slots) == 1 else self._unique_bodies(
                 (i, side) for i in slots for side in (0, 1))
             pose1, O1, V1 = kin.body_states_at(bodies, q + h * v, v)
-        order = sorted(slots, key=lambda i: pair_distance[i]) if pair_distance is not None else list(slots)
+        order = sorted(slots, key=lambda i: pair_distance[i]) if pair_distance is not None and len(slots) > 1 \
+            else list(slots)
         W = self._geometry_poses(order, pose1) if order else None
-        md = np.array((zone, np.inf)) if shift else np.array((zone,))
+        if self._md[0] != (zone, shift):  # the kernel's distance per state (it only reads them)
+            self._md = ((zone, shift), np.array((zone, np.inf)) if shift else np.array((zone,)))
+        md = self._md[1]
         visited, d_parts, total = [], [], 0
         for r, i in enumerate(order):
             ga, gb = self.featured[i]
@@ -223,11 +227,18 @@ class FeatureRows:
                 [ks[i][0] for i, _ in visited], [ks[i][1] for i, _ in visited],
                 [row.get(bi[i][0], 0) for i, _ in visited], [row.get(bi[i][1], 0) for i, _ in visited]))
         # The selection, its rows' data and (shifted) the same features at q + h v, in one call.
-        d, n, pA, pB, fid, rank, sA, sB, jA, jB, moved, p1A, p1B, n1 = select_kernel(
+        d, (n, pA, pB), (fid, rank), (sA, sB, jA, jB), moved, (p1A, p1B, n1) = select_kernel(
             d, n, pA, pB, fid, cnt, start, count, slot_A, slot_B, row_A, row_B, shift)
         k = len(d)
-        fslots = [visited[0][0]] * k if len(visited) == 1 else [visited[r][0] for r in rank.tolist()]
-        keys = list(zip(fslots, fid.tolist()))
+        fids = fid.tolist()
+        if len(visited) == 1:
+            fslots = [visited[0][0]] * k
+            known = self._labels.setdefault(fslots[0], {}).get if k else None
+            # a label is never empty: `or` computes only the missing ones
+            labels = [known(f) or self._new_label((fslots[0], f), visited) for f in fids]
+        else:
+            fslots = [visited[r][0] for r in rank.tolist()]
+            labels = [self._labels.get(i, {}).get(f) or self._new_label((i, f), visited) for i, f in zip(fslots, fids)]
         J = kin.feature_rows(sA, sB, pA, pB, n)  # to_body and normal_rows of both points, one call
         drift = np.zeros(k)
         if shift and len(moved):
@@ -236,8 +247,6 @@ class FeatureRows:
             # call. A feature that ends over h (an edge crossing reaching an edge's end, where
             # the vertex features take over) is not among ``moved``: it keeps drift 0.
             drift = kin.feature_drift(bodies, O1, V1, jA, jB, pA, pB, n, moved, p1A, p1B, n1, h)
-        known = self._labels.get  # a label is never empty: `or` computes only the missing ones
-        labels = [known(key) or self._new_label(key, visited) for key in keys]
         return d, J, drift, labels, fslots
 
     def _geometry_poses(self, order: list, pose1: dict | None) -> np.ndarray:
@@ -269,10 +278,11 @@ class FeatureRows:
     def _label_of(self, key: tuple, f, j: int) -> str:
         """``body_A|body_B: feature`` of the feature ``key = (slot, id)``, index ``j`` of ``f``
         (cached per key: the same every step)."""
-        label = self._labels.get(key)
+        known = self._labels.setdefault(key[0], {})  # per slot, per feature id
+        label = known.get(key[1])
         if label is None:
             ga, gb = self.featured[key[0]]
-            label = self._labels[key] = f"{self.bodies[ga].name()}|{self.bodies[gb].name()}: {f.label(j)}"
+            label = known[key[1]] = f"{self.bodies[ga].name()}|{self.bodies[gb].name()}: {f.label(j)}"
         return label
 
 

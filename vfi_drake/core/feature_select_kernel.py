@@ -66,7 +66,9 @@ def select_kernel(d, n, pA, pB, ids, cnt, start, count, slotA, slotB, rowA, rowB
     of the pairs' features in pair order: their ``d``, ``n``, ``pA``, ``pB``, ``ids``, pair
     ``rank``, body slots ``sA``, ``sB`` and rows ``jA``, ``jB`` (from the per-pair ``slotA``,
     ``slotB``, ``rowA``, ``rowB``); with ``shifted``, ``moved`` (the selected features that exist
-    at state 1, by their place in the selection) and their ``p1A``, ``p1B``, ``n1`` there."""
+    at state 1, by their place in the selection) and their ``p1A``, ``p1B``, ``n1`` there.
+    Stacked (fewer arrays to return): ``(d, [n, pA, pB], [ids, rank], [sA, sB, jA, jB], moved,
+    [p1A, p1B, n1])``, each row of a stack C-ordered."""
     S = cnt.shape[0]
     total = 0
     for s in range(S):
@@ -84,10 +86,9 @@ def select_kernel(d, n, pA, pB, ids, cnt, start, count, slotA, slotB, rowA, rowB
     order = np.argsort(D, kind="mergesort")  # stable
     k = min(count, total)
     dd = np.empty(k)
-    nn, ppA, ppB = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3))
-    fid, rank = np.empty(k, dtype=np.int64), np.empty(k, dtype=np.int64)
-    sA, sB = np.empty(k, dtype=np.intp), np.empty(k, dtype=np.intp)
-    jA, jB = np.empty(k, dtype=np.intp), np.empty(k, dtype=np.intp)
+    F = np.empty((3, k, 3))  # n, pA, pB
+    I = np.empty((2, k), dtype=np.int64)  # ids, pair rank
+    Sl = np.empty((4, k), dtype=np.intp)  # sA, sB, jA, jB
     moved = np.empty(k if shifted else 0, dtype=np.intp)
     g = np.empty(k, dtype=np.int64)
     nm = 0
@@ -95,20 +96,20 @@ def select_kernel(d, n, pA, pB, ids, cnt, start, count, slotA, slotB, rowA, rowB
         c, s = col[order[t]], pair[order[t]]
         dd[t] = d[0, c]
         for q in range(3):
-            nn[t, q], ppA[t, q], ppB[t, q] = n[0, c, q], pA[0, c, q], pB[0, c, q]
-        fid[t], rank[t] = ids[0, c], s
-        sA[t], sB[t], jA[t], jB[t] = slotA[s], slotB[s], rowA[s], rowB[s]
+            F[0, t, q], F[1, t, q], F[2, t, q] = n[0, c, q], pA[0, c, q], pB[0, c, q]
+        I[0, t], I[1, t] = ids[0, c], s
+        Sl[0, t], Sl[1, t], Sl[2, t], Sl[3, t] = slotA[s], slotB[s], rowA[s], rowB[s]
         if shifted:
             m = _find(ids[1], start[s], start[s] + cnt[s, 1], ids[0, c])
             if m >= 0:
                 moved[nm] = t
                 g[nm] = m
                 nm += 1
-    p1A, p1B, n1 = np.empty((nm, 3)), np.empty((nm, 3)), np.empty((nm, 3))
+    F1 = np.empty((3, nm, 3))  # p1A, p1B, n1
     for e in range(nm):
         for q in range(3):
-            p1A[e, q], p1B[e, q], n1[e, q] = pA[1, g[e], q], pB[1, g[e], q], n[1, g[e], q]
-    return dd, nn, ppA, ppB, fid, rank, sA, sB, jA, jB, moved[:nm].copy(), p1A, p1B, n1
+            F1[0, e, q], F1[1, e, q], F1[2, e, q] = pA[1, g[e], q], pB[1, g[e], q], n[1, g[e], q]
+    return dd, F, I, Sl, moved[:nm].copy(), F1
 
 
 def warm_up() -> float:

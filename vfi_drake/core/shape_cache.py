@@ -54,6 +54,7 @@ def motion_bound(core_A: ConvexCore, pose0: tuple, pose1: tuple) -> float:
 
 
 _NO_POSE = (np.eye(3), np.zeros(3))
+_NO_POSE_BALL = (*_NO_POSE, (np.zeros(3), 0.0))
 
 
 def _c44(X: np.ndarray) -> np.ndarray:
@@ -107,8 +108,8 @@ class FeatureCache:
         entry = self._entries.get(key)
         same = entry is not None and entry[0] is core_A and entry[1] is core_B and entry[2] == max_distance
         # relative_pose and motion_bound in one compiled call (it only decides the reuse).
-        R0, p0 = entry[3] if same else _NO_POSE
-        c, r = _ball(core_A)
+        # (R0, p0) and A's vertex ball (c, r) are read only with an entry to compare with.
+        R0, p0, (c, r) = (entry[3][0], entry[3][1], entry[5]) if same else _NO_POSE_BALL
         R, p, moved = relative_motion_kernel(X_WA, X_WB, R0, p0, c, r, same)
         if same and moved <= self.margin:
             self.hits += 1
@@ -116,7 +117,7 @@ class FeatureCache:
         self.misses += 1
         # The compiled search (a superset of pair_features' candidates: the same features).
         ids = candidate_ids(core_A, X_WA, core_B, X_WB, max_distance + self.margin)
-        self._entries[key] = (core_A, core_B, max_distance, (R, p), ids)
+        self._entries[key] = (core_A, core_B, max_distance, (R, p), ids, _ball(core_A))
         return ids
 
 
