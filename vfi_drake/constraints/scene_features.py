@@ -57,6 +57,8 @@ class FeatureRows:
         #: Per featured slot, its geometries' poses in their bodies stacked (side, state, 4, 4) for
         #: the stacked product of :meth:`_geometry_poses` (two states: at q and shifted).
         self._G = {i: np.array([[X_BG[ga]] * 2, [X_BG[gb]] * 2], dtype=float) for i, (ga, gb) in featured.items()}
+        #: The same as one slot's stack for the matmul: (1, 2, P, 4, 4), P = 1 and 2.
+        self._G1 = {i: (G[None, :, :1], G[None]) for i, G in self._G.items()}
         #: Per featured slot, its bodies by index (A first), as :meth:`_unique_bodies` gives them.
         self._slot_bodies = {i: self._unique_bodies(((i, 0), (i, 1))) for i in featured}
         #: Per featured slot, :func:`~vfi_drake.core.feature_select_kernel.select_kernel`'s
@@ -233,9 +235,9 @@ class FeatureRows:
         fids = fid.tolist()
         if len(visited) == 1:
             fslots = [visited[0][0]] * k
-            known = self._labels.setdefault(fslots[0], {}).get if k else None
-            # a label is never empty: `or` computes only the missing ones
-            labels = [known(f) or self._new_label((fslots[0], f), visited) for f in fids]
+            labels = list(map(self._labels.setdefault(fslots[0], {}).get, fids))
+            if None in labels:  # the first time a feature has a row: its label, kept
+                labels = [x or self._new_label((fslots[0], f), visited) for x, f in zip(labels, fids)]
         else:
             fslots = [visited[r][0] for r in rank.tolist()]
             labels = [self._labels.get(i, {}).get(f) or self._new_label((i, f), visited) for i, f in zip(fslots, fids)]
@@ -259,7 +261,7 @@ class FeatureRows:
             i = order[0]
             ks = self._slot_rows[i][4]
             S = _NO_S if pose1 is None else np.array([pose1[b] for b in self._body_index[i]])
-            G = self._G[i][None] if pose1 is not None else self._G[i][None, :, :1]
+            G = self._G1[i][pose1 is not None]
         else:
             ks = np.array([s for i in order for s in self._kin_slots[i]], dtype=np.int64)
             S = _NO_S if pose1 is None else np.array([pose1[b] for i in order for b in self._body_index[i]])
