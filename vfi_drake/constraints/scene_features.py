@@ -171,7 +171,9 @@ class FeatureRows:
         arrays: the visited pairs' geometry poses at both states in one stacked product, per pair
         the cache's candidates (:meth:`FeatureCache.candidates`) and one kernel call
         (:func:`~vfi_drake.core.shape_batch.kernel_features`), then one stable sort and index per
-        quantity (``tests/test_feature_rows_fused.py`` holds them against the per-pair path)."""
+        quantity (``tests/test_feature_rows_fused.py`` holds them against the per-pair path).
+        It makes no :class:`~vfi_drake.core.shape_features.Features` and leaves
+        :attr:`last_shifted` (:meth:`features`') as it was."""
         kin = self.kinematics
         if not math.isfinite(zone):
             raise ValueError("FeatureRows.terms: zone must be finite (its features come from the candidate cache)")
