@@ -180,6 +180,9 @@ class StepQp:
     static_rows_at: Callable[[VfiGains], tuple[np.ndarray, np.ndarray]] | None = None
     hierarchy: tuple[PriorityLevel, ...] = ()
     initial_guess: np.ndarray | None = None
+    #: ``curvature_screen`` takes a second argument: ``A u₁`` as the solve's check computed it
+    #: (``QpResult.Au``; ``None`` where there is none), so that it need not compute it again.
+    screen_takes_product: bool = False
 
     @property
     def n(self) -> int:
@@ -319,13 +322,21 @@ def curvature_at_command(qp: StepQp, attempt: Attempt) -> Attempt | None:
     if speed == 0.0:
         return None
     A, b, dt = qp.A, qp.b, qp.dt
-    screen = qp.curvature_screen(u1) if qp.curvature_screen is not None else None
+    # A u₁ as the solve's check computed it (the same product), when u₁ was solved against A.
+    Au = attempt.result.Au if attempt.A is A else None
+    screen = None
+    if qp.curvature_screen is not None:
+        screen = qp.curvature_screen(u1, Au) if qp.screen_takes_product else qp.curvature_screen(u1)
     if screen is not None:
         # A_t u₁ − b_t of the re-check's rows, A_t = A + dt·dA, b_t = b0 + ½dt·dA u₁, dA u₁ ≈ s:
         # any(A u₁ + ½dt·s − b0 > fraction·tol·(1 + |b0 + ½dt·s|)), in one compiled loop.
-        A_u1 = A @ u1 if screen.A_u1 is None else screen.A_u1
-        if not _screen_breaks(np.ascontiguousarray(A_u1, dtype=float), np.ascontiguousarray(screen.s, dtype=float),
-                              np.ascontiguousarray(screen.b0, dtype=float), 0.5 * dt,
+        A_u1 = screen.A_u1
+        if A_u1 is None:
+            A_u1 = A @ u1 if Au is None else Au
+        s, b0 = screen.s, screen.b0
+        if not _screen_breaks(A_u1 if _plain(A_u1) else np.ascontiguousarray(A_u1, dtype=float),
+                              s if _plain(s) else np.ascontiguousarray(s, dtype=float),
+                              b0 if _plain(b0) else np.ascontiguousarray(b0, dtype=float), 0.5 * dt,
                               CURVATURE_SCREEN_FRACTION * cfg.qp.tolerance):
             return None
     h = CURVATURE_FD_STEP / speed
@@ -362,6 +373,14 @@ def _screen_breaks(A_u1, s, b0, half_dt, margin):
         if A_u1[i] + h - b0[i] > margin * (1.0 + abs(b0[i] + h)):
             return True
     return False
+
+
+_F64 = np.dtype(np.float64)
+
+
+def _plain(x) -> bool:
+    """A 1-D, C-contiguous float64 ndarray (what the compiled loop takes as it is)."""
+    return type(x) is np.ndarray and x.dtype == _F64 and x.ndim == 1 and x.flags.c_contiguous
 
 
 _z = np.zeros(1)

@@ -76,13 +76,13 @@ class VfiVelocityController(VfiControllerBase):
         def rows_at_command(u1: np.ndarray, h: float) -> CurvatureRows:
             return self._rows_at_command(ev, t, q, blocks, u1, h)
 
-        def curvature_screen(u1: np.ndarray) -> CurvatureScreen | None:
-            return self._curvature_screen(ev, t, q, blocks, u1, A)
+        def curvature_screen(u1: np.ndarray, A_u1: np.ndarray | None) -> CurvatureScreen | None:
+            return self._curvature_screen(ev, t, q, blocks, u1, A, A_u1)
 
         qp = StepQp(H, f, A, b, names, self._moving_mask(blocks), lb, ub, cfg, self._solvers, diag,
                     constrained=self.constrained, speed_limit=self._speed, dt=self._dt,
                     rows_at_command=rows_at_command, curvature_screen=curvature_screen, hierarchy=hierarchy,
-                    initial_guess=v[self._cols])
+                    initial_guess=v[self._cols], screen_takes_product=True)
         attempt = run_stages(VELOCITY_STAGES, qp)
         command = np.zeros(self._nv)
         command[self._cols] = attempt.command
@@ -102,7 +102,7 @@ class VfiVelocityController(VfiControllerBase):
         A_h, _, names_h, _, _ = self._stack(self._rows(ev_h, t, q + h * cmd, cmd, dt=0.0, reuse=blocks))
         return CurvatureRows(b0, names0, A_h[:, self._cols], names_h)
 
-    def _curvature_screen(self, ev, t, q, blocks, u1, A) -> CurvatureScreen | None:
+    def _curvature_screen(self, ev, t, q, blocks, u1, A, A_u1=None) -> CurvatureScreen | None:
         """The curvature of the rows along ``u₁`` for the re-check's screen (no second
         kinematics pass). When every row is a plain VFI row of one pair and the batch bounds
         curvatures (``DistanceBatch.curvature_bounds``), every row's exact value
@@ -112,7 +112,8 @@ class VfiVelocityController(VfiControllerBase):
         (:func:`~vfi_drake.control.fallback.screen_needs_exact`: the same verdict); otherwise every
         row's, from the batch's ``vᵀ∇²D v`` per pair (``RowStack.curvature_terms``). Rows of
         moving obstacles take their Jacobians from the kinematics cache instead: with any of them
-        there is no screen (``None``)."""
+        there is no screen (``None``). ``A_u1``: ``A @ u1`` if the caller has it (the solve's
+        check's product), else computed here."""
         if any(blk.moving for blk in blocks):
             return None
         cmd = np.zeros(self._nv)
@@ -130,7 +131,8 @@ class VfiVelocityController(VfiControllerBase):
             s, b0 = self._row_stack.curvature_terms(ev, kappa, cmd, step, blocks)
             return CurvatureScreen(s, b0)
         pairs, sign, b0 = terms
-        A_u1 = A @ u1
+        if A_u1 is None:
+            A_u1 = A @ u1
         if self._batch.kinematics.bias_from_twists:
             # Every row's exact curvature costs less than its bound here (no Drake call).
             return CurvatureScreen(sign * self._batch.curvature_at(self._plant_context, cmd, pairs), b0, A_u1)

@@ -1,0 +1,92 @@
+"""The glue between the QP stages (vfi_drake.control.fallback, qp, velocity): one ``A u`` shared
+by the solve's check, the curvature screen and the diagnostics, the same arrays and verdicts as
+computing it again.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vfi_drake.control import fallback as fb
+from vfi_drake.control.config import ControllerConfig
+from vfi_drake.control.diagnostics import VfiDiagnostics
+
+
+def _rows_qp(rng, rows: int = 40, n: int = 6, **kw) -> fb.StepQp:
+    """A random feasible QP: the task pulls u far out, the rows ``A u ≤ b`` hold it in."""
+    A = rng.standard_normal((rows, n))
+    b = rng.uniform(0.5, 1.5, rows)
+    H = 2.0 * np.eye(n)
+    f = -20.0 * rng.standard_normal(n)
+    config = ControllerConfig()
+    return fb.StepQp(H, f, A, b, [f"r{i}" for i in range(rows)], np.zeros(rows, bool), np.full(n, -3.0),
+                     np.full(n, 3.0), config, fb.StepSolvers(n, config.qp), VfiDiagnostics(),
+                     speed_limit=np.full(n, 3.0), dt=0.01, **kw)
+
+
+def test_the_solve_keeps_the_product_its_check_computed():
+    qp = _rows_qp(np.random.default_rng(0))
+    at = fb.first_qp(qp)
+    assert at.solved and at.A is qp.A
+    np.testing.assert_array_equal(at.result.Au, qp.A @ at.result.u)
+
+
+def test_a_screen_that_takes_the_product_gets_the_solves_own():
+    seen = []
+
+    def screen(u1, A_u1):
+        seen.append((u1, A_u1))
+        return fb.CurvatureScreen(np.zeros(len(A_u1)), qp.b.copy(), A_u1)
+
+    qp = _rows_qp(np.random.default_rng(1), curvature_screen=screen, screen_takes_product=True,
+                  rows_at_command=lambda u1, h: fb.CurvatureRows(qp.b.copy(), qp.names, qp.A.copy(), qp.names))
+    at = fb.first_qp(qp)
+    fb.curvature_at_command(qp, at)
+    (u1, A_u1), = seen
+    assert u1 is at.result.u and A_u1 is at.result.Au
+    np.testing.assert_array_equal(A_u1, qp.A @ u1)
+
+
+def test_the_screens_verdict_is_the_same_with_and_without_the_shared_product():
+    # The same screen, once handed the solve's A u₁ and once computing it (A_u1 = None): the
+    # same verdict and the same re-check calls, row s set to push some rows past the margin.
+    for seed in range(6):
+        outcomes = []
+        for shared in (True, False):
+            rng = np.random.default_rng(seed)
+            calls = []
+            s_rows = rng.uniform(-1.0, 1.0, 40) * (seed % 3)
+
+            def screen(u1, A_u1=None, s_rows=s_rows):
+                return fb.CurvatureScreen(s_rows, qp.b.copy(), A_u1)
+
+            def rows_at_command(u1, h, calls=calls):
+                calls.append(h)
+                return fb.CurvatureRows(qp.b.copy(), qp.names, qp.A.copy(), qp.names)
+
+            qp = _rows_qp(rng, curvature_screen=screen if shared else (lambda u1, s=screen: s(u1)),
+                          screen_takes_product=shared, rows_at_command=rows_at_command)
+            at = fb.first_qp(qp)
+            out = fb.curvature_at_command(qp, at)
+            outcomes.append((out is None, len(calls), at.result.u.tobytes()))
+        assert outcomes[0] == outcomes[1]
+
+
+def test_a_screen_with_non_contiguous_inputs_gets_the_same_verdict():
+    rng = np.random.default_rng(3)
+    s_rows = rng.uniform(-50.0, 50.0, 80)[::2]  # a strided view
+
+    def screen(u1):
+        return fb.CurvatureScreen(s_rows, np.repeat(qp.b, 2)[::2], None)  # b0 strided too
+
+    calls = []
+    qp = _rows_qp(rng, curvature_screen=screen,
+                  rows_at_command=lambda u1, h: calls.append(h) or fb.CurvatureRows(qp.b.copy(), qp.names,
+                                                                                   qp.A.copy(), qp.names))
+    at = fb.first_qp(qp)
+    fb.curvature_at_command(qp, at)
+    A_u1 = qp.A @ at.result.u
+    h = 0.5 * qp.dt * s_rows
+    expect = bool(np.any(A_u1 + h - qp.b > fb.CURVATURE_SCREEN_FRACTION * qp.config.qp.tolerance
+                         * (1.0 + np.abs(qp.b + h))))
+    assert len(calls) == int(expect)
