@@ -90,3 +90,32 @@ def test_a_screen_with_non_contiguous_inputs_gets_the_same_verdict():
     expect = bool(np.any(A_u1 + h - qp.b > fb.CURVATURE_SCREEN_FRACTION * qp.config.qp.tolerance
                          * (1.0 + np.abs(qp.b + h))))
     assert len(calls) == int(expect)
+
+
+def test_curvature_at_does_not_depend_on_the_contexts_velocities_where_biases_come_from_twists():
+    # The screen's curvature_at takes the command as an argument: where the bias accelerations
+    # come from the joints' twists it needs no velocities in the context (and sets none); a
+    # range of pairs gives what the same indices as a list give.
+    from chains import chain_pairs, make_chain_plant, random_state
+
+    from vfi_drake.core.distances import DistanceBatch
+
+    plant = make_chain_plant()
+    pairs = chain_pairs(plant)
+    batch = DistanceBatch(plant, pairs)
+    ctx = plant.CreateDefaultContext()
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        q, v = random_state(plant, rng)
+        plant.SetPositions(ctx, q)
+        plant.SetVelocities(ctx, v)
+        batch.evaluate(ctx)
+        u = rng.normal(size=plant.num_velocities())
+        every = range(len(pairs))
+        got = batch.curvature_at(ctx, u, every)
+        np.testing.assert_array_equal(got, batch.curvature_at(ctx, u, list(every)))
+        if batch.kinematics.bias_from_twists:
+            np.testing.assert_array_equal(plant.GetVelocities(ctx), v)
+        else:
+            np.testing.assert_array_equal(plant.GetVelocities(ctx), u)
+        np.testing.assert_allclose(got, batch.curvature_along(ctx, u), rtol=1e-12, atol=1e-12 * (1 + np.abs(got).max()))

@@ -394,18 +394,20 @@ class DistanceBatch:
         """``vᵀ∇²D v`` (``D̈`` at ``v`` with ``v̇ = 0``) of the pairs ``pairs`` (caller indices),
         what :meth:`curvature_along` gives them, evaluated pair by pair in plain floats (compiled:
         :func:`~vfi_drake.core.pair_scalar_kernel.curvature_rows_kernel`; for a few pairs: no array
-        operation per pair kind). Sets ``context``'s velocities to ``v``; its positions must be
-        those of the last :meth:`evaluate`."""
+        operation per pair kind). Sets ``context``'s velocities to ``v`` where the bias
+        accelerations come from Drake (not :attr:`FrameKinematics.bias_from_twists`: then the
+        context is left as it is); its positions must be those of the last :meth:`evaluate`."""
         if self._last is None:
             raise RuntimeError("DistanceBatch.curvature_at: evaluate(context) must be called first")
-        self.plant.SetVelocities(context, v)
-        key = tuple(pairs)
+        kin = self.kinematics
+        if not kin.bias_from_twists:  # body_motion asks Drake for the biases at the context's v
+            self.plant.SetVelocities(context, v)
+        key = pairs if type(pairs) is range else tuple(pairs)  # a range compares by its bounds
         if key != self._at_key:  # the rows' kernel order and moving bodies (the same rows step after step)
             js = [self._internal_list[i] for i in pairs]
             self._at_key = key
             self._at_of = (np.array(js, dtype=np.intp), sorted({s for j in js for _, s, _ in self._moving_blocks[j]}))
         rows, slots = self._at_of
-        kin = self.kinematics
         VO, A = kin.body_motion(context, v, slots)
         X, grad, _ = self._last
         return curvature_rows_kernel(rows, np.ascontiguousarray(X), np.ascontiguousarray(grad),
