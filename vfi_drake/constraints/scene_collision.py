@@ -60,12 +60,11 @@ from pydrake.multibody.tree import JacobianWrtVariable
 
 from vfi_drake.constraints.base import BuildContext, Constraint, PairData, RowBlock, StepState, assemble_rows
 from vfi_drake.constraints.scene_features import FeatureRows, is_featured
+from vfi_drake.constraints.scene_rows import feature_row_names, pad_rows, row_templates, witness_arrays
 from vfi_drake.constraints.scene_geometry import SceneKinematics, convex_core, robot_body, tunnelling_margin, witness_jump
 from vfi_drake.constraints.scene_witness import WitnessQuery, WitnessTerms
 from vfi_drake.core.config import ConfigError, require, require_nonnegative, require_positive
 from vfi_drake.core.vfi import VfiGains
-
-_INACTIVE_RHS = 1.0  # padded rows read 0·u ≤ 1: always satisfied, never active
 
 
 @dataclass
@@ -251,6 +250,7 @@ class SceneCollisionConstraint(Constraint):
         self.row_names += [f"{self.name}[feature#{j}]" for j in range(k_feat)]
         self.last_jumps: list[int] = []
         self._feature_row_names: dict = {}  # feature label → its row name
+        self._featured_mask = np.isin(np.arange(self._n_pair_rows), list(featured))  # per pair slot
         self._templates: tuple | None = None
         self._check_tunnelling(context.time_step)
 
@@ -377,18 +377,19 @@ class SceneCollisionConstraint(Constraint):
         cfg = self.config
         key = (k, cfg.influence_distance, cfg.d_safe)
         if self._templates is None or self._templates[3] != key:
-            # Constant rows copied each step (cheaper than filling new arrays): D, measure, D_safe.
-            self._templates = (np.full(k, cfg.influence_distance), np.full(k, np.nan), np.full(k, cfg.d_safe), key)
+            self._templates = row_templates(k, cfg.influence_distance, cfg.d_safe, key)
+        # Constant rows copied each step (cheaper than filling new arrays): D, measure, D_safe, σ.
         D = self._templates[0].copy()
         J = np.zeros((k, nv))
         bias = np.zeros(k)
-        live = np.zeros(k, bool)
         measure = self._templates[1].copy()
+        sign = self._templates[4].copy()  # padded rows get σ = +1: their A = σ·0 is +0.0 already
         # The witness geometry serves the second-order drift's jump test and the moving obstacles' terms.
         want_witness = cfg.drift == "hybrid" and step.order == 2 or self.covers_moving
         terms = self._live(step.q, step.v, witness=want_witness, t=step.t, shared=step.kinematics)
         witness = terms.witness if want_witness else {}
-        slots, dist, drift = terms.slots, terms.d, terms.drift
+        slots, drift = terms.slots, terms.drift
+        at, da = witness_arrays(terms)
         # Rows of moving obstacles keep the fixed-normal drift: the finite difference along v
         # would hold the obstacle still.
         if step.order == 2 and cfg.drift != "fixed_normal" and slots and not self.covers_moving:
@@ -396,55 +397,46 @@ class SceneCollisionConstraint(Constraint):
             drift = [fd[i] for i in slots]
             self.set_state(step.q, step.v, shared=step.kinematics)
         if slots:
-            at = np.array(slots, dtype=np.intp)
-            da = np.array(dist, dtype=float)
-            D[at], J[at], bias[at], live[at], measure[at] = da, terms.J, drift, True, da
+            D[at], J[at], bias[at], sign[at], measure[at] = da, terms.J, drift, -1.0, da
         zeta, zeta_dot = 0.0, 0.0
         if self.covers_moving:
             zeta, zeta_dot = np.zeros(k), np.zeros(k)
             for i, (z, zd) in self.obstacle_terms(witness, step.t).items():
                 zeta[i], zeta_dot[i] = z, zd
-        names = self.row_names
+        names = None
         n_feat = k - self._n_pair_rows
         zone = cfg.d_safe + cfg.feature_zone
-        is_featured_slot = self.features.featured
-        featured = [i for i, d in zip(slots, dist) if i in is_featured_slot and d < zone]
-        if n_feat and featured:
+        padded = ()  # live-J rows padded out (their A is zeroed below)
+        if n_feat and slots:
+            near = self._featured_mask[at] & (da < zone)
+            featured = at[near].tolist() if near.any() else None
+        else:
+            featured = None
+        if featured:
             with_drift = step.order == 2 or step.dt > 0.0
-            d_of = dict(zip(slots, dist))
+            d_of = dict(zip(featured, da[near].tolist()))
             fd, fJ, fdrift, labels, fslots = self.features.terms(step.q, step.v, featured, n_feat, with_drift, zone,
-                                                                 cfg.fd_step, {i: d_of[i] for i in featured},
-                                                                 state_is_set=True)
+                                                                 cfg.fd_step, d_of, state_is_set=True)
             sl = slice(self._n_pair_rows, self._n_pair_rows + len(fd))
-            D[sl], J[sl], bias[sl], live[sl], measure[sl] = fd, fJ, fdrift, True, fd
+            D[sl], J[sl], bias[sl], sign[sl], measure[sl] = fd, fJ, fdrift, -1.0, fd
             # A separated pair whose closest feature has a row needs no witness row: the features
             # are exact and complete there, and the duplicate row slows OSQP down. Overlapping
             # pairs keep it (their features do not see the overlap).
-            for i in set(fslots):
-                if d_of[i] > 0.0:
-                    live[i] = False
-                    measure[i] = np.nan
-            names = list(names)
-            full = self._feature_row_names
-            for j, lab in enumerate(labels):
-                name = full.get(lab)
-                if name is None:
-                    name = full[lab] = f"{self.name}[{lab}]"
-                names[self._n_pair_rows + j] = name
+            padded = [i for i in set(fslots) if d_of[i] > 0.0]
+            for i in padded:
+                sign[i] = 1.0
+                measure[i] = np.nan
+            names = feature_row_names(self.row_names, self._n_pair_rows, labels, self._feature_row_names, self.name)
         D_safe = self._templates[2].copy()
         gains = None
         if cfg.eta1 is not None:
             g = step.gains
             gains = VfiGains(eta=g.eta, eta1=cfg.eta1, eta2=cfg.eta2, braking=g.braking)
-        # A fresh list of names per block (callers keep blocks): the feature rows' is one already.
-        if names is self.row_names:
-            names = list(names)
-        block = assemble_rows(D, J, bias, step, names=names, D_safe=D_safe, keep_in=np.zeros(k, bool),
-                              limit=D_safe.copy(), measure=measure, gains=gains, zeta=zeta, zeta_dot=zeta_dot,
-                              moving=self.moving)
-        dead = ~live
-        block.A[dead] = 0.0
-        block.b[dead] = _INACTIVE_RHS
+        # A fresh list of names per block (callers keep blocks).
+        block = assemble_rows(D, J, bias, step, names=list(self.row_names) if names is None else names, D_safe=D_safe,
+                              keep_in=np.zeros(k, bool), limit=D_safe.copy(), measure=measure, sign=sign, gains=gains,
+                              zeta=zeta, zeta_dot=zeta_dot, moving=self.moving)
+        pad_rows(block, sign, padded)
         return block
 
     # ------------------------------------------------------------------ referee
