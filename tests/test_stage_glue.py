@@ -114,6 +114,13 @@ def test_curvature_at_does_not_depend_on_the_contexts_velocities_where_biases_co
         every = range(len(pairs))
         got = batch.curvature_at(ctx, u, every)
         np.testing.assert_array_equal(got, batch.curvature_at(ctx, u, list(every)))
+        # Index arrays key the rows' cache by their bytes: a reordered array in the same buffer,
+        # or the same indices in another integer type, give the list's values.
+        sub = np.arange(len(pairs))[::-2].copy()
+        np.testing.assert_array_equal(batch.curvature_at(ctx, u, sub), got[sub])
+        sub[:] = sub[::-1]
+        np.testing.assert_array_equal(batch.curvature_at(ctx, u, sub), got[sub])
+        np.testing.assert_array_equal(batch.curvature_at(ctx, u, sub.astype(np.int32)), got[sub])
         if batch.kinematics.bias_from_twists:
             np.testing.assert_array_equal(plant.GetVelocities(ctx), v)
         else:

@@ -402,7 +402,9 @@ class DistanceBatch:
         kin = self.kinematics
         if not kin.bias_from_twists:  # body_motion asks Drake for the biases at the context's v
             self.plant.SetVelocities(context, v)
-        key = pairs if type(pairs) is range else tuple(pairs)  # a range compares by its bounds
+        # A range compares by its bounds, an index array by its bytes (what tuple(pairs) tells, cheaper).
+        key = (pairs if type(pairs) is range else (pairs.dtype.str, pairs.ndim, pairs.tobytes())
+               if type(pairs) is np.ndarray else tuple(pairs))
         if key != self._at_key:  # the rows' kernel order and moving bodies (the same rows step after step)
             js = [self._internal_list[i] for i in pairs]
             self._at_key = key
