@@ -6,6 +6,7 @@ computing it again.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from vfi_drake.control import fallback as fb
 from vfi_drake.control.config import ControllerConfig
@@ -126,3 +127,18 @@ def test_curvature_at_does_not_depend_on_the_contexts_velocities_where_biases_co
         else:
             np.testing.assert_array_equal(plant.GetVelocities(ctx), u)
         np.testing.assert_allclose(got, batch.curvature_along(ctx, u), rtol=1e-12, atol=1e-12 * (1 + np.abs(got).max()))
+
+
+def test_a_zero_command_passes_the_recheck_whatever_its_screen_says():
+    # The task's optimum u = 0 lies inside the rows: the re-check has nothing to do, even when
+    # the screen (asked before the command's size is looked at) would send it on.
+    for s_row in (0.0, 1e6):
+        config = ControllerConfig()
+        A, b = np.array([[1.0], [-1.0]]), np.array([1.0, 1.0])
+        qp = fb.StepQp(np.array([[2.0]]), np.array([0.0]), A, b, ["a", "b"], np.zeros(2, bool), np.array([-3.0]),
+                       np.array([3.0]), config, fb.StepSolvers(1, config.qp), VfiDiagnostics(), dt=0.1,
+                       curvature_screen=lambda u1, s=s_row: fb.CurvatureScreen(np.full(2, s), b.copy()),
+                       rows_at_command=lambda u1, h: pytest.fail("no re-check of a zero command"))
+        at = fb.first_qp(qp)
+        assert at.solved and not at.result.u.any()
+        assert fb.curvature_at_command(qp, at) is None

@@ -318,9 +318,6 @@ def curvature_at_command(qp: StepQp, attempt: Attempt) -> Attempt | None:
     if not (attempt.solved and qp.constrained and qp.dt > 0.0 and qp.A.shape[0] and cfg.curvature_at_command):
         return None
     u1 = attempt.result.u
-    speed = math.sqrt(float(u1 @ u1))  # np.linalg.norm's arithmetic, without its dispatch
-    if speed == 0.0:
-        return None
     A, b, dt = qp.A, qp.b, qp.dt
     # A u₁ as the solve's check computed it (the same product), when u₁ was solved against A.
     Au = attempt.result.Au if attempt.A is A else None
@@ -339,6 +336,11 @@ def curvature_at_command(qp: StepQp, attempt: Attempt) -> Attempt | None:
                               b0 if _plain(b0) else np.ascontiguousarray(b0, dtype=float), 0.5 * dt,
                               CURVATURE_SCREEN_FRACTION * cfg.qp.tolerance):
             return None
+    # After the screen (which passes most commands): a zero command has nothing to re-check
+    # (the screen's verdict on it does not matter, the outcome is the same).
+    speed = math.sqrt(float(u1 @ u1))  # np.linalg.norm's arithmetic, without its dispatch
+    if speed == 0.0:
+        return None
     h = CURVATURE_FD_STEP / speed
     rows = qp.rows_at_command(u1, h)
     dA = (rows.A_h - A) / h  # σ·(∇²D u₁)ᵀ

@@ -114,8 +114,9 @@ class VfiVelocityController(VfiControllerBase):
         moving obstacles take their Jacobians from the kinematics cache instead: with any of them
         there is no screen (``None``). ``A_u1``: ``A @ u1`` if the caller has it (the solve's
         check's product), else computed here."""
-        if any(blk.moving for blk in blocks):
-            return None
+        for blk in blocks:  # (a plain loop: cheaper than any() over a generator)
+            if blk.moving:
+                return None
         cmd = np.zeros(self._nv)
         cmd[self._cols] = u1
         step = StepState(t, q, cmd, self.order, self.config.vfi, self._batch.kinematics, 0.0)
