@@ -158,6 +158,7 @@ class SceneCollisionConstraint(Constraint):
                              f"({controller_plant.num_positions()} q)")
         self._inspector = inspector = scene_graph.model_inspector()
         self._W = plant.world_frame()
+        self._query_port, self._nv = plant.get_geometry_query_input_port(), plant.num_velocities()
         self._jw = JacobianWrtVariable.kV
         moving_frames = getattr(scene, "moving_frames", {}) or {}
 
@@ -250,7 +251,6 @@ class SceneCollisionConstraint(Constraint):
         self.row_names += [f"{self.name}[feature#{j}]" for j in range(k_feat)]
         self.last_jumps: list[int] = []
         self._feature_row_names: dict = {}  # feature label → its row name
-        self._featured_mask = np.isin(np.arange(self._n_pair_rows), list(featured))  # per pair slot
         self._templates: tuple | None = None
         self._check_tunnelling(context.time_step)
 
@@ -286,7 +286,7 @@ class SceneCollisionConstraint(Constraint):
 
     def _query_slots(self, max_distance: float) -> list:
         """``(slot, pair)`` of SceneGraph's signed-distance pairs within ``max_distance``."""
-        qo = self.plant.get_geometry_query_input_port().Eval(self._plant_context)
+        qo = self._query_port.Eval(self._plant_context)
         slot_of = self._witness.slot_of
         out = []
         for p in qo.ComputeSignedDistancePairwiseClosestPoints(max_distance):
@@ -323,7 +323,7 @@ class SceneCollisionConstraint(Constraint):
         """:meth:`_live_terms` as arrays (:class:`~vfi_drake.constraints.scene_witness.WitnessTerms`);
         ``shared`` as in :meth:`set_state`."""
         self.set_state(q, v, t, shared)
-        qo = self.plant.get_geometry_query_input_port().Eval(self._plant_context)
+        qo = self._query_port.Eval(self._plant_context)
         # Pair by pair, the pairs the all-pairs query would report (scene_witness: the same answer).
         return self._witness.query(qo, self.config.influence_distance if max_distance is None else max_distance,
                                    slots, with_bias, witness)
@@ -373,7 +373,7 @@ class SceneCollisionConstraint(Constraint):
         return out
 
     def rows(self, data: PairData, step: StepState) -> RowBlock:
-        k, nv = self.num_rows, self.plant.num_velocities()
+        k, nv = len(self.row_names), self._nv
         cfg = self.config
         key = (k, cfg.influence_distance, cfg.d_safe)
         if self._templates is None or self._templates[3] != key:
@@ -407,14 +407,12 @@ class SceneCollisionConstraint(Constraint):
         n_feat = k - self._n_pair_rows
         zone = cfg.d_safe + cfg.feature_zone
         padded = ()  # live-J rows padded out (their A is zeroed below)
-        if n_feat and slots:
-            near = self._featured_mask[at] & (da < zone)
-            featured = at[near].tolist() if near.any() else None
-        else:
-            featured = None
-        if featured:
+        is_featured_slot = self.features.featured
+        # The featured slots within the zone and their distances, in the answer's order.
+        d_of = {i: d for i, d in zip(slots, terms.d) if i in is_featured_slot and d < zone} if n_feat else None
+        if d_of:
             with_drift = step.order == 2 or step.dt > 0.0
-            d_of = dict(zip(featured, da[near].tolist()))
+            featured = list(d_of)
             fd, fJ, fdrift, labels, fslots = self.features.terms(step.q, step.v, featured, n_feat, with_drift, zone,
                                                                  cfg.fd_step, d_of, state_is_set=True)
             sl = slice(self._n_pair_rows, self._n_pair_rows + len(fd))

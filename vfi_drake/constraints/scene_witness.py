@@ -140,23 +140,23 @@ class WitnessQuery:
             asked = sorted(slots)
         gA, gB = self._gid_A, self._gid_B
         ps = [f(gA[i], gB[i]) for i in asked]
-        # The distances as one array (a list's conversion once): the cull's memory and the range test.
-        da = np.fromiter(map(_DISTANCE, ps), float, len(ps))
-        at = self._out[:k].copy() if slots is None else np.array(asked, dtype=np.intp)
+        ds = list(map(_DISTANCE, ps))
         if slots is None and asked:
-            self._d0[at, 0] = da
+            at = self._out[:k]
+            self._d0[at, 0] = ds
             self._valid[at, 0] = True
         self.last_asked = len(asked)
-        inside = da <= max_distance
+        keep = [j for j, d in enumerate(ds) if d <= max_distance]
         wit = {} if witness else None
-        if not len(ps) or not inside.all():
-            keep = np.flatnonzero(inside)
-            if not len(keep):
-                return WitnessTerms([], [], np.zeros((0, self.kinematics.plant.num_velocities())), [], wit, _NO_SLOTS,
-                                    _NO_D)
-            at, da = at[keep], da[keep]
-            ps, asked = list(map(ps.__getitem__, keep.tolist())), at.tolist()
-        ds = da.tolist()
+        if not keep:
+            return WitnessTerms([], [], np.zeros((0, self.kinematics.plant.num_velocities())), [], wit, _NO_SLOTS, _NO_D)
+        if len(keep) < len(ps):
+            ps, ds, asked = [ps[j] for j in keep], [ds[j] for j in keep], [asked[j] for j in keep]
+            at = np.array(asked, dtype=np.intp)
+        elif slots is not None:
+            at = np.array(asked, dtype=np.intp)
+        else:
+            at = at.copy()  # the cull's buffer is the next query's
         pa, pb, nh = list(map(_P_ACA, ps)), list(map(_P_BCB, ps)), list(map(_NHAT, ps))
         if witness:
             for i, a, b, n in zip(asked, pa, pb, nh):
@@ -164,7 +164,7 @@ class WitnessQuery:
         g = np.concatenate((self._ia[at], self._ib[at]))  # every pair's A geometry, then its B geometry
         p_G, n = _stack(pa + pb), _stack(nh)
         J, drift = self.kinematics.witness_rows(g, p_G, n, self._g_slot, self._g_R, self._g_p, with_bias)
-        return WitnessTerms(asked, ds, J, drift.tolist(), wit, at, da)
+        return WitnessTerms(asked, ds, J, drift.tolist(), wit, at, np.array(ds))
 
     def terms(self, results, slots=None, with_bias: bool = True, witness: bool = False) -> WitnessTerms:
         """The :class:`WitnessTerms` of the closest reported pair of each slot (only of those in
