@@ -126,10 +126,12 @@ def test_witness_arrays_are_its_lists():
             terms = c._witness.query(qo, 0.08, slots)
             assert terms.at.dtype == np.intp and terms.d_array.dtype == np.float64
             assert terms.at.tolist() == terms.slots and terms.d_array.tolist() == terms.d
+            assert terms.drift_array.tolist() == terms.drift and terms.drift_array.dtype == np.float64
             assert all(type(d) is float for d in terms.d) and all(type(i) is int for i in terms.slots)
             seen += len(terms.slots)
         terms = c._witness.query(qo, 1e-9, [0])  # a slot out of range: nothing
         assert terms.slots == [] and len(terms.at) == len(terms.d_array) == 0 and terms.J.shape == (0, 15)
+        assert len(terms.drift_array) == 0
     assert seen > 0
 
 

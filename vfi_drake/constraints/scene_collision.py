@@ -388,8 +388,8 @@ class SceneCollisionConstraint(Constraint):
         want_witness = cfg.drift == "hybrid" and step.order == 2 or self.covers_moving
         terms = self._live(step.q, step.v, witness=want_witness, t=step.t, shared=step.kinematics)
         witness = terms.witness if want_witness else {}
-        slots, drift = terms.slots, terms.drift
-        at, da = witness_arrays(terms)
+        slots = terms.slots
+        at, da, drift = witness_arrays(terms)
         # Rows of moving obstacles keep the fixed-normal drift: the finite difference along v
         # would hold the obstacle still.
         if step.order == 2 and cfg.drift != "fixed_normal" and slots and not self.covers_moving:

@@ -24,12 +24,12 @@ def row_templates(k: int, influence_distance: float, d_safe: float, key) -> tupl
     return np.full(k, influence_distance), np.full(k, np.nan), np.full(k, d_safe), key, np.ones(k)
 
 
-def witness_arrays(terms) -> tuple[np.ndarray, np.ndarray]:
-    """``(slots, d)`` of a :class:`~vfi_drake.constraints.scene_witness.WitnessTerms` as arrays
-    (intp, float): its own if it has them, else converted from its lists."""
-    if terms.at is not None and terms.d_array is not None:
-        return terms.at, terms.d_array
-    return np.array(terms.slots, dtype=np.intp), np.array(terms.d, dtype=float)
+def witness_arrays(terms) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(slots, d, drift)`` of a :class:`~vfi_drake.constraints.scene_witness.WitnessTerms` as
+    arrays (intp, float, float): its own if it has them, else converted from its lists."""
+    if terms.at is not None and terms.d_array is not None and terms.drift_array is not None:
+        return terms.at, terms.d_array, terms.drift_array
+    return np.array(terms.slots, dtype=np.intp), np.array(terms.d, dtype=float), np.array(terms.drift, dtype=float)
 
 
 def feature_row_names(row_names: list[str], start: int, labels: list, cache: dict, prefix: str) -> list[str]:

@@ -54,9 +54,10 @@ class WitnessTerms(NamedTuple):
     J: np.ndarray
     drift: list
     witness: dict | None
-    #: ``slots`` and ``d`` as arrays (intp, float), when the answer has them (:meth:`WitnessQuery.query`).
+    #: ``slots``, ``d`` and ``drift`` as arrays (intp, float, float), when the answer has them (:meth:`WitnessQuery.query`).
     at: np.ndarray | None = None
     d_array: np.ndarray | None = None
+    drift_array: np.ndarray | None = None
 
     def as_dict(self) -> dict:
         """Per slot ``(d, J_d, drift)``."""
@@ -149,7 +150,8 @@ class WitnessQuery:
         keep = [j for j, d in enumerate(ds) if d <= max_distance]
         wit = {} if witness else None
         if not keep:
-            return WitnessTerms([], [], np.zeros((0, self.kinematics.plant.num_velocities())), [], wit, _NO_SLOTS, _NO_D)
+            return WitnessTerms([], [], np.zeros((0, self.kinematics.plant.num_velocities())), [], wit, _NO_SLOTS, _NO_D,
+                                _NO_D)
         if len(keep) < len(ps):
             ps, ds, asked = [ps[j] for j in keep], [ds[j] for j in keep], [asked[j] for j in keep]
             at = np.array(asked, dtype=np.intp)
@@ -162,9 +164,10 @@ class WitnessQuery:
             for i, a, b, n in zip(asked, pa, pb, nh):
                 wit[i] = (gA[i], np.asarray(a, float), np.asarray(b, float), np.asarray(n, float))
         g = np.concatenate((self._ia[at], self._ib[at]))  # every pair's A geometry, then its B geometry
-        p_G, n = _stack(pa + pb), _stack(nh)
-        J, drift = self.kinematics.witness_rows(g, p_G, n, self._g_slot, self._g_R, self._g_p, with_bias)
-        return WitnessTerms(asked, ds, J, drift.tolist(), wit, at, np.array(ds))
+        m = len(ps)
+        P = _stack(pa + pb + nh)  # one copy; the points and the normals are C-ordered row blocks of it
+        J, drift = self.kinematics.witness_rows(g, P[:2 * m], P[2 * m:], self._g_slot, self._g_R, self._g_p, with_bias)
+        return WitnessTerms(asked, ds, J, drift.tolist(), wit, at, np.array(ds), drift)
 
     def terms(self, results, slots=None, with_bias: bool = True, witness: bool = False) -> WitnessTerms:
         """The :class:`WitnessTerms` of the closest reported pair of each slot (only of those in
