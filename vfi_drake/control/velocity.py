@@ -65,13 +65,14 @@ class VfiVelocityController(VfiControllerBase):
             self._lemma1 = self._check_lemma1(blocks)
         diag = new_diagnostics(t, x_err, x_rate, self._lemma1)
         lb = ub = None
+        vc = v[self._cols]  # the controlled joints' velocities: the box's centre and the solver's guess
         if self.constrained:
             # The servos' speed limit, and an acceleration limit that keeps each command close to
             # the last one — which is also where the discrete-time correction's curvature term is
             # evaluated (vfi.vfi_rhs).
             step = cfg.max_joint_acceleration * self._dt if self._dt > 0.0 else np.inf
             # ub = min(speed, v + step), lb = min(max(−speed, v − step), ub), in one compiled loop.
-            lb, ub = acceleration_box(self._speed, v[self._cols], float(step))
+            lb, ub = acceleration_box(self._speed, vc, float(step))
 
         def rows_at_command(u1: np.ndarray, h: float) -> CurvatureRows:
             return self._rows_at_command(ev, t, q, blocks, u1, h)
@@ -82,7 +83,7 @@ class VfiVelocityController(VfiControllerBase):
         qp = StepQp(H, f, A, b, names, self._moving_mask(blocks), lb, ub, cfg, self._solvers, diag,
                     constrained=self.constrained, speed_limit=self._speed, dt=self._dt,
                     rows_at_command=rows_at_command, curvature_screen=curvature_screen, hierarchy=hierarchy,
-                    initial_guess=v[self._cols], screen_takes_product=True)
+                    initial_guess=vc, screen_takes_product=True)
         attempt = run_stages(VELOCITY_STAGES, qp)
         command = np.zeros(self._nv)
         command[self._cols] = attempt.command
