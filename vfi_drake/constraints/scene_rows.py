@@ -46,8 +46,9 @@ def feature_row_names(row_names: list[str], start: int, labels: list, cache: dic
 def pad_rows(block: RowBlock, sign: np.ndarray, padded) -> None:
     """Make the block's padded rows (``sign > 0``) read ``0·u ≤ 1``: the right-hand sides and,
     of the rows in ``padded`` (their Jacobian is not zero), ``A``."""
-    if len(padded):
-        block.A[padded] = 0.0
+    A = block.A
+    for i in padded:  # one or two rows: a row each costs less than a fancy index
+        A[i] = 0.0
     block.b[sign > 0.0] = INACTIVE_RHS
 
 
