@@ -49,6 +49,7 @@ must exceed that (see :func:`tunnelling_margin` and ``docs/collisions.md``).
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, field
 from typing import ClassVar, Literal
@@ -350,7 +351,7 @@ class SceneCollisionConstraint(Constraint):
         discontinuous — gets its fixed-normal drift instead (``hybrid``); the slots so treated
         are left in :attr:`last_jumps`."""
         self.last_jumps = []
-        speed = float(np.linalg.norm(v))
+        speed = math.sqrt(float(np.dot(v, v)))  # np.linalg.norm's arithmetic (sqrt of the dot), without its wrapper
         if speed == 0.0:
             return {i: 0.0 for i in live}
         h = self.config.fd_step / speed
