@@ -1,6 +1,6 @@
 """Per-step row glue of the scene-collision kind (:mod:`vfi_drake.constraints.scene_collision`):
-its constant row templates, the witness answer's slots and distances as arrays, the feature rows'
-names and the padding of dead rows, each without a pass over the whole block in Python.
+its constant row templates, the witness answer's slots, distances and drifts as arrays, the feature
+rows' names and the padding of dead rows, each without a pass over the whole block in Python.
 
 Padded rows read ``0·u ≤ 1`` (always satisfied, never active). The block is assembled with
 ``σ = −1`` (keep out) on its live rows and ``σ = +1`` on the padded ones, whose Jacobian is zero
