@@ -201,6 +201,10 @@ class RowStack:
             self.segments.append(_SpecSegment(run))
         #: Every row a plain VFI row of one pair (screen_terms applies).
         self._all_spec = bool(self.segments) and all(isinstance(seg, _SpecSegment) for seg in self.segments)
+        #: Plain VFI rows and SceneGraph rows, some of each (scene_screen_terms applies).
+        self._spec_and_scene = (not self._all_spec and any(isinstance(seg, _SpecSegment) for seg in self.segments)
+                                and all(isinstance(seg, _SpecSegment) or seg.constraint.queries_scene
+                                        for seg in self.segments))
         self.batch = DistanceBatch(plant, pairs)
         self.nv = plant.num_velocities()
 
@@ -240,6 +244,36 @@ class RowStack:
             return self.segments[0].screen_terms(ev, step, first[0])
         parts = [seg.screen_terms(ev, step, blk) for seg, blk in zip(self.segments, first)]
         return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
+
+    def scene_screen_terms(self, ev, step: StepState, first: list[RowBlock]):
+        """``(pairs, σ, rows, b0)`` when every row is a plain VFI row of one pair or a row from
+        SceneGraph queries, some of each, else ``None``: the plain rows' pairs (a range when
+        fixed) and signs, their positions in the stack (a slice when one segment has them) and
+        every row's ``b0`` — what :meth:`curvature_terms` gives, without the curvature of pairs
+        no row uses: a plain row's ``s`` is ``σ·cmdᵀ∇²D_pair cmd``, a SceneGraph row's ``0``
+        (:meth:`_OwnSegment.curvature_terms`), its ``b0`` the first pass's ``b``."""
+        if not self._spec_and_scene:
+            return None
+        pairs, signs, rows, b0s = [], [], [], []
+        at = 0
+        for seg, blk in zip(self.segments, first):
+            if isinstance(seg, _SpecSegment):
+                idx, _ = seg.pair_index(ev)
+                b0 = seg._b0_of(step, blk)
+                n = len(b0)
+                pairs.append(range(idx.start, idx.stop) if isinstance(idx, slice) else idx)
+                signs.append(seg.spec.sign)
+                rows.append(slice(at, at + n))
+            else:
+                b0 = blk.b
+                n = len(b0)
+            b0s.append(b0)
+            at += n
+        b0 = np.concatenate(b0s)
+        if len(pairs) == 1:
+            return pairs[0], signs[0], rows[0], b0
+        return (np.concatenate([np.asarray(p, dtype=np.intp) for p in pairs]), np.concatenate(signs),
+                np.concatenate([np.arange(r.start, r.stop) for r in rows]), b0)
 
     def stack(self, blocks: list[RowBlock]) -> Stacked:
         if not blocks:

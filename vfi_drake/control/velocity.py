@@ -124,6 +124,15 @@ class VfiVelocityController(VfiControllerBase):
         terms = self._row_stack.screen_terms(ev, step, blocks) if self._batch.bounds_curvature else None
         if terms is None:
             batch = self._batch
+            mixed = (self._row_stack.scene_screen_terms(ev, step, blocks)
+                     if batch.num_pairs and batch.kinematics.bias_from_twists else None)
+            if mixed is not None:
+                # Plain rows and SceneGraph rows (s = 0): the plain rows' pairs' curvature only.
+                pairs, sign, rows, b0 = mixed
+                s = np.zeros(len(b0))
+                if len(sign):
+                    s[rows] = sign * batch.curvature_at(self._plant_context, cmd, pairs)
+                return CurvatureScreen(s, b0)
             # Every pair's curvature: in plain floats where the bias comes from the joints' twists
             # (curvature_at, no Drake call), else from the batch's vectorised kernels.
             if batch.num_pairs and batch.kinematics.bias_from_twists:
