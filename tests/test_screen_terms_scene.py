@@ -85,8 +85,11 @@ def test_screen_terms_equal_the_full_batch_terms_at_each_steps_command(screens):
         assert _bytes_equal(out.b0, b0)
 
 
-def test_screen_terms_equal_the_full_batch_terms_at_random_commands(screens):
+@pytest.mark.parametrize("loop", [False, True], ids=["one_plain_segment", "segment_loop"])
+def test_screen_terms_equal_the_full_batch_terms_at_random_commands(screens, loop, monkeypatch):
     ctrl, calls = screens
+    if loop:  # the general path through the segments (as for a kind that chooses its pairs)
+        monkeypatch.setattr(ctrl._row_stack, "_one_spec", None)
     rng = np.random.default_rng(16)
     checked = 0
     for (ev, t, q, blocks, u1), _, _ in calls[::4]:

@@ -205,6 +205,13 @@ class RowStack:
         self._spec_and_scene = (not self._all_spec and any(isinstance(seg, _SpecSegment) for seg in self.segments)
                                 and all(isinstance(seg, _SpecSegment) or seg.constraint.queries_scene
                                         for seg in self.segments))
+        #: With those: the one plain segment's position and its pairs' range when it is the only
+        #: one and its pairs are fixed (scene_screen_terms without a loop), else None.
+        spec_at = [i for i, seg in enumerate(self.segments) if isinstance(seg, _SpecSegment)]
+        self._one_spec = None
+        if self._spec_and_scene and len(spec_at) == 1 and not self.segments[spec_at[0]]._choosers:
+            sl = self.segments[spec_at[0]].slice
+            self._one_spec = (spec_at[0], range(sl.start, sl.stop))
         self.batch = DistanceBatch(plant, pairs)
         self.nv = plant.num_velocities()
 
@@ -247,13 +254,24 @@ class RowStack:
 
     def scene_screen_terms(self, ev, step: StepState, first: list[RowBlock]):
         """``(pairs, σ, rows, b0)`` when every row is a plain VFI row of one pair or a row from
-        SceneGraph queries, some of each, else ``None``: the plain rows' pairs (a range when
-        fixed) and signs, their positions in the stack (a slice when one segment has them) and
-        every row's ``b0`` — what :meth:`curvature_terms` gives, without the curvature of pairs
-        no row uses: a plain row's ``s`` is ``σ·cmdᵀ∇²D_pair cmd``, a SceneGraph row's ``0``
-        (:meth:`_OwnSegment.curvature_terms`), its ``b0`` the first pass's ``b``."""
+        SceneGraph queries, some of each, and the plain rows form one segment, else ``None``:
+        the plain rows' pairs (a range when fixed), signs and positions in the stack (a slice),
+        and every row's ``b0``. What :meth:`curvature_terms` gives without the curvature of
+        pairs no row uses: a plain row's ``s`` is ``σ·cmdᵀ∇²D_pair cmd``, a SceneGraph row's
+        ``0`` (:meth:`_OwnSegment.curvature_terms`), its ``b0`` the first pass's ``b``."""
         if not self._spec_and_scene:
             return None
+        one = self._one_spec
+        if one is not None:
+            i, pairs = one
+            seg = self.segments[i]
+            b0 = seg._b0_of(step, first[i])
+            b0s = [blk.b for blk in first]
+            b0s[i] = b0
+            at = 0
+            for blk in first[:i]:
+                at += len(blk.b)
+            return pairs, seg.spec.sign, slice(at, at + len(b0)), np.concatenate(b0s)
         pairs, signs, rows, b0s = [], [], [], []
         at = 0
         for seg, blk in zip(self.segments, first):
@@ -269,11 +287,9 @@ class RowStack:
                 n = len(b0)
             b0s.append(b0)
             at += n
-        b0 = np.concatenate(b0s)
-        if len(pairs) == 1:
-            return pairs[0], signs[0], rows[0], b0
-        return (np.concatenate([np.asarray(p, dtype=np.intp) for p in pairs]), np.concatenate(signs),
-                np.concatenate([np.arange(r.start, r.stop) for r in rows]), b0)
+        if len(pairs) != 1:  # plain rows in several segments: curvature_terms
+            return None
+        return pairs[0], signs[0], rows[0], np.concatenate(b0s)
 
     def stack(self, blocks: list[RowBlock]) -> Stacked:
         if not blocks:

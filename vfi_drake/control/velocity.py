@@ -131,7 +131,7 @@ class VfiVelocityController(VfiControllerBase):
                 pairs, sign, rows, b0 = mixed
                 s = np.zeros(len(b0))
                 if len(sign):
-                    s[rows] = sign * batch.curvature_at(self._plant_context, cmd, pairs)
+                    np.multiply(sign, batch.curvature_at(self._plant_context, cmd, pairs), out=s[rows])  # a view
                 return CurvatureScreen(s, b0)
             # Every pair's curvature: in plain floats where the bias comes from the joints' twists
             # (curvature_at, no Drake call), else from the batch's vectorised kernels.
