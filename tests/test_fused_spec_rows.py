@@ -1,4 +1,4 @@
-"""The fused spec-row loop (constraints/spec_rows_kernel.py via base.assemble_spec_rows) against
+"""The fused spec-row loop (constraints/row_kernels.py via base.assemble_spec_rows) against
 base.assemble_rows on gathered copies: every RowBlock field bit for bit, on random distances,
 Jacobians, velocities, gains, orders, periods, sides and measure kinds (braking rows included)."""
 

@@ -41,8 +41,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import RevoluteJoint
 
-from vfi_drake.constraints.row_kernels import fill_measures, signed_rows
-from vfi_drake.constraints.spec_rows_kernel import fused_spec_rows, pack_params, pack_rows
+from vfi_drake.constraints.row_kernels import fill_measures, fused_spec_rows, pack_params, pack_rows, signed_rows
 from vfi_drake.core.config import ConfigError
 from vfi_drake.core.primitives import Line, Plane, Point
 from vfi_drake.core.vfi import Side, VfiGains, vfi_rhs
@@ -213,7 +212,7 @@ def assemble_spec_rows(values: np.ndarray, J: np.ndarray, biases: np.ndarray | N
     """:func:`assemble_rows` of a spec's rows (``spec.rows``) whose pairs are ``idx`` in a batch
     evaluation (``values``, ``biases``: the batch's; ``J``: the rows' gathered Jacobians), with
     ``D``, the drifts, ``b``, ``A = σJ`` and the measures from one compiled loop
-    (``spec_rows_kernel``) instead of gathered copies and a dozen array calls: the same values
+    (``row_kernels.fused_spec_rows``) instead of gathered copies and a dozen array calls: the same values
     bit for bit. Returns ``(block, b0)``, ``b0`` (first order; else empty) the right-hand sides
     without the discrete-time correction, ``vfi_rhs(1, keep_in, D − D_safe, gains)``; ``None``
     for layouts the loop does not take (the caller then gathers and calls :func:`assemble_rows`)."""

@@ -84,7 +84,7 @@ def vfi_rhs(
     """Right-hand sides ``b`` of the rows ``A u ≤ b`` with ``A = ±J`` (+ keep in, − keep out).
 
     The one place where eqs. (5)–(7) are written in numpy; every constraint uses it (the compiled
-    loops of ``core/rhs_kernel.py`` and ``constraints/spec_rows_kernel.py`` repeat its arithmetic
+    loops of ``core/rhs_kernel.py`` and ``constraints/row_kernels.py`` repeat its arithmetic
     operation for operation, checked bit for bit by ``tests/test_vfi.py`` and
     ``tests/test_fused_spec_rows.py``).
 
